@@ -1,0 +1,39 @@
+"""shapegrasp: probabilistic models of object geometry for grasping partly seen objects.
+
+The pipeline of Glover et al. (paper §II, Algorithm 1), one module per stage:
+:mod:`~shapegrasp.contour` (closed contours), :mod:`~shapegrasp.procrustes` (pre-shapes,
+the Procrustes metric and mean), :mod:`~shapegrasp.correspond` (COPAP correspondences),
+:mod:`~shapegrasp.model` (class models and classification), :mod:`~shapegrasp.complete`
+(shape completion), :mod:`~shapegrasp.grasp` (two-finger grasps), :mod:`~shapegrasp.scene`
+(the whole pipeline on an image).
+"""
+
+from __future__ import annotations
+
+from . import errors
+from .contour import contour_from_mask, contours_from_labels, resample
+from .correspond import Correspondence, correspond
+from .datasets import load_shapes, load_toys
+from .errors import ShapeGraspError
+from .model import ShapeLibrary, ShapeModel
+from .procrustes import preshape, procrustes_distance, procrustes_mean
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "errors",
+    "ShapeGraspError",
+    "contour_from_mask",
+    "contours_from_labels",
+    "resample",
+    "preshape",
+    "procrustes_distance",
+    "procrustes_mean",
+    "Correspondence",
+    "correspond",
+    "ShapeModel",
+    "ShapeLibrary",
+    "load_shapes",
+    "load_toys",
+    "__version__",
+]

@@ -1,0 +1,259 @@
+"""The ``shapegrasp`` command: parses arguments, calls the public API, prints.
+
+Every command takes ``--json`` (one JSON document on stdout) and, where a picture helps,
+``--plot FILE``. Errors in the input are one line on stderr and exit status 2; an internal
+error is exit status 1 with a pointer to ``--debug`` for the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ShapeGraspError
+
+__all__ = ["main", "build_parser"]
+
+
+class UsageError(ShapeGraspError, ValueError):
+    """A command-line usage error (exit status 2)."""
+
+
+def _library_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("shape model")
+    g.add_argument("--points", type=int, default=100, help="points per contour (default 100)")
+    g.add_argument("--components", type=int, default=3, help="principal components (default 3)")
+    g.add_argument("--modes", type=int, default=1, help="Gaussians per class (default 1)")
+    g.add_argument(
+        "--correspondence",
+        choices=("shift", "copap"),
+        default="shift",
+        help="how contours are put into the mean's point order (default shift)",
+    )
+    g.add_argument(
+        "--reflection", action="store_true", help="let shapes match as their mirror image"
+    )
+
+
+def _library_params(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "n_points": args.points,
+        "n_components": args.components,
+        "n_modes": args.modes,
+        "correspondence": args.correspondence,
+        "allow_reflection": args.reflection,
+    }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``shapegrasp`` command."""
+    parser = argparse.ArgumentParser(
+        prog="shapegrasp",
+        description="Shape models, completion and grasp planning for partly seen objects.",
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("demo", help="train on the bundled toys and classify held-out ones")
+    p.add_argument(
+        "--out", default="shapegrasp-demo", help="output folder (default ./shapegrasp-demo)"
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    p = sub.add_parser("train", help="learn a shape library from a folder of silhouettes")
+    p.add_argument("data", help="folder of <class>-<k>.<ext> images or one sub-folder per class")
+    p.add_argument("-o", "--output", required=True, help="library file to write (.npz)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing library file")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", help="write a picture of the first classes' modes (Fig. 2b)")
+    _library_options(p)
+
+    p = sub.add_parser("classify", help="class posteriors of silhouette images")
+    p.add_argument("library", help="library file (.npz)")
+    p.add_argument("files", nargs="+", help="silhouette images (mask or binary image)")
+    p.add_argument("--top", type=int, default=3, help="classes to show per file (default 3)")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("evaluate", help="cross-validated classification accuracy")
+    p.add_argument("data", help="folder of labelled silhouettes")
+    p.add_argument("--folds", type=int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    _library_options(p)
+    return parser
+
+
+def _emit(args: argparse.Namespace, payload: dict[str, Any], text: str) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(payload, default=_json_default))
+    else:
+        print(text)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _progress() -> bool:
+    return sys.stderr.isatty()
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from .datasets import load_shapes
+    from .model import ShapeLibrary
+
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists; pass --force to overwrite it")
+    t0 = time.perf_counter()
+    contours, labels = load_shapes(args.data, progress=_progress())
+    lib = ShapeLibrary(**_library_params(args)).fit(contours, labels, progress=_progress())
+    lib.save(out, overwrite=args.force)
+    if args.plot:
+        _plot_library(lib, args.plot)
+    payload = {
+        "library": str(out),
+        "classes": lib.classes_,
+        "n": len(labels),
+        "seconds": time.perf_counter() - t0,
+        "params": lib.params,
+    }
+    _emit(args, payload, f"wrote {out}: {len(lib.classes_)} classes from {len(labels)} shapes")
+    return 0
+
+
+def _plot_library(lib: Any, path: str, max_classes: int = 4) -> None:
+    from matplotlib.figure import Figure
+
+    from .plot import plot_model_modes, save
+
+    names = lib.classes_[:max_classes]
+    fig = Figure(figsize=(6.4, 3.0 * len(names)))
+    for r, name in enumerate(names):
+        axes = [fig.add_subplot(len(names), 2, 2 * r + k + 1) for k in range(2)]
+        plot_model_modes(lib.models_[name], title=name, axes=axes)
+    fig.suptitle("Mean shape (red) and ±1, ±2 s.d. along the first two principal directions")
+    save(fig, path)
+
+
+def cmd_classify(args: argparse.Namespace) -> int:
+    from .contour import contour_from_mask
+    from .datasets import read_mask
+    from .model import ShapeLibrary
+
+    lib = ShapeLibrary.load(args.library)
+    contours = [contour_from_mask(read_mask(f)) for f in args.files]
+    proba = lib.predict_proba(contours)
+    results = []
+    lines = []
+    for f, row in zip(args.files, proba, strict=True):
+        order = np.argsort(row)[::-1][: max(1, args.top)]
+        top = [{"label": lib.classes_[i], "posterior": float(row[i])} for i in order]
+        results.append({"file": f, "label": top[0]["label"], "top": top})
+        lines.append(f"{f}: " + ", ".join(f"{t['label']} {t['posterior']:.3f}" for t in top))
+    _emit(args, {"results": results}, "\n".join(lines))
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .datasets import load_shapes
+    from .evaluate import cross_validate
+
+    contours, labels = load_shapes(args.data, progress=_progress())
+    res = cross_validate(
+        contours,
+        labels,
+        folds=args.folds,
+        rng=args.seed,
+        progress=_progress(),
+        **_library_params(args),
+    )
+    d = res.to_dict()
+    payload = {
+        k: d[k]
+        for k in (
+            "folds",
+            "n",
+            "classes",
+            "accuracy",
+            "detect_5pct",
+            "per_class",
+            "seconds",
+            "params",
+        )
+    }
+    text = (
+        f"{res.folds}-fold CV on {res.n} shapes, {res.classes} classes: "
+        f"accuracy {res.accuracy:.2%}, >5% detection {res.detect_5pct:.2%} ({res.seconds:.1f} s)"
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    summary = run_demo(Path(args.out))
+    text = "\n".join(
+        [f"wrote {p}" for p in summary["files"]]
+        + [f"held-out accuracy on the bundled toys: {summary['accuracy']:.1%}"]
+    )
+    _emit(args, summary, text)
+    return 0
+
+
+COMMANDS = {
+    "demo": cmd_demo,
+    "train": cmd_train,
+    "classify": cmd_classify,
+    "evaluate": cmd_evaluate,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0 ok, 2 bad input, 1 internal error)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse prints its own one-line usage error
+        return int(exc.code or 0) if exc.code in (0, None) else 2
+    if not args.command:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return COMMANDS[args.command](args)
+    except (
+        ShapeGraspError,
+        FileNotFoundError,
+        FileExistsError,
+        IsADirectoryError,
+        PermissionError,
+    ) as exc:
+        print(f"shapegrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"shapegrasp {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal error: say so, and how to see more
+        if args.debug:
+            traceback.print_exc()
+        print(
+            f"shapegrasp {args.command}: internal error: {type(exc).__name__}: {exc} "
+            "(run with --debug for the traceback, and please report it)",
+            file=sys.stderr,
+        )
+        return 1

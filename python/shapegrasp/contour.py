@@ -1,0 +1,314 @@
+"""Closed contours from masks and label images; arc length, resampling, orientation.
+
+Stages 1–2 of the pipeline (paper §II, Algorithm 1 lines 1–2): the boundary of each image
+segment, as a closed curve. Every contour in shapegrasp follows one convention (DESIGN.md):
+a float64 array of shape (N, 2), columns (x, y) in the image's pixel frame (x to the right,
+y down, pixel centres at integer coordinates), first point not repeated at the end, with
+positive signed (shoelace) area in those coordinates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+from skimage import measure
+
+from ._validate import as_contour, as_polyline, check_positive_int
+from .errors import InputTypeError, InvalidImageError
+
+__all__ = [
+    "as_mask",
+    "contour_from_mask",
+    "contours_from_mask",
+    "contours_from_labels",
+    "orient",
+    "arc_length",
+    "cumulative_arc_length",
+    "resample",
+    "resample_polyline",
+    "signed_area",
+    "MAX_PIXELS",
+]
+
+#: Largest image (in pixels) accepted without an explicit ``max_pixels=`` override.
+#: 40 megapixels: a bool mask of that size is 40 MB and its float copy 320 MB.
+MAX_PIXELS = 40_000_000
+
+
+def as_mask(mask: Any, *, name: str = "mask", max_pixels: int = MAX_PIXELS) -> NDArray[np.bool_]:
+    """Validate a 2-D binary mask and return it as a bool array.
+
+    Parameters
+    ----------
+    mask : (H, W) array_like of bool or numbers
+        Non-zero pixels are foreground.
+    name : str
+        Argument name for error messages.
+    max_pixels : int
+        Refuse larger images (memory bound); pass a larger value deliberately.
+
+    Returns
+    -------
+    mask : (H, W) ndarray of bool
+    """
+    if isinstance(mask, (str, bytes)) or mask is None:
+        raise InputTypeError(f"{name} must be a 2-D array, got {type(mask).__name__}")
+    arr = np.asarray(mask)
+    if arr.dtype == object or not (
+        np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.bool_)
+    ):
+        raise InputTypeError(f"{name} must be a numeric or bool array, got dtype {arr.dtype}")
+    if arr.ndim != 2:
+        raise InvalidImageError(f"{name} must be a 2-D (H, W) array, got shape {arr.shape}")
+    if arr.size > max_pixels:
+        raise InvalidImageError(
+            f"{name} has {arr.size} pixels, more than max_pixels={max_pixels}; "
+            "downsample it first or raise max_pixels"
+        )
+    if arr.dtype != np.bool_:
+        if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
+            raise InvalidImageError(f"{name} contains NaN or infinite values")
+        arr = arr != 0
+    return arr
+
+
+def signed_area(contour: Any) -> float:
+    """Signed shoelace area of a closed contour, in squared pixel units.
+
+    Parameters
+    ----------
+    contour : (N, 2) array_like
+        Points (x, y); the closing edge from the last point to the first is implied.
+
+    Returns
+    -------
+    area : float
+        Positive for the canonical orientation of shapegrasp.
+    """
+    pts = np.asarray(contour, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise InputTypeError(f"contour must have shape (N, 2), got {pts.shape}")
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def orient(contour: Any) -> NDArray[np.float64]:
+    """Return `contour` in the canonical form: validated, positive signed area.
+
+    Parameters
+    ----------
+    contour : (N, 2) or (N, 1, 2) array_like
+        A closed curve in either orientation (OpenCV's integer arrays are accepted).
+
+    Returns
+    -------
+    contour : (M, 2) ndarray of float64
+        The same curve with repeated points removed and positive signed area.
+    """
+    return as_contour(contour)
+
+
+def _trace_outer(mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Sub-pixel outer boundary of a single-component mask, canonical form."""
+    filled = ndi.binary_fill_holes(mask)
+    padded = np.pad(filled, 1).astype(np.float64)  # closed curves even at the image border
+    # 'high': diagonal foreground pixels are connected (8-connectivity of the object)
+    curves = measure.find_contours(padded, 0.5, fully_connected="high")
+    if not curves:
+        raise InvalidImageError("mask has no foreground pixel")
+    outer = max(curves, key=lambda c: abs(signed_area(c)))
+    xy = np.column_stack([outer[:, 1] - 1.0, outer[:, 0] - 1.0])
+    return as_contour(xy, name="traced contour")
+
+
+def _components(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    labels, count = ndi.label(mask, structure=np.ones((3, 3), dtype=bool))
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)
+    sizes[0] = 0
+    return labels, sizes
+
+
+def contour_from_mask(mask: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.float64]:
+    """Outer boundary of the largest 8-connected foreground component, with sub-pixel accuracy.
+
+    Holes are ignored (the outer boundary is what a gripper touches); the image is padded
+    so that shapes touching the border still give a closed curve; smaller components
+    (specks) are dropped.
+
+    Parameters
+    ----------
+    mask : (H, W) array_like of bool
+        Non-zero pixels are the object.
+    max_pixels : int
+        Refuse images with more pixels than this.
+
+    Returns
+    -------
+    contour : (N, 2) ndarray of float64
+        Closed curve (x, y) in pixel coordinates, positive signed area.
+
+    Raises
+    ------
+    InvalidImageError
+        If the mask is not 2-D or has no foreground pixel.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.contour import contour_from_mask
+    >>> mask = np.zeros((20, 30), bool); mask[5:15, 5:25] = True
+    >>> c = contour_from_mask(mask)
+    >>> c.shape[1], round(abs(float(np.ptp(c[:, 0]))))
+    (2, 20)
+    """
+    m = as_mask(mask, max_pixels=max_pixels)
+    if not m.any():
+        raise InvalidImageError("mask has no foreground pixel")
+    labels, sizes = _components(m)
+    return _trace_outer(labels == int(np.argmax(sizes)))
+
+
+def contours_from_mask(
+    mask: Any, *, min_area: float = 0.0, max_pixels: int = MAX_PIXELS
+) -> list[NDArray[np.float64]]:
+    """Outer boundaries of every 8-connected foreground component, largest first.
+
+    Parameters
+    ----------
+    mask : (H, W) array_like of bool
+        Non-zero pixels are foreground.
+    min_area : float
+        Components with fewer pixels than this are skipped.
+    max_pixels : int
+        Refuse images with more pixels than this.
+
+    Returns
+    -------
+    contours : list of (N_k, 2) ndarray of float64
+        One canonical contour per component (empty list for an empty mask).
+    """
+    m = as_mask(mask, max_pixels=max_pixels)
+    labels, sizes = _components(m)
+    order = np.argsort(sizes)[::-1]
+    return [_trace_outer(labels == k) for k in order if k != 0 and sizes[k] > max(min_area, 0)]
+
+
+def contours_from_labels(
+    labels: Any, *, background: int | None = 0, max_pixels: int = MAX_PIXELS
+) -> dict[int, NDArray[np.float64]]:
+    """Outer contour of each labelled region of a label image.
+
+    Parameters
+    ----------
+    labels : (H, W) array_like of int
+        Label image; each value other than `background` is one region. A region split into
+        several pieces keeps its largest piece.
+    background : int or None
+        Label value to skip (None: keep every label).
+    max_pixels : int
+        Refuse images with more pixels than this.
+
+    Returns
+    -------
+    contours : dict of int to (N, 2) ndarray of float64
+        Label value to canonical contour, in increasing label order.
+    """
+    if isinstance(labels, (str, bytes)) or labels is None:
+        raise InputTypeError(f"labels must be a 2-D integer array, got {type(labels).__name__}")
+    lab = np.asarray(labels)
+    if lab.ndim != 2:
+        raise InvalidImageError(f"labels must be a 2-D (H, W) array, got shape {lab.shape}")
+    if not (np.issubdtype(lab.dtype, np.integer) or lab.dtype == np.bool_):
+        raise InputTypeError(f"labels must have an integer dtype, got {lab.dtype}")
+    if lab.size > max_pixels:
+        raise InvalidImageError(f"labels has {lab.size} pixels, more than max_pixels={max_pixels}")
+    out: dict[int, NDArray[np.float64]] = {}
+    for value in np.unique(lab):
+        if background is not None and value == background:
+            continue
+        out[int(value)] = contour_from_mask(lab == value, max_pixels=max_pixels)
+    return out
+
+
+def cumulative_arc_length(points: Any, *, closed: bool = True) -> NDArray[np.float64]:
+    """Arc length from the first point to each point (and, if closed, back to the first).
+
+    Parameters
+    ----------
+    points : (N, 2) array_like
+        Polyline or closed contour.
+    closed : bool
+        Include the closing edge; the result then has N + 1 entries, the last the perimeter.
+
+    Returns
+    -------
+    s : (N + 1,) or (N,) ndarray of float64
+        Cumulative length in the units of `points`, starting at 0.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if closed:
+        pts = np.vstack([pts, pts[:1]])
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def arc_length(contour: Any) -> float:
+    """Perimeter of a closed contour, in its units (pixels)."""
+    pts = as_contour(contour, orient=False)
+    return float(cumulative_arc_length(pts)[-1])
+
+
+def _interp_closed(pts: NDArray[np.float64], s: NDArray[np.float64], t: NDArray[np.float64]):
+    closed = np.vstack([pts, pts[:1]])
+    return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
+
+
+def resample(contour: Any, n: int = 100, *, start: int = 0) -> NDArray[np.float64]:
+    """Resample a closed contour to `n` points evenly spaced by arc length.
+
+    Parameters
+    ----------
+    contour : (N, 2) array_like
+        Closed curve (either orientation; the result is canonical).
+    n : int
+        Number of output points (>= 3). The paper uses 100 (§VII).
+    start : int
+        Index of the input point where the output starts.
+
+    Returns
+    -------
+    points : (n, 2) ndarray of float64
+        Point k lies at arc length k·L/n from the start point, L the perimeter.
+    """
+    n = check_positive_int(n, "n", minimum=3)
+    pts = as_contour(contour)
+    if not 0 <= start < len(pts):
+        start = start % len(pts)
+    pts = np.roll(pts, -start, axis=0)
+    s = cumulative_arc_length(pts)
+    t = np.arange(n) * (s[-1] / n)
+    return _interp_closed(pts, s, t)
+
+
+def resample_polyline(segment: Any, n: int) -> NDArray[np.float64]:
+    """Resample an open polyline to `n` >= 2 points evenly spaced by arc length, ends kept.
+
+    Parameters
+    ----------
+    segment : (k, 2) array_like
+        Open polyline with at least 2 distinct points.
+    n : int
+        Number of output points.
+
+    Returns
+    -------
+    points : (n, 2) ndarray of float64
+    """
+    n = check_positive_int(n, "n", minimum=2)
+    pts = as_polyline(segment)
+    s = cumulative_arc_length(pts, closed=False)
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])])

@@ -1,0 +1,85 @@
+"""``shapegrasp demo``: the main job on the bundled data, end to end, into one folder.
+
+Trains a library on the bundled toy silhouettes, classifies held-out ones, and writes a
+picture of the learned models (the analogue of the paper's Fig. 2b), a picture of the
+held-out predictions and a JSON summary.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["run_demo"]
+
+
+def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
+    """Run the demo, writing into `out`; returns the JSON summary (also written there)."""
+    from matplotlib.figure import Figure
+
+    from .datasets import load_toys
+    from .evaluate import summarize_predictions
+    from .io import atomic_write
+    from .model import ShapeLibrary
+    from .plot import plot_contour, plot_model_modes, save
+
+    out.mkdir(parents=True, exist_ok=True)
+    contours, labels = load_toys()
+    test = np.zeros(len(labels), dtype=bool)
+    test[2::3] = True  # every third shape of each class is held out
+    train_c = [c for c, t in zip(contours, test, strict=True) if not t]
+    train_l = [c for c, t in zip(labels, test, strict=True) if not t]
+    test_c = [c for c, t in zip(contours, test, strict=True) if t]
+    test_l = [c for c, t in zip(labels, test, strict=True) if t]
+    lib = ShapeLibrary(allow_reflection=True, rng=seed).fit(train_c, train_l)
+    lib.save(out / "library.npz", overwrite=True)
+    proba = lib.predict_proba(test_c)
+    summary = summarize_predictions(proba, test_l, lib.classes_)
+
+    names = lib.classes_
+    fig = Figure(figsize=(6.4, 1.9 * len(names)))
+    for r, name in enumerate(names):
+        axes = [fig.add_subplot(len(names), 2, 2 * r + k + 1) for k in range(2)]
+        plot_model_modes(lib.models_[name], title=name, axes=axes)
+    fig.suptitle("Learned class models: mean (red), ±1, ±2 s.d. along PC 1 and PC 2", fontsize=10)
+    models_png = out / "models.png"
+    save(fig, models_png)
+
+    cols = 8
+    rows = int(np.ceil(len(test_c) / cols))
+    fig = Figure(figsize=(1.6 * cols, 1.7 * rows))
+    for k, (c, truth, row) in enumerate(zip(test_c, test_l, proba, strict=True)):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        best = int(np.argmax(row))
+        ok = names[best] == truth
+        plot_contour(c, ax=ax, color="tab:green" if ok else "tab:red")
+        ax.set_title(f"{names[best]} {row[best]:.2f}", fontsize=7)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle("Held-out toys: predicted class and posterior (red = wrong)", fontsize=10)
+    pred_png = out / "predictions.png"
+    save(fig, pred_png)
+
+    result = {
+        "classes": names,
+        "n_train": len(train_l),
+        "n_test": len(test_l),
+        "accuracy": summary["accuracy"],
+        "detect_5pct": summary["detect_5pct"],
+        "predictions": [
+            {"truth": t, "label": names[int(np.argmax(p))], "posterior": float(np.max(p))}
+            for t, p in zip(test_l, proba, strict=True)
+        ],
+        "files": [str(out / "library.npz"), str(models_png), str(pred_png)],
+    }
+    summary_path = out / "summary.json"
+    result["files"].append(str(summary_path))
+    atomic_write(
+        summary_path,
+        lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2)),
+        overwrite=True,
+    )
+    return result

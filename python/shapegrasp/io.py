@@ -1,0 +1,241 @@
+"""The shapegrasp model file: a ``.npz`` of plain arrays plus a versioned JSON header.
+
+Never pickle: a model file may come from anyone, and ``numpy.load(allow_pickle=False)``
+refuses object arrays. The header (UTF-8 JSON stored as a uint8 array named
+``__header__``) names the format and version, the library parameters, the classes, and for
+each mode of each class the names of its arrays. Loading checks the version, that every
+named array is present with the shape and dtype the header implies, and that values are
+finite; anything else is a :class:`~shapegrasp.errors.ModelFileError`.
+
+Files are written atomically: to a temporary file in the same folder, then renamed, so an
+interrupted write never leaves a half-written library behind.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import ModelFileError
+
+if TYPE_CHECKING:
+    from .model import ShapeLibrary
+
+__all__ = ["save_library", "load_library", "FORMAT", "VERSION", "atomic_write"]
+
+FORMAT = "shapegrasp-library"
+VERSION = 1
+
+
+def atomic_write(path: Any, write: Any, *, overwrite: bool = False, suffix: str = "") -> Path:
+    """Call ``write(tmp_path)`` and rename the result onto `path` atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination.
+    write : callable
+        Writes the file to the temporary path it is given.
+    overwrite : bool
+        Replace an existing file; otherwise an existing `path` raises FileExistsError.
+    suffix : str
+        Suffix of the temporary file (some writers append an extension otherwise).
+
+    Returns
+    -------
+    path : pathlib.Path
+    """
+    dest = Path(path)
+    if dest.exists() and not overwrite:
+        raise FileExistsError(f"{dest} exists; pass overwrite=True (CLI: --force) to replace it")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix + ".tmp", dir=dest.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, dest)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return dest
+
+
+def _complex_to_xy(z: np.ndarray) -> np.ndarray:
+    return np.stack([z.real, z.imag], axis=-1).astype(np.float64)
+
+
+def save_library(library: ShapeLibrary, path: Any, *, overwrite: bool = False) -> Path:
+    """Write a fitted library to `path` (``.npz``); see the module docstring for the format.
+
+    Parameters
+    ----------
+    library : ShapeLibrary
+        A fitted library.
+    path : str or os.PathLike
+        Destination file.
+    overwrite : bool
+        Replace an existing file (otherwise FileExistsError).
+
+    Returns
+    -------
+    path : pathlib.Path
+    """
+    library._check_fitted()
+    arrays: dict[str, np.ndarray] = {}
+    classes = []
+    for ci, label in enumerate(library.classes_):
+        model = library.models_[label]
+        modes = []
+        for mi, mode in enumerate(model.modes_):
+            key = f"c{ci}_m{mi}"
+            arrays[f"{key}_mean"] = _complex_to_xy(mode.mean)
+            arrays[f"{key}_components"] = np.asarray(mode.components, dtype=np.float64)
+            arrays[f"{key}_variances"] = np.asarray(mode.variances, dtype=np.float64)
+            modes.append(
+                {"arrays": key, "residual": float(mode.residual), "weight": float(mode.weight)}
+            )
+        classes.append(
+            {
+                "label": label,
+                "size": model.size_,
+                "area": model.area_,
+                "n_train": model.n_train_,
+                "modes": modes,
+            }
+        )
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "params": _jsonable(library.params),
+        "classes": classes,
+        "extra": _jsonable(getattr(library, "extra_", {})),
+    }
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    return atomic_write(path, write, overwrite=overwrite)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    raise TypeError(f"cannot store {type(obj).__name__} in a model file header")
+
+
+def _get(arrays: Any, name: str, shape: tuple[int, ...] | None, path: Path) -> np.ndarray:
+    if name not in arrays.files:
+        raise ModelFileError(f"{path}: array {name!r} named by the header is missing")
+    try:
+        a = arrays[name]
+    except ValueError as exc:  # object arrays need pickle: refused
+        raise ModelFileError(f"{path}: array {name!r} is not a plain array ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ModelFileError(f"{path}: array {name!r} is unreadable ({exc})") from None
+    if a.dtype != np.float64 or (shape is not None and a.shape != shape):
+        raise ModelFileError(
+            f"{path}: array {name!r} has dtype {a.dtype} and shape {a.shape}, "
+            f"expected float64 {shape}"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ModelFileError(f"{path}: array {name!r} contains NaN or infinite values")
+    return a
+
+
+def load_library(path: Any) -> ShapeLibrary:
+    """Read a library written by :func:`save_library`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If `path` does not exist.
+    ModelFileError
+        If the file is not a shapegrasp library, is truncated or corrupt, has another
+        version, contains pickled objects, or its arrays disagree with its header.
+    """
+    from .model import Mode, ShapeLibrary, ShapeModel
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"no model file at {p}")
+    try:
+        # model files are small: read them whole, so a corrupt one leaves no open handle
+        arrays = np.load(io.BytesIO(p.read_bytes()), allow_pickle=False)
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise ModelFileError(f"{p}: not a readable .npz model file ({exc})") from None
+    if not isinstance(arrays, np.lib.npyio.NpzFile):
+        raise ModelFileError(f"{p}: not an .npz archive")
+    with arrays:
+        if "__header__" not in arrays.files:
+            raise ModelFileError(f"{p}: no shapegrasp header; not a shapegrasp model file")
+        try:
+            raw = arrays["__header__"]
+            header = json.loads(bytes(np.asarray(raw, dtype=np.uint8)).decode("utf-8"))
+        except (ValueError, UnicodeDecodeError, zipfile.BadZipFile, OSError, EOFError) as exc:
+            raise ModelFileError(f"{p}: header is not valid JSON ({exc})") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise ModelFileError(f"{p}: not a {FORMAT} file")
+        version = header.get("version")
+        if version != VERSION:
+            raise ModelFileError(
+                f"{p}: model file version {version!r} is not supported by this shapegrasp "
+                f"(reads version {VERSION}); re-train or upgrade"
+            )
+        try:
+            params = dict(header["params"])
+            lib = ShapeLibrary(**params)
+            n = lib.n_points
+            models = {}
+            for entry in header["classes"]:
+                label = str(entry["label"])
+                model = ShapeModel(**params)
+                modes = []
+                for m in entry["modes"]:
+                    key = str(m["arrays"])
+                    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p)
+                    var = _get(arrays, f"{key}_variances", None, p)
+                    q = var.shape[0] if var.ndim == 1 else -1
+                    comps = _get(arrays, f"{key}_components", (q, 2 * n), p)
+                    residual, weight = float(m["residual"]), float(m["weight"])
+                    if not (residual > 0 and 0 < weight <= 1 and np.all(var > 0)):
+                        raise ModelFileError(f"{p}: class {label!r} has invalid variances/weight")
+                    modes.append(
+                        Mode(mean_xy[:, 0] + 1j * mean_xy[:, 1], comps, var, residual, weight)
+                    )
+                if not modes:
+                    raise ModelFileError(f"{p}: class {label!r} has no mode")
+                model.modes_ = modes
+                model.size_ = float(entry["size"])
+                model.area_ = float(entry["area"])
+                model.n_train_ = int(entry["n_train"])
+                models[label] = model
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(
+                f"{p}: header is inconsistent ({type(exc).__name__}: {exc})"
+            ) from None
+    if not models:
+        raise ModelFileError(f"{p}: library has no class")
+    lib.classes_ = sorted(models)
+    lib.models_ = models
+    lib.extra_ = dict(header.get("extra") or {})
+    return lib

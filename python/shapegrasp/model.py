@@ -1,0 +1,528 @@
+"""Generative shape models: one class's tangent-space Gaussian, and the multi-class library.
+
+Paper §III-A (learning shape models) and §III-B (shape classification, eq. 7–9).
+
+A :class:`ShapeModel` learns, from contours of one class, the full Procrustes mean and a
+Gaussian in the tangent space at that mean. The paper keeps the first principal
+components (3 in §VII); to make the log-likelihood a proper density on the whole
+(2n - 4)-dimensional tangent space we add an isotropic residual variance over the
+remaining directions — probabilistic PCA (Tipping & Bishop 1999). Learning alternates
+correspondence and mean estimation (§IV intro): every training contour is put into the
+current mean's point order, the mean is re-estimated, until it stops moving.
+
+With ``n_modes > 1`` a class is a mixture of such Gaussians, each in the tangent space of
+its own mean (for classes with several distinct poses or mirror images).
+
+A :class:`ShapeLibrary` holds one model per class and classifies by the posterior with a
+uniform prior (eq. 7–9), scikit-learn style (``fit``, ``predict``, ``predict_proba``,
+``score``, ``classes_``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import logsumexp
+
+from ._validate import as_contour, check_positive_int, check_real
+from .contour import resample, signed_area
+from .correspond import align_many
+from .errors import InvalidInputError, NotFittedError
+from .procrustes import (
+    from_tangent,
+    preshape,
+    procrustes_distance,
+    procrustes_mean,
+    tangent_dimension,
+    to_points,
+    to_tangent,
+)
+
+__all__ = ["ShapeModel", "ShapeLibrary", "Mode", "CORRESPONDENCE_METHODS"]
+
+CORRESPONDENCE_METHODS = ("shift", "copap")
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One Gaussian of a class model, in the tangent space at its own mean.
+
+    Attributes
+    ----------
+    mean : (n,) ndarray of complex128
+        Full Procrustes mean pre-shape.
+    components : (q, 2n) ndarray of float64
+        Orthonormal principal directions in tangent coordinates.
+    variances : (q,) ndarray of float64
+        Variance along each principal direction (descending).
+    residual : float
+        Isotropic variance of each of the other 2n - 4 - q tangent directions.
+    weight : float
+        Mixture weight (the modes of a model sum to 1).
+    """
+
+    mean: NDArray[np.complex128]
+    components: NDArray[np.float64]
+    variances: NDArray[np.float64]
+    residual: float
+    weight: float
+
+    def log_density(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Log-density of tangent vectors v (..., 2n) under this PPCA Gaussian."""
+        d = tangent_dimension(len(self.mean))
+        q = len(self.variances)
+        proj = v @ self.components.T
+        r2 = np.maximum(np.sum(v * v, axis=-1) - np.sum(proj * proj, axis=-1), 0.0)
+        maha = np.sum(proj * proj / self.variances, axis=-1) + r2 / self.residual
+        logdet = float(np.sum(np.log(self.variances))) + (d - q) * np.log(self.residual)
+        return -0.5 * (maha + logdet + d * _LOG_2PI)
+
+    def sample_tangent(
+        self, k: int, rng: np.random.Generator, *, residual: bool = True
+    ) -> NDArray[np.float64]:
+        """Draw k tangent vectors (k, 2n) from this Gaussian."""
+        n = len(self.mean)
+        coef = rng.standard_normal((k, len(self.variances))) * np.sqrt(self.variances)
+        v = coef @ self.components
+        if residual:
+            e = rng.standard_normal((k, 2 * n)) * np.sqrt(self.residual)
+            e -= (e @ self.components.T) @ self.components
+            v = v + _project_tangent(e, self.mean)
+        return v
+
+
+def _project_tangent(v: NDArray[np.float64], mean: NDArray[np.complex128]) -> NDArray[np.float64]:
+    """Project real 2n-vectors onto the tangent space at `mean` (remove translation, μ, iμ)."""
+    n = len(mean)
+    z = v[..., :n] + 1j * v[..., n:]
+    z = z - z.mean(axis=-1, keepdims=True)
+    z = z - mean * np.sum(z * np.conj(mean), axis=-1, keepdims=True)
+    return np.concatenate([z.real, z.imag], axis=-1)
+
+
+def _fit_ppca(
+    x: NDArray[np.float64], mean: NDArray[np.complex128], n_components: int, floor: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Maximum-likelihood PPCA of tangent vectors x (k, 2n), centred at the mean shape."""
+    k, dim = x.shape
+    d = tangent_dimension(dim // 2)
+    _, s, vt = np.linalg.svd(x / np.sqrt(k), full_matrices=False)
+    ev = s**2
+    q = int(min(n_components, np.count_nonzero(ev > floor), d - 1))
+    total = float(np.sum(ev))
+    residual = max((total - float(np.sum(ev[:q]))) / (d - q), floor)
+    variances = np.maximum(ev[:q], residual)
+    return vt[:q].copy(), variances, residual
+
+
+class ShapeModel:
+    """Generative model of one object class: Procrustes mean and tangent-space Gaussian(s).
+
+    Parameters
+    ----------
+    n_points : int
+        Points per contour after resampling by arc length (paper §VII: 100).
+    n_components : int
+        Principal components kept per Gaussian (paper §VII: 3).
+    n_modes : int
+        Gaussians in the mixture (1 = the paper's single Gaussian).
+    correspondence : {"shift", "copap"}
+        How training and observed contours are put into the mean's point order.
+    allow_reflection : bool
+        Let a contour match the mean as its mirror image (objects that may lie flipped).
+    correspondence_options : dict, optional
+        Options of the correspondence method (e.g. ``skip_cost``, ``scales`` for COPAP).
+    min_variance : float
+        Floor of every variance (tangent units, i.e. squared sin of Procrustes distance
+        per coordinate); keeps the density proper when training shapes are near-identical.
+    max_iter : int
+        Maximum correspondence/mean iterations.
+    tol : float
+        Stop when the mean moves less than this Procrustes distance (radians).
+    rng : int or numpy.random.Generator, optional
+        Seed for the mixture's clustering.
+
+    Attributes
+    ----------
+    modes_ : list of Mode
+        The fitted Gaussians.
+    size_ : float
+        Mean centroid size of the training contours (pixels): ``sqrt(sum |z - z̄|^2 / n)``.
+    area_ : float
+        Mean area of the training contours (square pixels): the size prior of §V-B.
+    n_train_ : int
+        Number of training contours.
+    n_iter_ : int
+        Correspondence/mean iterations used for the first mode.
+    """
+
+    def __init__(
+        self,
+        *,
+        n_points: int = 100,
+        n_components: int = 3,
+        n_modes: int = 1,
+        correspondence: str = "shift",
+        allow_reflection: bool = False,
+        correspondence_options: dict[str, Any] | None = None,
+        min_variance: float = 1e-6,
+        max_iter: int = 10,
+        tol: float = 1e-4,
+        rng: Any = None,
+    ) -> None:
+        self.n_points = check_positive_int(n_points, "n_points", minimum=8)
+        self.n_components = check_positive_int(n_components, "n_components", minimum=0)
+        self.n_modes = check_positive_int(n_modes, "n_modes")
+        if correspondence not in CORRESPONDENCE_METHODS:
+            raise InvalidInputError(
+                f"correspondence must be one of {CORRESPONDENCE_METHODS}, got {correspondence!r}"
+            )
+        self.correspondence = correspondence
+        self.allow_reflection = bool(allow_reflection)
+        self.correspondence_options = dict(correspondence_options or {})
+        self.min_variance = check_real(min_variance, "min_variance", minimum=0, strict_min=True)
+        self.max_iter = check_positive_int(max_iter, "max_iter")
+        self.tol = check_real(tol, "tol", minimum=0)
+        self.rng = rng
+        self.modes_: list[Mode] = []
+        self.size_ = float("nan")
+        self.area_ = float("nan")
+        self.n_train_ = 0
+        self.n_iter_ = 0
+
+    # -- helpers -------------------------------------------------------------------------
+    def _resampled(self, contours: Sequence[Any], name: str) -> NDArray[np.float64]:
+        out = np.empty((len(contours), self.n_points, 2))
+        for i, c in enumerate(contours):
+            out[i] = resample(as_contour(c, name=f"{name}[{i}]"), self.n_points)
+        return out
+
+    def _align(
+        self, pts: NDArray[np.float64], mean: NDArray[np.complex128]
+    ) -> NDArray[np.complex128]:
+        z, _, _ = align_many(
+            pts,
+            mean,
+            method=self.correspondence,
+            allow_reflection=self.allow_reflection,
+            **self.correspondence_options,
+        )
+        return z
+
+    def _fit_mean(
+        self, pts: NDArray[np.float64], init: NDArray[np.complex128]
+    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128], int]:
+        mean = init
+        z = self._align(pts, mean)
+        for it in range(1, self.max_iter + 1):
+            new = procrustes_mean(z)
+            moved = float(procrustes_distance(new, mean))
+            mean = new
+            z = self._align(pts, mean)
+            if moved < self.tol:
+                return mean, z, it
+        return mean, z, self.max_iter
+
+    def _check_fitted(self) -> None:
+        if not self.modes_:
+            raise NotFittedError("this ShapeModel is not fitted yet; call fit(contours) first")
+
+    # -- public API ----------------------------------------------------------------------
+    def fit(self, contours: Sequence[Any]) -> ShapeModel:
+        """Learn the model from contours of one class.
+
+        Parameters
+        ----------
+        contours : sequence of (N_i, 2) array_like
+            At least 2 closed contours (any lengths, either orientation).
+
+        Returns
+        -------
+        self : ShapeModel
+        """
+        if isinstance(contours, np.ndarray) and contours.ndim == 2:
+            raise InvalidInputError("contours must be a sequence of (N, 2) arrays, got one array")
+        if len(contours) < 2:
+            raise InvalidInputError(f"a class needs at least 2 contours, got {len(contours)}")
+        pts = self._resampled(contours, "contours")
+        # any start works (the iteration converges to the same mean up to rotation);
+        # the first training shape keeps the result reproducible
+        init = preshape(pts[0])
+        mean, z, self.n_iter_ = self._fit_mean(pts, init)
+        x = to_tangent(z, mean)
+        floor = self.min_variance
+        comps, var, res = _fit_ppca(x, mean, self.n_components, floor)
+        modes = [Mode(mean, comps, var, res, 1.0)]
+        if self.n_modes > 1 and len(contours) >= 2 * self.n_modes:
+            modes = self._fit_mixture(pts, x, mean, res)
+        self.modes_ = modes
+        cz = pts[..., 0] + 1j * pts[..., 1]
+        cz = cz - cz.mean(axis=-1, keepdims=True)
+        self.size_ = float(np.mean(np.sqrt(np.mean(np.abs(cz) ** 2, axis=-1))))
+        self.area_ = float(np.mean([signed_area(p) for p in pts]))
+        self.n_train_ = len(contours)
+        return self
+
+    def _fit_mixture(
+        self,
+        pts: NDArray[np.float64],
+        x: NDArray[np.float64],
+        mean: NDArray[np.complex128],
+        class_residual: float,
+    ) -> list[Mode]:
+        from scipy.cluster.vq import kmeans2
+
+        rng = np.random.default_rng(self.rng)
+        _, labels = kmeans2(x, self.n_modes, minit="++", seed=rng)
+        modes = []
+        for k in range(self.n_modes):
+            members = np.flatnonzero(labels == k)
+            if len(members) == 0:
+                continue
+            sub = pts[members]
+            zk = self._align(sub, mean)
+            mk, zk, _ = self._fit_mean(sub, procrustes_mean(zk))
+            km = len(members)
+            comps, var, res = _fit_ppca(
+                to_tangent(zk, mk), mk, min(self.n_components, km - 1), self.min_variance
+            )
+            # shrink toward the whole class with one pseudo-observation: a singleton mode
+            # gets the class's residual, a large mode essentially its own
+            res = ((km - 1) * res + class_residual) / km
+            modes.append(Mode(mk, comps, np.maximum(var, res), res, km / len(pts)))
+        return modes
+
+    def log_likelihood(self, contour: Any) -> float:
+        """Log-density of one contour's shape under the model (tangent-space density).
+
+        Parameters
+        ----------
+        contour : (N, 2) array_like
+            A closed contour; it is resampled and corresponded to each mode's mean.
+
+        Returns
+        -------
+        log_likelihood : float
+        """
+        return float(self.score_samples([contour])[0])
+
+    def score_samples(self, contours: Sequence[Any]) -> NDArray[np.float64]:
+        """Log-density of each contour (k,) — the batch form of :meth:`log_likelihood`."""
+        self._check_fitted()
+        return self._score_resampled(self._resampled(contours, "contours"))
+
+    def _score_resampled(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:
+        per_mode = []
+        for mode in self.modes_:
+            z = self._align(pts, mode.mean)
+            v = to_tangent(z, mode.mean)
+            per_mode.append(np.log(mode.weight) + mode.log_density(v))
+        return np.asarray(logsumexp(np.stack(per_mode), axis=0), dtype=np.float64)
+
+    def sample(
+        self, k: int = 1, *, rng: Any = None, residual: bool = True, size: float | None = None
+    ) -> NDArray[np.float64]:
+        """Draw k random shapes from the model.
+
+        Parameters
+        ----------
+        k : int
+            Number of shapes.
+        rng : int or numpy.random.Generator, optional
+            Source of randomness.
+        residual : bool
+            Include the isotropic residual (True) or only the principal components.
+        size : float, optional
+            Centroid size of the returned contours (default: the mean training size).
+
+        Returns
+        -------
+        contours : (k, n_points, 2) ndarray of float64
+            Centred at the origin, in the mean shape's orientation.
+        """
+        self._check_fitted()
+        k = check_positive_int(k, "k")
+        gen = np.random.default_rng(rng)
+        weights = np.array([m.weight for m in self.modes_])
+        which = gen.choice(len(self.modes_), size=k, p=weights / weights.sum())
+        out = np.empty((k, self.n_points, 2))
+        scale = (self.size_ if size is None else size) * np.sqrt(self.n_points)
+        for j, mode in enumerate(self.modes_):
+            idx = np.flatnonzero(which == j)
+            if len(idx):
+                z = from_tangent(mode.sample_tangent(len(idx), gen, residual=residual), mode.mean)
+                out[idx] = to_points(z * scale)
+        return out
+
+    def mode(self, i: int, t: float, *, size: float | None = None) -> NDArray[np.float64]:
+        """Shape at `t` standard deviations along principal direction `i` of the main mode.
+
+        Parameters
+        ----------
+        i : int
+            Principal direction (0 = largest variance).
+        t : float
+            Signed distance in standard deviations.
+        size : float, optional
+            Centroid size of the result (default: the mean training size).
+
+        Returns
+        -------
+        contour : (n_points, 2) ndarray of float64
+        """
+        self._check_fitted()
+        main = max(self.modes_, key=lambda m: m.weight)
+        if not 0 <= i < len(main.variances):
+            raise InvalidInputError(f"i must be in [0, {len(main.variances)}), got {i}")
+        t = check_real(t, "t")
+        v = t * np.sqrt(main.variances[i]) * main.components[i]
+        scale = (self.size_ if size is None else size) * np.sqrt(self.n_points)
+        return to_points(from_tangent(v, main.mean) * scale)
+
+    @property
+    def mean_shape(self) -> NDArray[np.float64]:
+        """Mean shape of the main mode as an (n_points, 2) contour at the mean training size."""
+        self._check_fitted()
+        main = max(self.modes_, key=lambda m: m.weight)
+        return to_points(main.mean * self.size_ * np.sqrt(self.n_points))
+
+
+class ShapeLibrary:
+    """One :class:`ShapeModel` per object class, with maximum-posterior classification.
+
+    Parameters
+    ----------
+    n_points, n_components, n_modes, correspondence, allow_reflection, \
+correspondence_options, min_variance, max_iter, tol, rng
+        Passed to each class's :class:`ShapeModel`.
+
+    Attributes
+    ----------
+    classes_ : list of str
+        Class labels, sorted.
+    models_ : dict of str to ShapeModel
+        The fitted class models.
+
+    Examples
+    --------
+    >>> from shapegrasp.datasets import load_toys
+    >>> from shapegrasp.model import ShapeLibrary
+    >>> contours, labels = load_toys()
+    >>> lib = ShapeLibrary().fit(contours[::2], labels[::2])
+    >>> lib.score(contours[1::2], labels[1::2]) > 0.8
+    True
+    """
+
+    def __init__(self, **params: Any) -> None:
+        ShapeModel(**params)  # validate now, not at fit time
+        self.params = dict(params)
+        self.classes_: list[str] = []
+        self.models_: dict[str, ShapeModel] = {}
+        #: JSON-friendly metadata stored in the model file (e.g. parameters chosen by CV)
+        self.extra_: dict[str, Any] = {}
+
+    def fit(
+        self, contours: Sequence[Any], labels: Sequence[Any], *, progress: bool = False
+    ) -> ShapeLibrary:
+        """Learn one model per class.
+
+        Parameters
+        ----------
+        contours : sequence of (N_i, 2) array_like
+            Closed contours.
+        labels : sequence of str
+            Class label of each contour (at least 2 contours per class).
+        progress : bool
+            Show a progress bar (stderr) over the classes.
+
+        Returns
+        -------
+        self : ShapeLibrary
+        """
+        labels = [str(x) for x in labels]
+        if len(labels) != len(contours):
+            raise InvalidInputError(
+                f"got {len(contours)} contours but {len(labels)} labels; they must match"
+            )
+        if not labels:
+            raise InvalidInputError("cannot fit a library on no contours")
+        classes = sorted(set(labels))
+        lab = np.asarray(labels)
+        models: dict[str, ShapeModel] = {}
+        from tqdm.auto import tqdm
+
+        for c in tqdm(classes, desc="fit", unit="class", disable=not progress, leave=False):
+            idx = np.flatnonzero(lab == c)
+            if len(idx) < 2:
+                raise InvalidInputError(f"class {c!r} has {len(idx)} contour; at least 2 needed")
+            models[c] = ShapeModel(**self.params).fit([contours[i] for i in idx])
+        self.classes_ = classes
+        self.models_ = models
+        return self
+
+    def _check_fitted(self) -> None:
+        if not self.models_:
+            raise NotFittedError("this ShapeLibrary is not fitted yet; call fit() first")
+
+    @property
+    def n_points(self) -> int:
+        """Points per resampled contour."""
+        return int(self.params.get("n_points", 100))
+
+    def log_likelihoods(self, contours: Sequence[Any]) -> NDArray[np.float64]:
+        """Log-likelihood of each contour under each class, ``log p(m | C_i)``.
+
+        Parameters
+        ----------
+        contours : sequence of (N_j, 2) array_like
+
+        Returns
+        -------
+        loglik : (len(contours), len(classes_)) ndarray of float64
+        """
+        self._check_fitted()
+        if isinstance(contours, np.ndarray) and contours.ndim == 2:
+            raise InvalidInputError("contours must be a sequence of (N, 2) arrays, got one array")
+        pts = np.empty((len(contours), self.n_points, 2))
+        for i, c in enumerate(contours):
+            pts[i] = resample(as_contour(c, name=f"contours[{i}]"), self.n_points)
+        return np.stack([self.models_[c]._score_resampled(pts) for c in self.classes_], axis=1)
+
+    def predict_proba(self, contours: Sequence[Any]) -> NDArray[np.float64]:
+        """Posterior class probabilities with a uniform prior (eq. 7–9).
+
+        Returns
+        -------
+        proba : (len(contours), len(classes_)) ndarray of float64
+            Rows sum to 1; columns follow `classes_`.
+        """
+        ll = self.log_likelihoods(contours)
+        return np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
+
+    def predict(self, contours: Sequence[Any]) -> list[str]:
+        """Maximum-likelihood class of each contour (eq. 9)."""
+        ll = self.log_likelihoods(contours)
+        return [self.classes_[i] for i in np.argmax(ll, axis=1)]
+
+    def score(self, contours: Sequence[Any], labels: Sequence[Any]) -> float:
+        """Classification accuracy on labelled contours."""
+        pred = self.predict(contours)
+        return float(np.mean([p == str(t) for p, t in zip(pred, labels, strict=True)]))
+
+    def save(self, path: Any, *, overwrite: bool = False) -> None:
+        """Write the library to a ``.npz`` model file (arrays + versioned JSON header)."""
+        from .io import save_library
+
+        save_library(self, path, overwrite=overwrite)
+
+    @classmethod
+    def load(cls, path: Any) -> ShapeLibrary:
+        """Read a library written by :meth:`save`; refuses unknown versions and pickles."""
+        from .io import load_library
+
+        return load_library(path)

@@ -1,0 +1,155 @@
+import numpy as np
+import pytest
+
+from conftest import ellipse, star
+from shapegrasp import errors
+from shapegrasp.contour import (
+    arc_length,
+    as_mask,
+    contour_from_mask,
+    contours_from_labels,
+    contours_from_mask,
+    orient,
+    resample,
+    resample_polyline,
+    signed_area,
+)
+
+
+def disc_mask(h=60, w=80, cx=40, cy=30, r=20):
+    yy, xx = np.mgrid[:h, :w]
+    return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+
+
+def test_rectangle_mask_contour_geometry():
+    mask = np.zeros((40, 60), bool)
+    mask[10:30, 5:45] = True  # rows 10..29, cols 5..44
+    c = contour_from_mask(mask)
+    # sub-pixel boundary at the 0.5 level lies half a pixel outside the pixel centres
+    assert c[:, 0].min() == pytest.approx(4.5)
+    assert c[:, 0].max() == pytest.approx(44.5)
+    assert c[:, 1].min() == pytest.approx(9.5)
+    assert c[:, 1].max() == pytest.approx(29.5)
+    assert signed_area(c) > 0
+    # marching squares cuts the corners: area 40*20 minus 4 half-pixel triangles
+    assert signed_area(c) == pytest.approx(40 * 20 - 4 * 0.125, abs=1e-9)
+
+
+def test_disc_contour_is_round_and_centered():
+    c = contour_from_mask(disc_mask())
+    r = np.hypot(c[:, 0] - 40, c[:, 1] - 30)
+    assert np.all(np.abs(r - 20.5) < 1.0)
+    # the digitised boundary zig-zags around the circle: a few percent longer, never shorter
+    assert 2 * np.pi * 20 < arc_length(c) < 1.06 * 2 * np.pi * 20.5
+
+
+def test_largest_component_kept_and_holes_ignored():
+    mask = disc_mask()
+    mask[28:33, 38:43] = False  # a hole
+    mask[2:4, 2:4] = True  # a speck
+    c = contour_from_mask(mask)
+    assert np.hypot(c[:, 0] - 40, c[:, 1] - 30).min() > 19
+    assert len(contours_from_mask(mask)) == 2
+    assert len(contours_from_mask(mask, min_area=10)) == 1
+
+
+def test_shape_touching_border_gives_closed_curve():
+    mask = np.zeros((20, 20), bool)
+    mask[:, :10] = True
+    c = contour_from_mask(mask)
+    assert c[:, 0].min() == pytest.approx(-0.5)
+    assert c[:, 1].min() == pytest.approx(-0.5) and c[:, 1].max() == pytest.approx(19.5)
+
+
+def test_diagonal_pixels_are_one_component():
+    mask = np.eye(6, dtype=bool)
+    c = contour_from_mask(mask)
+    assert np.ptp(c[:, 0]) > 5  # spans the whole diagonal, not one pixel
+
+
+def test_one_pixel_mask_gives_small_diamond():
+    mask = np.zeros((5, 5), bool)
+    mask[2, 2] = True
+    c = contour_from_mask(mask)
+    assert signed_area(c) == pytest.approx(0.5)
+
+
+def test_empty_mask_and_bad_masks_raise():
+    with pytest.raises(errors.InvalidImageError, match="no foreground"):
+        contour_from_mask(np.zeros((5, 5), bool))
+    with pytest.raises(errors.InvalidImageError, match="2-D"):
+        contour_from_mask(np.zeros((5, 5, 3), bool))
+    with pytest.raises(errors.InputTypeError):
+        contour_from_mask("mask.png")
+    with pytest.raises(errors.InvalidImageError, match="max_pixels"):
+        as_mask(np.zeros((100, 100), bool), max_pixels=1000)
+    with pytest.raises(errors.InvalidImageError, match="NaN"):
+        as_mask(np.full((4, 4), np.nan))
+
+
+def test_all_true_mask_is_the_image_frame():
+    c = contour_from_mask(np.ones((8, 12), bool))
+    assert np.ptp(c[:, 0]) == pytest.approx(12) and np.ptp(c[:, 1]) == pytest.approx(8)
+
+
+def test_contours_from_labels():
+    lab = np.zeros((40, 40), np.int32)
+    lab[5:15, 5:15] = 3
+    lab[20:35, 10:30] = 7
+    cs = contours_from_labels(lab)
+    assert list(cs) == [3, 7]
+    assert signed_area(cs[7]) > signed_area(cs[3]) > 0
+    with pytest.raises(errors.InputTypeError):
+        contours_from_labels(lab.astype(float))
+
+
+def test_orient_accepts_both_orientations_and_opencv_arrays():
+    s = star()
+    cw = s[::-1]
+    assert signed_area(orient(cw)) > 0
+    np.testing.assert_allclose(orient(s), s)
+    cv = np.round(s).astype(np.int32)[:, None, :]
+    assert orient(cv).shape == (len(s), 2)
+
+
+def test_orient_drops_repeated_and_closing_points():
+    s = ellipse(20)
+    dup = np.vstack([s[:5], s[4:5], s[5:], s[:1]])
+    assert len(orient(dup)) == 20
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.array([[0, 0], [1, 1]]), "at least 3"),
+        (np.array([[0, 0], [1, 1], [2, 2]]), "no area"),
+        (np.array([[0, 0], [0, 0], [0, 0], [0, 0]]), "at least 3"),
+        (np.array([[0, 0], [1, np.nan], [2, 0]]), "NaN"),
+        (np.zeros((5, 3)), r"\(N, 2\)"),
+    ],
+)
+def test_invalid_contours_raise(bad, match):
+    with pytest.raises(errors.InvalidContourError, match=match):
+        orient(bad)
+
+
+def test_resample_even_arc_length_and_perimeter():
+    s = ellipse(500)
+    r = resample(s, 64)
+    assert r.shape == (64, 2)
+    seg = np.hypot(*np.diff(np.vstack([r, r[:1]]), axis=0).T)
+    # chords of equal arcs on a smooth curve: nearly equal
+    assert seg.std() / seg.mean() < 0.02
+    np.testing.assert_allclose(r[0], s[0])
+
+
+def test_resample_huge_coordinates_are_fine():
+    s = ellipse(50) * 1e9 + 1e12
+    r = resample(s, 40)
+    assert np.all(np.isfinite(r))
+
+
+def test_resample_polyline_keeps_ends():
+    seg = np.array([[0.0, 0], [10, 0], [10, 10]])
+    r = resample_polyline(seg, 5)
+    np.testing.assert_allclose(r[[0, 2, -1]], [[0, 0], [10, 0], [10, 10]])

@@ -1,0 +1,135 @@
+import io as _io
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from conftest import ellipse, star
+from shapegrasp import errors
+from shapegrasp.io import load_library, save_library
+from shapegrasp.model import ShapeLibrary
+
+
+@pytest.fixture
+def library(rng):
+    contours, labels = [], []
+    for name, s in {"a": star(), "b": ellipse()}.items():
+        for _ in range(6):
+            contours.append(s * (1 + 0.02 * rng.standard_normal(s.shape)))
+            labels.append(name)
+    lib = ShapeLibrary(n_modes=1).fit(contours, labels)
+    lib.extra_ = {"note": "test"}
+    return lib, contours
+
+
+def test_roundtrip_gives_identical_predictions(library, tmp_path):
+    lib, contours = library
+    path = tmp_path / "lib.npz"
+    lib.save(path)
+    back = ShapeLibrary.load(path)
+    assert back.classes_ == lib.classes_
+    assert back.params == lib.params
+    assert back.extra_ == {"note": "test"}
+    np.testing.assert_array_equal(back.log_likelihoods(contours), lib.log_likelihoods(contours))
+
+
+def test_refuses_to_overwrite_without_flag(library, tmp_path):
+    lib, _ = library
+    path = tmp_path / "lib.npz"
+    path.write_bytes(b"keep me")
+    with pytest.raises(FileExistsError):
+        save_library(lib, path)
+    assert path.read_bytes() == b"keep me"
+    save_library(lib, path, overwrite=True)
+    assert load_library(path).classes_ == ["a", "b"]
+
+
+def test_interrupted_write_leaves_no_file(library, tmp_path, monkeypatch):
+    lib, _ = library
+    path = tmp_path / "lib.npz"
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savez_compressed", boom)
+    with pytest.raises(KeyboardInterrupt):
+        save_library(lib, path)
+    assert not path.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def _rewrite(path, mutate):
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(bytes(arrays["__header__"]).decode())
+    mutate(header, arrays)
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    np.savez(path, **arrays)
+
+
+def test_truncated_file(library, tmp_path):
+    lib, _ = library
+    path = tmp_path / "lib.npz"
+    lib.save(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(errors.ModelFileError):
+        load_library(path)
+
+
+def test_other_version_refused(library, tmp_path):
+    lib, _ = library
+    path = tmp_path / "lib.npz"
+    lib.save(path)
+    _rewrite(path, lambda h, a: h.update(version=99))
+    with pytest.raises(errors.ModelFileError, match="version 99"):
+        load_library(path)
+
+
+@pytest.mark.parametrize(
+    "mutate",
+    [
+        lambda h, a: h.pop("classes"),
+        lambda h, a: h["classes"][0]["modes"][0].update(residual=-1.0),
+        lambda h, a: h["classes"][0]["modes"][0].update(arrays="nope"),
+        lambda h, a: h["params"].update(n_points="many"),
+        lambda h, a: a.update(c0_m0_mean=np.zeros((3, 2))),
+        lambda h, a: a.update(c0_m0_variances=np.array([np.nan, 1.0, 1.0])),
+    ],
+)
+def test_hand_edited_files_refused(library, tmp_path, mutate):
+    lib, _ = library
+    path = tmp_path / "lib.npz"
+    lib.save(path)
+    _rewrite(path, mutate)
+    with pytest.raises(errors.ModelFileError):
+        load_library(path)
+
+
+def test_pickles_refused(library, tmp_path):
+    lib, _ = library
+    path = tmp_path / "lib.npz"
+    lib.save(path)
+    # replace an array by an object array: loading it would need pickle
+    _rewrite(path, lambda h, a: a.update(c0_m0_mean=np.array([{"evil": 1}], dtype=object)))
+    with pytest.raises(errors.ModelFileError, match="not a plain array"):
+        load_library(path)
+
+
+def test_not_a_model_file(tmp_path):
+    p = tmp_path / "x.npz"
+    p.write_text("hello")
+    with pytest.raises(errors.ModelFileError):
+        load_library(p)
+    np.savez(tmp_path / "y.npz", a=np.zeros(3))
+    with pytest.raises(errors.ModelFileError, match="header"):
+        load_library(tmp_path / "y.npz")
+    buf = _io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("__header__.npy", b"garbage")
+    (tmp_path / "z.npz").write_bytes(buf.getvalue())
+    with pytest.raises(errors.ModelFileError):
+        load_library(tmp_path / "z.npz")
+    with pytest.raises(FileNotFoundError):
+        load_library(tmp_path / "missing.npz")

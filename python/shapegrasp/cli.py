@@ -82,6 +82,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top", type=int, default=3, help="classes to show per file (default 3)")
     p.add_argument("--json", action="store_true")
 
+    p = sub.add_parser("retrieve", help="all-pairs shape retrieval: bullseye and 1-NN")
+    p.add_argument("data", help="folder of labelled silhouettes")
+    p.add_argument("--method", choices=("copap", "shift"), default="copap")
+    p.add_argument("--skip-cost", type=float, default=None, help="COPAP skip cost λ")
+    p.add_argument("--global-weight", type=float, default=None, help="weight of the global term")
+    p.add_argument("--points", type=int, default=100)
+    p.add_argument("--no-reflection", action="store_true", help="do not match mirror images")
+    p.add_argument("--out", help="save the distance matrix (.npy)")
+    p.add_argument("--scheduler", help="Dask scheduler address (run the pairs on a cluster)")
+    p.add_argument("--json", action="store_true")
+
     p = sub.add_parser("evaluate", help="cross-validated classification accuracy")
     p.add_argument("data", help="folder of labelled silhouettes")
     p.add_argument("--folds", type=int, default=5)
@@ -204,6 +215,51 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_retrieve(args: argparse.Namespace) -> int:
+    from .correspond import DEFAULT_GLOBAL_WEIGHT, DEFAULT_SKIP_COST, pairwise_distances
+    from .datasets import load_shapes
+    from .evaluate import retrieval_scores
+    from .io import atomic_write
+
+    contours, labels = load_shapes(args.data, progress=_progress())
+    lam = DEFAULT_SKIP_COST if args.skip_cost is None else args.skip_cost
+    gw = DEFAULT_GLOBAL_WEIGHT if args.global_weight is None else args.global_weight
+    t0 = time.perf_counter()
+    d = (
+        pairwise_distances(
+            contours,
+            method=args.method,
+            skip_cost=lam,
+            global_weight=gw,
+            n_points=args.points,
+            allow_reflection=not args.no_reflection,
+            progress=_progress(),
+            client=args.scheduler,
+        )
+        if args.method == "copap"
+        else pairwise_distances(
+            contours, method="shift", n_points=args.points, allow_reflection=not args.no_reflection
+        )
+    )
+    seconds = time.perf_counter() - t0
+    scores = retrieval_scores(d, labels)
+    if args.out:
+        atomic_write(args.out, lambda tmp: np.save(open(tmp, "wb"), d), overwrite=True)
+    payload = scores | {
+        "method": args.method,
+        "skip_cost": lam,
+        "global_weight": gw,
+        "seconds": seconds,
+        "pairs": len(labels) * (len(labels) - 1) // 2,
+    }
+    text = (
+        f"{len(labels)} shapes, {args.method}: bullseye {scores['bullseye']:.2%}, "
+        f"LOO 1-NN {scores['nn1']:.2%} ({seconds:.1f} s)"
+    )
+    _emit(args, payload, text)
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -221,6 +277,7 @@ COMMANDS = {
     "train": cmd_train,
     "classify": cmd_classify,
     "evaluate": cmd_evaluate,
+    "retrieve": cmd_retrieve,
 }
 
 

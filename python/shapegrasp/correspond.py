@@ -23,12 +23,34 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validate import as_contour, check_positive_int
+from . import _core
+from ._native import call
+from ._validate import as_contour, check_positive_int, check_real
 from .contour import cumulative_arc_length, resample
-from .errors import InvalidInputError
-from .procrustes import preshape
+from .errors import InputTypeError, InvalidCostError, InvalidInputError
+from .procrustes import preshape, to_points
 
-__all__ = ["Correspondence", "correspond", "correspond_shift", "best_cyclic_shift", "mirror"]
+#: Neighbourhood sizes of the PLSD, as fractions of the perimeter (paper §IV-B: the largest
+#: spans about 20% of the circumference).
+DEFAULT_SCALES = (0.05, 0.1, 0.15, 0.2)
+
+__all__ = [
+    "Correspondence",
+    "CopapResult",
+    "CorrespondenceBatch",
+    "PLSDOptions",
+    "copap",
+    "plsd_descriptors",
+    "plsd_cost",
+    "correspond",
+    "correspond_shift",
+    "correspond_copap",
+    "correspond_many",
+    "align_many",
+    "best_cyclic_shift",
+    "mirror",
+    "DEFAULT_SCALES",
+]
 
 
 def mirror(contour: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -157,6 +179,210 @@ def best_cyclic_shift(
     return shifts, np.clip(mag[np.arange(len(shapes)), shifts], 0.0, 1.0)
 
 
+# -- COPAP ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CopapResult:
+    """Solution of one COPAP problem.
+
+    Attributes
+    ----------
+    assignment : (n,) ndarray of intp
+        Column matched to each row, -1 for a skipped row.
+    cost : float
+        Matched costs plus `skip_cost` per skipped row and per skipped column (eq. 20).
+    cut : int
+        A column rotation under which the matched columns are strictly increasing.
+    """
+
+    assignment: NDArray[np.intp]
+    cost: float
+    cut: int
+
+
+_SOLVERS = ("fast", "all_cuts", "brute_force")
+
+
+def _as_cost(cost: Any, name: str = "cost") -> NDArray[np.float64]:
+    if isinstance(cost, (str, bytes)) or cost is None:
+        raise InputTypeError(f"{name} must be a 2-D array, got {type(cost).__name__}")
+    arr = np.asarray(cost)
+    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
+        raise InputTypeError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    if arr.ndim != 2:
+        raise InvalidCostError(f"{name} must be a 2-D (n, m) matrix, got shape {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def copap(cost: Any, *, skip_cost: float, solver: str = "fast") -> CopapResult:
+    """Minimum-cost cyclic order-preserving assignment with skips (paper §IV-C, eq. 20).
+
+    Finds φ minimising ``sum_{φ_i >= 0} cost[i, φ_i] + skip_cost · (skipped rows + skipped
+    columns)`` such that each column is used at most once and the matched columns, read in
+    row order, increase cyclically with one wrap point. A wildcard (hidden) row (§V-B) is a
+    row of zeros.
+
+    Parameters
+    ----------
+    cost : (n, m) array_like of float
+        Finite costs (any sign).
+    skip_cost : float
+        Penalty λ >= 0 per unmatched row and per unmatched column.
+    solver : {"fast", "all_cuts", "brute_force"}
+        ``"fast"``: divide and conquer over the column cuts, O(nm log m) (Maes 1990);
+        ``"all_cuts"``: every cut, O(nm²); ``"brute_force"``: enumeration, n, m <= 7. All
+        return an optimum; the slower ones exist as oracles.
+
+    Returns
+    -------
+    CopapResult
+
+    Raises
+    ------
+    InvalidCostError
+        Empty matrix, NaN/inf entries, negative or non-finite `skip_cost`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.correspond import copap
+    >>> cost = 1.0 - np.roll(np.eye(4), 1, axis=1)  # row i is cheapest at column i + 1
+    >>> copap(cost, skip_cost=0.5).assignment.tolist()
+    [1, 2, 3, 0]
+    """
+    c = _as_cost(cost)
+    lam = check_real(skip_cost, "skip_cost")
+    if solver not in _SOLVERS:
+        raise InvalidInputError(f"solver must be one of {_SOLVERS}, got {solver!r}")
+    a, total, cut = call(_core.copap, c, lam, solver)
+    return CopapResult(np.asarray(a, dtype=np.intp), float(total), int(cut))
+
+
+# -- PLSD ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PLSDOptions:
+    """Parameters of the Procrustean Local Shape Distance (paper §IV-B, eq. 14–15).
+
+    Attributes
+    ----------
+    scales : tuple of float
+        Neighbourhood sizes as fractions of the perimeter (0 < f <= 1), weighted equally
+        (the prior over neighbourhood sizes).
+    samples : int
+        Points sampled evenly by arc length across each neighbourhood (odd: the centre is
+        the point itself).
+    global_weight : float
+        Weight of a whole-contour neighbourhood (f = 1) added to the local mean: the
+        Procrustes distance between the two contours started at i and j. It supplies the
+        global context that the paper found PLSD alone lacks (§VII). 0 disables it.
+    distance : {"geodesic", "full"}
+        ``arccos c`` (eq. 5) or ``sqrt(1 - c²)`` between neighbourhood pre-shapes.
+    """
+
+    scales: tuple[float, ...] = DEFAULT_SCALES
+    samples: int = 9
+    global_weight: float = 0.0
+    distance: str = "geodesic"
+
+    def __post_init__(self) -> None:
+        sc = tuple(float(check_real(f, "scales[]", minimum=0, maximum=1)) for f in self.scales)
+        if not sc or any(f <= 0 for f in sc):
+            raise InvalidInputError("scales must be a non-empty sequence of fractions in (0, 1]")
+        object.__setattr__(self, "scales", sc)
+        check_positive_int(self.samples, "samples", minimum=3)
+        check_real(self.global_weight, "global_weight", minimum=0)
+        if self.distance not in ("geodesic", "full"):
+            raise InvalidInputError(f"distance must be 'geodesic' or 'full', got {self.distance!r}")
+
+    @property
+    def all_scales(self) -> tuple[float, ...]:
+        """The local scales, then the global one if `global_weight` > 0."""
+        return self.scales + ((1.0,) if self.global_weight > 0 else ())
+
+    @property
+    def weights(self) -> NDArray[np.float64]:
+        """Weight of each of `all_scales`: the local ones average, the global one adds."""
+        w = [1.0 / len(self.scales)] * len(self.scales)
+        if self.global_weight > 0:
+            w.append(float(self.global_weight))
+        return np.asarray(w, dtype=np.float64)
+
+
+def _options(options: PLSDOptions | None, kwargs: dict[str, Any]) -> PLSDOptions:
+    if options is not None and kwargs:
+        raise InvalidInputError("pass either options= or PLSD keyword arguments, not both")
+    return options if options is not None else PLSDOptions(**kwargs)
+
+
+def plsd_descriptors(points: Any, options: PLSDOptions | None = None) -> NDArray[np.complex128]:
+    """Neighbourhood pre-shapes of every point of a closed contour (eq. 14).
+
+    Parameters
+    ----------
+    points : (n, 2) array_like
+        Contour points in order (usually resampled evenly by arc length).
+    options : PLSDOptions, optional
+
+    Returns
+    -------
+    descriptors : (s, n, k) ndarray of complex128
+        For scale s and point i, the pre-shape of `k` points interpolated along the contour
+        at arc-length offsets evenly spaced in ``[-f L / 2, f L / 2]`` around point i
+        (L the perimeter, f the scale).
+    """
+    opt = options or PLSDOptions()
+    pts = np.asarray(points, dtype=np.float64)
+    s = cumulative_arc_length(pts)
+    perim = s[-1]
+    closed = np.vstack([pts, pts[:1]])
+    half = np.asarray(opt.all_scales) * perim / 2.0
+    # a whole-contour neighbourhood must not repeat its first point at the far end
+    span = np.linspace(-1.0, 1.0, opt.samples)
+    offsets = half[:, None] * span[None, :]
+    full = np.isclose(np.asarray(opt.all_scales), 1.0)
+    if np.any(full):
+        offsets[full] = (np.arange(opt.samples) / opt.samples - 0.5)[None, :] * perim
+    t = (s[:-1][None, :, None] + offsets[:, None, :]) % perim  # (S, n, K)
+    z = np.interp(t, s, closed[:, 0]) + 1j * np.interp(t, s, closed[:, 1])
+    z = z - z.mean(axis=-1, keepdims=True)
+    norm = np.linalg.norm(z, axis=-1, keepdims=True)
+    return z / np.where(norm > 0, norm, 1.0)
+
+
+def _split(d: NDArray[np.complex128]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    return np.ascontiguousarray(d.real), np.ascontiguousarray(d.imag)
+
+
+def plsd_cost(
+    source: Any, target: Any, *, options: PLSDOptions | None = None, **kwargs: Any
+) -> NDArray[np.float64]:
+    """Procrustean Local Shape Distance between every source and every target point (eq. 15).
+
+    ``cost[i, j] = sum_s w_s · d_P(Δ_s(source_i), Δ_s(target_j))`` over the neighbourhood
+    scales of `options` (computed in the Rust core).
+
+    Parameters
+    ----------
+    source : (n, 2) array_like
+    target : (m, 2) array_like
+        Contours, points in order (usually resampled evenly by arc length).
+    options : PLSDOptions, optional
+    **kwargs
+        Fields of :class:`PLSDOptions` (instead of `options`).
+
+    Returns
+    -------
+    cost : (n, m) ndarray of float64
+        In radians for the geodesic distance; 0 where the neighbourhoods are similar.
+    """
+    opt = _options(options, kwargs)
+    src = as_contour(source, name="source", orient=False)
+    tgt = as_contour(target, name="target", orient=False)
+    a_re, a_im = _split(plsd_descriptors(src, opt))
+    b_re, b_im = _split(plsd_descriptors(tgt, opt))
+    return call(_core.plsd_cost, a_re, a_im, b_re, b_im, opt.weights, opt.distance == "geodesic")
+
+
+# -- correspondences -----------------------------------------------------------------------
 def correspond_shift(
     source: Any, target: Any, *, n_points: int | None = None, allow_reflection: bool = False
 ) -> Correspondence:
@@ -204,11 +430,82 @@ def correspond_shift(
     )
 
 
+#: Default COPAP skip cost λ (radians of PLSD per unmatched point).
+DEFAULT_SKIP_COST = 0.3
+#: Default weight of the global (whole-contour) PLSD term in retrieval.
+DEFAULT_GLOBAL_WEIGHT = 0.0
+
+
+def correspond_copap(
+    source: Any,
+    target: Any,
+    *,
+    skip_cost: float = DEFAULT_SKIP_COST,
+    n_points: int | None = 100,
+    allow_reflection: bool = False,
+    options: PLSDOptions | None = None,
+    **kwargs: Any,
+) -> Correspondence:
+    """COPAP correspondence on the PLSD cost (paper §IV, eq. 20).
+
+    Parameters
+    ----------
+    source, target : (N, 2) array_like
+        Closed contours.
+    skip_cost : float
+        λ, the cost of leaving a point of either contour unmatched (radians of PLSD).
+    n_points : int or None
+        Resample both contours to this many points evenly by arc length (None: use the
+        points as given).
+    allow_reflection : bool
+        Also match the target's mirror image; keep the cheaper.
+    options : PLSDOptions, optional
+    **kwargs
+        Fields of :class:`PLSDOptions`.
+
+    Returns
+    -------
+    Correspondence
+        ``method="copap"``; `source` and `target` as resampled.
+    """
+    opt = _options(options, kwargs)
+    lam = check_real(skip_cost, "skip_cost", minimum=0)
+    src = as_contour(source, name="source")
+    tgt = as_contour(target, name="target")
+    if n_points is not None:
+        n = check_positive_int(n_points, "n_points", minimum=3)
+        src, tgt = resample(src, n), resample(tgt, n)
+    a_re, a_im = _split(plsd_descriptors(src, opt))
+    cands = [tgt, mirror(tgt)] if allow_reflection else [tgt]
+    best: tuple[float, NDArray[np.intp], bool] | None = None
+    for k, cand in enumerate(cands):
+        b_re, b_im = _split(plsd_descriptors(cand, opt))
+        cost = call(
+            _core.plsd_cost, a_re, a_im, b_re, b_im, opt.weights, opt.distance == "geodesic"
+        )
+        res = copap(cost, skip_cost=lam)
+        if best is None or res.cost < best[0]:
+            a = res.assignment.copy()
+            if k == 1:  # mirrored index j is original index m - 1 - j
+                a[a >= 0] = len(tgt) - 1 - a[a >= 0]
+            best = (res.cost, a, k == 1)
+    assert best is not None
+    return Correspondence(
+        source=src,
+        target=tgt,
+        assignment=best[1],
+        cost=best[0],
+        reflected=best[2],
+        method="copap",
+        skip_cost=lam,
+    )
+
+
 def correspond(
     source: Any,
     target: Any,
     *,
-    method: str = "shift",
+    method: str = "copap",
     allow_reflection: bool = False,
     **options: Any,
 ) -> Correspondence:
@@ -218,20 +515,211 @@ def correspond(
     ----------
     source, target : (N, 2) array_like
         Closed contours.
-    method : {"shift", "copap"}
-        Rigid cyclic shift, or COPAP on the PLSD cost.
+    method : {"copap", "shift"}
+        COPAP on the PLSD cost (:func:`correspond_copap`), or the rigid cyclic shift
+        (:func:`correspond_shift`).
     allow_reflection : bool
         Also match the target's mirror image.
     **options
-        Passed to the method (``n_points`` for shift; ``skip_cost``, ``scales`` for copap).
+        Passed to the method (``skip_cost``, ``n_points``, PLSD fields for copap;
+        ``n_points`` for shift).
 
     Returns
     -------
     Correspondence
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.correspond import correspond
+    >>> t = np.linspace(0, 2 * np.pi, 80, endpoint=False)
+    >>> a = np.column_stack([30 * np.cos(t), 10 * np.sin(t) + 5 * np.cos(2 * t)])
+    >>> c = correspond(a, np.roll(a, 20, axis=0) * 2.0, n_points=None)
+    >>> int(np.median((c.assignment - np.arange(80)) % 80))  # target i + 20 is source i
+    20
     """
+    if method == "copap":
+        return correspond_copap(source, target, allow_reflection=allow_reflection, **options)
     if method == "shift":
         return correspond_shift(source, target, allow_reflection=allow_reflection, **options)
-    raise InvalidInputError(f"method must be 'shift' or 'copap', got {method!r}")
+    raise InvalidInputError(f"method must be 'copap' or 'shift', got {method!r}")
+
+
+@dataclass(frozen=True)
+class CorrespondenceBatch:
+    """COPAP correspondences of many pairs of resampled contours (all with n points).
+
+    Attributes
+    ----------
+    pairs : (P, 2) ndarray of intp
+        (source index, target index) of each pair.
+    assignment : (P, n) ndarray of intp
+        Target point matched to each source point (-1 skipped), in the target's own point
+        order (also when `reflected`).
+    cost : (P,) ndarray of float64
+        COPAP objective of each pair.
+    reflected : (P,) ndarray of bool
+        The target matched as its mirror image.
+    """
+
+    pairs: NDArray[np.intp]
+    assignment: NDArray[np.intp]
+    cost: NDArray[np.float64]
+    reflected: NDArray[np.bool_]
+
+
+def _chunks(total: int, size: int) -> list[tuple[int, int]]:
+    return [(i, min(i + size, total)) for i in range(0, total, size)]
+
+
+def correspond_many(
+    sources: Any,
+    targets: Any = None,
+    *,
+    pairs: Any = None,
+    skip_cost: float = DEFAULT_SKIP_COST,
+    n_points: int = 100,
+    allow_reflection: bool = False,
+    options: PLSDOptions | None = None,
+    chunk: int = 2048,
+    progress: bool = False,
+    client: Any = None,
+    **kwargs: Any,
+) -> CorrespondenceBatch:
+    """COPAP correspondences of many pairs, in Rust threads with the GIL released.
+
+    Either all ``sources × targets`` pairs (targets default to the sources), or the
+    explicit `pairs` of indices into ``sources + targets`` (the concatenation; with no
+    targets, into the sources). Work runs in chunks of `chunk` pairs on rayon's thread pool
+    (``RAYON_NUM_THREADS`` sets its size; batches above
+    ``shapegrasp._core.PARALLEL_THRESHOLD`` pairs are split over threads); Ctrl-C stops
+    between chunks.
+
+    Parameters
+    ----------
+    sources : sequence of (N_i, 2) array_like
+    targets : sequence of (M_j, 2) array_like, optional
+    pairs : (P, 2) array_like of int, optional
+    skip_cost : float
+        λ per unmatched point.
+    n_points : int
+        Every contour is resampled to this many points.
+    allow_reflection : bool
+        Also match each target's mirror image and keep the cheaper.
+    options : PLSDOptions, optional
+    chunk : int
+        Pairs per native call (progress and interruption granularity).
+    progress : bool
+        Progress bar on stderr.
+    client : dask.distributed.Client or str, optional
+        Run the chunks on a Dask cluster (see :mod:`shapegrasp.distributed`).
+    **kwargs
+        Fields of :class:`PLSDOptions`.
+
+    Returns
+    -------
+    CorrespondenceBatch
+    """
+    opt = _options(options, kwargs)
+    lam = check_real(skip_cost, "skip_cost", minimum=0)
+    n = check_positive_int(n_points, "n_points", minimum=3)
+    chunk = check_positive_int(chunk, "chunk")
+    srcs = list(sources)
+    tgts = srcs if targets is None else list(targets)
+    every = srcs if targets is None else srcs + tgts
+    if pairs is None:
+        off = 0 if targets is None else len(srcs)
+        ii, jj = np.meshgrid(np.arange(len(srcs)), off + np.arange(len(tgts)), indexing="ij")
+        pair_arr = np.column_stack([ii.ravel(), jj.ravel()]).astype(np.int64)
+    else:
+        pair_arr = np.asarray(pairs)
+        if (
+            pair_arr.ndim != 2
+            or pair_arr.shape[1:] != (2,)
+            or not np.issubdtype(pair_arr.dtype, np.integer)
+        ):
+            raise InvalidInputError(f"pairs must be an integer (P, 2) array, got {pair_arr.shape}")
+        if len(pair_arr) and (pair_arr.min() < 0 or pair_arr.max() >= len(every)):
+            raise InvalidInputError(f"pairs index past the {len(every)} contours")
+        pair_arr = pair_arr.astype(np.int64)
+    pts = [resample(as_contour(c, name=f"contours[{i}]"), n) for i, c in enumerate(every)]
+    desc = prepare_descriptors(pts, opt, allow_reflection)
+    if client is not None:
+        from .distributed import run_pairs
+
+        assign, cost, refl = run_pairs(client, desc, pair_arr, opt, lam, chunk, progress)
+    else:
+        assign, cost, refl = run_pair_chunks(desc, pair_arr, opt, lam, chunk, progress)
+    return CorrespondenceBatch(pair_arr.astype(np.intp), assign, cost, refl)
+
+
+def prepare_descriptors(
+    points: list[NDArray[np.float64]], opt: PLSDOptions, allow_reflection: bool
+) -> dict[str, Any]:
+    """Split descriptors of resampled contours (and their mirrors) for the native batch."""
+    re, im = [], []
+    for p in points:
+        r, i = _split(plsd_descriptors(p, opt))
+        re.append(r)
+        im.append(i)
+    if allow_reflection:
+        for p in points:
+            r, i = _split(plsd_descriptors(mirror(p), opt))
+            re.append(r)
+            im.append(i)
+    return {"re": re, "im": im, "count": len(points), "reflection": allow_reflection}
+
+
+def run_pair_chunks(
+    desc: dict[str, Any],
+    pairs: NDArray[np.int64],
+    opt: PLSDOptions,
+    skip_cost: float,
+    chunk: int,
+    progress: bool = False,
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
+    """Run the native batch over `pairs` in chunks (locally); see :func:`correspond_many`."""
+    from tqdm.auto import tqdm
+
+    parts = []
+    with tqdm(
+        total=len(pairs), desc="copap", unit="pair", disable=not progress, leave=False
+    ) as bar:
+        for a, b in _chunks(len(pairs), chunk):
+            parts.append(solve_pairs(desc, pairs[a:b], opt, skip_cost))
+            bar.update(b - a)
+    if not parts:
+        n = desc["re"][0].shape[1] if desc["re"] else 0
+        return np.zeros((0, n), np.intp), np.zeros(0), np.zeros(0, bool)
+    return (
+        np.concatenate([p[0] for p in parts]),
+        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[2] for p in parts]),
+    )
+
+
+def solve_pairs(
+    desc: dict[str, Any], pairs: NDArray[np.int64], opt: PLSDOptions, skip_cost: float
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
+    """One native call: PLSD + COPAP for each pair (and its mirror when enabled)."""
+    geodesic = opt.distance == "geodesic"
+    assign, cost = call(
+        _core.correspond_many, desc["re"], desc["im"], pairs, opt.weights, geodesic, skip_cost
+    )
+    assign = assign.astype(np.intp)
+    refl = np.zeros(len(pairs), dtype=bool)
+    if desc["reflection"]:
+        mpairs = pairs.copy()
+        mpairs[:, 1] += desc["count"]
+        m_assign, m_cost = call(
+            _core.correspond_many, desc["re"], desc["im"], mpairs, opt.weights, geodesic, skip_cost
+        )
+        refl = m_cost < cost
+        m = desc["re"][0].shape[1]
+        m_assign = np.where(m_assign >= 0, m - 1 - m_assign, -1).astype(np.intp)
+        assign = np.where(refl[:, None], m_assign, assign)
+        cost = np.minimum(cost, m_cost)
+    return assign, np.asarray(cost, dtype=np.float64), refl
 
 
 def align_many(
@@ -246,7 +734,7 @@ def align_many(
 
     This is the correspondence step of model learning and classification (§IV intro):
     each contour is corresponded to the reference (a class mean) and re-sampled in the
-    reference's point order.
+    reference's point order (points skipped by COPAP interpolated along the contour).
 
     Parameters
     ----------
@@ -259,7 +747,7 @@ def align_many(
     allow_reflection : bool
         Also match each contour's mirror image; mirrored matches are returned mirrored.
     **options
-        Method options (see :func:`correspond`).
+        Method options (``skip_cost`` and PLSD fields for copap).
 
     Returns
     -------
@@ -284,4 +772,129 @@ def align_many(
             out = np.where(refl[:, None], np.take_along_axis(zm, idx_m, axis=-1), out)
             sim = np.maximum(sim, sim_m)
         return out, refl, np.arccos(sim)
+    if method == "copap":
+        skip = options.pop("skip_cost", DEFAULT_SKIP_COST)
+        opt = _options(options.pop("options", None), options)
+        ref_pts = to_points(reference)
+        n = points.shape[1]
+        every = [ref_pts] + [p for p in points]
+        desc = prepare_descriptors(every, opt, allow_reflection)
+        pairs = np.column_stack([np.zeros(len(points)), np.arange(1, len(points) + 1)]).astype(
+            np.int64
+        )
+        assign, cost, refl = run_pair_chunks(desc, pairs, opt, float(skip), 4096)
+        out = np.empty((len(points), len(ref_pts)), dtype=np.complex128)
+        for k in range(len(points)):
+            corr = Correspondence(ref_pts, points[k], assign[k], float(cost[k]), bool(refl[k]))
+            z = preshape(corr.resample_target())
+            out[k] = np.conj(z) if refl[k] else z
+        del n
+        return out, refl, cost
     raise InvalidInputError(f"method must be 'shift' or 'copap', got {method!r}")
+
+
+def matched_distance(
+    sources: NDArray[np.float64],
+    targets: NDArray[np.float64],
+    batch: CorrespondenceBatch,
+    *,
+    skip_cost: float,
+) -> NDArray[np.float64]:
+    """Shape distance of each corresponded pair: Procrustes fit of the matched points + skips.
+
+    ``d = d_P(source[matched], target[assignment[matched]]) + skip_cost · skipped / n``,
+    with the target mirrored where the match was reflected. The COPAP objective is
+    symmetric in its two contours (its cost matrix transposes), so this distance is too.
+
+    Parameters
+    ----------
+    sources, targets : (P, n, 2) ndarray of float64
+        The resampled contours of each pair.
+    batch : CorrespondenceBatch
+        Their correspondences.
+    skip_cost : float
+        Weight of the skipped fraction.
+
+    Returns
+    -------
+    distance : (P,) ndarray of float64
+    """
+    a = batch.assignment
+    matched = a >= 0
+    zs = sources[..., 0] + 1j * sources[..., 1]
+    zt = targets[..., 0] + 1j * targets[..., 1]
+    zt = np.take_along_axis(zt, np.where(matched, a, 0), axis=1)
+    zt = np.where(batch.reflected[:, None], np.conj(zt), zt)
+    w = matched.astype(np.float64)
+    cnt = np.maximum(w.sum(axis=1, keepdims=True), 1.0)
+    zs = (zs - (zs * w).sum(axis=1, keepdims=True) / cnt) * w
+    zt = (zt - (zt * w).sum(axis=1, keepdims=True) / cnt) * w
+    ns = np.linalg.norm(zs, axis=1)
+    nt = np.linalg.norm(zt, axis=1)
+    c = np.abs(np.sum(zs * np.conj(zt), axis=1)) / np.maximum(ns * nt, 1e-300)
+    d = np.arccos(np.clip(c, 0.0, 1.0))
+    d = np.where(w.sum(axis=1) >= 3, d, np.pi / 2)
+    return d + skip_cost * (1.0 - matched.mean(axis=1))
+
+
+def pairwise_distances(
+    contours: Any,
+    *,
+    method: str = "copap",
+    skip_cost: float = DEFAULT_SKIP_COST,
+    n_points: int = 100,
+    allow_reflection: bool = True,
+    options: PLSDOptions | None = None,
+    chunk: int = 4096,
+    progress: bool = False,
+    client: Any = None,
+    **kwargs: Any,
+) -> NDArray[np.float64]:
+    """Symmetric matrix of shape distances between all contours (for retrieval).
+
+    Only the pairs i < j are corresponded (the distance is symmetric); the diagonal is 0.
+
+    Parameters
+    ----------
+    contours : sequence of (N_i, 2) array_like
+    method : {"copap", "shift"}
+        COPAP on PLSD with :func:`matched_distance`, or the rigid-shift Procrustes distance.
+    skip_cost, n_points, allow_reflection, options, chunk, progress, client, **kwargs
+        As :func:`correspond_many`.
+
+    Returns
+    -------
+    distances : (k, k) ndarray of float64
+    """
+    pts = np.stack(
+        [resample(as_contour(c, name=f"contours[{i}]"), n_points) for i, c in enumerate(contours)]
+    )
+    k = len(pts)
+    iu, ju = np.triu_indices(k, 1)
+    out = np.zeros((k, k))
+    if method == "shift":
+        z = preshape(pts)
+        for i in range(k - 1):
+            _, sim = best_cyclic_shift(z[i], z[i + 1 :])
+            if allow_reflection:
+                _, sim_m = best_cyclic_shift(z[i], np.conj(z[i + 1 :, ::-1]))
+                sim = np.maximum(sim, sim_m)
+            out[i, i + 1 :] = np.arccos(sim)
+    elif method == "copap":
+        lam = check_real(skip_cost, "skip_cost", minimum=0)
+        batch = correspond_many(
+            list(pts),
+            pairs=np.column_stack([iu, ju]),
+            skip_cost=lam,
+            n_points=n_points,
+            allow_reflection=allow_reflection,
+            options=options,
+            chunk=chunk,
+            progress=progress,
+            client=client,
+            **kwargs,
+        )
+        out[iu, ju] = matched_distance(pts[iu], pts[ju], batch, skip_cost=lam)
+    else:
+        raise InvalidInputError(f"method must be 'copap' or 'shift', got {method!r}")
+    return out + out.T

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._scenes import Scene, load_scene, make_scene, make_scenes, segment_observation
 from .contour import MAX_PIXELS, contour_from_mask
 from .errors import InvalidImageError, InvalidInputError
 
@@ -35,6 +36,11 @@ __all__ = [
     "load_toys",
     "toys_path",
     "parse_name",
+    "Scene",
+    "make_scene",
+    "make_scenes",
+    "load_scene",
+    "segment_observation",
 ]
 
 IMAGE_SUFFIXES = (".png", ".gif", ".bmp", ".pgm", ".ppm", ".pbm", ".tif", ".tiff", ".jpg", ".jpeg")

@@ -152,3 +152,47 @@ def cross_validate(
         params=dict(library_params),
         **summary,
     )
+
+
+def retrieval_scores(distances: Any, labels: Sequence[Any], *, top: int = 40) -> dict[str, Any]:
+    """Retrieval figures of a distance matrix: bullseye, leave-one-out 1-NN, Kimia top-10.
+
+    Parameters
+    ----------
+    distances : (k, k) array_like of float
+        Symmetric shape distances.
+    labels : sequence of str
+        Class of each shape.
+    top : int
+        Bullseye window (MPEG-7: 40, twice the class size).
+
+    Returns
+    -------
+    scores : dict
+        ``bullseye`` — same-class shapes among each query's `top` nearest (the query
+        itself included, as in the MPEG-7 protocol), over ``k × class size``;
+        ``nn1`` — leave-one-out 1-NN accuracy (the query excluded); ``top_k_hits`` — list
+        of 10 counts, entry r the number of queries whose (r + 1)-th nearest other shape is
+        of their class (the Kimia-99 protocol).
+    """
+    d = np.asarray(distances, dtype=np.float64)
+    lab = np.asarray([str(x) for x in labels])
+    k = len(lab)
+    if d.shape != (k, k):
+        raise InvalidInputError(f"distances must be ({k}, {k}) for {k} labels, got {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise InvalidInputError("distances contain NaN or infinite values")
+    same = lab[:, None] == lab[None, :]
+    dd = d.copy()
+    np.fill_diagonal(dd, -np.inf)  # the query ranks first, ahead of exact duplicates
+    order = np.argsort(dd, axis=1, kind="stable")
+    hits = np.take_along_axis(same, order, axis=1)
+    class_size = same.sum(axis=1)
+    bullseye = float(hits[:, :top].sum() / class_size.sum())
+    others = hits[:, 1:]
+    return {
+        "bullseye": bullseye,
+        "nn1": float(others[:, 0].mean()),
+        "top_k_hits": others[:, :10].sum(axis=0).astype(int).tolist(),
+        "n": k,
+    }

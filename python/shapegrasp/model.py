@@ -392,6 +392,15 @@ class ShapeModel:
         return to_points(main.mean * self.size_ * np.sqrt(self.n_points))
 
 
+def _is_contour(obs: Any) -> bool:
+    """A complete contour is one (N, 2) array; a partial observation is a list of them."""
+    if isinstance(obs, np.ndarray):
+        return obs.ndim in (2, 3) and obs.dtype != object
+    if isinstance(obs, (list, tuple)) and obs and isinstance(obs[0], np.ndarray):
+        return False
+    return np.asarray(obs, dtype=object).ndim == 2
+
+
 class ShapeLibrary:
     """One :class:`ShapeModel` per object class, with maximum-posterior classification.
 
@@ -493,21 +502,58 @@ correspondence_options, min_variance, max_iter, tol, rng
             pts[i] = resample(as_contour(c, name=f"contours[{i}]"), self.n_points)
         return np.stack([self.models_[c]._score_resampled(pts) for c in self.classes_], axis=1)
 
-    def predict_proba(self, contours: Sequence[Any]) -> NDArray[np.float64]:
-        """Posterior class probabilities with a uniform prior (eq. 7–9).
+    def predict_proba(self, observations: Sequence[Any]) -> NDArray[np.float64]:
+        """Posterior class probabilities with a uniform prior (eq. 7–9, and eq. 33).
+
+        Parameters
+        ----------
+        observations : sequence
+            Each item a complete contour ((N, 2) array), or a partial observation: a list
+            of open segments ((k_j, 2) arrays) in order around the object, which is
+            completed as each class first (:meth:`complete`).
 
         Returns
         -------
-        proba : (len(contours), len(classes_)) ndarray of float64
+        proba : (len(observations), len(classes_)) ndarray of float64
             Rows sum to 1; columns follow `classes_`.
         """
-        ll = self.log_likelihoods(contours)
-        return np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
+        partial = [not _is_contour(o) for o in observations]
+        out = np.zeros((len(observations), len(self.classes_)))
+        full_idx = [i for i, p in enumerate(partial) if not p]
+        if full_idx:
+            ll = self.log_likelihoods([observations[i] for i in full_idx])
+            out[full_idx] = np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
+        col = {c: k for k, c in enumerate(self.classes_)}
+        for i in (i for i, p in enumerate(partial) if p):
+            for comp in self.complete(observations[i]):
+                out[i, col[comp.label]] = comp.posterior
+        return out
 
-    def predict(self, contours: Sequence[Any]) -> list[str]:
-        """Maximum-likelihood class of each contour (eq. 9)."""
-        ll = self.log_likelihoods(contours)
-        return [self.classes_[i] for i in np.argmax(ll, axis=1)]
+    def complete(self, segments: Any, *, top: int | None = None, **options: Any) -> list[Any]:
+        """Complete a partial observation as each class, sorted by posterior (§V-A, eq. 33).
+
+        Parameters
+        ----------
+        segments : list of (k_j, 2) array_like
+            Visible boundary segments in order around the object.
+        top : int, optional
+            Return only the most probable `top` completions.
+        **options
+            Passed to :func:`shapegrasp.complete.complete_with_library` (e.g. ``prefilter``).
+
+        Returns
+        -------
+        completions : list of Completion
+            ``.label``, ``.posterior``, ``.contour`` (n, 2) in the input frame, ``.hidden``.
+        """
+        from .complete import complete_with_library
+
+        return complete_with_library(self, segments, top=top, **options)
+
+    def predict(self, observations: Sequence[Any]) -> list[str]:
+        """Maximum-posterior class of each observation (eq. 9); see :meth:`predict_proba`."""
+        proba = self.predict_proba(observations)
+        return [self.classes_[i] for i in np.argmax(proba, axis=1)]
 
     def score(self, contours: Sequence[Any], labels: Sequence[Any]) -> float:
         """Classification accuracy on labelled contours."""

@@ -14,7 +14,14 @@ if TYPE_CHECKING:
     from .correspond import Correspondence
     from .model import ShapeModel
 
-__all__ = ["plot_contour", "plot_model_modes", "plot_correspondence", "new_axes", "save"]
+__all__ = [
+    "plot_contour",
+    "plot_model_modes",
+    "plot_correspondence",
+    "plot_completion",
+    "new_axes",
+    "save",
+]
 
 
 def new_axes(ax: Any = None, *, figsize: tuple[float, float] = (5, 5)) -> Any:
@@ -130,3 +137,37 @@ def save(fig_or_ax: Any, path: Any, *, dpi: int = 120) -> None:
         lambda tmp: fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=suffix[1:]),
         overwrite=True,
     )
+
+
+def plot_completion(
+    completion: Any,
+    ax: Any = None,
+    *,
+    color: str = "tab:red",
+    show_points: bool = False,
+    title: str | None = None,
+) -> Any:
+    """A completion like the paper's Fig. 5: observed boundary solid, inferred part dashed."""
+    ax = new_axes(ax)
+    c = completion.contour
+    hid = completion.hidden
+    n = len(c)
+    for k in range(n):
+        a, b = c[k], c[(k + 1) % n]
+        inferred = hid[k] or hid[(k + 1) % n]
+        ax.plot(
+            [a[0], b[0]],
+            [a[1], b[1]],
+            color=color,
+            lw=1.2 if inferred else 2.2,
+            ls="--" if inferred else "-",
+        )
+    if show_points:
+        ax.plot(c[~hid, 0], c[~hid, 1], ".", color="k", ms=2)
+    if title is None and completion.label:
+        post = completion.posterior
+        title = f"{completion.label}" + ("" if np.isnan(post) else f" ({post:.2f})")
+    if title:
+        ax.set_title(title, fontsize=9)
+    _frame(ax)
+    return ax

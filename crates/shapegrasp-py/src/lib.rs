@@ -1,5 +1,48 @@
-//! PyO3 glue for shapegrasp: converts arrays, releases the GIL, maps errors. No algorithms here.
+//! PyO3 glue for shapegrasp: converts arrays, releases the GIL, maps errors. No algorithms
+//! here; they live in `shapegrasp-core`. The public Python API (validation, docstrings) is
+//! `shapegrasp.correspond`; these functions are private (`shapegrasp._core`).
+use numpy::ndarray::Array2;
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+    PyUntypedArrayMethods,
+};
+use pyo3::create_exception;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use shapegrasp_core as core;
+
+create_exception!(
+    _core,
+    CoreError,
+    PyValueError,
+    "An error reported by the Rust core (mapped by shapegrasp._native)."
+);
+
+/// The one place where Rust errors become Python exceptions.
+fn to_py(err: core::CoreError) -> PyErr {
+    let kind = match &err {
+        core::CoreError::Interrupted => "interrupted",
+        core::CoreError::InvalidDescriptor(_) => "descriptor",
+        _ => "cost",
+    };
+    CoreError::new_err((kind, err.to_string()))
+}
+
+fn slice<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &'a numpy::PyReadonlyArray<'_, T, D>,
+    name: &str,
+) -> PyResult<&'a [T]> {
+    a.as_slice()
+        .map_err(|_| PyValueError::new_err(format!("{name} must be C-contiguous")))
+}
+
+fn distance(geodesic: bool) -> core::LocalDistance {
+    if geodesic {
+        core::LocalDistance::Geodesic
+    } else {
+        core::LocalDistance::Full
+    }
+}
 
 /// The version of the Rust core.
 #[pyfunction]
@@ -7,8 +50,154 @@ fn core_version() -> &'static str {
     env!("CARGO_PKG_VERSION")
 }
 
+/// COPAP on one (n, m) cost matrix: (assignment (n,) int64, cost, cut).
+#[pyfunction]
+#[pyo3(signature = (cost, skip, solver = "fast"))]
+fn copap<'py>(
+    py: Python<'py>,
+    cost: PyReadonlyArray2<'py, f64>,
+    skip: f64,
+    solver: &str,
+) -> PyResult<(Bound<'py, PyArray1<i64>>, f64, usize)> {
+    let shape = cost.shape();
+    let (n, m) = (shape[0], shape[1]);
+    let c = slice(&cost, "cost")?;
+    let result = match solver {
+        "fast" => py.detach(|| core::copap(c, n, m, skip)),
+        "all_cuts" => py.detach(|| core::copap_all_cuts(c, n, m, skip)),
+        "brute_force" => core::copap_brute_force(c, n, m, skip),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "solver must be 'fast', 'all_cuts' or 'brute_force', got {other:?}"
+            )))
+        }
+    }
+    .map_err(to_py)?;
+    Ok((result.assignment.into_pyarray(py), result.cost, result.cut))
+}
+
+/// PLSD cost matrix (n_a, n_b) between two descriptors of shape (s, n, k) (re and im parts).
+#[pyfunction]
+fn plsd_cost<'py>(
+    py: Python<'py>,
+    a_re: PyReadonlyArray3<'py, f64>,
+    a_im: PyReadonlyArray3<'py, f64>,
+    b_re: PyReadonlyArray3<'py, f64>,
+    b_im: PyReadonlyArray3<'py, f64>,
+    weights: PyReadonlyArray1<'py, f64>,
+    geodesic: bool,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (sa, na, ka) = (a_re.shape()[0], a_re.shape()[1], a_re.shape()[2]);
+    let (sb, nb, kb) = (b_re.shape()[0], b_re.shape()[1], b_re.shape()[2]);
+    if a_im.shape() != a_re.shape() || b_im.shape() != b_re.shape() || sa != sb || ka != kb {
+        return Err(PyValueError::new_err(
+            "descriptor arrays disagree in shape (s, n, k)",
+        ));
+    }
+    let (ar, ai) = (slice(&a_re, "a_re")?, slice(&a_im, "a_im")?);
+    let (br, bi) = (slice(&b_re, "b_re")?, slice(&b_im, "b_im")?);
+    let w = slice(&weights, "weights")?;
+    let out = py
+        .detach(|| core::plsd_cost(ar, ai, na, br, bi, nb, sa, ka, w, distance(geodesic)))
+        .map_err(to_py)?;
+    let arr =
+        Array2::from_shape_vec((na, nb), out).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(arr.into_pyarray(py))
+}
+
+/// Batch PLSD + COPAP over pairs of descriptors, GIL released, rayon threads.
+///
+/// Returns (assignments (P, n_max) int64 padded with -1, costs (P,)).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn correspond_many<'py>(
+    py: Python<'py>,
+    re: Vec<PyReadonlyArray3<'py, f64>>,
+    im: Vec<PyReadonlyArray3<'py, f64>>,
+    pairs: PyReadonlyArray2<'py, i64>,
+    weights: PyReadonlyArray1<'py, f64>,
+    geodesic: bool,
+    skip: f64,
+) -> PyResult<(Bound<'py, PyArray2<i64>>, Bound<'py, PyArray1<f64>>)> {
+    if re.len() != im.len() {
+        return Err(PyValueError::new_err("re and im lists differ in length"));
+    }
+    let mut descriptors = Vec::with_capacity(re.len());
+    for (r, i) in re.iter().zip(im.iter()) {
+        if r.shape() != i.shape() {
+            return Err(PyValueError::new_err("re and im descriptor shapes differ"));
+        }
+        let (s, n, k) = (r.shape()[0], r.shape()[1], r.shape()[2]);
+        let d = core::Descriptor::new(slice(r, "re")?.to_vec(), slice(i, "im")?.to_vec(), n, s, k)
+            .map_err(to_py)?;
+        descriptors.push(d);
+    }
+    if pairs.shape()[1] != 2 {
+        return Err(PyValueError::new_err("pairs must have shape (P, 2)"));
+    }
+    let mut idx = Vec::with_capacity(pairs.shape()[0]);
+    for row in slice(&pairs, "pairs")?.chunks_exact(2) {
+        let (a, b) = (row[0], row[1]);
+        if a < 0 || b < 0 {
+            return Err(PyValueError::new_err("pair indices must be >= 0"));
+        }
+        idx.push((a as usize, b as usize));
+    }
+    let w = slice(&weights, "weights")?.to_vec();
+    let results =
+        py.detach(|| core::correspond_many(&descriptors, &idx, &w, distance(geodesic), skip));
+    let n_max = descriptors.iter().map(|d| d.n).max().unwrap_or(0);
+    let mut assign = vec![-1_i64; results.len() * n_max];
+    let mut costs = Vec::with_capacity(results.len());
+    for (p, r) in results.into_iter().enumerate() {
+        let a = r.map_err(to_py)?;
+        let row = assign
+            .get_mut(p * n_max..p * n_max + a.assignment.len())
+            .ok_or_else(|| PyValueError::new_err("internal: assignment longer than n_max"))?;
+        row.copy_from_slice(&a.assignment);
+        costs.push(a.cost);
+    }
+    let arr = Array2::from_shape_vec((costs.len(), n_max), assign)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok((arr.into_pyarray(py), costs.into_pyarray(py)))
+}
+
+/// COPAP on many cost matrices with one skip cost: list of (assignment, cost).
+#[pyfunction]
+fn copap_many<'py>(
+    py: Python<'py>,
+    costs: Vec<PyReadonlyArray2<'py, f64>>,
+    skip: f64,
+) -> PyResult<Vec<(Bound<'py, PyArray1<i64>>, f64)>> {
+    let mut problems = Vec::with_capacity(costs.len());
+    for c in &costs {
+        problems.push((slice(c, "cost")?, c.shape()[0], c.shape()[1]));
+    }
+    let results = py.detach(|| core::copap_many(&problems, skip));
+    results
+        .into_iter()
+        .map(|r| {
+            let a = r.map_err(to_py)?;
+            Ok((a.assignment.into_pyarray(py), a.cost))
+        })
+        .collect()
+}
+
+/// Number of threads rayon's global pool uses (RAYON_NUM_THREADS, else logical CPUs).
+#[pyfunction]
+fn num_threads() -> usize {
+    rayon::current_num_threads()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("CoreError", m.py().get_type::<CoreError>())?;
     m.add_function(wrap_pyfunction!(core_version, m)?)?;
+    m.add_function(wrap_pyfunction!(copap, m)?)?;
+    m.add_function(wrap_pyfunction!(copap_many, m)?)?;
+    m.add_function(wrap_pyfunction!(plsd_cost, m)?)?;
+    m.add_function(wrap_pyfunction!(correspond_many, m)?)?;
+    m.add_function(wrap_pyfunction!(num_threads, m)?)?;
+    m.add("PARALLEL_THRESHOLD", core::PARALLEL_THRESHOLD)?;
     Ok(())
 }

@@ -1,0 +1,33 @@
+"""Private Rust core of shapegrasp (PyO3). Use the public API in shapegrasp.correspond."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+PARALLEL_THRESHOLD: int
+
+class CoreError(ValueError): ...
+
+def core_version() -> str: ...
+def copap(
+    cost: NDArray[np.float64], skip: float, solver: str = "fast"
+) -> tuple[NDArray[np.int64], float, int]: ...
+def copap_many(
+    costs: list[NDArray[np.float64]], skip: float
+) -> list[tuple[NDArray[np.int64], float]]: ...
+def plsd_cost(
+    a_re: NDArray[np.float64],
+    a_im: NDArray[np.float64],
+    b_re: NDArray[np.float64],
+    b_im: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    geodesic: bool,
+) -> NDArray[np.float64]: ...
+def correspond_many(
+    re: list[NDArray[np.float64]],
+    im: list[NDArray[np.float64]],
+    pairs: NDArray[np.int64],
+    weights: NDArray[np.float64],
+    geodesic: bool,
+    skip: float,
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]: ...
+def num_threads() -> int: ...

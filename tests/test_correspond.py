@@ -1,0 +1,184 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from conftest import blob, similarity, star
+from shapegrasp import errors
+from shapegrasp.correspond import (
+    PLSDOptions,
+    copap,
+    correspond,
+    correspond_many,
+    plsd_cost,
+    plsd_descriptors,
+)
+
+
+def brute_force_copap(cost, skip):
+    """Enumerate every cyclic order-preserving assignment straight from the definition."""
+    n, m = cost.shape
+    best = skip * (n + m)  # nothing matched
+    for k in range(1, min(n, m) + 1):
+        for rows in itertools.combinations(range(n), k):
+            for cols in itertools.combinations(range(m), k):
+                for r in range(k):  # cyclic rotations of the matched columns
+                    cc = cols[r:] + cols[:r]
+                    matched = sum(cost[i, j] for i, j in zip(rows, cc, strict=True))
+                    total = matched + skip * (n + m - 2 * k)
+                    best = min(best, total)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_copap_matches_python_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(1, 6, size=2)
+    cost = rng.normal(0.5, 0.5, (n, m))
+    skip = float(rng.uniform(0, 1))
+    res = copap(cost, skip_cost=skip)
+    assert res.cost == pytest.approx(brute_force_copap(cost, skip), abs=1e-9)
+    # the reported cost is that of the returned assignment
+    a = res.assignment
+    matched = a >= 0
+    recomputed = cost[np.flatnonzero(matched), a[matched]].sum() + skip * (
+        (~matched).sum() + m - matched.sum()
+    )
+    assert recomputed == pytest.approx(res.cost, abs=1e-9)
+    for solver in ("all_cuts", "brute_force"):
+        assert copap(cost, skip_cost=skip, solver=solver).cost == pytest.approx(res.cost, abs=1e-9)
+
+
+def test_copap_assignment_is_cyclic_and_injective():
+    rng = np.random.default_rng(1)
+    cost = rng.random((40, 37))
+    a = copap(cost, skip_cost=0.2).assignment
+    cols = a[a >= 0]
+    assert len(set(cols.tolist())) == len(cols)
+    drops = np.sum(np.diff(cols) < 0) + (cols[0] < cols[-1]) * 0
+    assert drops <= 1  # one wrap point at most
+
+
+def test_wildcard_rows_cost_nothing():
+    rng = np.random.default_rng(2)
+    cost = rng.random((10, 10)) + 0.5
+    cost[3:6] = 0.0  # hidden points: may go anywhere for free
+    res = copap(cost, skip_cost=10.0)
+    assert np.all(res.assignment[3:6] >= 0)
+
+
+def test_copap_errors():
+    with pytest.raises(errors.InvalidCostError, match="not finite"):
+        copap(np.array([[0.0, np.nan]]), skip_cost=1)
+    with pytest.raises(errors.InvalidCostError, match="empty"):
+        copap(np.zeros((0, 3)), skip_cost=1)
+    with pytest.raises(errors.InvalidInputError):
+        copap(np.zeros((3, 3)), skip_cost=-1)
+    with pytest.raises(errors.InvalidInputError):
+        copap(np.zeros((3, 3)), skip_cost=float("nan"))
+    with pytest.raises(errors.InvalidCostError, match="2-D"):
+        copap(np.zeros(3), skip_cost=1)
+    with pytest.raises(errors.InputTypeError):
+        copap(np.zeros((2, 2), complex), skip_cost=1)
+    with pytest.raises(errors.InvalidCostError, match="brute"):
+        copap(np.zeros((9, 9)), skip_cost=1, solver="brute_force")
+
+
+def test_plsd_descriptors_are_preshapes_and_invariant():
+    s = blob(np.random.default_rng(3))
+    d = plsd_descriptors(s)
+    assert d.shape == (4, 100, 9)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0)
+    np.testing.assert_allclose(d.sum(axis=-1), 0.0, atol=1e-12)
+    # similarity-invariant cost: the diagonal stays zero after moving the target
+    c = plsd_cost(s, similarity(s, 3.0, 1.1, (5, 7)))
+    np.testing.assert_allclose(np.diag(c), 0.0, atol=1e-6)
+    assert np.all(c >= 0)
+
+
+def test_plsd_cost_symmetric():
+    rng = np.random.default_rng(4)
+    a, b = blob(rng), blob(rng, n=80)
+    np.testing.assert_allclose(plsd_cost(a, b), plsd_cost(b, a).T, atol=1e-12)
+
+
+def test_correspond_recovers_a_shift_under_similarity():
+    base = star(120)
+    target = similarity(np.roll(base, 37, axis=0), 0.5, 2.0, (100, 40))
+    c = correspond(base, target, n_points=None)
+    assert np.mean((c.assignment - np.arange(120)) % 120 == 37) > 0.9  # target i + 37 is source i
+    assert c.matched_fraction > 0.9
+
+
+def test_correspond_reflection_finds_mirror():
+    rng = np.random.default_rng(5)
+    s = blob(rng, amp=0.6)
+    mirrored = s * np.array([-1.0, 1.0])
+    plain = correspond(s, mirrored)
+    refl = correspond(s, mirrored, allow_reflection=True)
+    assert refl.reflected and refl.cost < plain.cost
+    # resampling the target in source order then mirroring gives back the source shape
+    from shapegrasp.procrustes import preshape, procrustes_distance
+
+    z = np.conj(preshape(refl.resample_target()))
+    assert procrustes_distance(z, refl.source) < 0.05
+
+
+def test_resample_target_interpolates_skips():
+    rng = np.random.default_rng(6)
+    a = blob(rng)
+    c = correspond(a, np.roll(a, 10, axis=0), skip_cost=0.01, n_points=None)
+    r = c.resample_target()
+    assert r.shape == (100, 2)
+    # every resampled point lies on the target's boundary
+    from shapegrasp.contour import resample
+
+    dense = resample(c.target, 5000)
+    d = np.min(np.linalg.norm(r[:, None] - dense[None], axis=2), axis=1)
+    assert d.max() < 0.1
+
+
+def test_correspond_many_equals_single_calls():
+    rng = np.random.default_rng(7)
+    shapes = [blob(rng) for _ in range(5)]
+    batch = correspond_many(shapes[:2], shapes[2:], allow_reflection=True)
+    assert batch.assignment.shape == (6, 100) and batch.pairs.shape == (6, 2)
+    for k, (i, j) in enumerate(batch.pairs):
+        single = correspond(shapes[i], shapes[j], allow_reflection=True)
+        assert batch.cost[k] == pytest.approx(single.cost)
+        np.testing.assert_array_equal(batch.assignment[k], single.assignment)
+        assert batch.reflected[k] == single.reflected
+    # explicit pairs, and chunking does not change the results
+    again = correspond_many(shapes, pairs=[[0, 2], [1, 4]], chunk=1, allow_reflection=True)
+    np.testing.assert_allclose(again.cost, batch.cost[[0, 5]])
+
+
+def test_options_validation():
+    with pytest.raises(errors.InvalidInputError):
+        PLSDOptions(scales=())
+    with pytest.raises(errors.InvalidInputError):
+        PLSDOptions(scales=(0.1, 1.5))
+    with pytest.raises(errors.InvalidInputError):
+        PLSDOptions(distance="manhattan")
+    with pytest.raises(errors.InvalidInputError):
+        correspond(star(), star(), method="magic")
+    with pytest.raises(errors.InvalidInputError, match="pairs"):
+        correspond_many([star(), star()], pairs=[[0, 5]])
+
+
+def test_global_term_is_rigid_procrustes_fit():
+    # with only the global scale, cost[i, j] is the Procrustes distance between the contours
+    # started at i and j (sampled at `samples` points): a function of j - i only for a shape
+    # compared with itself
+    s = blob(np.random.default_rng(8))
+    from shapegrasp.contour import resample
+    from shapegrasp.procrustes import procrustes_distance
+
+    r = resample(s, 100)  # evenly spaced, so sample k of point i is point i - 50 + 5k
+    opt = PLSDOptions(scales=(1.0,), samples=20)
+    c = plsd_cost(r, r, options=opt)
+    sub = np.arange(20) * 5
+    expected = procrustes_distance(r[sub], np.roll(r, -15, axis=0)[sub])
+    # (the chords of the resampled polygon are only nearly equal: samples fall a hair off
+    # the vertices)
+    assert c[0, 15] == pytest.approx(expected, abs=2e-3)

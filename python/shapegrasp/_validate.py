@@ -8,6 +8,8 @@ not repeated at the end, stored with positive signed (shoelace) area. Public fun
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,14 +17,83 @@ from numpy.typing import NDArray
 
 from .errors import InputTypeError, InvalidContourError, InvalidInputError
 
-__all__ = ["as_contour", "as_polyline", "signed_area", "check_positive_int", "check_real"]
+__all__ = [
+    "as_array",
+    "as_contour",
+    "as_path",
+    "as_polyline",
+    "as_sequence",
+    "signed_area",
+    "check_bool",
+    "check_int",
+    "check_positive_int",
+    "check_real",
+    "check_rng",
+    "MAX_COORDINATE",
+    "MAX_POINTS",
+]
+
+#: Largest coordinate magnitude accepted in a contour: far beyond any image, and small
+#: enough that squares and sums of squares (areas, norms) cannot overflow float64.
+MAX_COORDINATE = 1e100
+
+#: Largest number of points a contour may be resampled to (``n``, ``n_points``): 160 MB of
+#: float64 per contour, far beyond any use, and a clear error instead of a MemoryError.
+MAX_POINTS = 10_000_000
 
 
 def signed_area(points: NDArray[np.float64]) -> float:
     """Shoelace signed area of a closed polygon (N, 2); positive for the canonical orientation."""
-    x = points[:, 0]
-    y = points[:, 1]
+    # relative to the first point: far from the origin the products would cancel badly
+    x = points[:, 0] - points[0, 0]
+    y = points[:, 1] - points[0, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def as_array(
+    value: Any, name: str, *, allow_complex: bool = False, what: str = "a numeric array"
+) -> NDArray[Any]:
+    """`value` as a numeric (bool, integer, float[, complex]) ndarray, or a clear error.
+
+    Raises InputTypeError for None, strings, objects and non-numeric dtypes (dates,
+    strings, ...), InvalidInputError for ragged nested lists.
+    """
+    if isinstance(value, (str, bytes)) or value is None:
+        raise InputTypeError(f"{name} must be {what}, got {type(value).__name__}")
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged lists etc.
+        raise InvalidInputError(f"{name} cannot be read as {what}: {exc}") from None
+    kinds = "biufc" if allow_complex else "biuf"
+    if arr.dtype.kind not in kinds:
+        if arr.dtype.kind == "c":
+            raise InputTypeError(f"{name} must be real, got a complex array")
+        raise InputTypeError(f"{name} must be {what}, got dtype {arr.dtype}")
+    return arr
+
+
+def as_path(value: Any, name: str = "path") -> Path:
+    """`value` (str or os.PathLike) as a Path, or InputTypeError."""
+    if isinstance(value, str) or isinstance(value, os.PathLike):
+        try:
+            return Path(value)
+        except TypeError:  # a PathLike whose __fspath__ returns bytes
+            pass
+    raise InputTypeError(
+        f"{name} must be a file path (str or os.PathLike), got {type(value).__name__}"
+    )
+
+
+def as_sequence(value: Any, name: str) -> list[Any]:
+    """`value` (a list, tuple, stack of arrays or other iterable) as a list, or a clear error."""
+    if (
+        value is None
+        or isinstance(value, (str, bytes, dict, set, frozenset))
+        or (isinstance(value, np.ndarray) and value.ndim == 0)
+        or not hasattr(value, "__iter__")
+    ):
+        raise InputTypeError(f"{name} must be a sequence, got {type(value).__name__}")
+    return list(value)
 
 
 def _as_points(value: Any, name: str) -> NDArray[np.float64]:
@@ -34,12 +105,10 @@ def _as_points(value: Any, name: str) -> NDArray[np.float64]:
         arr = np.asarray(value)
     except Exception as exc:  # ragged lists etc.
         raise InvalidContourError(f"{name} cannot be read as an array of points: {exc}") from None
-    if arr.dtype == object or not (
-        np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.bool_)
-    ):
-        raise InputTypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
     if np.iscomplexobj(arr):
         raise InputTypeError(f"{name} must be real (x, y) points; got a complex array")
+    if arr.dtype.kind not in "biuf":
+        raise InputTypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
     if arr.ndim == 3 and arr.shape[1] == 1 and arr.shape[2] == 2:  # OpenCV (N, 1, 2)
         arr = arr[:, 0, :]
     if arr.ndim != 2 or arr.shape[1] != 2:
@@ -49,6 +118,11 @@ def _as_points(value: Any, name: str) -> NDArray[np.float64]:
     pts = arr.astype(np.float64, copy=True)
     if not np.all(np.isfinite(pts)):
         raise InvalidContourError(f"{name} contains NaN or infinite coordinates")
+    if pts.size and float(np.abs(pts).max()) > MAX_COORDINATE:
+        raise InvalidContourError(
+            f"{name} has coordinates up to {float(np.abs(pts).max()):.3g} in magnitude; "
+            f"at most {MAX_COORDINATE:.0e} is supported (rescale the points)"
+        )
     return pts
 
 
@@ -114,12 +188,49 @@ def as_polyline(value: Any, *, name: str = "segment", min_points: int = 2) -> ND
     return pts
 
 
-def check_positive_int(value: Any, name: str, *, minimum: int = 1) -> int:
-    """Return `value` as an int >= `minimum`, or raise a clear error."""
+def check_int(value: Any, name: str) -> int:
+    """Return `value` as an int (any sign), or raise a clear error."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputTypeError(f"{name} must be an integer, got {type(value).__name__}")
+    return int(value)
+
+
+def check_bool(value: Any, name: str) -> bool:
+    """Return `value` as a bool (True/False, numpy bools, or the integers 0 and 1)."""
+    if isinstance(value, (bool, np.bool_)) or (
+        isinstance(value, (int, np.integer)) and value in (0, 1)
+    ):
+        return bool(value)
+    raise InputTypeError(f"{name} must be True or False, got {type(value).__name__}")
+
+
+def check_rng(value: Any, name: str = "rng") -> Any:
+    """Check that `value` seeds :func:`numpy.random.default_rng` (None, int, Generator, ...)."""
+    if isinstance(value, (bool, float, str, bytes)):
+        raise InputTypeError(
+            f"{name} must be None, an int seed or a numpy Generator, got {type(value).__name__}"
+        )
+    try:
+        np.random.default_rng(value)
+    except (TypeError, ValueError) as exc:
+        kind = InputTypeError if isinstance(exc, TypeError) else InvalidInputError
+        raise kind(
+            f"{name} must be None, a non-negative int seed or a numpy Generator, got "
+            f"{type(value).__name__} ({exc})"
+        ) from None
+    return value
+
+
+def check_positive_int(
+    value: Any, name: str, *, minimum: int = 1, maximum: int | None = None
+) -> int:
+    """Return `value` as an int >= `minimum` (and <= `maximum`), or raise a clear error."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InputTypeError(f"{name} must be an integer, got {type(value).__name__}")
     if value < minimum:
         raise InvalidInputError(f"{name} must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise InvalidInputError(f"{name} must be <= {maximum} (memory bound), got {value}")
     return int(value)
 
 
@@ -134,7 +245,10 @@ def check_real(
     """Return `value` as a finite float within bounds, or raise a clear error."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InputTypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond the float range
+        v = float("inf") if value > 0 else float("-inf")
     if not np.isfinite(v):
         raise InvalidInputError(f"{name} must be finite, got {v}")
     if minimum is not None and (v < minimum or (strict_min and v == minimum)):

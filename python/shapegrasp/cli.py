@@ -27,6 +27,14 @@ class UsageError(ShapeGraspError, ValueError):
     """A command-line usage error (exit status 2)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit status 2)."""
+
+    def error(self, message: str) -> Any:
+        """Print `message` as one line and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _library_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("shape model")
     g.add_argument("--points", type=int, default=100, help="points per contour (default 100)")
@@ -55,7 +63,7 @@ def _library_params(args: argparse.Namespace) -> dict[str, Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``shapegrasp`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="shapegrasp",
         description="Shape models, completion and grasp planning for partly seen objects.",
     )
@@ -74,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing library file")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", help="write a picture of the first classes' modes (Fig. 2b)")
+    p.add_argument("--scheduler", help="Dask scheduler address (fit the classes on a cluster)")
     _library_options(p)
 
     p = sub.add_parser("classify", help="class posteriors of silhouette images")
@@ -90,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--points", type=int, default=100)
     p.add_argument("--no-reflection", action="store_true", help="do not match mirror images")
     p.add_argument("--out", help="save the distance matrix (.npy)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--scheduler", help="Dask scheduler address (run the pairs on a cluster)")
     p.add_argument("--json", action="store_true")
 
@@ -97,8 +107,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("data", help="folder of labelled silhouettes")
     p.add_argument("--folds", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scheduler", help="Dask scheduler address (run the folds on a cluster)")
+    p.add_argument(
+        "--occlusion", type=float, nargs="+", metavar="F",
+        help="also run the occlusion benchmark at these hidden fractions (e.g. 0.1 0.3 0.6)",
+    )
+    p.add_argument(
+        "--per-class", type=int, default=None,
+        help="occlusion benchmark: test at most this many shapes per class",
+    )
     p.add_argument("--json", action="store_true")
     _library_options(p)
+
+    p = sub.add_parser("complete", help="complete an occluded object of a label image (Fig. 5)")
+    p.add_argument("library", help="library file (.npz)")
+    p.add_argument("labels", help="label image (PNG of integer labels, 0 = background)")
+    p.add_argument("--object", type=int, required=True, help="label value of the object")
+    p.add_argument("--top", type=int, default=3, help="completions to report (default 3)")
+    p.add_argument("--plot", help="picture of the partial contour completed as the top classes")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("grasp", help="plan two-finger grasps on a mask, contour or label image")
+    p.add_argument("file", help="mask image, contour file (.npy/.csv/.txt of x y rows), or labels")
+    p.add_argument("--library", help="with a label image and --object: plan on the completion")
+    p.add_argument("--object", type=int, help="label value of the object in a label image")
+    p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
+    p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
+    p.add_argument("--top", type=int, default=5)
+    p.add_argument("--plot", help="picture of the contour and the best grasp")
+    p.add_argument("--json", action="store_true")
     return parser
 
 
@@ -130,9 +167,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.exists() and not args.force:
         raise UsageError(f"{out} exists; pass --force to overwrite it")
+    if args.plot and Path(args.plot).exists() and not args.force:
+        raise UsageError(f"{args.plot} exists; pass --force to overwrite it")
     t0 = time.perf_counter()
     contours, labels = load_shapes(args.data, progress=_progress())
-    lib = ShapeLibrary(**_library_params(args)).fit(contours, labels, progress=_progress())
+    lib = ShapeLibrary(**_library_params(args)).fit(
+        contours, labels, progress=_progress(), client=args.scheduler
+    )
     lib.save(out, overwrite=args.force)
     if args.plot:
         _plot_library(lib, args.plot)
@@ -191,6 +232,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         folds=args.folds,
         rng=args.seed,
         progress=_progress(),
+        client=args.scheduler,
         **_library_params(args),
     )
     d = res.to_dict()
@@ -211,8 +253,154 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         f"{res.folds}-fold CV on {res.n} shapes, {res.classes} classes: "
         f"accuracy {res.accuracy:.2%}, >5% detection {res.detect_5pct:.2%} ({res.seconds:.1f} s)"
     )
+    if args.occlusion:
+        from .evaluate import occlusion_benchmark
+
+        occ = occlusion_benchmark(
+            contours, labels, hidden_fractions=args.occlusion, folds=args.folds,
+            per_class=args.per_class, rng=args.seed, progress=_progress(),
+            **_library_params(args),
+        )
+        payload["occlusion"] = occ
+        lines = [text, "hidden  n     partial  >5%det  baseline  err_med  err_p90  line_med"]
+        for r in occ["rows"]:
+            lines.append(
+                f"{r['hidden_fraction']:<6.2f}  {r['n']:<5d} {r['accuracy']:7.2%}  "
+                f"{r['detect_5pct']:6.2%}  {r['baseline_accuracy']:8.2%}  "
+                f"{_pct(r['completion_error_median'])}  {_pct(r['completion_error_p90'])}  "
+                f"{_pct(r['line_error_median'])}"
+            )
+        text = "\n".join(lines)
     _emit(args, payload, text)
     return 0
+
+
+def _pct(v: float | None) -> str:
+    return "    -  " if v is None else f"{v:7.2%}"
+
+
+def _read_labels(path: str) -> Any:
+    from .datasets import read_image
+    from .errors import InvalidImageError
+
+    lab = read_image(path)
+    if lab.ndim != 2:
+        raise InvalidImageError(f"{path}: a label image must be single-channel, got {lab.shape}")
+    return np.asarray(lab).astype(np.int64)
+
+
+def _observation(labels: Any, k: int) -> tuple[Any, Any, list[Any]]:
+    """Contour of label k, which points border the background, and the visible runs."""
+    from .contour import contour_from_mask
+    from .errors import InvalidInputError
+    from .scene import _cyclic_runs, boundary_neighbours
+
+    if not np.any(labels == k):
+        raise InvalidInputError(f"label {k} does not occur in the label image")
+    contour = contour_from_mask(labels == k)
+    observed = boundary_neighbours(contour, labels, k) == 0
+    runs = [contour[r] for r in _cyclic_runs(observed) if len(r) >= 2]
+    return contour, observed, runs
+
+
+def cmd_complete(args: argparse.Namespace) -> int:
+    from matplotlib.figure import Figure
+
+    from .errors import InvalidInputError
+    from .model import ShapeLibrary
+    from .plot import plot_completion, save
+
+    lib = ShapeLibrary.load(args.library)
+    labels = _read_labels(args.labels)
+    contour, observed, runs = _observation(labels, args.object)
+    if not runs:
+        raise InvalidInputError(f"object {args.object} has no boundary against the background")
+    comps = lib.complete(runs, top=max(1, args.top))
+    if args.plot:
+        fig = Figure(figsize=(3.2 * (len(comps) + 1), 3.4))
+        ax = fig.add_subplot(1, len(comps) + 1, 1)
+        for r in runs:
+            ax.plot(r[:, 0], r[:, 1], color="k", lw=2)
+        ax.set_title(f"object {args.object}: visible boundary", fontsize=9)
+        ax.set_aspect("equal")
+        ax.invert_yaxis()
+        for j, comp in enumerate(comps):
+            plot_completion(comp, ax=fig.add_subplot(1, len(comps) + 1, j + 2))
+        save(fig, args.plot)
+    payload = {"object": args.object, "completions": [c.to_dict() for c in comps]}
+    text = "\n".join(f"{c.label}: posterior {c.posterior:.3f}, {c.hidden_fraction:.0%} inferred"
+                     for c in comps)
+    _emit(args, payload, text)
+    return 0
+
+
+def _read_contour_file(path: str) -> Any:
+    from .errors import InvalidInputError
+
+    p = Path(path)
+    if p.suffix.lower() == ".npy":
+        return np.load(p, allow_pickle=False)
+    if p.suffix.lower() in (".csv", ".txt"):
+        try:
+            return np.loadtxt(p, delimiter="," if p.suffix.lower() == ".csv" else None, ndmin=2)
+        except ValueError as exc:
+            raise InvalidInputError(f"{p}: not a table of x y rows ({exc})") from None
+    return None
+
+
+def cmd_grasp(args: argparse.Namespace) -> int:
+    from .contour import contour_from_mask
+    from .datasets import read_mask
+    from .errors import InvalidInputError
+    from .grasp import plan_grasps
+    from .model import ShapeLibrary
+
+    observed = None
+    completion = None
+    contour = _read_contour_file(args.file)
+    if contour is None and args.object is not None:
+        labels = _read_labels(args.file)
+        contour, observed, runs = _observation(labels, args.object)
+        if args.library:
+            lib = ShapeLibrary.load(args.library)
+            completion = lib.complete(runs, top=1)[0]
+            contour, observed = completion.contour, ~completion.hidden
+    elif contour is None:
+        if args.library:
+            raise InvalidInputError("--library needs a label image and --object K")
+        contour = contour_from_mask(read_mask(args.file))
+    grasps = plan_grasps(
+        contour, observed=observed, friction=args.friction, max_width=args.max_width,
+        top=max(1, args.top),
+    )
+    if args.plot:
+        from .plot import new_axes, plot_completion, plot_contour, save
+
+        ax = new_axes(figsize=(5, 5))
+        if completion is not None:
+            plot_completion(completion, ax=ax, color="0.3")
+        else:
+            plot_contour(contour, ax=ax, color="0.3")
+        if grasps:
+            grasps[0].plot(ax=ax)
+        ax.set_title(f"{len(grasps)} grasp(s); best quality "
+                     f"{grasps[0].quality:.3f}" if grasps else "no force-closure grasp", fontsize=9)
+        save(ax, args.plot)
+    payload = {
+        "grasps": [g.to_dict() for g in grasps],
+        "completion": None if completion is None else completion.to_dict(),
+    }
+    text = "\n".join(
+        f"grasp {i}: contacts {np.round(g.contacts, 1).tolist()}, quality {g.quality:.3f}"
+        for i, g in enumerate(grasps)
+    ) or "no force-closure grasp on the visible boundary"
+    _emit(args, payload, text)
+    return 0
+
+
+def _save_npy(path: str, array: Any) -> None:
+    with open(path, "wb") as fh:  # np.save(path) would append ".npy" to the temporary name
+        np.save(fh, array)
 
 
 def cmd_retrieve(args: argparse.Namespace) -> int:
@@ -221,6 +409,8 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     from .evaluate import retrieval_scores
     from .io import atomic_write
 
+    if args.out and Path(args.out).exists() and not args.force:
+        raise UsageError(f"{args.out} exists; pass --force to overwrite it")
     contours, labels = load_shapes(args.data, progress=_progress())
     lam = DEFAULT_SKIP_COST if args.skip_cost is None else args.skip_cost
     gw = DEFAULT_GLOBAL_WEIGHT if args.global_weight is None else args.global_weight
@@ -244,7 +434,7 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - t0
     scores = retrieval_scores(d, labels)
     if args.out:
-        atomic_write(args.out, lambda tmp: np.save(open(tmp, "wb"), d), overwrite=True)
+        atomic_write(args.out, lambda tmp: _save_npy(tmp, d), overwrite=args.force)
     payload = scores | {
         "method": args.method,
         "skip_cost": lam,
@@ -278,6 +468,8 @@ COMMANDS = {
     "classify": cmd_classify,
     "evaluate": cmd_evaluate,
     "retrieve": cmd_retrieve,
+    "complete": cmd_complete,
+    "grasp": cmd_grasp,
 }
 
 
@@ -293,13 +485,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return COMMANDS[args.command](args)
-    except (
-        ShapeGraspError,
-        FileNotFoundError,
-        FileExistsError,
-        IsADirectoryError,
-        PermissionError,
-    ) as exc:
+    except (ShapeGraspError, OSError) as exc:  # bad input, or a file that cannot be used
         print(f"shapegrasp {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

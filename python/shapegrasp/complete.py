@@ -44,12 +44,19 @@ from numpy.typing import NDArray
 
 from ._validate import as_polyline, check_positive_int, check_real
 from .contour import cumulative_arc_length, resample_polyline, signed_area
-from .errors import InvalidContourError, NotFittedError
+from .errors import InputTypeError, InvalidContourError, InvalidInputError, NotFittedError
 
 if TYPE_CHECKING:
     from .model import Mode, ShapeModel
 
-__all__ = ["Completion", "complete", "as_segments", "order_segments"]
+__all__ = [
+    "Completion",
+    "complete",
+    "complete_with_library",
+    "sample_completions",
+    "as_segments",
+    "order_segments",
+]
 
 
 @dataclass(frozen=True)
@@ -96,6 +103,10 @@ class Completion:
     posterior: float = float("nan")
     fit_rms: float = 0.0
     order: tuple[int, ...] = field(default=())
+    mode: int = 0
+    coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    coef_cov: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    similarity: complex = 1.0 + 0j
 
     def with_posterior(self, label: str, posterior: float) -> Completion:
         """A copy with `label` and `posterior` set."""
@@ -239,6 +250,7 @@ class _Fit:
     c: NDArray[np.float64]
     z: NDArray[np.complex128]  # model shape (pre-shape units), all n points
     rms: float
+    cov: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def _fit_similarity(
@@ -251,40 +263,87 @@ def _fit_similarity(
     return a, complex(md - a * ms)
 
 
+def _interp_rows(arr: NDArray[Any], u: NDArray[np.float64]) -> NDArray[Any]:
+    """Values of a cyclic sequence (..., n) at fractional positions u (p,), linearly."""
+    n = arr.shape[-1]
+    f = np.floor(u)
+    w = u - f
+    i0 = f.astype(np.intp) % n
+    i1 = (i0 + 1) % n
+    return arr[..., i0] * (1.0 - w) + arr[..., i1] * w
+
+
 def _fit_ppca(
     y: NDArray[np.complex128],
-    idx: NDArray[np.intp],
+    u: NDArray[np.float64],
     mean: NDArray[np.complex128],
     basis: NDArray[np.complex128],
     prior: NDArray[np.float64],
     residual: float,
     iters: int = 30,
+    init: tuple[complex, complex] | None = None,
 ) -> _Fit:
-    """MAP fit of ``y ≈ a (mean + basis^T c)[idx] + t`` with ``c ~ N(0, diag(prior))``."""
+    """MAP fit of ``y ≈ a (mean + basis^T c)(u) + t`` with ``c ~ N(0, diag(prior))``.
+
+    ``(·)(u)`` is the model contour at fractional point positions u (linear interpolation
+    between model points), so the fit stays linear in c. Alternates the ridge solve for
+    the real coefficients c and the least-squares similarity (a, t); the q×q system is
+    factored once.
+    """
     q = len(prior)
+    mu_o = _interp_rows(mean, u)
+    b_o = _interp_rows(basis, u) if q else np.zeros((0, len(u)), dtype=np.complex128)
+    b_conj = np.conj(b_o)
+    gram = (b_conj @ b_o.T).real if q else np.zeros((0, 0))
+    solve = np.linalg.inv(gram + residual * np.diag(1.0 / prior)) if q else gram
+    y_mean = y.mean()
+    y0 = y - y_mean
     c = np.zeros(q)
-    mu_o = mean[idx]
-    b_o = basis[:, idx]  # (q, p) complex
-    # real design matrix for c: stack real and imaginary parts
-    breal = np.concatenate([b_o.real, b_o.imag], axis=1)  # (q, 2p)
-    gram = breal @ breal.T
-    a, t = _fit_similarity(mu_o, y)
+    z_o = mu_o
+    a, t = _fit_similarity(z_o, y) if init is None else init
     for _ in range(iters):
         if q:
             r = (y - t) / a - mu_o
-            rhs = breal @ np.concatenate([r.real, r.imag])
-            c_new = np.linalg.solve(gram + residual * np.diag(1.0 / prior), rhs)
+            c_new = solve @ (b_conj @ r).real
+            z_o = mu_o + c_new @ b_o
         else:
             c_new = c
-        z_o = mu_o + (c_new @ b_o if q else 0)
-        a_new, t_new = _fit_similarity(z_o, y)
-        done = np.allclose(c_new, c, atol=1e-7) and abs(a_new - a) <= 1e-9 * abs(a)
-        c, a, t = c_new, a_new, t_new
-        if done:
+        z0 = z_o - z_o.mean()
+        den = float(np.vdot(z0, z0).real)
+        a_new = complex(np.vdot(z0, y0) / den) if den > 0 else a
+        t = complex(y_mean - a_new * z_o.mean())
+        step = float(np.max(np.abs(c_new - c))) if q else 0.0
+        converged = step < 1e-8 and abs(a_new - a) <= 1e-10 * abs(a)
+        c, a = c_new, a_new
+        if converged:
             break
     z = mean + (c @ basis if q else 0)
-    rms = float(np.sqrt(np.mean(np.abs(a * z[idx] + t - y) ** 2)))
-    return _Fit(a, t, c, z, rms)
+    rms = float(np.sqrt(np.mean(np.abs(a * z_o + t - y) ** 2)))
+    # Gaussian posterior of c given the observed points (with a, t fixed)
+    return _Fit(a, t, c, z, rms, residual * solve)
+
+
+def _project(
+    y: NDArray[np.complex128], curve: NDArray[np.complex128], u_prev: NDArray[np.float64],
+    window: float,
+) -> NDArray[np.float64]:
+    """Fractional positions on a closed polyline of the nearest points to y, near u_prev.
+
+    Only edges within `window` points of the previous position are considered, so the
+    correspondence moves smoothly and cannot jump across the shape.
+    """
+    n = len(curve)
+    a = curve
+    d = np.roll(curve, -1) - curve
+    rel = y[:, None] - a[None, :]
+    tt = np.clip((rel * np.conj(d)[None, :]).real / np.maximum(np.abs(d) ** 2, 1e-300), 0, 1)
+    dist = np.abs(rel - tt * d[None, :])
+    cand = np.arange(n)[None, :] + tt
+    # cyclic distance in index from the previous position
+    off = (cand - u_prev[:, None] + n / 2) % n - n / 2
+    dist = np.where(np.abs(off) <= window, dist, np.inf)
+    k = np.argmin(dist, axis=1)
+    return u_prev + off[np.arange(len(y)), k]
 
 
 def _offset_scores(
@@ -351,55 +410,122 @@ def _perimeter(z: NDArray[np.complex128]) -> float:
     return float(np.sum(np.abs(np.diff(np.append(z, z[:1])))))
 
 
+_H_GRID = (0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+
+
+def _fit_at(
+    segs: list[NDArray[np.float64]], mode: Mode, h: float, n_offsets: int, iters: int,
+    refine: int = 4,
+) -> tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float]:
+    """Best completion starting with fraction `h` of the model points hidden.
+
+    Observed points start evenly laid out on the model (best rigid offsets by FFT), then
+    the correspondence is refined (§V-B steps 3–4): each observed point moves to its
+    nearest position on the fitted shape (monotone along its segment) and the shape is
+    refitted. Returns (contour in model order, hidden mask, fit, inferred fraction g of
+    the perimeter).
+    """
+    n = len(mode.mean)
+    basis = _cplx(mode.components)
+    prior = np.maximum(mode.variances - mode.residual, 1e-12)
+    y_slots, obs = _layout(segs, n, h)
+    scores = _offset_scores(y_slots, obs.astype(np.float64), mode.mean)
+    k_obs = np.flatnonzero(obs)
+    y = y_slots[obs]
+    seg_id = np.repeat(np.arange(len(segs)), _segment_counts(obs, k_obs, len(segs)))
+    best: tuple[_Fit, NDArray[np.float64]] | None = None
+    for s in np.argsort(scores)[:n_offsets]:
+        u = (k_obs + s).astype(np.float64)
+        fit = _fit_ppca(y, u, mode.mean, basis, prior, mode.residual, iters)
+        for _ in range(refine):
+            curve = fit.a * fit.z + fit.t
+            u_new = _project(y, curve, u, window=max(3.0, 0.1 * n))
+            for j in range(len(segs)):  # keep each segment's points in order
+                m = seg_id == j
+                u_new[m] = np.maximum.accumulate(u_new[m])
+            fit_new = _fit_ppca(y, u_new, mode.mean, basis, prior, mode.residual, iters,
+                                init=(fit.a, fit.t))
+            if fit_new.rms / abs(fit_new.a) > fit.rms / abs(fit.a) * (1 - 1e-3):
+                break
+            fit, u = fit_new, u_new
+        # compare fits scale-free: a fit may not win by shrinking the shape
+        if best is None or fit.rms / abs(fit.a) < best[0].rms / abs(best[0].a):
+            best = (fit, u)
+    assert best is not None
+    fit, u = best
+    contour, hidden = _assemble(fit, y, u, seg_id, n)
+    pts = np.column_stack([contour.real, contour.imag])
+    perim = _perimeter(contour)
+    g = _hidden_length(pts, hidden) / perim if perim > 0 else 0.0
+    return contour, hidden, fit, float(g)
+
+
+def _segment_counts(obs: NDArray[np.bool_], k_obs: NDArray[np.intp], k: int) -> NDArray[np.intp]:
+    """Number of observed slots of each segment (runs of True in layout order)."""
+    starts = np.flatnonzero(np.diff(np.concatenate([[0], obs.astype(int)])) == 1)
+    ends = np.flatnonzero(np.diff(np.concatenate([obs.astype(int), [0]])) == -1) + 1
+    counts = ends - starts
+    if len(counts) != k:  # adjacent segments with no gap merge into one run: split evenly
+        counts = np.array_split(np.arange(len(k_obs)), k)
+        return np.array([len(c) for c in counts], dtype=np.intp)
+    return counts.astype(np.intp)
+
+
+def _assemble(
+    fit: _Fit, y: NDArray[np.complex128], u: NDArray[np.float64], seg_id: NDArray[np.intp],
+    n: int,
+) -> tuple[NDArray[np.complex128], NDArray[np.bool_]]:
+    """The completed contour at the n model points: observed arcs where covered, model elsewhere."""
+    contour = fit.a * fit.z + fit.t
+    hidden = np.ones(n, dtype=bool)
+    idx = np.arange(n, dtype=np.float64)
+    for j in np.unique(seg_id):
+        m = seg_id == j
+        uj, yj = u[m], y[m]
+        lo, hi = uj[0], uj[-1]
+        if hi <= lo:
+            continue
+        # model points whose (unwrapped) position falls inside this segment's span
+        rel = (idx - lo) % n
+        inside = rel <= (hi - lo)
+        pos = lo + rel[inside]
+        contour[inside] = np.interp(pos, uj, yj.real) + 1j * np.interp(pos, uj, yj.imag)
+        hidden[inside] = False
+    return contour, hidden
+
+
 def _complete_mode(
     segs: list[NDArray[np.float64]],
     mode: Mode,
-    visible_length: float,
     *,
     hidden_fraction: float | None,
     n_offsets: int,
     iters: int,
-) -> tuple[float, NDArray[np.complex128], NDArray[np.bool_], _Fit, float]:
-    """Best completion of ordered segments with one Gaussian; returns (rms, contour, ...)."""
-    n = len(mode.mean)
-    basis = _cplx(mode.components)  # (q, n)
-    prior = np.maximum(mode.variances - mode.residual, 1e-12)
-    h = 0.3 if hidden_fraction is None else hidden_fraction
-    best: tuple[float, NDArray[np.complex128], NDArray[np.bool_], _Fit, float] | None = None
-    steps = 1 if hidden_fraction is not None else 4
-    for _ in range(steps):
-        y_slots, obs = _layout(segs, n, h)
-        w = obs.astype(np.float64)
-        scores = _offset_scores(y_slots, w, mode.mean)
-        cands = np.argsort(scores)[:n_offsets]
-        k_obs = np.flatnonzero(obs)
-        round_best = None
-        for s in cands:
-            idx = (k_obs + s) % n
-            fit = _fit_ppca(y_slots[obs], idx, mode.mean, basis, prior, mode.residual, iters)
-            if round_best is None or fit.rms < round_best[0].rms:
-                round_best = (fit, int(s))
-        assert round_best is not None
-        fit, s = round_best
-        # the contour in model order: observed points where observed, the model elsewhere
-        contour = fit.a * fit.z + fit.t
-        hidden = np.ones(n, dtype=bool)
-        model_idx = (k_obs + s) % n
-        contour[model_idx] = y_slots[obs]
-        hidden[model_idx] = False
-        cand = (fit.rms, contour, hidden, fit, h)
-        if best is None or fit.rms <= best[0] * 1.0:
-            best = cand
-        if hidden_fraction is not None:
-            break
-        new_h = float(np.clip(1.0 - visible_length / max(_perimeter(contour), 1e-300), 0.0, 0.9))
-        if abs(new_h - h) < 0.01:
-            best = cand
-            break
-        h = new_h
-        best = cand
-    assert best is not None
-    return best
+) -> list[tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float]]:
+    """Candidate completions of ordered segments with one Gaussian.
+
+    With a known hidden fraction, one candidate. Otherwise the self-consistency condition
+    g(h) = h (model points are evenly spaced by arc length, so the fraction of points
+    hidden must equal the inferred fraction of the perimeter) is solved on a grid of h:
+    each sign change of g(h) - h brackets a root, refined by one secant step; the roots are
+    the candidates (the grid point closest to consistency if there is none).
+    """
+    if hidden_fraction is not None:
+        c, hd, fit, _ = _fit_at(segs, mode, hidden_fraction, n_offsets, iters)
+        return [(c, hd, fit, hidden_fraction)]
+    grid = [(h, *_fit_at(segs, mode, h, n_offsets, iters)) for h in _H_GRID]
+    gap = [g - h for h, _, _, _, g in grid]
+    cands = []
+    for i in range(len(grid) - 1):
+        if gap[i] == 0 or (gap[i] > 0) != (gap[i + 1] > 0):
+            h0, h1 = grid[i][0], grid[i + 1][0]
+            root = h0 - gap[i] * (h1 - h0) / (gap[i + 1] - gap[i])
+            c, hd, fit, _ = _fit_at(segs, mode, float(np.clip(root, 0.0, 0.9)), n_offsets, iters)
+            cands.append((c, hd, fit, root))
+    if not cands:
+        i = int(np.argmin(np.abs(gap)))
+        cands.append((grid[i][1], grid[i][2], grid[i][3], grid[i][0]))
+    return cands
 
 
 def complete(
@@ -441,6 +567,10 @@ def complete(
         For empty, too short, NaN or self-crossing segments.
     """
     del rng
+    from .model import ShapeModel
+
+    if not isinstance(model, ShapeModel):
+        raise InputTypeError(f"model must be a ShapeModel, got {type(model).__name__}")
     if not model.modes_:
         raise NotFittedError("the model is not fitted")
     if hidden_fraction is not None:
@@ -448,7 +578,6 @@ def complete(
     n_offsets = check_positive_int(n_offsets, "n_offsets")
     iters = check_positive_int(iters, "iters")
     segs = as_segments(segments)
-    visible = float(sum(cumulative_arc_length(s, closed=False)[-1] for s in segs))
     if hidden_fraction == 0.0 and len(segs) == 1:
         return _complete_closed(segs[0], model)
     mirror_options = [False, True] if model.allow_reflection else [False]
@@ -459,25 +588,20 @@ def complete(
             obs = [s * np.array([1.0, -1.0]) for s in ordered][::-1] if refl else ordered
             if refl:
                 obs = [s[::-1] for s in obs]
-            for mode in model.modes_:
-                rms, contour, hidden, fit, h = _complete_mode(
-                    obs,
-                    mode,
-                    visible,
-                    hidden_fraction=hidden_fraction,
-                    n_offsets=n_offsets,
-                    iters=iters,
-                )
-                pts = np.column_stack([contour.real, contour.imag])
-                if refl:  # back to the observation's frame: undo the mirror
-                    pts = pts * np.array([1.0, -1.0])
-                    pts = pts[::-1].copy()
-                    hidden = hidden[::-1].copy()
-                ll = float(model.log_likelihood(pts))
-                if best is None or ll > best[0]:
-                    best = (ll, pts, hidden, fit, h, refl, order)
+            for mode_idx, mode in enumerate(model.modes_):
+                for contour, hidden, fit, h in _complete_mode(
+                    obs, mode, hidden_fraction=hidden_fraction, n_offsets=n_offsets, iters=iters
+                ):
+                    pts = np.column_stack([contour.real, contour.imag])
+                    if refl:  # back to the observation's frame: undo the mirror
+                        pts = pts * np.array([1.0, -1.0])
+                        pts = pts[::-1].copy()
+                        hidden = hidden[::-1].copy()
+                    ll = float(model.log_likelihood(pts))
+                    if best is None or ll > best[0]:
+                        best = (ll, pts, hidden, fit, h, refl, order, mode_idx)
     assert best is not None
-    ll, pts, hidden, fit, h, refl, order = best
+    ll, pts, hidden, fit, h, refl, order, mode_idx = best
     centred = pts - pts.mean(axis=0)
     perim = _perimeter(pts[:, 0] + 1j * pts[:, 1])
     hid_len = _hidden_length(pts, hidden)
@@ -492,6 +616,10 @@ def complete(
         hidden_fraction=float(hid_len / perim) if perim > 0 else 0.0,
         fit_rms=fit.rms,
         order=tuple(int(i) for i in order),
+        mode=int(mode_idx),
+        coef=fit.c,
+        coef_cov=fit.cov,
+        similarity=complex(fit.a),
     )
 
 
@@ -551,7 +679,15 @@ def complete_with_library(
     completions : list of Completion
         With `label` and `posterior` set; posteriors (over the completed classes) sum to 1.
     """
+    from .model import ShapeLibrary
+
+    if not isinstance(library, ShapeLibrary):
+        raise InputTypeError(f"library must be a ShapeLibrary, got {type(library).__name__}")
     library._check_fitted()
+    if top is not None:
+        top = check_positive_int(top, "top")
+    if prefilter is not None:
+        prefilter = check_positive_int(prefilter, "prefilter")
     segs = as_segments(segments)
     names = list(library.classes_)
     if prefilter is not None and prefilter < len(names):
@@ -581,3 +717,63 @@ def _rigid_score(segs: list[NDArray[np.float64]], model: ShapeModel) -> float:
                 spread = float(np.sum(np.abs(y[o] - y[o].mean()) ** 2))
                 best = min(best, r / max(spread, 1e-300))
     return float(best)
+
+
+def sample_completions(
+    completion: Completion, model: ShapeModel, k: int = 20, *, rng: Any = None
+) -> NDArray[np.float64]:
+    """Plausible complete shapes given the visible part: draws from the conditional model.
+
+    The hidden points are drawn from the Gaussian posterior of the shape coefficients given
+    the observed points (the PPCA posterior of the completion's fit, at its similarity
+    transform); observed points stay as observed. Use with
+    :func:`shapegrasp.grasp.grasp_robustness` to score grasps under shape uncertainty.
+
+    Parameters
+    ----------
+    completion : Completion
+        A completion made by :func:`complete` with `model`.
+    model : ShapeModel
+        The model it was completed with.
+    k : int
+        Number of samples.
+    rng : int or numpy.random.Generator, optional
+
+    Returns
+    -------
+    contours : (k, n, 2) ndarray of float64
+        In the observation's frame and the completion's point order.
+    """
+    k = check_positive_int(k, "k")
+    gen = np.random.default_rng(rng)
+    if not completion.hidden.any() or completion.coef.size == 0:
+        return np.repeat(completion.contour[None], k, axis=0)
+    if not 0 <= completion.mode < len(model.modes_):
+        raise InvalidInputError("completion was not made with this model (mode out of range)")
+    mode = model.modes_[completion.mode]
+    if len(completion.coef) != len(mode.variances) or len(mode.mean) != len(completion.contour):
+        raise InvalidInputError("completion was not made with this model (shapes differ)")
+    basis = _cplx(mode.components)
+    cov = 0.5 * (completion.coef_cov + completion.coef_cov.T)
+    chol = np.linalg.cholesky(cov + 1e-15 * np.eye(len(cov)))
+    coefs = completion.coef[None, :] + gen.standard_normal((k, len(cov))) @ chol.T
+    z = mode.mean[None, :] + coefs @ basis  # (k, n) in the model's frame
+    a = completion.similarity
+    # the fit's translation: recover it from the completion's hidden points at the mean coef
+    z0 = mode.mean + completion.coef @ basis
+    pts0 = _to_frame(a * z0, completion.reflected)
+    shift = (completion.contour[completion.hidden] - pts0[completion.hidden]).mean(axis=0)
+    out = np.empty((k, len(completion.contour), 2))
+    for j in range(k):
+        pts = _to_frame(a * z[j], completion.reflected) + shift
+        pts[~completion.hidden] = completion.contour[~completion.hidden]
+        out[j] = pts
+    return out
+
+
+def _to_frame(z: NDArray[np.complex128], reflected: bool) -> NDArray[np.float64]:
+    """Model-frame complex points to the observation's (x, y) frame (undoing a mirror)."""
+    pts = np.column_stack([z.real, z.imag])
+    if reflected:
+        pts = (pts * np.array([1.0, -1.0]))[::-1].copy()
+    return pts

@@ -16,7 +16,16 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 from skimage import measure
 
-from ._validate import as_contour, as_polyline, check_positive_int
+from ._validate import (
+    MAX_POINTS,
+    _as_points,
+    as_array,
+    as_contour,
+    as_polyline,
+    check_int,
+    check_positive_int,
+    check_real,
+)
 from .errors import InputTypeError, InvalidImageError
 
 __all__ = [
@@ -56,11 +65,7 @@ def as_mask(mask: Any, *, name: str = "mask", max_pixels: int = MAX_PIXELS) -> N
     """
     if isinstance(mask, (str, bytes)) or mask is None:
         raise InputTypeError(f"{name} must be a 2-D array, got {type(mask).__name__}")
-    arr = np.asarray(mask)
-    if arr.dtype == object or not (
-        np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.bool_)
-    ):
-        raise InputTypeError(f"{name} must be a numeric or bool array, got dtype {arr.dtype}")
+    arr = as_array(mask, name, what="a numeric or bool array")
     if arr.ndim != 2:
         raise InvalidImageError(f"{name} must be a 2-D (H, W) array, got shape {arr.shape}")
     if arr.size > max_pixels:
@@ -88,10 +93,11 @@ def signed_area(contour: Any) -> float:
     area : float
         Positive for the canonical orientation of shapegrasp.
     """
-    pts = np.asarray(contour, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise InputTypeError(f"contour must have shape (N, 2), got {pts.shape}")
-    x, y = pts[:, 0], pts[:, 1]
+    pts = _as_points(contour, "contour")
+    if len(pts) == 0:
+        return 0.0
+    # relative to the first point: far from the origin the products would cancel badly
+    x, y = pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
@@ -191,6 +197,7 @@ def contours_from_mask(
         One canonical contour per component (empty list for an empty mask).
     """
     m = as_mask(mask, max_pixels=max_pixels)
+    min_area = check_real(min_area, "min_area")
     labels, sizes = _components(m)
     order = np.argsort(sizes)[::-1]
     return [_trace_outer(labels == k) for k in order if k != 0 and sizes[k] > max(min_area, 0)]
@@ -218,7 +225,7 @@ def contours_from_labels(
     """
     if isinstance(labels, (str, bytes)) or labels is None:
         raise InputTypeError(f"labels must be a 2-D integer array, got {type(labels).__name__}")
-    lab = np.asarray(labels)
+    lab = as_array(labels, "labels", what="a 2-D integer array")
     if lab.ndim != 2:
         raise InvalidImageError(f"labels must be a 2-D (H, W) array, got shape {lab.shape}")
     if not (np.issubdtype(lab.dtype, np.integer) or lab.dtype == np.bool_):
@@ -248,7 +255,7 @@ def cumulative_arc_length(points: Any, *, closed: bool = True) -> NDArray[np.flo
     s : (N + 1,) or (N,) ndarray of float64
         Cumulative length in the units of `points`, starting at 0.
     """
-    pts = np.asarray(points, dtype=np.float64)
+    pts = _as_points(points, "points")
     if closed:
         pts = np.vstack([pts, pts[:1]])
     seg = np.hypot(*np.diff(pts, axis=0).T)
@@ -283,7 +290,8 @@ def resample(contour: Any, n: int = 100, *, start: int = 0) -> NDArray[np.float6
     points : (n, 2) ndarray of float64
         Point k lies at arc length k·L/n from the start point, L the perimeter.
     """
-    n = check_positive_int(n, "n", minimum=3)
+    n = check_positive_int(n, "n", minimum=3, maximum=MAX_POINTS)
+    start = check_int(start, "start")
     pts = as_contour(contour)
     if not 0 <= start < len(pts):
         start = start % len(pts)
@@ -307,7 +315,7 @@ def resample_polyline(segment: Any, n: int) -> NDArray[np.float64]:
     -------
     points : (n, 2) ndarray of float64
     """
-    n = check_positive_int(n, "n", minimum=2)
+    n = check_positive_int(n, "n", minimum=2, maximum=MAX_POINTS)
     pts = as_polyline(segment)
     s = cumulative_arc_length(pts, closed=False)
     t = np.linspace(0.0, s[-1], n)

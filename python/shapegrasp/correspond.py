@@ -25,9 +25,17 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._native import call
-from ._validate import as_contour, check_positive_int, check_real
+from ._validate import (
+    _as_points,
+    as_array,
+    as_contour,
+    as_sequence,
+    check_bool,
+    check_positive_int,
+    check_real,
+)
 from .contour import cumulative_arc_length, resample
-from .errors import InputTypeError, InvalidCostError, InvalidInputError
+from .errors import InputTypeError, InvalidContourError, InvalidCostError, InvalidInputError
 from .procrustes import preshape, to_points
 
 #: Neighbourhood sizes of the PLSD, as fractions of the perimeter (paper §IV-B: the largest
@@ -205,9 +213,7 @@ _SOLVERS = ("fast", "all_cuts", "brute_force")
 def _as_cost(cost: Any, name: str = "cost") -> NDArray[np.float64]:
     if isinstance(cost, (str, bytes)) or cost is None:
         raise InputTypeError(f"{name} must be a 2-D array, got {type(cost).__name__}")
-    arr = np.asarray(cost)
-    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
-        raise InputTypeError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    arr = as_array(cost, name, what="a real numeric array")
     if arr.ndim != 2:
         raise InvalidCostError(f"{name} must be a 2-D (n, m) matrix, got shape {arr.shape}")
     return np.ascontiguousarray(arr, dtype=np.float64)
@@ -250,8 +256,8 @@ def copap(cost: Any, *, skip_cost: float, solver: str = "fast") -> CopapResult:
     [1, 2, 3, 0]
     """
     c = _as_cost(cost)
-    lam = check_real(skip_cost, "skip_cost")
-    if solver not in _SOLVERS:
+    lam = check_real(skip_cost, "skip_cost", minimum=0)
+    if not isinstance(solver, str) or solver not in _SOLVERS:
         raise InvalidInputError(f"solver must be one of {_SOLVERS}, got {solver!r}")
     a, total, cut = call(_core.copap, c, lam, solver)
     return CopapResult(np.asarray(a, dtype=np.intp), float(total), int(cut))
@@ -284,13 +290,16 @@ class PLSDOptions:
     distance: str = "geodesic"
 
     def __post_init__(self) -> None:
-        sc = tuple(float(check_real(f, "scales[]", minimum=0, maximum=1)) for f in self.scales)
+        sc = tuple(
+            float(check_real(f, "scales[]", minimum=0, maximum=1))
+            for f in as_sequence(self.scales, "scales")
+        )
         if not sc or any(f <= 0 for f in sc):
             raise InvalidInputError("scales must be a non-empty sequence of fractions in (0, 1]")
         object.__setattr__(self, "scales", sc)
-        check_positive_int(self.samples, "samples", minimum=3)
+        check_positive_int(self.samples, "samples", minimum=3, maximum=10_000)
         check_real(self.global_weight, "global_weight", minimum=0)
-        if self.distance not in ("geodesic", "full"):
+        if not isinstance(self.distance, str) or self.distance not in ("geodesic", "full"):
             raise InvalidInputError(f"distance must be 'geodesic' or 'full', got {self.distance!r}")
 
     @property
@@ -310,6 +319,8 @@ class PLSDOptions:
 def _options(options: PLSDOptions | None, kwargs: dict[str, Any]) -> PLSDOptions:
     if options is not None and kwargs:
         raise InvalidInputError("pass either options= or PLSD keyword arguments, not both")
+    if options is not None and not isinstance(options, PLSDOptions):
+        raise InputTypeError(f"options must be a PLSDOptions, got {type(options).__name__}")
     return options if options is not None else PLSDOptions(**kwargs)
 
 
@@ -329,8 +340,10 @@ def plsd_descriptors(points: Any, options: PLSDOptions | None = None) -> NDArray
         at arc-length offsets evenly spaced in ``[-f L / 2, f L / 2]`` around point i
         (L the perimeter, f the scale).
     """
-    opt = options or PLSDOptions()
-    pts = np.asarray(points, dtype=np.float64)
+    opt = _options(options, {})
+    pts = _as_points(points, "points")
+    if len(pts) < 3 or not np.any(pts != pts[0]):
+        raise InvalidContourError("points must have at least 3 points, not all equal")
     s = cumulative_arc_length(pts)
     perim = s[-1]
     closed = np.vstack([pts, pts[:1]])
@@ -408,6 +421,7 @@ def correspond_shift(
     """
     src = as_contour(source, name="source")
     tgt = as_contour(target, name="target")
+    allow_reflection = check_bool(allow_reflection, "allow_reflection")
     n = len(src) if n_points is None else check_positive_int(n_points, "n_points", minimum=3)
     src = resample(src, n) if len(src) != n else src
     tgt = resample(tgt, n)
@@ -472,6 +486,7 @@ def correspond_copap(
     lam = check_real(skip_cost, "skip_cost", minimum=0)
     src = as_contour(source, name="source")
     tgt = as_contour(target, name="target")
+    allow_reflection = check_bool(allow_reflection, "allow_reflection")
     if n_points is not None:
         n = check_positive_int(n_points, "n_points", minimum=3)
         src, tgt = resample(src, n), resample(tgt, n)
@@ -538,6 +553,8 @@ def correspond(
     >>> int(np.median((c.assignment - np.arange(80)) % 80))  # target i + 20 is source i
     20
     """
+    if not isinstance(method, str):
+        raise InputTypeError(f"method must be 'copap' or 'shift', got {type(method).__name__}")
     if method == "copap":
         return correspond_copap(source, target, allow_reflection=allow_reflection, **options)
     if method == "shift":
@@ -776,7 +793,6 @@ def align_many(
         skip = options.pop("skip_cost", DEFAULT_SKIP_COST)
         opt = _options(options.pop("options", None), options)
         ref_pts = to_points(reference)
-        n = points.shape[1]
         every = [ref_pts] + [p for p in points]
         desc = prepare_descriptors(every, opt, allow_reflection)
         pairs = np.column_stack([np.zeros(len(points)), np.arange(1, len(points) + 1)]).astype(
@@ -784,11 +800,17 @@ def align_many(
         )
         assign, cost, refl = run_pair_chunks(desc, pairs, opt, float(skip), 4096)
         out = np.empty((len(points), len(ref_pts)), dtype=np.complex128)
-        for k in range(len(points)):
+        weak = np.sum(assign >= 0, axis=1) < 3
+        for k in np.flatnonzero(~weak):
             corr = Correspondence(ref_pts, points[k], assign[k], float(cost[k]), bool(refl[k]))
             z = preshape(corr.resample_target())
             out[k] = np.conj(z) if refl[k] else z
-        del n
+        if np.any(weak):
+            # COPAP skipped (nearly) everything — costs above 2λ everywhere: this contour is
+            # unlike the reference, and the rigid shift is the only sensible order for it
+            zs, rs, _ = align_many(points[weak], reference, method="shift",
+                                   allow_reflection=allow_reflection)
+            out[weak], refl[weak] = zs, rs
         return out, refl, cost
     raise InvalidInputError(f"method must be 'shift' or 'copap', got {method!r}")
 

@@ -24,8 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._scenes import Scene, load_scene, make_scene, make_scenes, segment_observation
+from ._validate import as_array, as_path
 from .contour import MAX_PIXELS, contour_from_mask
-from .errors import InvalidImageError, InvalidInputError
+from .errors import InvalidImageError, InvalidInputError, MissingFileError
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -68,51 +69,60 @@ def read_image(path: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[Any]:
     """
     from PIL import Image, UnidentifiedImageError
 
-    p = Path(path)
+    p = as_path(path, "path")
     if not p.is_file():
-        raise FileNotFoundError(f"no image file at {p}")
+        raise MissingFileError(f"no image file at {p}")
     try:
         with warnings.catch_warnings():
             # we enforce our own limit from the header below, before decoding
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            # PIL warns about corrupt metadata (e.g. TIFF tags) and goes on: refuse the file
+            warnings.simplefilter("error", UserWarning)
             im = Image.open(p)
-        with im:
-            w, h = im.size
-            if w * h > max_pixels:
-                raise InvalidImageError(
-                    f"{p}: {w}x{h} = {w * h} pixels is more than max_pixels={max_pixels}; "
-                    "downsample it first or raise max_pixels"
-                )
-            if im.mode in ("1", "L", "P", "I", "I;16", "F", "LA", "PA"):
-                grey = im.convert("L") if im.mode in ("1", "P", "LA", "PA") else im
-                arr = np.asarray(grey)
-                if arr.dtype not in (np.uint8, np.bool_):
-                    arr = arr.astype(np.float64)
-            else:
-                arr = np.asarray(im.convert("RGB"))
+            with im:
+                w, h = im.size
+                if w * h > max_pixels:
+                    raise InvalidImageError(
+                        f"{p}: {w}x{h} = {w * h} pixels is more than max_pixels={max_pixels}; "
+                        "downsample it first or raise max_pixels"
+                    )
+                if im.mode in ("1", "L", "P", "I", "I;16", "F", "LA", "PA"):
+                    grey = im.convert("L") if im.mode in ("1", "P", "LA", "PA") else im
+                    arr = np.asarray(grey)
+                    if arr.dtype not in (np.uint8, np.bool_):
+                        arr = arr.astype(np.float64)
+                else:
+                    arr = np.asarray(im.convert("RGB"))
     except InvalidImageError:
         raise
     except Image.DecompressionBombError as exc:
         raise InvalidImageError(f"{p}: refused as too large ({exc})") from None
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, UserWarning) as exc:
         raise InvalidImageError(f"{p}: not a readable image ({exc})") from None
     return arr
 
 
-def mask_from_image(image: Any) -> NDArray[np.bool_]:
+def mask_from_image(image: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.bool_]:
     """Binary object mask of a silhouette image, polarity detected from the border.
 
     Parameters
     ----------
     image : (H, W) or (H, W, 3) array_like
         Silhouette image; colour is converted to grey.
+    max_pixels : int
+        Refuse images with more pixels than this (memory bound).
 
     Returns
     -------
     mask : (H, W) ndarray of bool
         True on the object (the side not covering most of the image border).
     """
-    arr = np.asarray(image)
+    arr = as_array(image, "image", what="an (H, W) or (H, W, 3) image array")
+    if arr.ndim >= 2 and arr.shape[0] * arr.shape[1] > max_pixels:
+        raise InvalidImageError(
+            f"image has {arr.shape[0] * arr.shape[1]} pixels, more than max_pixels={max_pixels}; "
+            "downsample it first or raise max_pixels"
+        )
     if arr.ndim == 3 and arr.shape[2] in (3, 4):
         arr = arr[..., :3].astype(np.float64).mean(axis=2)
     if arr.ndim != 2 or min(arr.shape) < 1:
@@ -132,7 +142,11 @@ def mask_from_image(image: Any) -> NDArray[np.bool_]:
 
 def read_mask(path: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.bool_]:
     """Read a silhouette image file as a bool mask (see :func:`mask_from_image`)."""
-    return mask_from_image(read_image(path, max_pixels=max_pixels))
+    image = read_image(path, max_pixels=max_pixels)
+    try:
+        return mask_from_image(image, max_pixels=max_pixels)
+    except InvalidImageError as exc:  # say which file
+        raise InvalidImageError(f"{path}: {exc}") from None
 
 
 def _files(folder: Path) -> Iterable[tuple[Path, str, int]]:
@@ -187,9 +201,9 @@ def load_shapes(
     InvalidInputError
         If the folder holds no labelled image.
     """
-    root = Path(folder)
+    root = as_path(folder, "folder")
     if not root.is_dir():
-        raise FileNotFoundError(f"no folder at {root}")
+        raise MissingFileError(f"no folder at {root}")
     wanted = None if classes is None else set(classes)
     entries = sorted(
         (label, idx, f) for f, label, idx in _files(root) if wanted is None or label in wanted
@@ -212,7 +226,8 @@ def load_shapes(
         try:
             contours.append(contour_from_mask(read_mask(f, max_pixels=max_pixels)))
         except InvalidImageError as exc:
-            raise InvalidImageError(f"{f}: {exc}") from None
+            msg = str(exc)
+            raise InvalidImageError(msg if str(f) in msg else f"{f}: {msg}") from None
         labels.append(label)
     return contours, labels
 

@@ -18,6 +18,7 @@ __all__ = [
     "ModelFileError",
     "NotFittedError",
     "InputTypeError",
+    "MissingFileError",
 ]
 
 
@@ -51,3 +52,7 @@ class ModelFileError(InvalidInputError):
 
 class NotFittedError(ShapeGraspError, RuntimeError):
     """A model or library was used before :meth:`fit` was called."""
+
+
+class MissingFileError(ShapeGraspError, FileNotFoundError):
+    """A file or folder named by an argument does not exist (also a FileNotFoundError)."""

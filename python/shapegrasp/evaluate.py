@@ -101,6 +101,7 @@ def cross_validate(
     folds: int = 5,
     rng: Any = 0,
     progress: bool = False,
+    client: Any = None,
     **library_params: Any,
 ) -> CVResult:
     """Stratified k-fold cross-validation of a :class:`~shapegrasp.model.ShapeLibrary`.
@@ -115,6 +116,12 @@ def cross_validate(
         Seed of the fold assignment.
     progress : bool
         Progress bar over folds on stderr.
+    client : dask.distributed.Client or str, optional
+        Run each fold (fit on the other folds, predict the held-out one) as one task on a
+        Dask cluster, the contours scattered once (see :mod:`shapegrasp.distributed`). The
+        result is the local one, except that a ``numpy.random.Generator`` passed as the
+        library's `rng` is copied into every fold instead of being drawn from in turn (pass
+        an int seed for runs that agree).
     **library_params
         Passed to :class:`~shapegrasp.model.ShapeLibrary`.
 
@@ -131,17 +138,23 @@ def cross_validate(
     lab = [str(x) for x in labels]
     names = sorted(set(lab))
     fold_of = stratified_folds(lab, folds, rng=rng)
+    ShapeLibrary(**library_params)  # bad parameters fail here, before any work is sent
     proba = np.zeros((len(lab), len(names)))
     t0 = time.perf_counter()
-    for f in tqdm(range(folds), desc="cv", unit="fold", disable=not progress, leave=False):
-        train = np.flatnonzero(fold_of != f)
-        test = np.flatnonzero(fold_of == f)
-        lib = ShapeLibrary(**library_params).fit(
-            [contours[i] for i in train], [lab[i] for i in train]
-        )
-        p = lib.predict_proba([contours[i] for i in test])
-        cols = [names.index(c) for c in lib.classes_]
-        proba[np.ix_(test, cols)] = p
+    shared = (list(contours), lab, fold_of, dict(library_params))
+    if client is not None:
+        from .distributed import get_client, map_blocks
+
+        with get_client(client) as c:
+            results = map_blocks(
+                c, _fold_proba, shared, range(folds), name="cv", progress=progress, unit="fold"
+            )
+    else:
+        bar = tqdm(range(folds), desc="cv", unit="fold", disable=not progress, leave=False)
+        results = [_fold_proba(shared, f) for f in bar]
+    for f, (classes, p) in enumerate(results):
+        cols = np.array([names.index(c) for c in classes], dtype=np.intp)
+        proba[np.ix_(np.flatnonzero(fold_of == f), cols)] = p
     summary = summarize_predictions(proba, lab, names)
     return CVResult(
         folds=folds,
@@ -152,6 +165,22 @@ def cross_validate(
         params=dict(library_params),
         **summary,
     )
+
+
+def _fold_proba(
+    shared: tuple[list[Any], list[str], NDArray[np.intp], dict[str, Any]], fold: int
+) -> tuple[list[str], NDArray[np.float64]]:
+    """One fold of :func:`cross_validate`: fit on the other folds, posteriors of this one.
+
+    A pure function of the fold index (it is also a Dask task).
+    """
+    from .model import ShapeLibrary
+
+    contours, lab, fold_of, library_params = shared
+    train = np.flatnonzero(fold_of != fold)
+    test = np.flatnonzero(fold_of == fold)
+    lib = ShapeLibrary(**library_params).fit([contours[i] for i in train], [lab[i] for i in train])
+    return lib.classes_, lib.predict_proba([contours[i] for i in test])
 
 
 def retrieval_scores(distances: Any, labels: Sequence[Any], *, top: int = 40) -> dict[str, Any]:
@@ -195,4 +224,166 @@ def retrieval_scores(distances: Any, labels: Sequence[Any], *, top: int = 40) ->
         "nn1": float(others[:, 0].mean()),
         "top_k_hits": others[:, :10].sum(axis=0).astype(int).tolist(),
         "n": k,
+    }
+
+
+def _polyline_distance(points: NDArray[np.float64], contour: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance from each point (k, 2) to the closed polygon `contour` (m, 2)."""
+    a = contour
+    b = np.roll(contour, -1, axis=0)
+    ab = b - a
+    ap = points[:, None, :] - a[None, :, :]
+    t = np.clip(np.sum(ap * ab[None], axis=2) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0, 1)
+    proj = a[None] + t[..., None] * ab[None]
+    return np.min(np.linalg.norm(points[:, None, :] - proj, axis=2), axis=1)
+
+
+def occlusion_benchmark(
+    contours: Sequence[Any],
+    labels: Sequence[Any],
+    *,
+    hidden_fractions: Sequence[float] = (0.1, 0.2, 0.3, 0.45, 0.6),
+    folds: int = 5,
+    per_class: int | None = None,
+    rng: Any = 0,
+    prefilter: int | None = 12,
+    progress: bool = False,
+    **library_params: Any,
+) -> dict[str, Any]:
+    """Cross-validated partial-shape classification and completion (paper §V, Table I).
+
+    For each fold a library is trained on the other folds; each held-out shape is placed in
+    a scene under a random similarity transform and partly covered (other silhouettes of
+    the test pool, or simple occluders) so that the requested fraction of its boundary is
+    hidden (:func:`shapegrasp.datasets.make_scene`); its visible boundary segments are then
+    classified and completed. Baselines measured on the same scenes: the full-contour
+    classifier applied to the visible part closed by straight lines, and closing the gaps
+    by straight lines for the completion error.
+
+    Parameters
+    ----------
+    contours, labels : sequences
+        Labelled closed contours.
+    hidden_fractions : sequence of float
+        Fractions of the boundary hidden (each in (0, 0.75]).
+    folds : int
+        Cross-validation folds.
+    per_class : int, optional
+        Test at most this many shapes per class (spread over folds); all if None.
+    rng : int
+        Seed of folds, scenes and subsampling.
+    prefilter : int or None
+        Classes fully completed per observation (see
+        :func:`shapegrasp.complete.complete_with_library`).
+    progress : bool
+        Progress bar on stderr.
+    **library_params
+        Passed to :class:`~shapegrasp.model.ShapeLibrary`.
+
+    Returns
+    -------
+    results : dict
+        ``{"n", "classes", "folds", "seconds", "rows": [...]}`` with one row per hidden
+        fraction: ``hidden_fraction``, ``n``, ``accuracy``, ``detect_5pct`` (posterior of
+        the true class > 0.05), ``baseline_accuracy`` and ``baseline_detect_5pct`` (visible
+        part closed by a line, full-contour classifier), ``completion_error_median`` and
+        ``completion_error_p90`` (mean distance from the true hidden boundary to the
+        completion as the true class, over sqrt(true area)), and the same for the
+        straight-line baseline (``line_error_median``, ``line_error_p90``).
+    """
+    from tqdm.auto import tqdm
+
+    from ._scenes import make_scene
+    from .contour import signed_area
+    from .model import ShapeLibrary
+
+    lab = [str(x) for x in labels]
+    names = sorted(set(lab))
+    gen = np.random.default_rng(rng)
+    fold_of = stratified_folds(lab, folds, rng=gen)
+    chosen = np.ones(len(lab), dtype=bool)
+    if per_class is not None:
+        chosen[:] = False
+        for c in names:
+            idx = np.flatnonzero(np.asarray(lab) == c)
+            chosen[gen.permutation(idx)[:per_class]] = True
+    fracs = [float(f) for f in hidden_fractions]
+    rows: dict[float, dict[str, list[float]]] = {
+        f: {k: [] for k in ("acc", "det", "bacc", "bdet", "err", "lerr")} for f in fracs
+    }
+    t0 = time.perf_counter()
+    total = int(chosen.sum()) * len(fracs)
+    bar = tqdm(total=total, desc="occlusion", unit="obs", disable=not progress, leave=False)
+    for f_idx in range(folds):
+        train = np.flatnonzero(fold_of != f_idx)
+        test = np.flatnonzero((fold_of == f_idx) & chosen)
+        if len(test) == 0:
+            continue
+        lib = ShapeLibrary(**library_params).fit(
+            [contours[i] for i in train], [lab[i] for i in train]
+        )
+        col = {c: k for k, c in enumerate(lib.classes_)}
+        pool = np.flatnonzero(fold_of == f_idx)
+        for i in test:
+            others = [contours[j] for j in gen.permutation(pool)[:6] if lab[j] != lab[i]][:2]
+            for frac in fracs:
+                seed = int(gen.integers(2**31))
+                occluders = others if gen.random() < 0.5 else ()
+                try:
+                    scene = make_scene(contours[i], occluders, hidden_fraction=frac, rng=seed)
+                except ValueError:
+                    scene = make_scene(contours[i], (), hidden_fraction=frac, rng=seed)
+                segs = [np.asarray(s) for s in scene.segments]
+                comps = lib.complete(segs, prefilter=prefilter)
+                post = {c.label: c.posterior for c in comps}
+                r = rows[frac]
+                r["acc"].append(float(comps[0].label == lab[i]))
+                r["det"].append(float(post.get(lab[i], 0.0) > 0.05))
+                closed = np.vstack(segs)
+                try:
+                    p = lib.predict_proba([closed])[0]
+                    r["bacc"].append(float(lib.classes_[int(np.argmax(p))] == lab[i]))
+                    r["bdet"].append(float(p[col[lab[i]]] > 0.05))
+                except ValueError:  # the visible part closed by a line encloses no area
+                    r["bacc"].append(0.0)
+                    r["bdet"].append(0.0)
+                truth = np.asarray(scene.target)
+                hidden_pts = truth[~np.asarray(scene.visible)]
+                if len(hidden_pts):
+                    from .complete import complete as complete_one
+
+                    own = complete_one(segs, lib.models_[lab[i]])
+                    norm = np.sqrt(abs(signed_area(truth)))
+                    r["err"].append(float(_polyline_distance(hidden_pts, own.contour).mean() / norm))
+                    r["lerr"].append(float(_polyline_distance(hidden_pts, closed).mean() / norm))
+                bar.update(1)
+    bar.close()
+    out_rows = []
+    for frac in fracs:
+        r = rows[frac]
+
+        def q(v: list[float], p: float) -> float | None:
+            return float(np.percentile(v, p)) if v else None
+
+        out_rows.append(
+            {
+                "hidden_fraction": frac,
+                "n": len(r["acc"]),
+                "accuracy": float(np.mean(r["acc"])) if r["acc"] else None,
+                "detect_5pct": float(np.mean(r["det"])) if r["det"] else None,
+                "baseline_accuracy": float(np.mean(r["bacc"])) if r["bacc"] else None,
+                "baseline_detect_5pct": float(np.mean(r["bdet"])) if r["bdet"] else None,
+                "completion_error_median": q(r["err"], 50),
+                "completion_error_p90": q(r["err"], 90),
+                "line_error_median": q(r["lerr"], 50),
+                "line_error_p90": q(r["lerr"], 90),
+            }
+        )
+    return {
+        "n": int(chosen.sum()),
+        "classes": len(names),
+        "folds": folds,
+        "seconds": time.perf_counter() - t0,
+        "params": dict(library_params),
+        "rows": out_rows,
     }

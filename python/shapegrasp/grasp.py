@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_contour, check_positive_int, check_real
+from ._validate import as_array, as_contour, check_positive_int, check_real
 from .errors import InputTypeError, InvalidContourError, InvalidInputError
 
 __all__ = ["Grasp", "plan_grasps", "is_force_closure", "grasp_robustness", "rank_by_robustness"]
@@ -387,11 +387,7 @@ def _read_contour(
     else:
         if isinstance(observed, (str, bytes)):
             raise InputTypeError(f"observed must be a boolean array, got {type(observed).__name__}")
-        ob = np.asarray(observed)
-        if ob.dtype == object or not (
-            np.issubdtype(ob.dtype, np.bool_) or np.issubdtype(ob.dtype, np.number)
-        ):
-            raise InputTypeError(f"observed must be a boolean array, got dtype {ob.dtype}")
+        ob = as_array(observed, "observed", what="a boolean array")
         if ob.shape != (n_in,):
             raise InvalidInputError(
                 f"observed must have shape ({n_in},) (one flag per contour point), "

@@ -18,12 +18,14 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import ModelFileError
+from ._validate import as_path
+from .errors import MissingFileError, ModelFileError
 
 if TYPE_CHECKING:
     from .model import ShapeLibrary
@@ -32,6 +34,10 @@ __all__ = ["save_library", "load_library", "FORMAT", "VERSION", "atomic_write"]
 
 FORMAT = "shapegrasp-library"
 VERSION = 1
+
+#: What zipfile raises for damaged members besides BadZipFile: corrupt deflate data, and
+#: header flags (compression method, encryption) flipped to values it does not support.
+_CORRUPT_ZIP = (zlib.error, NotImplementedError)
 
 
 def atomic_write(path: Any, write: Any, *, overwrite: bool = False, suffix: str = "") -> Path:
@@ -148,7 +154,7 @@ def _get(arrays: Any, name: str, shape: tuple[int, ...] | None, path: Path) -> n
         a = arrays[name]
     except ValueError as exc:  # object arrays need pickle: refused
         raise ModelFileError(f"{path}: array {name!r} is not a plain array ({exc})") from None
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, *_CORRUPT_ZIP) as exc:
         raise ModelFileError(f"{path}: array {name!r} is unreadable ({exc})") from None
     if a.dtype != np.float64 or (shape is not None and a.shape != shape):
         raise ModelFileError(
@@ -165,21 +171,21 @@ def load_library(path: Any) -> ShapeLibrary:
 
     Raises
     ------
-    FileNotFoundError
-        If `path` does not exist.
+    MissingFileError
+        If `path` does not exist (also a FileNotFoundError).
     ModelFileError
         If the file is not a shapegrasp library, is truncated or corrupt, has another
         version, contains pickled objects, or its arrays disagree with its header.
     """
     from .model import Mode, ShapeLibrary, ShapeModel
 
-    p = Path(path)
+    p = as_path(path, "path")
     if not p.is_file():
-        raise FileNotFoundError(f"no model file at {p}")
+        raise MissingFileError(f"no model file at {p}")
     try:
         # model files are small: read them whole, so a corrupt one leaves no open handle
         arrays = np.load(io.BytesIO(p.read_bytes()), allow_pickle=False)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, *_CORRUPT_ZIP) as exc:
         raise ModelFileError(f"{p}: not a readable .npz model file ({exc})") from None
     if not isinstance(arrays, np.lib.npyio.NpzFile):
         raise ModelFileError(f"{p}: not an .npz archive")
@@ -189,7 +195,15 @@ def load_library(path: Any) -> ShapeLibrary:
         try:
             raw = arrays["__header__"]
             header = json.loads(bytes(np.asarray(raw, dtype=np.uint8)).decode("utf-8"))
-        except (ValueError, UnicodeDecodeError, zipfile.BadZipFile, OSError, EOFError) as exc:
+        except (
+            ValueError,
+            UnicodeDecodeError,
+            RecursionError,  # absurdly nested JSON
+            zipfile.BadZipFile,
+            *_CORRUPT_ZIP,
+            OSError,
+            EOFError,
+        ) as exc:
             raise ModelFileError(f"{p}: header is not valid JSON ({exc})") from None
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             raise ModelFileError(f"{p}: not a {FORMAT} file")
@@ -226,6 +240,10 @@ def load_library(path: Any) -> ShapeLibrary:
                 model.size_ = float(entry["size"])
                 model.area_ = float(entry["area"])
                 model.n_train_ = int(entry["n_train"])
+                if not (np.isfinite(model.size_) and model.size_ > 0 and np.isfinite(model.area_)):
+                    raise ModelFileError(f"{p}: class {label!r} has an invalid size or area")
+                if label in models:
+                    raise ModelFileError(f"{p}: class {label!r} appears twice")
                 models[label] = model
         except ModelFileError:
             raise
@@ -237,5 +255,8 @@ def load_library(path: Any) -> ShapeLibrary:
         raise ModelFileError(f"{p}: library has no class")
     lib.classes_ = sorted(models)
     lib.models_ = models
-    lib.extra_ = dict(header.get("extra") or {})
+    extra = header.get("extra") or {}
+    if not isinstance(extra, dict):
+        raise ModelFileError(f"{p}: header field 'extra' is not a JSON object")
+    lib.extra_ = dict(extra)
     return lib

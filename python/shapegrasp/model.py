@@ -28,10 +28,19 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import logsumexp
 
-from ._validate import as_contour, check_positive_int, check_real
+from ._validate import (
+    MAX_POINTS,
+    as_contour,
+    as_sequence,
+    check_bool,
+    check_int,
+    check_positive_int,
+    check_real,
+    check_rng,
+)
 from .contour import resample, signed_area
 from .correspond import align_many
-from .errors import InvalidInputError, NotFittedError
+from .errors import InputTypeError, InvalidInputError, NotFittedError
 from .procrustes import (
     from_tangent,
     preshape,
@@ -175,20 +184,27 @@ class ShapeModel:
         tol: float = 1e-4,
         rng: Any = None,
     ) -> None:
-        self.n_points = check_positive_int(n_points, "n_points", minimum=8)
+        self.n_points = check_positive_int(n_points, "n_points", minimum=8, maximum=MAX_POINTS)
         self.n_components = check_positive_int(n_components, "n_components", minimum=0)
         self.n_modes = check_positive_int(n_modes, "n_modes")
-        if correspondence not in CORRESPONDENCE_METHODS:
+        if not isinstance(correspondence, str) or correspondence not in CORRESPONDENCE_METHODS:
             raise InvalidInputError(
                 f"correspondence must be one of {CORRESPONDENCE_METHODS}, got {correspondence!r}"
             )
         self.correspondence = correspondence
-        self.allow_reflection = bool(allow_reflection)
+        self.allow_reflection = check_bool(allow_reflection, "allow_reflection")
+        if correspondence_options is not None and not isinstance(correspondence_options, dict):
+            raise InputTypeError(
+                "correspondence_options must be a dict, "
+                f"got {type(correspondence_options).__name__}"
+            )
         self.correspondence_options = dict(correspondence_options or {})
+        if correspondence == "copap":
+            _check_copap_options(self.correspondence_options)
         self.min_variance = check_real(min_variance, "min_variance", minimum=0, strict_min=True)
         self.max_iter = check_positive_int(max_iter, "max_iter")
         self.tol = check_real(tol, "tol", minimum=0)
-        self.rng = rng
+        self.rng = check_rng(rng)
         self.modes_: list[Mode] = []
         self.size_ = float("nan")
         self.area_ = float("nan")
@@ -247,6 +263,7 @@ class ShapeModel:
         """
         if isinstance(contours, np.ndarray) and contours.ndim == 2:
             raise InvalidInputError("contours must be a sequence of (N, 2) arrays, got one array")
+        contours = as_sequence(contours, "contours")
         if len(contours) < 2:
             raise InvalidInputError(f"a class needs at least 2 contours, got {len(contours)}")
         pts = self._resampled(contours, "contours")
@@ -314,6 +331,7 @@ class ShapeModel:
     def score_samples(self, contours: Sequence[Any]) -> NDArray[np.float64]:
         """Log-density of each contour (k,) — the batch form of :meth:`log_likelihood`."""
         self._check_fitted()
+        contours = as_sequence(contours, "contours")
         return self._score_resampled(self._resampled(contours, "contours"))
 
     def _score_resampled(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -346,8 +364,10 @@ class ShapeModel:
             Centred at the origin, in the mean shape's orientation.
         """
         self._check_fitted()
-        k = check_positive_int(k, "k")
-        gen = np.random.default_rng(rng)
+        k = check_positive_int(k, "k", maximum=MAX_POINTS)
+        gen = np.random.default_rng(check_rng(rng))
+        if size is not None:
+            size = check_real(size, "size", minimum=0, strict_min=True)
         weights = np.array([m.weight for m in self.modes_])
         which = gen.choice(len(self.modes_), size=k, p=weights / weights.sum())
         out = np.empty((k, self.n_points, 2))
@@ -377,6 +397,9 @@ class ShapeModel:
         """
         self._check_fitted()
         main = max(self.modes_, key=lambda m: m.weight)
+        i = check_int(i, "i")
+        if size is not None:
+            size = check_real(size, "size", minimum=0, strict_min=True)
         if not 0 <= i < len(main.variances):
             raise InvalidInputError(f"i must be in [0, {len(main.variances)}), got {i}")
         t = check_real(t, "t")
@@ -390,6 +413,25 @@ class ShapeModel:
         self._check_fitted()
         main = max(self.modes_, key=lambda m: m.weight)
         return to_points(main.mean * self.size_ * np.sqrt(self.n_points))
+
+
+def _check_copap_options(options: dict[str, Any]) -> None:
+    """Validate COPAP correspondence options now rather than at fit time."""
+    from .correspond import PLSDOptions
+
+    opts = dict(options)
+    if "skip_cost" in opts:
+        check_real(opts.pop("skip_cost"), "correspondence_options['skip_cost']", minimum=0)
+    plsd = opts.pop("options", None)
+    if plsd is not None and not isinstance(plsd, PLSDOptions):
+        raise InputTypeError("correspondence_options['options'] must be a PLSDOptions")
+    if plsd is not None and opts:
+        raise InvalidInputError("pass either options= or PLSD keyword arguments, not both")
+    unknown = sorted(set(opts) - set(PLSDOptions.__dataclass_fields__))
+    if unknown:
+        raise InvalidInputError(f"unknown correspondence_options for copap: {unknown}")
+    if opts:
+        PLSDOptions(**opts)
 
 
 def _is_contour(obs: Any) -> bool:
@@ -436,7 +478,12 @@ correspondence_options, min_variance, max_iter, tol, rng
         self.extra_: dict[str, Any] = {}
 
     def fit(
-        self, contours: Sequence[Any], labels: Sequence[Any], *, progress: bool = False
+        self,
+        contours: Sequence[Any],
+        labels: Sequence[Any],
+        *,
+        progress: bool = False,
+        client: Any = None,
     ) -> ShapeLibrary:
         """Learn one model per class.
 
@@ -448,12 +495,17 @@ correspondence_options, min_variance, max_iter, tol, rng
             Class label of each contour (at least 2 contours per class).
         progress : bool
             Show a progress bar (stderr) over the classes.
+        client : dask.distributed.Client or str, optional
+            Fit the classes on a Dask cluster, one task per class, the contours scattered
+            once (see :mod:`shapegrasp.distributed`); the models are those of a local fit
+            (with an int `rng`: a Generator is copied into each task, not drawn from in turn).
 
         Returns
         -------
         self : ShapeLibrary
         """
-        labels = [str(x) for x in labels]
+        contours = as_sequence(contours, "contours")
+        labels = [str(x) for x in as_sequence(labels, "labels")]
         if len(labels) != len(contours):
             raise InvalidInputError(
                 f"got {len(contours)} contours but {len(labels)} labels; they must match"
@@ -463,13 +515,21 @@ correspondence_options, min_variance, max_iter, tol, rng
         classes = sorted(set(labels))
         lab = np.asarray(labels)
         models: dict[str, ShapeModel] = {}
-        from tqdm.auto import tqdm
-
-        for c in tqdm(classes, desc="fit", unit="class", disable=not progress, leave=False):
-            idx = np.flatnonzero(lab == c)
+        groups = [np.flatnonzero(lab == c) for c in classes]
+        for c, idx in zip(classes, groups, strict=True):
             if len(idx) < 2:
                 raise InvalidInputError(f"class {c!r} has {len(idx)} contour; at least 2 needed")
-            models[c] = ShapeModel(**self.params).fit([contours[i] for i in idx])
+        if client is not None:
+            from .distributed import fit_models
+
+            fitted = fit_models(client, contours, groups, self.params, progress=progress)
+            models = dict(zip(classes, fitted, strict=True))
+        else:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(classes, desc="fit", unit="class", disable=not progress, leave=False)
+            for c, idx in zip(bar, groups, strict=True):
+                models[c] = ShapeModel(**self.params).fit([contours[i] for i in idx])
         self.classes_ = classes
         self.models_ = models
         return self
@@ -497,6 +557,7 @@ correspondence_options, min_variance, max_iter, tol, rng
         self._check_fitted()
         if isinstance(contours, np.ndarray) and contours.ndim == 2:
             raise InvalidInputError("contours must be a sequence of (N, 2) arrays, got one array")
+        contours = as_sequence(contours, "contours")
         pts = np.empty((len(contours), self.n_points, 2))
         for i, c in enumerate(contours):
             pts[i] = resample(as_contour(c, name=f"contours[{i}]"), self.n_points)
@@ -517,6 +578,7 @@ correspondence_options, min_variance, max_iter, tol, rng
         proba : (len(observations), len(classes_)) ndarray of float64
             Rows sum to 1; columns follow `classes_`.
         """
+        observations = as_sequence(observations, "observations")
         partial = [not _is_contour(o) for o in observations]
         out = np.zeros((len(observations), len(self.classes_)))
         full_idx = [i for i, p in enumerate(partial) if not p]
@@ -557,6 +619,12 @@ correspondence_options, min_variance, max_iter, tol, rng
 
     def score(self, contours: Sequence[Any], labels: Sequence[Any]) -> float:
         """Classification accuracy on labelled contours."""
+        labels = as_sequence(labels, "labels")
+        contours = as_sequence(contours, "contours")
+        if len(labels) != len(contours):
+            raise InvalidInputError(
+                f"got {len(contours)} contours but {len(labels)} labels; they must match"
+            )
         pred = self.predict(contours)
         return float(np.mean([p == str(t) for p, t in zip(pred, labels, strict=True)]))
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._validate import MAX_COORDINATE, as_array, check_positive_int
 from .errors import InputTypeError, InvalidContourError, InvalidInputError
 
 __all__ = [
@@ -47,7 +48,7 @@ def to_complex(points: Any, *, name: str = "points") -> Complex:
 
     Complex input is returned as complex128 unchanged.
     """
-    arr = np.asarray(points)
+    arr = as_array(points, name, allow_complex=True)
     if np.iscomplexobj(arr):
         z = arr.astype(np.complex128, copy=False)
     else:
@@ -63,12 +64,16 @@ def to_complex(points: Any, *, name: str = "points") -> Complex:
         raise InvalidContourError(f"{name} needs at least 3 points, got shape {z.shape}")
     if not np.all(np.isfinite(z)):
         raise InvalidContourError(f"{name} contains NaN or infinite coordinates")
+    if z.size and max(float(np.abs(z.real).max()), float(np.abs(z.imag).max())) > MAX_COORDINATE:
+        raise InvalidContourError(
+            f"{name} has coordinates above {MAX_COORDINATE:.0e} in magnitude (rescale them)"
+        )
     return z
 
 
 def to_points(z: Any) -> NDArray[np.float64]:
     """Convert complex (..., n) vectors back to real (..., n, 2) points (x, y)."""
-    zz = np.asarray(z, dtype=np.complex128)
+    zz = as_array(z, "z", allow_complex=True).astype(np.complex128)
     return np.stack([zz.real, zz.imag], axis=-1)
 
 
@@ -221,7 +226,7 @@ def procrustes_mean(shapes: Any, weights: Any = None) -> Complex:
     if z.ndim != 2:
         raise InvalidInputError(f"shapes must be a stack (k, n, ...), got {z.shape[:-1]} shapes")
     if weights is not None:
-        w = np.asarray(weights, dtype=np.float64)
+        w = as_array(weights, "weights").astype(np.float64)
         if w.shape != (z.shape[0],) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
             raise InvalidInputError("weights must be k finite non-negative numbers, not all 0")
         z = z * np.sqrt(w)[:, None]
@@ -238,7 +243,7 @@ def procrustes_mean(shapes: Any, weights: Any = None) -> Complex:
 
 def tangent_dimension(n: int) -> int:
     """Real dimension of the tangent space of n-point planar shapes: 2n - 4."""
-    return 2 * n - 4
+    return 2 * check_positive_int(n, "n", minimum=3) - 4
 
 
 def to_tangent(shapes: Any, mean: Any) -> NDArray[np.float64]:
@@ -278,10 +283,12 @@ def from_tangent(v: Any, mean: Any) -> Complex:
     preshape : (..., n) ndarray of complex128
     """
     mu = preshape(mean)
-    vv = np.asarray(v, dtype=np.float64)
+    vv = as_array(v, "v").astype(np.float64)
     n = mu.shape[-1]
-    if vv.shape[-1] != 2 * n:
+    if vv.ndim == 0 or vv.shape[-1] != 2 * n:
         raise InvalidInputError(f"tangent vectors must have length 2n = {2 * n}, got {vv.shape}")
+    if not np.all(np.isfinite(vv)):
+        raise InvalidInputError("v contains NaN or infinite values")
     zc = vv[..., :n] + 1j * vv[..., n:]
     zc = zc - zc.mean(axis=-1, keepdims=True)
     zc = zc - mu * _inner(zc, mu)[..., None]

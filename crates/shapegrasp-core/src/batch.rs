@@ -1,0 +1,146 @@
+//! Batches of COPAP problems and of contour correspondences, in parallel with rayon.
+//!
+//! A batch with more than [`PARALLEL_THRESHOLD`] items runs on rayon's current thread
+//! pool (the global pool unless called inside `ThreadPool::install`; its size follows
+//! `RAYON_NUM_THREADS`, else the number of logical CPUs); smaller batches, or a pool of one
+//! thread, run sequentially on the calling thread. Each worker keeps one
+//! [`CopapSolver`] workspace for all the items it processes. Results are returned in the
+//! order of the input, one `Result` per item: an error in one item does not affect the
+//! others.
+//!
+//! # Interruption
+//!
+//! The `*_with_stop` variants take an optional `should_stop` callback. It is polled before
+//! the first item and then before every [`STOP_CHECK_INTERVAL`]-th item (by input index),
+//! possibly from several worker threads at once, so it must be `Sync` and cheap. Once it has
+//! returned `true`, every item not yet started yields [`CoreError::Interrupted`]; items
+//! already running finish normally. With PyO3, note that `PyErr_CheckSignals` only sees
+//! signals on the main thread: release the GIL, run the batch, and let the callback read an
+//! `AtomicBool` that the main thread sets on Ctrl-C (or call the batch from the main thread
+//! with a callback that re-acquires the GIL there).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use rayon::prelude::*;
+
+use crate::copap::{Assignment, CopapSolver};
+use crate::error::CoreError;
+use crate::plsd::{plsd_cost_descriptors, Descriptor, LocalDistance};
+
+/// Batches with more than this many items are processed in parallel; smaller ones run
+/// sequentially (rayon's scheduling overhead is a few microseconds per batch).
+pub const PARALLEL_THRESHOLD: usize = 4;
+
+/// The `should_stop` callback is polled before every item whose index is a multiple of
+/// this value.
+pub const STOP_CHECK_INTERVAL: usize = 4;
+
+/// The interrupt hook: returns `true` when the batch should stop. Called from worker
+/// threads.
+pub type StopFn<'a> = &'a (dyn Fn() -> bool + Sync);
+
+/// One COPAP problem of a batch: `(cost, n, m)`, `cost` row-major `n × m`.
+pub type Problem<'a> = (&'a [f64], usize, usize);
+
+/// Solves every problem with [`crate::copap()`] (same skip penalty λ for all), in parallel
+/// for batches larger than [`PARALLEL_THRESHOLD`]. `O(Σ n m log m)` work.
+///
+/// Returns one result per problem, in order; errors are per problem, as for
+/// [`crate::copap()`].
+pub fn copap_many(problems: &[Problem<'_>], skip: f64) -> Vec<Result<Assignment, CoreError>> {
+    copap_many_with_stop(problems, skip, None)
+}
+
+/// [`copap_many`] with an interrupt hook (see the [module docs](self)); unprocessed
+/// problems yield [`CoreError::Interrupted`].
+pub fn copap_many_with_stop(
+    problems: &[Problem<'_>],
+    skip: f64,
+    should_stop: Option<StopFn<'_>>,
+) -> Vec<Result<Assignment, CoreError>> {
+    run_batch(problems, should_stop, |solver, &(cost, n, m)| {
+        solver.solve(cost, n, m, skip)
+    })
+}
+
+/// For each pair `(a, b)` of indices into `descriptors`: the PLSD cost matrix between
+/// contour `a` (rows) and contour `b` (columns) ([`crate::plsd_cost`] with `weights` and
+/// `dist`), then its optimal COPAP assignment with skip penalty `skip`. In parallel for more
+/// than [`PARALLEL_THRESHOLD`] pairs.
+///
+/// Returns one result per pair, in order; `assignment[i]` is the point of contour `b`
+/// matched to point `i` of contour `a`. A pair index out of range, or two descriptors whose
+/// `s`/`k` differ, gives [`CoreError::InvalidDescriptor`] for that pair.
+/// Work `O(Σ (s k + log n_b) n_a n_b)`.
+pub fn correspond_many(
+    descriptors: &[Descriptor],
+    pairs: &[(usize, usize)],
+    weights: &[f64],
+    dist: LocalDistance,
+    skip: f64,
+) -> Vec<Result<Assignment, CoreError>> {
+    correspond_many_with_stop(descriptors, pairs, weights, dist, skip, None)
+}
+
+/// [`correspond_many`] with an interrupt hook (see the [module docs](self)); unprocessed
+/// pairs yield [`CoreError::Interrupted`].
+pub fn correspond_many_with_stop(
+    descriptors: &[Descriptor],
+    pairs: &[(usize, usize)],
+    weights: &[f64],
+    dist: LocalDistance,
+    skip: f64,
+    should_stop: Option<StopFn<'_>>,
+) -> Vec<Result<Assignment, CoreError>> {
+    run_batch(pairs, should_stop, |solver, &(a, b)| {
+        let (da, db) = match (descriptors.get(a), descriptors.get(b)) {
+            (Some(da), Some(db)) => (da, db),
+            _ => {
+                return Err(CoreError::InvalidDescriptor(format!(
+                    "pair ({a}, {b}) refers past the {} descriptors",
+                    descriptors.len()
+                )))
+            }
+        };
+        let cost = plsd_cost_descriptors(da, db, weights, dist)?;
+        solver.solve(&cost, da.n, db.n, skip)
+    })
+}
+
+fn run_batch<T, F>(
+    items: &[T],
+    should_stop: Option<StopFn<'_>>,
+    work: F,
+) -> Vec<Result<Assignment, CoreError>>
+where
+    T: Sync,
+    F: Fn(&mut CopapSolver, &T) -> Result<Assignment, CoreError> + Sync,
+{
+    let stopped = AtomicBool::new(false);
+    let step = |solver: &mut CopapSolver, (idx, item): (usize, &T)| {
+        if stopped.load(Ordering::Relaxed) {
+            return Err(CoreError::Interrupted);
+        }
+        if let Some(stop) = should_stop {
+            if idx % STOP_CHECK_INTERVAL == 0 && stop() {
+                stopped.store(true, Ordering::Relaxed);
+                return Err(CoreError::Interrupted);
+            }
+        }
+        work(solver, item)
+    };
+    if items.len() > PARALLEL_THRESHOLD && rayon::current_num_threads() > 1 {
+        items
+            .par_iter()
+            .enumerate()
+            .map_init(CopapSolver::new, step)
+            .collect()
+    } else {
+        let mut solver = CopapSolver::new();
+        items
+            .iter()
+            .enumerate()
+            .map(|x| step(&mut solver, x))
+            .collect()
+    }
+}

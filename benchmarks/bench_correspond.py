@@ -482,9 +482,17 @@ def bench_throughput(
     ]
     # CPU work per pair with 2 threads relative to 1: the cost of running in parallel
     out["cpu_overhead_2_threads"] = t2["native_cpu_s"] / t1["native_cpu_s"]
-    # what 2 free cores would give if the work balanced perfectly: an estimate, not a run
-    out["speedup_estimate_free_cores"] = 2.0 / out["cpu_overhead_2_threads"]
+    free_core_estimate(out)
     return out
+
+
+def free_core_estimate(tp: dict[str, Any]) -> None:
+    """What 2 free cores would give with perfect balance: an estimate, not a measurement.
+
+    2 / (CPU per pair on 2 threads / CPU per pair on 1 thread); a ratio below 1 is noise,
+    so it is taken as 1 and the estimate is at most 2.
+    """
+    tp["speedup_estimate_free_cores"] = 2.0 / max(tp["cpu_overhead_2_threads"], 1.0)
 
 
 def extrapolate(tp: dict[str, Any]) -> dict[str, Any]:
@@ -492,7 +500,8 @@ def extrapolate(tp: dict[str, Any]) -> dict[str, Any]:
     t2 = tp["threads_2"]
     rates = {
         "measured": t2["native_pairs_per_s"],
-        "free_cores": 2.0 * tp["pairs"] / t2["native_cpu_s"],
+        # 1-thread CPU rate on each of two cores, less any measured parallel overhead
+        "free_cores": 2.0 * tp["pairs"] / max(t2["native_cpu_s"], tp["threads_1"]["native_cpu_s"]),
     }
     # descriptors of every contour (and of every mirror image) are computed once
     prep_per_contour = t2["prep_s"] / tp["contours"]
@@ -530,6 +539,15 @@ LABELS = {
     "opencv_shape_context": "OpenCV ShapeContextDistanceExtractor",
     "fdasrsf_elastic": "fdasrsf closed-curve elastic distance",
 }
+
+
+def derive(results: dict[str, Any]) -> None:
+    """Fill the derived parts (estimates, extrapolation, summary, targets) from the raw ones."""
+    if results.get("throughput"):
+        free_core_estimate(results["throughput"])
+        results["extrapolation"] = extrapolate(results["throughput"])
+    results["summary"] = summarise(results)
+    results["targets"] = targets(results)
 
 
 def summarise(results: dict[str, Any]) -> dict[str, Any]:
@@ -694,7 +712,7 @@ def markdown(results: dict[str, Any]) -> str:
             "",
             f"Per-round wall speed-ups: {rounds}; 1-min load average at the runs: "
             f"{min(loads):.1f}–{max(loads):.1f}. On two free cores with perfect balance the "
-            f"speed-up would be 2 / (CPU-per-pair ratio) = "
+            f"speed-up would be 2 / max(1, CPU-per-pair ratio) = "
             f"**{tp['speedup_estimate_free_cores']:.2f}×** (an estimate, not a measurement).",
         ]
     ex = results.get("extrapolation")
@@ -794,8 +812,12 @@ def main(argv: list[str] | None = None) -> int:
         worker(args.worker, args.worker_repeats)
         return 0
     if args.render:
-        md = markdown(json.loads(args.render.read_text()))
+        results = json.loads(args.render.read_text())
+        derive(results)
+        md = markdown(results)
         print(md)
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2) + "\n")
         if args.md:
             args.md.write_text(md)
         return 0
@@ -909,10 +931,8 @@ def main(argv: list[str] | None = None) -> int:
         "checks": checks,
         "per_size": per_size,
         "throughput": tp,
-        "extrapolation": extrapolate(tp),
     }
-    results["summary"] = summarise(results)
-    results["targets"] = targets(results)
+    derive(results)
     md = markdown(results)
     print()
     print(md)

@@ -18,6 +18,7 @@ module takes well under a minute.
 
 from __future__ import annotations
 
+import functools
 import io as _io
 import json
 import math
@@ -49,13 +50,7 @@ from shapegrasp.contour import (
     resample_polyline,
     signed_area,
 )
-from shapegrasp.correspond import (
-    PLSDOptions,
-    copap,
-    correspond,
-    plsd_cost,
-    plsd_descriptors,
-)
+from shapegrasp.correspond import copap, correspond, plsd_cost, plsd_descriptors
 from shapegrasp.datasets import mask_from_image, read_image, read_mask
 from shapegrasp.errors import ShapeGraspError
 from shapegrasp.grasp import is_force_closure, plan_grasps
@@ -180,6 +175,10 @@ _odd = st.one_of(
 garbage = st.one_of(_scalars, _nested, _arrays, _point_arrays, _odd)
 
 
+def _model_with(key, value):
+    return ShapeModel(**{key: value})
+
+
 def _entries(lib, model):
     """(name, call with one argument replaced by garbage) for every public entry point."""
     return {
@@ -254,7 +253,7 @@ def _entries(lib, model):
         "load_library": load_library,
         # model: constructor arguments (validated at construction), fit, predict
         **{
-            f"ShapeModel({k})": (lambda k: lambda g: ShapeModel(**{k: g}))(k)
+            f"ShapeModel({k})": functools.partial(_model_with, k)
             for k in (
                 "n_points",
                 "n_components",
@@ -666,6 +665,20 @@ def test_completion_of_random_observations(fitted, seg, frac):
     if not isinstance(res, ShapeGraspError):
         assert res.contour.shape == (16, 2) and np.all(np.isfinite(res.contour))
         assert np.isfinite(res.log_likelihood) and 0 <= res.hidden_fraction <= 1
+
+
+def test_bad_observations_for_completion(fitted):
+    model = fitted[1]
+    with pytest.raises(errors.InvalidContourError, match="crosses itself"):
+        complete([np.array([[0, 0], [2, 2], [2, 0], [0, 2.0]])], model)
+    with pytest.raises(errors.InvalidContourError, match="cross each other"):
+        complete([np.array([[0, 0], [2, 2.0]]), np.array([[0, 2], [2, 0.0]])], model)
+    with pytest.raises(errors.InvalidContourError, match="empty"):
+        complete([], model)
+    with pytest.raises(errors.InvalidContourError, match="at least 2 distinct"):
+        complete([np.ones((4, 2))], model)
+    with pytest.raises(errors.NotFittedError):
+        complete(SEGMENT, ShapeModel())
 
 
 masks = hnp.arrays(np.bool_, st.tuples(st.integers(1, 24), st.integers(1, 24)))

@@ -102,7 +102,10 @@ fuzz_target!(|data: &[u8]| {
 
     match (&fast, &oracle) {
         (Ok(a), Ok(b)) => {
-            assert!(valid_problem, "accepted an invalid problem: n={n} m={m} λ={skip}");
+            assert!(
+                valid_problem,
+                "accepted an invalid problem: n={n} m={m} λ={skip}"
+            );
             for sol in [a, b] {
                 assert!(
                     is_valid_assignment(n, m, &sol.assignment),

@@ -109,11 +109,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scheduler", help="Dask scheduler address (run the folds on a cluster)")
     p.add_argument(
-        "--occlusion", type=float, nargs="+", metavar="F",
+        "--occlusion",
+        type=float,
+        nargs="+",
+        metavar="F",
         help="also run the occlusion benchmark at these hidden fractions (e.g. 0.1 0.3 0.6)",
     )
     p.add_argument(
-        "--per-class", type=int, default=None,
+        "--per-class",
+        type=int,
+        default=None,
         help="occlusion benchmark: test at most this many shapes per class",
     )
     p.add_argument("--json", action="store_true")
@@ -257,8 +262,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         from .evaluate import occlusion_benchmark
 
         occ = occlusion_benchmark(
-            contours, labels, hidden_fractions=args.occlusion, folds=args.folds,
-            per_class=args.per_class, rng=args.seed, progress=_progress(),
+            contours,
+            labels,
+            hidden_fractions=args.occlusion,
+            folds=args.folds,
+            per_class=args.per_class,
+            rng=args.seed,
+            progress=_progress(),
             **_library_params(args),
         )
         payload["occlusion"] = occ
@@ -328,8 +338,9 @@ def cmd_complete(args: argparse.Namespace) -> int:
             plot_completion(comp, ax=fig.add_subplot(1, len(comps) + 1, j + 2))
         save(fig, args.plot)
     payload = {"object": args.object, "completions": [c.to_dict() for c in comps]}
-    text = "\n".join(f"{c.label}: posterior {c.posterior:.3f}, {c.hidden_fraction:.0%} inferred"
-                     for c in comps)
+    text = "\n".join(
+        f"{c.label}: posterior {c.posterior:.3f}, {c.hidden_fraction:.0%} inferred" for c in comps
+    )
     _emit(args, payload, text)
     return 0
 
@@ -370,7 +381,10 @@ def cmd_grasp(args: argparse.Namespace) -> int:
             raise InvalidInputError("--library needs a label image and --object K")
         contour = contour_from_mask(read_mask(args.file))
     grasps = plan_grasps(
-        contour, observed=observed, friction=args.friction, max_width=args.max_width,
+        contour,
+        observed=observed,
+        friction=args.friction,
+        max_width=args.max_width,
         top=max(1, args.top),
     )
     if args.plot:
@@ -383,17 +397,24 @@ def cmd_grasp(args: argparse.Namespace) -> int:
             plot_contour(contour, ax=ax, color="0.3")
         if grasps:
             grasps[0].plot(ax=ax)
-        ax.set_title(f"{len(grasps)} grasp(s); best quality "
-                     f"{grasps[0].quality:.3f}" if grasps else "no force-closure grasp", fontsize=9)
+        ax.set_title(
+            f"{len(grasps)} grasp(s); best quality {grasps[0].quality:.3f}"
+            if grasps
+            else "no force-closure grasp",
+            fontsize=9,
+        )
         save(ax, args.plot)
     payload = {
         "grasps": [g.to_dict() for g in grasps],
         "completion": None if completion is None else completion.to_dict(),
     }
-    text = "\n".join(
-        f"grasp {i}: contacts {np.round(g.contacts, 1).tolist()}, quality {g.quality:.3f}"
-        for i, g in enumerate(grasps)
-    ) or "no force-closure grasp on the visible boundary"
+    text = (
+        "\n".join(
+            f"grasp {i}: contacts {np.round(g.contacts, 1).tolist()}, quality {g.quality:.3f}"
+            for i, g in enumerate(grasps)
+        )
+        or "no force-closure grasp on the visible boundary"
+    )
     _emit(args, payload, text)
     return 0
 

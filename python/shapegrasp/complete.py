@@ -324,7 +324,9 @@ def _fit_ppca(
 
 
 def _project(
-    y: NDArray[np.complex128], curve: NDArray[np.complex128], u_prev: NDArray[np.float64],
+    y: NDArray[np.complex128],
+    curve: NDArray[np.complex128],
+    u_prev: NDArray[np.float64],
     window: float,
 ) -> NDArray[np.float64]:
     """Fractional positions on a closed polyline of the nearest points to y, near u_prev.
@@ -411,10 +413,16 @@ def _perimeter(z: NDArray[np.complex128]) -> float:
 
 
 _H_GRID = (0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+#: |g(h) - h| within which a fit counts as self-consistent
+_CONSISTENT = 0.05
 
 
 def _fit_at(
-    segs: list[NDArray[np.float64]], mode: Mode, h: float, n_offsets: int, iters: int,
+    segs: list[NDArray[np.float64]],
+    mode: Mode,
+    h: float,
+    n_offsets: int,
+    iters: int,
     refine: int = 4,
 ) -> tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float]:
     """Best completion starting with fraction `h` of the model points hidden.
@@ -443,8 +451,9 @@ def _fit_at(
             for j in range(len(segs)):  # keep each segment's points in order
                 m = seg_id == j
                 u_new[m] = np.maximum.accumulate(u_new[m])
-            fit_new = _fit_ppca(y, u_new, mode.mean, basis, prior, mode.residual, iters,
-                                init=(fit.a, fit.t))
+            fit_new = _fit_ppca(
+                y, u_new, mode.mean, basis, prior, mode.residual, iters, init=(fit.a, fit.t)
+            )
             if fit_new.rms / abs(fit_new.a) > fit.rms / abs(fit.a) * (1 - 1e-3):
                 break
             fit, u = fit_new, u_new
@@ -472,7 +481,10 @@ def _segment_counts(obs: NDArray[np.bool_], k_obs: NDArray[np.intp], k: int) -> 
 
 
 def _assemble(
-    fit: _Fit, y: NDArray[np.complex128], u: NDArray[np.float64], seg_id: NDArray[np.intp],
+    fit: _Fit,
+    y: NDArray[np.complex128],
+    u: NDArray[np.float64],
+    seg_id: NDArray[np.intp],
     n: int,
 ) -> tuple[NDArray[np.complex128], NDArray[np.bool_]]:
     """The completed contour at the n model points: observed arcs where covered, model elsewhere."""
@@ -508,16 +520,23 @@ def _complete_mode(
     g(h) = h (model points are evenly spaced by arc length, so the fraction of points
     hidden must equal the inferred fraction of the perimeter) is solved on a grid of h:
     each sign change of g(h) - h brackets a root, refined by one secant step; the roots are
-    the candidates (the grid point closest to consistency if there is none).
+    the candidates together with every grid fit within ``_CONSISTENT`` of consistency
+    (the grid point closest to consistency if there is none).
     """
     if hidden_fraction is not None:
         c, hd, fit, _ = _fit_at(segs, mode, hidden_fraction, n_offsets, iters)
         return [(c, hd, fit, hidden_fraction)]
     grid = [(h, *_fit_at(segs, mode, h, n_offsets, iters)) for h in _H_GRID]
     gap = [g - h for h, _, _, _, g in grid]
-    cands = []
+    # every fit that is nearly self-consistent is a candidate, and so is the secant root
+    # of each sign change of g(h) - h; the caller picks among them by likelihood
+    cands = [
+        (c, hd, fit, h)
+        for (h, c, hd, fit, g), d in zip(grid, gap, strict=True)
+        if abs(d) <= _CONSISTENT
+    ]
     for i in range(len(grid) - 1):
-        if gap[i] == 0 or (gap[i] > 0) != (gap[i + 1] > 0):
+        if (gap[i] > 0) != (gap[i + 1] > 0):
             h0, h1 = grid[i][0], grid[i + 1][0]
             root = h0 - gap[i] * (h1 - h0) / (gap[i + 1] - gap[i])
             c, hd, fit, _ = _fit_at(segs, mode, float(np.clip(root, 0.0, 0.9)), n_offsets, iters)
@@ -694,7 +713,7 @@ def complete_with_library(
         scores = np.array([_rigid_score(segs, library.models_[c]) for c in names])
         names = [names[i] for i in np.argsort(scores)[:prefilter]]
     comps = [complete(segs, library.models_[c], **options) for c in names]
-    ll = np.array([c.log_likelihood for c in comps])
+    ll = np.array([c.log_likelihood for c in comps]) / getattr(library, "temperature_", 1.0)
     post = np.exp(ll - ll.max())
     post /= post.sum()
     out = [c.with_posterior(n, p) for c, n, p in zip(comps, names, post, strict=True)]

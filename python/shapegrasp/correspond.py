@@ -808,8 +808,9 @@ def align_many(
         if np.any(weak):
             # COPAP skipped (nearly) everything — costs above 2λ everywhere: this contour is
             # unlike the reference, and the rigid shift is the only sensible order for it
-            zs, rs, _ = align_many(points[weak], reference, method="shift",
-                                   allow_reflection=allow_reflection)
+            zs, rs, _ = align_many(
+                points[weak], reference, method="shift", allow_reflection=allow_reflection
+            )
             out[weak], refl[weak] = zs, rs
         return out, refl, cost
     raise InvalidInputError(f"method must be 'shift' or 'copap', got {method!r}")

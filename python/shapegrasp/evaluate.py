@@ -227,7 +227,9 @@ def retrieval_scores(distances: Any, labels: Sequence[Any], *, top: int = 40) ->
     }
 
 
-def _polyline_distance(points: NDArray[np.float64], contour: NDArray[np.float64]) -> NDArray[np.float64]:
+def _polyline_distance(
+    points: NDArray[np.float64], contour: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Distance from each point (k, 2) to the closed polygon `contour` (m, 2)."""
     a = contour
     b = np.roll(contour, -1, axis=0)
@@ -354,7 +356,9 @@ def occlusion_benchmark(
 
                     own = complete_one(segs, lib.models_[lab[i]])
                     norm = np.sqrt(abs(signed_area(truth)))
-                    r["err"].append(float(_polyline_distance(hidden_pts, own.contour).mean() / norm))
+                    r["err"].append(
+                        float(_polyline_distance(hidden_pts, own.contour).mean() / norm)
+                    )
                     r["lerr"].append(float(_polyline_distance(hidden_pts, closed).mean() / norm))
                 bar.update(1)
     bar.close()

@@ -259,4 +259,13 @@ def load_library(path: Any) -> ShapeLibrary:
     if not isinstance(extra, dict):
         raise ModelFileError(f"{p}: header field 'extra' is not a JSON object")
     lib.extra_ = dict(extra)
+    temperature = lib.extra_.get("temperature", 1.0)
+    if (
+        isinstance(temperature, bool)
+        or not isinstance(temperature, (int, float))
+        or not np.isfinite(temperature)
+        or temperature <= 0
+    ):
+        raise ModelFileError(f"{p}: invalid posterior temperature {temperature!r}")
+    lib.temperature_ = float(temperature)
     return lib

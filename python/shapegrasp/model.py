@@ -434,6 +434,77 @@ def _check_copap_options(options: dict[str, Any]) -> None:
         PLSDOptions(**opts)
 
 
+def _with_options(params: dict[str, Any], opts: dict[str, Any]) -> dict[str, Any]:
+    out = dict(params)
+    co = dict(out.get("correspondence_options") or {})
+    co.update({k: (tuple(v) if isinstance(v, list) else v) for k, v in opts.items()})
+    out["correspondence_options"] = co
+    return out
+
+
+def _jsonable_opts(opts: dict[str, Any]) -> dict[str, Any]:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}
+
+
+def _fit_models(
+    contours: Sequence[Any],
+    classes: list[str],
+    groups: list[NDArray[np.intp]],
+    params: dict[str, Any],
+    progress: bool,
+    client: Any,
+) -> dict[str, ShapeModel]:
+    if client is not None:
+        from .distributed import fit_models
+
+        fitted = fit_models(client, contours, groups, params, progress=progress)
+        return dict(zip(classes, fitted, strict=True))
+    from tqdm.auto import tqdm
+
+    models: dict[str, ShapeModel] = {}
+    bar = tqdm(classes, desc="fit", unit="class", disable=not progress, leave=False)
+    for c, idx in zip(bar, groups, strict=True):
+        models[c] = ShapeModel(**params).fit([contours[i] for i in idx])
+    return models
+
+
+def _calibrate_temperature(
+    contours: Sequence[Any], labels: list[str], params: dict[str, Any]
+) -> float:
+    """Posterior temperature from an inner 2-fold split of the training data.
+
+    The held-out log-likelihood matrix is computed with the rigid (shift) correspondence,
+    which is fast and overconfident in the same way; T maximises the mean log posterior
+    of the true class. Classes with fewer than 4 examples cannot be split: T = 1.
+    """
+    from scipy.optimize import minimize_scalar
+
+    from .evaluate import stratified_folds
+
+    counts = {c: labels.count(c) for c in set(labels)}
+    if min(counts.values()) < 4 or len(counts) < 2:
+        return 1.0
+    fast = dict(params, correspondence="shift", correspondence_options={})
+    folds = stratified_folds(labels, 2, rng=0)
+    rows, truth = [], []
+    for f in (0, 1):
+        tr, te = np.flatnonzero(folds != f), np.flatnonzero(folds == f)
+        lib = ShapeLibrary(temperature=1.0, **fast).fit(
+            [contours[i] for i in tr], [labels[i] for i in tr]
+        )
+        rows.append(lib.log_likelihoods([contours[i] for i in te]))
+        truth += [lib.classes_.index(labels[i]) for i in te]
+    ll = np.vstack(rows)
+    t_idx = np.asarray(truth)
+
+    def nll(log_t: float) -> float:
+        z = ll / np.exp(log_t)
+        return float(-np.mean(z[np.arange(len(z)), t_idx] - logsumexp(z, axis=1)))
+
+    res = minimize_scalar(nll, bounds=(0.0, np.log(1e4)), method="bounded")
+    return float(np.exp(res.x))
+
+
 def _is_contour(obs: Any) -> bool:
     """A complete contour is one (N, 2) array; a partial observation is a list of them."""
     if isinstance(obs, np.ndarray):
@@ -448,6 +519,17 @@ class ShapeLibrary:
 
     Parameters
     ----------
+    temperature : float or "auto"
+        Posteriors are ``softmax(log p(m | C_i) / T)``. The tangent-space density counts its
+        2n - 4 coordinates as independent evidence, but neighbouring contour points are
+        strongly correlated, so raw posteriors are far too sharp (the paper's >5% detection
+        rate then equals the accuracy). ``"auto"`` fits T on the training data only: an
+        inner 2-fold split, T maximising the held-out log posterior of the true class
+        (with the rigid correspondence, for speed). 1.0 gives the raw posteriors.
+    tune : dict of str to sequence, optional
+        Correspondence options to choose by inner 2-fold cross-validation on the training
+        data, e.g. ``{"skip_cost": [0.2, 0.3, 0.5], "global_weight": [0.0, 0.3]}``; every
+        combination is tried and the most accurate is used (recorded in ``extra_``).
     n_points, n_components, n_modes, correspondence, allow_reflection, \
 correspondence_options, min_variance, max_iter, tol, rng
         Passed to each class's :class:`ShapeModel`.
@@ -458,6 +540,11 @@ correspondence_options, min_variance, max_iter, tol, rng
         Class labels, sorted.
     models_ : dict of str to ShapeModel
         The fitted class models.
+    temperature_ : float
+        The posterior temperature in use.
+    extra_ : dict
+        Metadata stored in the model file: the temperature, the tuned options and their
+        inner-CV accuracies.
 
     Examples
     --------
@@ -469,11 +556,27 @@ correspondence_options, min_variance, max_iter, tol, rng
     True
     """
 
-    def __init__(self, **params: Any) -> None:
+    def __init__(
+        self,
+        *,
+        temperature: float | str = "auto",
+        tune: dict[str, Any] | None = None,
+        **params: Any,
+    ) -> None:
         ShapeModel(**params)  # validate now, not at fit time
+        if temperature != "auto":
+            check_real(temperature, "temperature", minimum=0, strict_min=True)
+        self.temperature = temperature
+        self.tune = {str(k): list(v) for k, v in (tune or {}).items()}
+        for key, values in self.tune.items():
+            if key not in ("skip_cost", "global_weight", "scales", "samples") or not values:
+                raise InvalidInputError(
+                    f"tune: {key!r} is not a tunable correspondence option, or has no values"
+                )
         self.params = dict(params)
         self.classes_: list[str] = []
         self.models_: dict[str, ShapeModel] = {}
+        self.temperature_ = 1.0 if temperature == "auto" else float(temperature)
         #: JSON-friendly metadata stored in the model file (e.g. parameters chosen by CV)
         self.extra_: dict[str, Any] = {}
 
@@ -514,25 +617,49 @@ correspondence_options, min_variance, max_iter, tol, rng
             raise InvalidInputError("cannot fit a library on no contours")
         classes = sorted(set(labels))
         lab = np.asarray(labels)
-        models: dict[str, ShapeModel] = {}
         groups = [np.flatnonzero(lab == c) for c in classes]
         for c, idx in zip(classes, groups, strict=True):
             if len(idx) < 2:
                 raise InvalidInputError(f"class {c!r} has {len(idx)} contour; at least 2 needed")
-        if client is not None:
-            from .distributed import fit_models
-
-            fitted = fit_models(client, contours, groups, self.params, progress=progress)
-            models = dict(zip(classes, fitted, strict=True))
-        else:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(classes, desc="fit", unit="class", disable=not progress, leave=False)
-            for c, idx in zip(bar, groups, strict=True):
-                models[c] = ShapeModel(**self.params).fit([contours[i] for i in idx])
+        extra: dict[str, Any] = {}
+        if self.tune:
+            best, table = self._select(contours, labels)
+            self.params = _with_options(self.params, best)
+            extra["tuned"] = best
+            extra["tuning"] = table
         self.classes_ = classes
-        self.models_ = models
+        self.models_ = _fit_models(contours, classes, groups, self.params, progress, client)
+        if self.temperature == "auto":
+            self.temperature_ = _calibrate_temperature(contours, labels, self.params)
+        extra["temperature"] = self.temperature_
+        self.extra_ = extra
         return self
+
+    def _select(
+        self, contours: Sequence[Any], labels: list[str]
+    ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        """Inner 2-fold CV over the `tune` grid; returns the best options and the table."""
+        import itertools
+
+        from .evaluate import stratified_folds
+
+        keys = sorted(self.tune)
+        folds = stratified_folds(labels, 2, rng=0)
+        table = []
+        for combo in itertools.product(*(self.tune[k] for k in keys)):
+            opts = dict(zip(keys, combo, strict=True))
+            params = _with_options(self.params, opts)
+            correct = 0
+            for f in (0, 1):
+                tr, te = np.flatnonzero(folds != f), np.flatnonzero(folds == f)
+                lib = ShapeLibrary(temperature=1.0, **params).fit(
+                    [contours[i] for i in tr], [labels[i] for i in tr]
+                )
+                pred = lib.predict([contours[i] for i in te])
+                correct += sum(p == labels[i] for p, i in zip(pred, te, strict=True))
+            table.append({"options": _jsonable_opts(opts), "accuracy": correct / len(labels)})
+        best = max(table, key=lambda r: r["accuracy"])  # first of equals: grid order
+        return dict(best["options"]), table
 
     def _check_fitted(self) -> None:
         if not self.models_:
@@ -584,6 +711,7 @@ correspondence_options, min_variance, max_iter, tol, rng
         full_idx = [i for i, p in enumerate(partial) if not p]
         if full_idx:
             ll = self.log_likelihoods([observations[i] for i in full_idx])
+            ll = ll / self.temperature_
             out[full_idx] = np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
         col = {c: k for k, c in enumerate(self.classes_)}
         for i in (i for i, p in enumerate(partial) if p):

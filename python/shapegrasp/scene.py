@@ -76,6 +76,15 @@ _JUNCTION_MARGIN = 0.5
 # a region is "thin" (a blurred edge, a highlight line) when this share of its pixels touch
 # another region; thin regions are merged like small ones
 _THIN = 0.75
+# objects whose visible boundary is shorter than this (pixels) are fragments, not reported
+_MIN_OBJECT_LENGTH = 30.0
+# grouping: share of each piece's pixels the merged shape must cover, largest share of its
+# inferred boundary on background pixels, and the misfit allowance (pixels, ratio)
+_MERGE_COVER = 0.8
+_MERGE_ON_BG = 0.15
+_OPEN = 3.0
+_MERGE_RMS = 1.5
+_MERGE_RATIO = 1.5
 
 
 # ------------------------------------------------------------------------------------------
@@ -528,7 +537,9 @@ def _pieces(labels: NDArray[np.int32]) -> list[_Piece]:
                 continue
             m = comp == k
             c = contour_from_mask(m) + np.array([box[1].start, box[0].start], dtype=np.float64)
-            out.append(_Piece(value, c, boundary_neighbours(c, labels, value), int(sizes[k]), box, m))
+            out.append(
+                _Piece(value, c, boundary_neighbours(c, labels, value), int(sizes[k]), box, m)
+            )
     return out
 
 
@@ -586,7 +597,7 @@ class _Explainer:
         """Visible runs of the pieces (index -> per-point observed flags); a closed contour
         instead when a single piece is wholly observed."""
         if len(observed) == 1:
-            (pid, flags), = observed.items()
+            ((pid, flags),) = observed.items()
             if flags.all():
                 return [], self.pieces[pid].contour
         runs: list[NDArray[np.float64]] = []
@@ -1166,10 +1177,7 @@ def analyze_scene(
                     behind[v].add(u)
     front_of = {u: {v for v in by_label if u in behind[v]} for u in by_label}
     observed = {
-        u: {
-            p: (pieces[p].nbr == 0) | np.isin(pieces[p].nbr, list(behind[u]))
-            for p in by_label[u]
-        }
+        u: {p: (pieces[p].nbr == 0) | np.isin(pieces[p].nbr, list(behind[u])) for p in by_label[u]}
         for u in by_label
     }
     timings["depth"] = time.perf_counter() - t0
@@ -1187,7 +1195,7 @@ def analyze_scene(
     for g in groups:
         obs = {p: f for u in g for p, f in observed[u].items()}
         e = explainer.explain(obs)
-        if e is None:
+        if e is None or e.visible_length < _MIN_OBJECT_LENGTH:
             continue
         explained.append((g, e))
     timings["completion"] = time.perf_counter() - t0 + timings["depth"] + timings["grouping"]
@@ -1254,24 +1262,23 @@ def _depths(occluders: list[tuple[int, ...]]) -> list[int]:
 # ------------------------------------------------------------------------------------------
 
 
-def _merge_evidence(
-    merged: _Explanation, parts: Sequence[_Explanation], library: Any
-) -> float:
-    """Evidence (nats) for one object over several: BIC on the observed-boundary misfit.
+def _open_fraction(completion: Completion, open_ground: NDArray[np.bool_]) -> float:
+    """Share of a completion's inferred points that lie on open background."""
+    hid = completion.contour[completion.hidden]
+    if len(hid) == 0:
+        return 0.0
+    h, w = open_ground.shape
+    p = np.rint(hid).astype(np.intp)
+    inside = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+    on = np.zeros(len(hid), dtype=bool)
+    on[inside] = open_ground[p[inside, 1], p[inside, 0]]
+    return float(np.count_nonzero(on) / len(hid))
 
-    Each completion's ``fit_rms`` is the RMS distance (pixels) between its observed points,
-    evenly spaced by arc length, and the fitted model shape; times the observed length it
-    is the squared misfit per pixel of observed boundary, comparable between hypotheses
-    that explain the same boundary. With unit-pixel noise the log-likelihood ratio is half
-    the difference of the squared misfits; each extra object costs its similarity (4) and
-    shape (q) parameters at ``0.5 log(N)`` each, N the observed length in pixels.
-    """
-    sse_sep = sum(p.fit_rms**2 * p.visible_length for p in parts)
-    sse_one = merged.fit_rms**2 * merged.visible_length
-    n = max(merged.visible_length, 2.0)
-    q = int(library.params.get("n_components", 3))
-    price = 0.5 * (4 + q) * np.log(n) * (len(parts) - 1)
-    return float(0.5 * (sse_sep - sse_one) + price)
+
+def _pooled_rms(parts: Sequence[_Explanation]) -> float:
+    """RMS misfit (pixels) of several completions, pooled over their observed lengths."""
+    total = sum(p.visible_length for p in parts)
+    return float(np.sqrt(sum(p.fit_rms**2 * p.visible_length for p in parts) / max(total, 1e-9)))
 
 
 def _group(
@@ -1292,6 +1299,9 @@ def _group(
     def pixels(g: tuple[int, ...]) -> NDArray[np.bool_]:
         return np.isin(labels, g)
 
+    # background pixels farther than _OPEN px from any segment: boundary inferred there
+    # would have been seen
+    open_ground = ndi.distance_transform_edt(labels == 0) > _OPEN
     rejected: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
     while True:
         best: tuple[float, int, int] | None = None
@@ -1306,13 +1316,11 @@ def _group(
                 if touch or not (occ_i & occ_j):
                     rejected.add((gi, gj))
                     continue
-                ev = _merge_candidate(
-                    gi, gj, explainer, labels, obs_of, pixels, shape, occ_i | occ_j
-                )
+                ev = _merge_candidate(gi, gj, explainer, labels, obs_of, pixels, shape, open_ground)
                 if ev is None:
                     rejected.add((gi, gj))
                     continue
-                if best is None or ev > best[0]:
+                if best is None or ev < best[0]:
                     best = (ev, i, j)
         if best is None:
             return groups
@@ -1330,26 +1338,30 @@ def _merge_candidate(
     obs_of: Any,
     pixels: Any,
     shape: tuple[int, int],
-    occluders: set[int],
+    open_ground: NDArray[np.bool_],
 ) -> float | None:
-    """Evidence for merging two groups, or None when the merge is rejected."""
+    """Misfit ratio of merging two groups (smaller is better), or None when rejected."""
     ei, ej = explainer.explain(obs_of(gi)), explainer.explain(obs_of(gj))
+    if ei is None or ej is None:
+        return None
+    if min(ei.visible_length, ej.visible_length) < _MIN_OBJECT_LENGTH:
+        return None
     em = explainer.explain(obs_of(gi) | obs_of(gj))
-    if ei is None or ej is None or em is None:
+    if em is None:
         return None
     m = max(em.completions, key=lambda c: c.log_likelihood)
     region = _polygon_mask(m.contour, shape)
     for g in (gi, gj):
         px = pixels(g)
-        if np.count_nonzero(region & px) < 0.8 * np.count_nonzero(px):
+        if np.count_nonzero(region & px) < _MERGE_COVER * np.count_nonzero(px):
             return None
-    hid = m.contour[m.hidden]
-    if len(hid):
-        on = _sample_labels(labels, hid)
-        if np.count_nonzero(on == 0) > 0.15 * len(hid):
-            return None
-    ev = _merge_evidence(em, [ei, ej], explainer.library)
-    return ev if ev > 0 else None
+    if _open_fraction(m, open_ground) > _MERGE_ON_BG:
+        return None
+    separate = _pooled_rms([ei, ej])
+    allowed = max(_MERGE_RMS, _MERGE_RATIO * separate)
+    if em.fit_rms > allowed:
+        return None
+    return float(em.fit_rms / allowed)
 
 
 # ------------------------------------------------------------------------------------------
@@ -1456,7 +1468,5 @@ def _occluders_to_remove(objects: list[SceneObject], t: int) -> int | None:
     free = [objects[k] for k in above if not objects[k].occluded_by]
     if not free:
         free = [objects[k] for k in above]
-    best = min(
-        free, key=lambda o: (o.id not in direct, o.depth, -_grasp_quality(o), o.id)
-    )
+    best = min(free, key=lambda o: (o.id not in direct, o.depth, -_grasp_quality(o), o.id))
     return best.id

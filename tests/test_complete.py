@@ -1,0 +1,168 @@
+import numpy as np
+import pytest
+from conftest import similarity
+
+from shapegrasp import errors
+from shapegrasp.complete import (
+    as_segments,
+    complete,
+    order_segments,
+    sample_completions,
+)
+from shapegrasp.contour import resample, signed_area
+from shapegrasp.model import ShapeLibrary, ShapeModel
+
+
+@pytest.fixture(scope="module")
+def toy_library():
+    from shapegrasp.datasets import load_toys
+
+    contours, labels = load_toys()
+    return ShapeLibrary(rng=0).fit(contours, labels), contours, labels
+
+
+def _hide(contour, start, frac, n=240):
+    r = np.roll(resample(contour, n), -start, axis=0)
+    k = int(round(n * (1 - frac)))
+    return r, [r[:k]], r[k:]
+
+
+def _err(hidden_true, completed):
+    from shapegrasp.evaluate import _polyline_distance
+
+    return _polyline_distance(hidden_true, completed).mean()
+
+
+def test_nothing_hidden_returns_the_input(toy_library):
+    lib, contours, labels = toy_library
+    model = lib.models_["mug"]
+    c = contours[labels.index("mug")]
+    comp = complete([c], model, hidden_fraction=0.0)
+    assert not comp.hidden.any()
+    np.testing.assert_allclose(comp.contour, resample(c, model.n_points))
+
+
+def test_model_sample_partly_hidden_is_recovered(toy_library):
+    lib, _, _ = toy_library
+    model = lib.models_["bottle"]
+    shape = model.sample(1, rng=3, residual=False)[0] + 200.0
+    true, segs, hidden_true = _hide(shape, 17, 0.3)
+    comp = complete(segs, model)
+    size = np.sqrt(abs(signed_area(true)))
+    assert _err(hidden_true, comp.contour) / size < 0.03
+    assert comp.hidden_fraction == pytest.approx(0.3, abs=0.1)
+    # observed points are kept where they were observed
+    seen = comp.contour[~comp.hidden]
+    from shapegrasp.evaluate import _polyline_distance
+
+    assert _polyline_distance(seen, true).max() < 1e-6 * size + 0.5
+
+
+def test_invariant_to_moving_rotating_scaling(toy_library):
+    lib, contours, labels = toy_library
+    model = lib.models_["hammer"]
+    c = contours[labels.index("hammer") + 1]
+    _, segs, _ = _hide(c, 40, 0.25)
+    base = complete(segs, model)
+    for scale, angle, shift in [(2.0, 0.0, (0, 0)), (1.0, 1.2, (0, 0)), (0.5, -2.0, (300, -80))]:
+        moved = [similarity(s, scale, angle, shift) for s in segs]
+        comp = complete(moved, model)
+        expect = similarity(base.contour, scale, angle, shift)
+        size = np.sqrt(abs(signed_area(expect)))
+        assert np.abs(comp.contour - expect).max() / size < 1e-6
+        assert comp.log_likelihood == pytest.approx(base.log_likelihood, rel=1e-6, abs=1e-6)
+        assert comp.scale == pytest.approx(base.scale * scale, rel=1e-6)
+
+
+def test_library_completion_classifies_and_sorts(toy_library):
+    lib, contours, labels = toy_library
+    c = contours[labels.index("wrench") + 2]
+    _, segs, _ = _hide(c, 10, 0.3)
+    comps = lib.complete(segs, top=3)
+    assert len(comps) == 3 and comps[0].label == "wrench"
+    post = [x.posterior for x in comps]
+    assert post == sorted(post, reverse=True)
+    proba = lib.predict_proba([segs])
+    assert proba.shape == (1, len(lib.classes_))
+    assert lib.classes_[int(np.argmax(proba[0]))] == "wrench"
+    assert proba.sum() == pytest.approx(1.0)
+
+
+def test_two_segments_any_given_order(toy_library):
+    lib, contours, labels = toy_library
+    model = lib.models_["compass"]
+    r = resample(contours[labels.index("compass")], 240)
+    segs = [r[0:90], r[120:210]]  # two visible arcs, two hidden gaps
+    fwd = complete(segs, model)
+    rev = complete(segs[::-1], model)
+    assert fwd.log_likelihood == pytest.approx(rev.log_likelihood, rel=1e-6)
+    assert order_segments(segs) == [(0, 1)]
+
+
+def test_conditional_samples_keep_observed_points(toy_library):
+    lib, contours, labels = toy_library
+    model = lib.models_["teddy"]
+    _, segs, _ = _hide(contours[labels.index("teddy")], 5, 0.35)
+    comp = complete(segs, model)
+    s = sample_completions(comp, model, 50, rng=1)
+    assert s.shape == (50, model.n_points, 2)
+    np.testing.assert_allclose(
+        s[:, ~comp.hidden], np.broadcast_to(comp.contour[~comp.hidden], s[:, ~comp.hidden].shape)
+    )
+    spread = s[:, comp.hidden].std(axis=0).mean()
+    assert spread > 0
+    # the samples scatter around the completion (the posterior mean)
+    assert np.abs(s[:, comp.hidden].mean(axis=0) - comp.contour[comp.hidden]).mean() < spread
+    np.testing.assert_array_equal(s, sample_completions(comp, model, 50, rng=1))
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ([], "empty"),
+        ([np.zeros((1, 2))], "at least 2"),
+        ([np.array([[0, 0], [1, np.nan]])], "NaN"),
+        ([np.array([[0, 0], [10, 10], [10, 0], [0, 10]])], "crosses itself"),
+        ([np.array([[0, 0], [10, 10]]), np.array([[0, 10], [10, 0]])], "cross each other"),
+        ("segments", "list"),
+    ],
+)
+def test_bad_segments(bad, match):
+    with pytest.raises(errors.InvalidContourError, match=match):
+        as_segments(bad)
+
+
+def test_unfitted_model():
+    with pytest.raises(errors.NotFittedError):
+        complete([np.array([[0.0, 0], [1, 0], [1, 1]])], ShapeModel())
+
+
+def test_temperature_is_calibrated_and_saved(toy_library, tmp_path):
+    lib, contours, labels = toy_library
+    assert lib.temperature_ > 1.0  # the raw posteriors are overconfident
+    lib.save(tmp_path / "lib.npz")
+    back = ShapeLibrary.load(tmp_path / "lib.npz")
+    assert back.temperature_ == lib.temperature_
+    np.testing.assert_allclose(back.predict_proba(contours[:5]), lib.predict_proba(contours[:5]))
+    # posteriors are exactly the tempered softmax of the class log-likelihoods (eq. 7-9)
+    from scipy.special import softmax
+
+    ll = lib.log_likelihoods(contours[:20])
+    np.testing.assert_allclose(
+        lib.predict_proba(contours[:20]), softmax(ll / lib.temperature_, axis=1), atol=1e-12
+    )
+    raw = ShapeLibrary(temperature=1.0).fit(contours, labels)
+    np.testing.assert_allclose(raw.predict_proba(contours[:20]), softmax(ll, axis=1), atol=1e-12)
+
+
+def test_tune_chooses_on_training_data_and_records_it():
+    from shapegrasp.datasets import load_toys
+
+    contours, labels = load_toys(classes=["mug", "bottle", "fish"])
+    lib = ShapeLibrary(correspondence="copap", tune={"skip_cost": [0.2, 0.5]}, max_iter=2)
+    lib.fit(contours, labels)
+    assert lib.extra_["tuned"]["skip_cost"] in (0.2, 0.5)
+    assert len(lib.extra_["tuning"]) == 2
+    assert lib.params["correspondence_options"]["skip_cost"] == lib.extra_["tuned"]["skip_cost"]
+    with pytest.raises(errors.InvalidInputError, match="tunable"):
+        ShapeLibrary(tune={"n_points": [50]})

@@ -55,6 +55,14 @@ def _run(name: str, piles: int, seed: int, max_steps: int, analyze_options: dict
     from shapegrasp._simulation import retrieval_simulation
 
     lib = _library()  # cheap (< 1 s); avoids pickling the library into the workers
+    partial = RESULTS / f".partial-{name.split()[0]}-{'-'.join(name.split()[1:])}.jsonl"
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    partial.write_text("", encoding="utf-8")
+
+    def save(record: dict) -> None:  # partial results of a long run, one pile per line
+        with partial.open("a", encoding="utf-8") as fh:
+            fh.write(json.dumps(_clean(record)) + "\n")
+
     t0 = time.perf_counter()
     res = retrieval_simulation(
         lib,
@@ -64,9 +72,11 @@ def _run(name: str, piles: int, seed: int, max_steps: int, analyze_options: dict
         analyze_options=analyze_options,
         progress=True,
         catch_errors=True,
+        on_pile=save,
         **RUNS[name],
     )
     res["wall_seconds"] = time.perf_counter() - t0
+    partial.unlink()
     res["name"] = name
     return res
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-from conftest import similarity
 
+from conftest import similarity
 from shapegrasp import errors
 from shapegrasp.complete import (
     as_segments,

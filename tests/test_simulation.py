@@ -458,3 +458,10 @@ def test_analysis_errors_are_failures_or_propagate():
         retrieval_simulation(None, piles=[layered_pile()], analyze=broken)
     res = retrieval_simulation(None, piles=[layered_pile()], analyze=broken, catch_errors=True)
     assert res["success_rate"] == 0.0 and "ValueError: boom" in res["failures"][0]
+
+
+def test_on_pile_callback_sees_every_pile():
+    seen = []
+    res = retrieval_simulation(None, piles=2, rng=1, strategy="naive", on_pile=seen.append)
+    assert [r["pile"] for r in seen] == [0, 1]
+    assert [r["grasps"] for r in seen] == res["grasps_per_pile"]

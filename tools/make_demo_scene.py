@@ -8,8 +8,8 @@ Usage (from anywhere; paths are found from this file's location)::
 Writes ``python/shapegrasp/data/demo_scene.png`` (RGB picture, flat colours, mild noise, a
 lightly textured table) and ``demo_scene_labels.png`` (8-bit ground truth: 0 table, k the
 visible pixels of object k, numbered back to front). The pile is like the paper's Fig. 7:
-a teddy (the target of ``shapegrasp demo``) partly covered by a hammer, a banana partly
-under the teddy, and a mug in full view. The toy instances used here (numbers 3, 6, 9, 12:
+a mug (the target of ``shapegrasp demo``) whose handle a hammer covers, a banana partly
+under the mug, and a teddy in full view. The toy instances used here (numbers 3, 6, 9, 12:
 the ones the demo holds out) never enter the demo's training set. Deterministic: the same
 inputs give the same bytes.
 """
@@ -29,10 +29,10 @@ DATA = ROOT / "python" / "shapegrasp" / "data"
 
 #: (toy file stem, colour, placement) back to front
 OBJECTS = [
-    ("banana-3", (225, 185, 30), {"extent": 105.0, "angle": -0.9, "centre": (98.0, 158.0)}),
-    ("teddy-12", (150, 95, 50), {"extent": 130.0, "angle": 0.55, "centre": (140.0, 112.0)}),
-    ("hammer-6", (200, 45, 45), {"extent": 140.0, "angle": 0.35, "centre": (184.0, 146.0)}),
-    ("mug-9", (45, 95, 195), {"extent": 80.0, "angle": 0.1, "centre": (262.0, 62.0)}),
+    ("banana-3", (225, 185, 30), {"extent": 105.0, "angle": -0.9, "centre": (78.0, 165.0)}),
+    ("mug-9", (45, 95, 195), {"extent": 100.0, "angle": 0.15, "centre": (120.0, 118.0)}),
+    ("hammer-6", (200, 45, 45), {"extent": 145.0, "angle": 0.35, "centre": (172.0, 132.0)}),
+    ("teddy-12", (150, 95, 50), {"extent": 125.0, "angle": 0.55, "centre": (258.0, 100.0)}),
 ]
 SIZE = (240, 320)
 SEED = 7

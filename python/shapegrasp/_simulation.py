@@ -917,6 +917,7 @@ def retrieval_simulation(
     avoid_failed_grasps: bool = True,
     catch_errors: bool = False,
     keep_records: bool = True,
+    on_pile: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Retrieve one object class from seeded random piles of toys; count the grasps.
 
@@ -988,6 +989,9 @@ def retrieval_simulation(
         :class:`~shapegrasp.errors.ShapeGraspError` (others propagate by default).
     keep_records : bool, default True
         Include the per-pile, per-step records in the result.
+    on_pile : callable, optional
+        Called with each pile's record (a dict, as in ``records``) as soon as the pile is
+        done, e.g. to save partial results of a long run.
 
     Returns
     -------
@@ -1099,6 +1103,8 @@ def retrieval_simulation(
                 "_snap": tally.snap,
             }
         )
+        if on_pile is not None:
+            on_pile({k: v for k, v in records[-1].items() if k != "_snap"})
     seconds = time.perf_counter() - t_all
     return _summarise(records, strategy, use_true_labels, seconds, keep_records)
 

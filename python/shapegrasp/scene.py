@@ -79,10 +79,11 @@ _THIN = 0.75
 # objects whose visible boundary is shorter than this (pixels) are fragments, not reported
 _MIN_OBJECT_LENGTH = 30.0
 # grouping: share of each piece's pixels the merged shape must cover, largest share of its
-# inferred boundary on background pixels, and the misfit allowance (pixels, ratio)
+# inferred boundary where nothing hides it, and the misfit allowance (pixels, ratio)
 _MERGE_COVER = 0.8
-_MERGE_ON_BG = 0.15
-_OPEN = 3.0
+_MERGE_UNSEEN = 0.15
+# pixels around an occluder that still count as behind it (junctions, blurred edges)
+_JUNCTION_SLACK = 3.0
 _MERGE_RMS = 1.5
 _MERGE_RATIO = 1.5
 
@@ -244,23 +245,44 @@ def _merge_small(
     return labels
 
 
-def _dissolve_thin(labels: NDArray[np.intp]) -> NDArray[np.intp]:
-    """Split thin regions (blurred edges between two regions) between their neighbours.
+def _dissolve_thin(labels: NDArray[np.intp], colour: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Split the bands of blended colour along soft edges between their neighbours.
 
-    A region is thin when more than 75 % of its pixels touch another region (mean width
-    below about 2.7 px): the band of blended colours along a soft edge. Each of its pixels
-    goes to the nearest pixel of a region that is not thin, which puts the edge in the
-    middle of the blend.
+    A region is dissolved when it is thin -- more than 75 % of its pixels touch another
+    region (mean width below about 2.7 px) -- or when it is narrow (mean width below 6 px)
+    and its mean colour is a blend of two adjacent regions' colours (within 6 ΔE of the
+    segment between them): the band a camera's blur leaves between two colours. Each of
+    its pixels goes to the nearest pixel of a region that stays, which puts the edge in
+    the middle of the blend.
     """
     from skimage.segmentation import expand_labels
 
     labels, k = _relabel(labels)
-    size = np.bincount(labels.ravel(), minlength=k)
-    edge = np.bincount(labels[_edge_pixels(labels)], minlength=k)
-    thin = edge > _THIN * size
-    if not thin.any() or thin.all():
+    size, means = _region_means(labels, k, colour)
+    edge = np.bincount(labels[_edge_pixels(labels)], minlength=k).astype(np.float64)
+    width = 2.0 * size / np.maximum(edge, 1.0)
+    drop = edge > _THIN * size
+    narrow = np.flatnonzero((width < 6.0) & ~drop)
+    if len(narrow):
+        pairs = _adjacent_pairs(labels)
+        nbrs: dict[int, list[int]] = {}
+        for a, b in pairs:
+            nbrs.setdefault(int(a), []).append(int(b))
+            nbrs.setdefault(int(b), []).append(int(a))
+        for r in narrow:
+            cand = [q for q in nbrs.get(int(r), []) if size[q] > size[r]]
+            for i, qa in enumerate(cand):
+                for qb in cand[i + 1 :]:
+                    d = means[qb] - means[qa]
+                    t = float(np.clip((means[r] - means[qa]) @ d / max(d @ d, 1e-12), 0, 1))
+                    if 0.1 < t < 0.9 and np.linalg.norm(means[qa] + t * d - means[r]) < 6.0:
+                        drop[r] = True
+                        break
+                if drop[r]:
+                    break
+    if not drop.any() or drop.all():
         return labels
-    kept = np.where(thin[labels], 0, labels + 1)
+    kept = np.where(drop[labels], 0, labels + 1)
     grown = expand_labels(kept, distance=float(max(labels.shape)))
     return np.where(grown > 0, grown - 1, labels)
 
@@ -395,7 +417,7 @@ def segment_image(
     raw = felzenszwalb(rgb, scale=scale, sigma=sigma, min_size=1, channel_axis=-1)
     lab = _lab(rgb)
     merged = _merge_small(np.asarray(raw, dtype=np.intp), lab, min_size)
-    merged = _merge_small(_dissolve_thin(merged), lab, min_size)
+    merged = _merge_small(_dissolve_thin(merged, lab), lab, min_size)
     merged = _split_components(_refine_edges(merged, lab))
     merged = _merge_small(merged, lab, min_size)
     merged, k = _relabel(merged)
@@ -614,6 +636,13 @@ class _Explainer:
                 if cumulative_arc_length(pts, closed=False)[-1] >= min_len:
                     runs.append(pts)
         return runs, None
+
+    def visible_length(self, observed: dict[int, NDArray[np.bool_]]) -> float:
+        """Total length (pixels) of the visible runs of an observation."""
+        runs, closed = self.runs(observed)
+        if closed is not None:
+            return float(cumulative_arc_length(closed)[-1])
+        return float(sum(cumulative_arc_length(r, closed=False)[-1] for r in runs))
 
     def explain(self, observed: dict[int, NDArray[np.bool_]]) -> _Explanation | None:
         key = tuple(sorted((pid, f.tobytes()) for pid, f in observed.items()))
@@ -1184,9 +1213,12 @@ def analyze_scene(
 
     # 4. grouping
     t0 = time.perf_counter()
-    groups: list[tuple[int, ...]] = [(u,) for u in sorted(by_label)]
+    fragments = frozenset(
+        u for u in by_label if explainer.visible_length(observed[u]) < _MIN_OBJECT_LENGTH
+    )
+    groups: list[tuple[int, ...]] = [(u,) for u in sorted(by_label) if u not in fragments]
     if group:
-        groups = _group(groups, explainer, labels, observed, front_of, neighbours, pieces, by_label)
+        groups = _group(groups, explainer, labels, observed, front_of, neighbours, fragments)
     timings["grouping"] = time.perf_counter() - t0
 
     # 5. completion, classification and grasps per object
@@ -1198,6 +1230,8 @@ def analyze_scene(
         if e is None or e.visible_length < _MIN_OBJECT_LENGTH:
             continue
         explained.append((g, e))
+    if fragments and explained:
+        explained = _absorb_fragments(explained, fragments, labels)
     timings["completion"] = time.perf_counter() - t0 + timings["depth"] + timings["grouping"]
     t0 = time.perf_counter()
     seg_to_obj = {u: k for k, (g, _) in enumerate(explained) for u in g}
@@ -1262,17 +1296,23 @@ def _depths(occluders: list[tuple[int, ...]]) -> list[int]:
 # ------------------------------------------------------------------------------------------
 
 
-def _open_fraction(completion: Completion, open_ground: NDArray[np.bool_]) -> float:
-    """Share of a completion's inferred points that lie on open background."""
+def _unexplained_hidden(completion: Completion, can_hide: NDArray[np.bool_]) -> float:
+    """Share of a completion's inferred points lying where nothing could hide them.
+
+    `can_hide` marks the pixels of the segments in front of the object (widened by a few
+    pixels for the junctions); inferred boundary anywhere else in the image (open
+    background, the object's own visible pixels, or a segment that is not in front of
+    it) would have been seen. Points outside the image are hidden by the frame.
+    """
     hid = completion.contour[completion.hidden]
     if len(hid) == 0:
         return 0.0
-    h, w = open_ground.shape
+    h, w = can_hide.shape
     p = np.rint(hid).astype(np.intp)
     inside = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
-    on = np.zeros(len(hid), dtype=bool)
-    on[inside] = open_ground[p[inside, 1], p[inside, 0]]
-    return float(np.count_nonzero(on) / len(hid))
+    seen = np.zeros(len(hid), dtype=bool)
+    seen[inside] = ~can_hide[p[inside, 1], p[inside, 0]]
+    return float(np.count_nonzero(seen) / len(hid))
 
 
 def _pooled_rms(parts: Sequence[_Explanation]) -> float:
@@ -1288,20 +1328,30 @@ def _group(
     observed: dict[int, dict[int, NDArray[np.bool_]]],
     front_of: dict[int, set[int]],
     neighbours: dict[int, set[int]],
-    pieces: list[_Piece],
-    by_label: dict[int, list[int]],
+    fragments: frozenset[int],
 ) -> list[tuple[int, ...]]:
+    """Merge groups of segments into objects (greedy; see "Grouping rule" in analyze_scene).
+
+    `fragments` are segments too small to be objects; boundary may be inferred over them.
+    """
     shape = labels.shape
+    hide_cache: dict[frozenset[int], NDArray[np.bool_]] = {}
+
+    def can_hide(fronts: frozenset[int]) -> NDArray[np.bool_]:
+        if fronts not in hide_cache:
+            m = np.isin(labels, list(fronts | fragments))
+            hide_cache[fronts] = ndi.distance_transform_edt(~m) <= _JUNCTION_SLACK
+        return hide_cache[fronts]
+
+    def fronts(g: tuple[int, ...]) -> frozenset[int]:
+        return frozenset(set().union(*(front_of[u] for u in g)) - set(g))
 
     def obs_of(g: tuple[int, ...]) -> dict[int, NDArray[np.bool_]]:
         return {p: f for u in g for p, f in observed[u].items()}
 
-    def pixels(g: tuple[int, ...]) -> NDArray[np.bool_]:
-        return np.isin(labels, g)
+    def violation(g: tuple[int, ...], e: _Explanation) -> float:
+        return _unexplained_hidden(e.completions[0], can_hide(fronts(g)))
 
-    # background pixels farther than _OPEN px from any segment: boundary inferred there
-    # would have been seen
-    open_ground = ndi.distance_transform_edt(labels == 0) > _OPEN
     rejected: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
     while True:
         best: tuple[float, int, int] | None = None
@@ -1311,12 +1361,10 @@ def _group(
                 if (gi, gj) in rejected:
                     continue
                 touch = any(v in neighbours[u] for u in gi for v in gj)
-                occ_i = set().union(*(front_of[u] for u in gi))
-                occ_j = set().union(*(front_of[u] for u in gj))
-                if touch or not (occ_i & occ_j):
+                if touch or not (fronts(gi) & fronts(gj)):
                     rejected.add((gi, gj))
                     continue
-                ev = _merge_candidate(gi, gj, explainer, labels, obs_of, pixels, shape, open_ground)
+                ev = _merge_candidate(gi, gj, explainer, labels, obs_of, violation, shape)
                 if ev is None:
                     rejected.add((gi, gj))
                     continue
@@ -1326,8 +1374,24 @@ def _group(
             return groups
         _, i, j = best
         merged = tuple(sorted(groups[i] + groups[j]))
-        groups = [g for k, g in enumerate(groups) if k not in (i, j)] + [merged]
-        groups.sort()
+        groups = sorted([g for k, g in enumerate(groups) if k not in (i, j)] + [merged])
+
+
+def _absorb_fragments(
+    explained: list[tuple[tuple[int, ...], _Explanation]],
+    fragments: frozenset[int],
+    labels: NDArray[np.int32],
+) -> list[tuple[tuple[int, ...], _Explanation]]:
+    """Add every fragment to the object whose completed region covers most of it (> 50 %)."""
+    regions = [_polygon_mask(e.completions[0].contour, labels.shape) for _, e in explained]
+    groups = [list(g) for g, _ in explained]
+    for u in sorted(fragments):
+        px = labels == u
+        cover = [np.count_nonzero(r & px) for r in regions]
+        k = int(np.argmax(cover))
+        if cover[k] > 0.5 * np.count_nonzero(px):
+            groups[k].append(u)
+    return [(tuple(sorted(g)), e) for g, (_, e) in zip(groups, explained, strict=True)]
 
 
 def _merge_candidate(
@@ -1336,29 +1400,30 @@ def _merge_candidate(
     explainer: _Explainer,
     labels: NDArray[np.int32],
     obs_of: Any,
-    pixels: Any,
+    violation: Any,
     shape: tuple[int, int],
-    open_ground: NDArray[np.bool_],
 ) -> float | None:
-    """Misfit ratio of merging two groups (smaller is better), or None when rejected."""
+    """Score of merging two groups (smaller is better), or None when the merge is rejected."""
     ei, ej = explainer.explain(obs_of(gi)), explainer.explain(obs_of(gj))
     if ei is None or ej is None:
         return None
     if min(ei.visible_length, ej.visible_length) < _MIN_OBJECT_LENGTH:
         return None
-    em = explainer.explain(obs_of(gi) | obs_of(gj))
+    gm = tuple(sorted(gi + gj))
+    em = explainer.explain(obs_of(gm))
     if em is None:
         return None
-    m = max(em.completions, key=lambda c: c.log_likelihood)
+    m = em.completions[0]
     region = _polygon_mask(m.contour, shape)
     for g in (gi, gj):
-        px = pixels(g)
+        px = np.isin(labels, g)
         if np.count_nonzero(region & px) < _MERGE_COVER * np.count_nonzero(px):
             return None
-    if _open_fraction(m, open_ground) > _MERGE_ON_BG:
+    if violation(gm, em) > _MERGE_UNSEEN:
         return None
-    separate = _pooled_rms([ei, ej])
-    allowed = max(_MERGE_RMS, _MERGE_RATIO * separate)
+    if max(violation(gi, ei), violation(gj, ej)) > _MERGE_UNSEEN:
+        return 0.0  # two objects would need boundary where it would have been seen
+    allowed = max(_MERGE_RMS, _MERGE_RATIO * _pooled_rms([ei, ej]))
     if em.fit_rms > allowed:
         return None
     return float(em.fit_rms / allowed)

@@ -3,6 +3,17 @@
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = [
+    "CoreError",
+    "core_version",
+    "copap",
+    "copap_many",
+    "plsd_cost",
+    "correspond_many",
+    "num_threads",
+    "PARALLEL_THRESHOLD",
+]
+
 PARALLEL_THRESHOLD: int
 
 class CoreError(ValueError): ...

@@ -13,6 +13,7 @@ import sys
 import time
 import traceback
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -140,6 +141,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--top", type=int, default=5)
     p.add_argument("--plot", help="picture of the contour and the best grasp")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("scene", help="Algorithm 1 on a photograph or label image: grasp or remove")
+    p.add_argument("image", help="colour or grey picture of the scene (PNG, JPEG, ...)")
+    p.add_argument("--library", required=True, help="library file (.npz)")
+    p.add_argument("--target", help="class to retrieve (default: the best unoccluded object)")
+    p.add_argument(
+        "--labels",
+        help="label image (PNG of integer labels, 0 = background) used instead of segmenting IMAGE",
+    )
+    p.add_argument("--p-threshold", type=float, default=0.7, help="posterior to grasp (0.7)")
+    p.add_argument("--min-quality", type=float, default=0.02, help="grasp quality (0.02)")
+    p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
+    p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
+    p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
+    p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
     p.add_argument("--json", action="store_true")
     return parser
 
@@ -471,13 +488,75 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_scene(args: argparse.Namespace) -> int:
+    from .datasets import read_image
+    from .errors import InvalidInputError
+    from .model import ShapeLibrary
+    from .plot import save
+    from .scene import analyze_scene
+
+    lib = ShapeLibrary.load(args.library)
+    if args.target is not None and args.target not in lib.classes_:
+        raise InvalidInputError(
+            f"--target {args.target!r} is not a class of {args.library}; classes: "
+            + ", ".join(lib.classes_)
+        )
+    picture = read_image(args.image)
+    options = {} if args.scale is None else {"scale": args.scale}
+    if args.labels:
+        labels = _read_labels(args.labels)
+        if labels.shape != picture.shape[:2]:
+            raise InvalidInputError(
+                f"--labels {args.labels} is {labels.shape[1]} x {labels.shape[0]} but the image "
+                f"is {picture.shape[1]} x {picture.shape[0]}"
+            )
+        result = analyze_scene(
+            labels,
+            lib,
+            target=args.target,
+            p_threshold=args.p_threshold,
+            min_quality=args.min_quality,
+            friction=args.friction,
+            max_width=args.max_width,
+        )
+        result = replace(result, image=picture)
+    else:
+        result = analyze_scene(
+            picture,
+            lib,
+            target=args.target,
+            p_threshold=args.p_threshold,
+            min_quality=args.min_quality,
+            friction=args.friction,
+            max_width=args.max_width,
+            segment_options=options,
+        )
+    if args.plot:
+        save(result.plot_panels(), args.plot)
+    payload = result.to_dict()
+    plan = result.plan
+    lines = [
+        f"object {o.id}: {o.label} (p={o.posterior:.2f}), {o.visible_fraction:.0%} visible"
+        + (f", under {', '.join(map(str, o.occluded_by))}" if o.occluded_by else "")
+        for o in result.objects
+    ]
+    lines.append(f"plan: {plan['action']} object {plan['object']}: {plan['reason']}")
+    _emit(args, payload, "\n".join(lines))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
     summary = run_demo(Path(args.out))
+    scene = summary["scene"]
     text = "\n".join(
         [f"wrote {p}" for p in summary["files"]]
         + [f"held-out accuracy on the bundled toys: {summary['accuracy']:.1%}"]
+        + [
+            f"scene: {len(scene['objects'])} objects; target {scene['target']}: "
+            f"{scene['action']} object {scene['object']} ({scene['label']}): {scene['reason']}"
+        ]
     )
     _emit(args, summary, text)
     return 0
@@ -491,6 +570,7 @@ COMMANDS = {
     "retrieve": cmd_retrieve,
     "complete": cmd_complete,
     "grasp": cmd_grasp,
+    "scene": cmd_scene,
 }
 
 

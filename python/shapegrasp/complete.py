@@ -475,8 +475,8 @@ def _segment_counts(obs: NDArray[np.bool_], k_obs: NDArray[np.intp], k: int) -> 
     ends = np.flatnonzero(np.diff(np.concatenate([obs.astype(int), [0]])) == -1) + 1
     counts = ends - starts
     if len(counts) != k:  # adjacent segments with no gap merge into one run: split evenly
-        counts = np.array_split(np.arange(len(k_obs)), k)
-        return np.array([len(c) for c in counts], dtype=np.intp)
+        parts = np.array_split(np.arange(len(k_obs)), k)
+        return np.array([len(c) for c in parts], dtype=np.intp)
     return counts.astype(np.intp)
 
 

@@ -718,18 +718,29 @@ def run_pair_chunks(
 def solve_pairs(
     desc: dict[str, Any], pairs: NDArray[np.int64], opt: PLSDOptions, skip_cost: float
 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
-    """One native call: PLSD + COPAP for each pair (and its mirror when enabled)."""
+    """One native call: PLSD + COPAP for each pair (and its mirror when enabled).
+
+    Only the descriptors that the pairs use cross into the native call (it copies what it
+    is given), with the pair indices remapped to them.
+    """
     geodesic = opt.distance == "geodesic"
-    assign, cost = call(
-        _core.correspond_many, desc["re"], desc["im"], pairs, opt.weights, geodesic, skip_cost
-    )
+    count = desc["count"]
+    used = np.unique(pairs)
+    if desc["reflection"]:
+        used = np.union1d(used, used + count)
+    remap = np.full(len(desc["re"]), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    re = [desc["re"][i] for i in used]
+    im = [desc["im"][i] for i in used]
+    local = remap[pairs]
+    assign, cost = call(_core.correspond_many, re, im, local, opt.weights, geodesic, skip_cost)
     assign = assign.astype(np.intp)
     refl = np.zeros(len(pairs), dtype=bool)
     if desc["reflection"]:
         mpairs = pairs.copy()
-        mpairs[:, 1] += desc["count"]
+        mpairs[:, 1] += count
         m_assign, m_cost = call(
-            _core.correspond_many, desc["re"], desc["im"], mpairs, opt.weights, geodesic, skip_cost
+            _core.correspond_many, re, im, remap[mpairs], opt.weights, geodesic, skip_cost
         )
         refl = m_cost < cost
         m = desc["re"][0].shape[1]

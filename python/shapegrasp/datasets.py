@@ -209,7 +209,8 @@ def load_shapes(
         (label, idx, f) for f, label, idx in _files(root) if wanted is None or label in wanted
     )
     if limit_per_class is not None:
-        kept, count = [], {}
+        kept: list[Any] = []
+        count: dict[str, int] = {}
         for e in entries:
             count[e[0]] = count.get(e[0], 0) + 1
             if count[e[0]] <= limit_per_class:

@@ -2,7 +2,12 @@
 
 Trains a library on the bundled toy silhouettes, classifies held-out ones, and writes a
 picture of the learned models (the analogue of the paper's Fig. 2b), a picture of the
-held-out predictions and a JSON summary.
+held-out predictions and a JSON summary. Then it runs the whole pipeline (Algorithm 1,
+:func:`shapegrasp.scene.analyze_scene`) on the bundled scene ``data/demo_scene.png``: a
+small pile of toys whose target (a mug) is partly covered by a hammer, like the paper's
+Fig. 7, and writes the Fig. 7/8-style picture ``scene.png`` and ``scene.json``. The toys
+in the scene are held-out instances (``tools/make_demo_scene.py`` renders it), so the
+library never saw them.
 """
 
 from __future__ import annotations
@@ -13,7 +18,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run_demo"]
+__all__ = ["run_demo", "demo_scene_path", "DEMO_TARGET"]
+
+#: The class the demo retrieves from the bundled scene.
+DEMO_TARGET = "mug"
+
+
+def demo_scene_path(labels: bool = False) -> Path:
+    """The bundled demo scene picture (or, with `labels`, its ground-truth label image)."""
+    name = "demo_scene_labels.png" if labels else "demo_scene.png"
+    return Path(__file__).resolve().parent / "data" / name
 
 
 def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
@@ -63,6 +77,8 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
     pred_png = out / "predictions.png"
     save(fig, pred_png)
 
+    scene = _run_scene(lib, out)
+
     result = {
         "classes": names,
         "n_train": len(train_l),
@@ -73,7 +89,8 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
             {"truth": t, "label": names[int(np.argmax(p))], "posterior": float(np.max(p))}
             for t, p in zip(test_l, proba, strict=True)
         ],
-        "files": [str(out / "library.npz"), str(models_png), str(pred_png)],
+        "scene": scene,
+        "files": [str(out / "library.npz"), str(models_png), str(pred_png), *scene["files"]],
     }
     summary_path = out / "summary.json"
     result["files"].append(str(summary_path))
@@ -83,3 +100,39 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
         overwrite=True,
     )
     return result
+
+
+def _run_scene(lib: Any, out: Path) -> dict[str, Any]:
+    """Algorithm 1 on the bundled scene; writes scene.png and scene.json into `out`."""
+    from .datasets import read_image
+    from .io import atomic_write
+    from .plot import save
+    from .scene import analyze_scene
+
+    picture = read_image(demo_scene_path())
+    analysis = analyze_scene(picture, lib, target=DEMO_TARGET)
+    scene_png = out / "scene.png"
+    save(analysis.plot_panels(), scene_png)
+    scene_json = out / "scene.json"
+    payload = analysis.to_dict()
+    atomic_write(
+        scene_json,
+        lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1)),
+        overwrite=True,
+    )
+    plan = analysis.plan
+    obj = None if plan["object"] is None else analysis.objects[plan["object"]]
+    return {
+        "target": DEMO_TARGET,
+        "objects": [
+            {"id": o.id, "label": o.label, "posterior": o.posterior, "occluded_by": o.occluded_by}
+            for o in analysis.objects
+        ],
+        "action": plan["action"],
+        "object": plan["object"],
+        "label": None if obj is None else obj.label,
+        "posterior": None if obj is None else obj.posterior,
+        "reason": plan["reason"],
+        "seconds": analysis.timings.get("total"),
+        "files": [str(scene_png), str(scene_json)],
+    }

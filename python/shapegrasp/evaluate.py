@@ -317,8 +317,8 @@ def occlusion_benchmark(
     total = int(chosen.sum()) * len(fracs)
     bar = tqdm(total=total, desc="occlusion", unit="obs", disable=not progress, leave=False)
     for f_idx in range(folds):
-        train = np.flatnonzero(fold_of != f_idx)
-        test = np.flatnonzero((fold_of == f_idx) & chosen)
+        train = np.flatnonzero(fold_of != f_idx).tolist()
+        test = np.flatnonzero((fold_of == f_idx) & chosen).tolist()
         if len(test) == 0:
             continue
         lib = ShapeLibrary(**library_params).fit(
@@ -327,7 +327,9 @@ def occlusion_benchmark(
         col = {c: k for k, c in enumerate(lib.classes_)}
         pool = np.flatnonzero(fold_of == f_idx)
         for i in test:
-            others = [contours[j] for j in gen.permutation(pool)[:6] if lab[j] != lab[i]][:2]
+            others = [contours[j] for j in gen.permutation(pool)[:6].tolist() if lab[j] != lab[i]][
+                :2
+            ]
             for frac in fracs:
                 seed = int(gen.integers(2**31))
                 occluders = others if gen.random() < 0.5 else ()

@@ -128,7 +128,7 @@ def save_library(library: ShapeLibrary, path: Any, *, overwrite: bool = False) -
 
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
 
     return atomic_write(path, write, overwrite=overwrite)
 

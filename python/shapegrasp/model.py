@@ -122,7 +122,7 @@ def _fit_ppca(
     d = tangent_dimension(dim // 2)
     _, s, vt = np.linalg.svd(x / np.sqrt(k), full_matrices=False)
     ev = s**2
-    q = int(min(n_components, np.count_nonzero(ev > floor), d - 1))
+    q = min(int(n_components), int(np.count_nonzero(ev > floor)), int(d) - 1)
     total = float(np.sum(ev))
     residual = max((total - float(np.sum(ev[:q]))) / (d - q), floor)
     variances = np.maximum(ev[:q], residual)
@@ -488,7 +488,7 @@ def _calibrate_temperature(
     folds = stratified_folds(labels, 2, rng=0)
     rows, truth = [], []
     for f in (0, 1):
-        tr, te = np.flatnonzero(folds != f), np.flatnonzero(folds == f)
+        tr, te = np.flatnonzero(folds != f).tolist(), np.flatnonzero(folds == f).tolist()
         lib = ShapeLibrary(temperature=1.0, **fast).fit(
             [contours[i] for i in tr], [labels[i] for i in tr]
         )
@@ -645,21 +645,23 @@ correspondence_options, min_variance, max_iter, tol, rng
 
         keys = sorted(self.tune)
         folds = stratified_folds(labels, 2, rng=0)
-        table = []
+        table: list[dict[str, Any]] = []
+        tried: list[dict[str, Any]] = []
         for combo in itertools.product(*(self.tune[k] for k in keys)):
             opts = dict(zip(keys, combo, strict=True))
             params = _with_options(self.params, opts)
             correct = 0
             for f in (0, 1):
-                tr, te = np.flatnonzero(folds != f), np.flatnonzero(folds == f)
+                tr, te = np.flatnonzero(folds != f).tolist(), np.flatnonzero(folds == f).tolist()
                 lib = ShapeLibrary(temperature=1.0, **params).fit(
                     [contours[i] for i in tr], [labels[i] for i in tr]
                 )
                 pred = lib.predict([contours[i] for i in te])
                 correct += sum(p == labels[i] for p, i in zip(pred, te, strict=True))
+            tried.append(opts)
             table.append({"options": _jsonable_opts(opts), "accuracy": correct / len(labels)})
-        best = max(table, key=lambda r: r["accuracy"])  # first of equals: grid order
-        return dict(best["options"]), table
+        best = int(np.argmax([row["accuracy"] for row in table]))  # the first of ties
+        return _jsonable_opts(tried[best]), table
 
     def _check_fitted(self) -> None:
         if not self.models_:

@@ -593,15 +593,60 @@ def _merge_enclosed(labels: NDArray[np.int32]) -> NDArray[np.int32]:
 # ------------------------------------------------------------------------------------------
 
 
+class _Visibility:
+    """Where the hidden boundary of an object may lie: behind the segments in front of it.
+
+    ``mask(fronts)`` marks the pixels of the segments `fronts` and of the fragments (too
+    small to be objects, so unexplained), widened by a few pixels for junctions and
+    blurred edges. Inferred boundary anywhere else inside the image would have been seen.
+    """
+
+    def __init__(self, labels: NDArray[np.int32]):
+        self.labels = labels
+        self.fragments: frozenset[int] = frozenset()
+        self._cache: dict[tuple[frozenset[int], frozenset[int]], NDArray[np.bool_]] = {}
+
+    def mask(self, fronts: frozenset[int]) -> NDArray[np.bool_]:
+        key = (fronts, self.fragments)
+        if key not in self._cache:
+            m = np.isin(self.labels, list(fronts | self.fragments))
+            self._cache[key] = (
+                ndi.distance_transform_edt(~m) <= _JUNCTION_SLACK if m.any() else m
+            )
+        return self._cache[key]
+
+
 @dataclass
 class _Explanation:
     """The library's account of one observation (a set of visible runs)."""
 
-    completions: list[Completion]  # best first (posterior order)
-    best_ll: float  # log-likelihood of the most likely completion
-    n_hidden: int  # hidden model points of that completion
+    completions: list[Completion]  # every completed class, posterior order
     visible_length: float  # pixels
-    fit_rms: float
+
+    def ranked(self, can_hide: NDArray[np.bool_] | None) -> list[Completion]:
+        """Completions consistent with the image first, posteriors renormalised over them.
+
+        A completion is consistent when at most 15 % of its inferred points lie where
+        nothing could hide them (see :class:`_Visibility`); the others get posterior 0.
+        If none is consistent, the least inconsistent ones are kept.
+        """
+        comps = self.completions
+        if can_hide is None or not any(c.hidden.any() for c in comps):
+            return comps
+        viol = np.array([_unexplained_hidden(c, can_hide) for c in comps])
+        ok = viol <= _MERGE_UNSEEN
+        if not ok.any():
+            ok = viol <= viol.min() + 1e-12
+        ll = np.array([c.log_likelihood for c in comps])
+        post = np.zeros(len(comps))
+        post[ok] = np.exp(ll[ok] - ll[ok].max())
+        post /= post.sum()
+        order = sorted(range(len(comps)), key=lambda i: (not ok[i], -ll[i]))
+        return [comps[i].with_posterior(comps[i].label, float(post[i])) for i in order]
+
+    def best(self, can_hide: NDArray[np.bool_] | None) -> Completion:
+        """The most probable completion consistent with the image."""
+        return self.ranked(can_hide)[0]
 
 
 class _Explainer:
@@ -674,8 +719,7 @@ class _Explainer:
             )
             for i in order
         ]
-        length = float(cumulative_arc_length(contour)[-1])
-        return _Explanation(comps, float(ll.max()), 0, length, 0.0)
+        return _Explanation(comps, float(cumulative_arc_length(contour)[-1]))
 
     def _explain_runs(self, runs: list[NDArray[np.float64]]) -> _Explanation:
         lengths = [float(cumulative_arc_length(r, closed=False)[-1]) for r in runs]
@@ -685,15 +729,7 @@ class _Explainer:
             resample_polyline(r, max(2, int(round(budget * le / total))))
             for r, le in zip(runs, lengths, strict=True)
         ]
-        comps = self.library.complete(thin, prefilter=self.prefilter)
-        best = max(comps, key=lambda c: c.log_likelihood)
-        return _Explanation(
-            comps[: max(1, self.top)],
-            float(best.log_likelihood),
-            int(np.count_nonzero(best.hidden)),
-            total,
-            float(best.fit_rms),
-        )
+        return _Explanation(self.library.complete(thin, prefilter=self.prefilter), total)
 
 
 # ------------------------------------------------------------------------------------------
@@ -791,8 +827,13 @@ class SceneAnalysis:
     image : ndarray or None
         The input picture (None when a label image was given).
     timings : dict of str to float
-        Seconds spent in "segmentation", "contours", "depth", "grouping", "completion",
-        "grasps" and "total".
+        Seconds spent in "segmentation", "contours", "depth", "grouping", "completion"
+        (which includes the library's work for depth and grouping), "grasps", "total", and
+        "library" (all shape completion and classification calls together).
+    occlusions : list of (int, int, str)
+        For every pair of adjacent segments, ``(front, behind, cue)``: the labels of the
+        segment in front and of the one behind, and what decided it ("junction", "model"
+        or "tie").
     """
 
     labels: NDArray[np.int32]
@@ -801,6 +842,7 @@ class SceneAnalysis:
     target: str | None
     image: NDArray[Any] | None = field(default=None, repr=False)
     timings: dict[str, float] = field(default_factory=dict)
+    occlusions: list[tuple[int, int, str]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict: ``{"objects": [...], "plan": {...}, "target": ...}``.
@@ -817,6 +859,9 @@ class SceneAnalysis:
             "size": list(self.labels.shape),
             "objects": [o.to_dict() for o in self.objects],
             "plan": plan,
+            "occlusions": [
+                {"front": int(a), "behind": int(b), "cue": c} for a, b, c in self.occlusions
+            ],
             "timings": dict(self.timings),
         }
 
@@ -831,6 +876,7 @@ class SceneAnalysis:
 
         ax = new_axes(ax, figsize=(6, 6 * self.labels.shape[0] / self.labels.shape[1]))
         self._draw_background(ax)
+        self._draw_contours(ax)
         self._draw_completions(ax)
         self._draw_plan(ax)
         ax.set_xticks([])
@@ -888,22 +934,32 @@ class SceneAnalysis:
         ax.set_ylim(h - 0.5, -0.5)
         ax.set_aspect("equal")
 
+    def _draw_contours(self, ax: Any) -> None:
+        from .contour import contours_from_labels
+
+        for c in contours_from_labels(self.labels).values():
+            cc = np.vstack([c, c[:1]])
+            ax.plot(cc[:, 0], cc[:, 1], color="k", lw=0.5, alpha=0.6)
+
     def _draw_completions(self, ax: Any) -> None:
         target = self.plan.get("object")
         for obj in self.objects:
             colour = "tab:red" if obj.id == target else "tab:blue"
             c, hid = obj.completion.contour, obj.completion.hidden
             n = len(c)
-            for k in range(n):
-                a, b = c[k], c[(k + 1) % n]
-                inferred = bool(hid[k] or hid[(k + 1) % n])
-                ax.plot(
-                    [a[0], b[0]],
-                    [a[1], b[1]],
-                    color=colour,
-                    lw=1.1 if inferred else 2.0,
-                    ls="--" if inferred else "-",
-                )
+            inferred = hid | np.roll(hid, -1)  # edge k -> k+1 touches an inferred point
+            for flag in (False, True):
+                xs: list[float] = []
+                ys: list[float] = []
+                for k in np.flatnonzero(inferred == flag):
+                    a, b = c[k], c[(k + 1) % n]
+                    xs += [a[0], b[0], np.nan]
+                    ys += [a[1], b[1], np.nan]
+                if xs and flag:  # inferred: dashed on a white underlay (it crosses occluders)
+                    ax.plot(xs, ys, color="white", lw=3.2, alpha=0.9)
+                    ax.plot(xs, ys, color=colour, lw=1.8, ls=(0, (3, 2)))
+                elif xs:
+                    ax.plot(xs, ys, color=colour, lw=2.2)
             centre = c.mean(axis=0)
             ax.text(
                 centre[0],
@@ -990,9 +1046,17 @@ def _junction_evidence(
 class _DepthOrder:
     """Pairwise depth decisions; the model-based score of a segment is computed lazily."""
 
-    def __init__(self, explainer: _Explainer, by_label: dict[int, list[int]]):
+    def __init__(
+        self,
+        explainer: _Explainer,
+        by_label: dict[int, list[int]],
+        neighbours: dict[int, set[int]],
+        visibility: _Visibility,
+    ):
         self.explainer = explainer
         self.by_label = by_label
+        self.neighbours = neighbours
+        self.visibility = visibility
         self.scores: dict[int, float] = {}
         self.decisions: dict[tuple[int, int], str] = {}
 
@@ -1008,8 +1072,10 @@ class _DepthOrder:
             elif full is None:
                 value = -np.inf
             else:
-                gained = max(part.n_hidden - full.n_hidden, 1)
-                value = (full.best_ll - part.best_ll) / gained
+                cf = full.best(self.visibility.mask(frozenset()))
+                cp = part.best(self.visibility.mask(frozenset(self.neighbours[u])))
+                gained = max(int(cp.hidden.sum()) - int(cf.hidden.sum()), 1)
+                value = (cf.log_likelihood - cp.log_likelihood) / gained
             self.scores[u] = float(value)
         return self.scores[u]
 
@@ -1192,18 +1258,22 @@ def analyze_scene(
                 neighbours[p.label].add(int(v))
                 neighbours[int(v)].add(p.label)
     explainer = _Explainer(library, pieces, top=top_classes, prefilter=prefilter)
+    visibility = _Visibility(labels)
 
     # 3. depth order between adjacent segments
     t0 = time.perf_counter()
-    order = _DepthOrder(explainer, by_label)
+    order = _DepthOrder(explainer, by_label, neighbours, visibility)
     behind: dict[int, set[int]] = {u: set() for u in by_label}  # behind[u]: segments u covers
+    pairs: list[tuple[int, int, str]] = []
     for u in sorted(by_label):
         for v in sorted(neighbours[u]):
             if u < v:
                 if order.in_front(u, v):
                     behind[u].add(v)
+                    pairs.append((u, v, order.decisions[(u, v)]))
                 else:
                     behind[v].add(u)
+                    pairs.append((v, u, order.decisions[(u, v)]))
     front_of = {u: {v for v in by_label if u in behind[v]} for u in by_label}
     observed = {
         u: {p: (pieces[p].nbr == 0) | np.isin(pieces[p].nbr, list(behind[u])) for p in by_label[u]}
@@ -1216,33 +1286,34 @@ def analyze_scene(
     fragments = frozenset(
         u for u in by_label if explainer.visible_length(observed[u]) < _MIN_OBJECT_LENGTH
     )
+    visibility.fragments = fragments
     groups: list[tuple[int, ...]] = [(u,) for u in sorted(by_label) if u not in fragments]
     if group:
-        groups = _group(groups, explainer, labels, observed, front_of, neighbours, fragments)
+        groups = _group(groups, explainer, labels, observed, front_of, neighbours, visibility)
     timings["grouping"] = time.perf_counter() - t0
 
     # 5. completion, classification and grasps per object
     t0 = time.perf_counter()
-    explained: list[tuple[tuple[int, ...], _Explanation]] = []
+    explained: list[tuple[tuple[int, ...], list[Completion]]] = []
     for g in groups:
-        obs = {p: f for u in g for p, f in observed[u].items()}
-        e = explainer.explain(obs)
+        e = explainer.explain({p: f for u in g for p, f in observed[u].items()})
         if e is None or e.visible_length < _MIN_OBJECT_LENGTH:
             continue
-        explained.append((g, e))
+        fronts = frozenset(set().union(*(front_of[u] for u in g)) - set(g))
+        explained.append((g, e.ranked(visibility.mask(fronts))[:top_classes]))
     if fragments and explained:
         explained = _absorb_fragments(explained, fragments, labels)
     timings["completion"] = time.perf_counter() - t0 + timings["depth"] + timings["grouping"]
     t0 = time.perf_counter()
     seg_to_obj = {u: k for k, (g, _) in enumerate(explained) for u in g}
-    objects: list[SceneObject] = []
     occluders = [
         tuple(sorted({seg_to_obj[v] for u in g for v in front_of[u] if v in seg_to_obj} - {k}))
         for k, (g, _) in enumerate(explained)
     ]
     depth = _depths(occluders)
-    for k, (g, e) in enumerate(explained):
-        best = e.completions[0]
+    objects: list[SceneObject] = []
+    for k, (g, comps) in enumerate(explained):
+        best = comps[0]
         grasps = plan_grasps(
             best.contour, observed=~best.hidden, friction=friction, max_width=max_width
         )
@@ -1253,7 +1324,7 @@ def analyze_scene(
                 label=best.label,
                 posterior=float(best.posterior),
                 completion=best,
-                alternatives=list(e.completions[1:]),
+                alternatives=list(comps[1:]),
                 grasps=grasps,
                 occluded_by=occluders[k],
                 visible_fraction=float(1.0 - best.hidden_fraction),
@@ -1273,6 +1344,7 @@ def analyze_scene(
         target=target,
         image=picture,
         timings=timings,
+        occlusions=pairs,
     )
 
 
@@ -1315,10 +1387,11 @@ def _unexplained_hidden(completion: Completion, can_hide: NDArray[np.bool_]) -> 
     return float(np.count_nonzero(seen) / len(hid))
 
 
-def _pooled_rms(parts: Sequence[_Explanation]) -> float:
+def _pooled_rms(parts: Sequence[tuple[Completion, _Explanation]]) -> float:
     """RMS misfit (pixels) of several completions, pooled over their observed lengths."""
-    total = sum(p.visible_length for p in parts)
-    return float(np.sqrt(sum(p.fit_rms**2 * p.visible_length for p in parts) / max(total, 1e-9)))
+    total = sum(e.visible_length for _, e in parts)
+    sse = sum(c.fit_rms**2 * e.visible_length for c, e in parts)
+    return float(np.sqrt(sse / max(total, 1e-9)))
 
 
 def _group(
@@ -1328,20 +1401,9 @@ def _group(
     observed: dict[int, dict[int, NDArray[np.bool_]]],
     front_of: dict[int, set[int]],
     neighbours: dict[int, set[int]],
-    fragments: frozenset[int],
+    visibility: _Visibility,
 ) -> list[tuple[int, ...]]:
-    """Merge groups of segments into objects (greedy; see "Grouping rule" in analyze_scene).
-
-    `fragments` are segments too small to be objects; boundary may be inferred over them.
-    """
-    shape = labels.shape
-    hide_cache: dict[frozenset[int], NDArray[np.bool_]] = {}
-
-    def can_hide(fronts: frozenset[int]) -> NDArray[np.bool_]:
-        if fronts not in hide_cache:
-            m = np.isin(labels, list(fronts | fragments))
-            hide_cache[fronts] = ndi.distance_transform_edt(~m) <= _JUNCTION_SLACK
-        return hide_cache[fronts]
+    """Merge groups of segments into objects (greedy; see "Grouping rule" in analyze_scene)."""
 
     def fronts(g: tuple[int, ...]) -> frozenset[int]:
         return frozenset(set().union(*(front_of[u] for u in g)) - set(g))
@@ -1349,12 +1411,14 @@ def _group(
     def obs_of(g: tuple[int, ...]) -> dict[int, NDArray[np.bool_]]:
         return {p: f for u in g for p, f in observed[u].items()}
 
-    def violation(g: tuple[int, ...], e: _Explanation) -> float:
-        return _unexplained_hidden(e.completions[0], can_hide(fronts(g)))
+    def best(g: tuple[int, ...], e: _Explanation) -> tuple[Completion, float]:
+        mask = visibility.mask(fronts(g))
+        c = e.best(mask)
+        return c, _unexplained_hidden(c, mask)
 
     rejected: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
     while True:
-        best: tuple[float, int, int] | None = None
+        choice: tuple[float, int, int] | None = None
         for i in range(len(groups)):
             for j in range(i + 1, len(groups)):
                 gi, gj = groups[i], groups[j]
@@ -1364,26 +1428,26 @@ def _group(
                 if touch or not (fronts(gi) & fronts(gj)):
                     rejected.add((gi, gj))
                     continue
-                ev = _merge_candidate(gi, gj, explainer, labels, obs_of, violation, shape)
+                ev = _merge_candidate(gi, gj, explainer, labels, obs_of, best)
                 if ev is None:
                     rejected.add((gi, gj))
                     continue
-                if best is None or ev < best[0]:
-                    best = (ev, i, j)
-        if best is None:
+                if choice is None or ev < choice[0]:
+                    choice = (ev, i, j)
+        if choice is None:
             return groups
-        _, i, j = best
+        _, i, j = choice
         merged = tuple(sorted(groups[i] + groups[j]))
         groups = sorted([g for k, g in enumerate(groups) if k not in (i, j)] + [merged])
 
 
 def _absorb_fragments(
-    explained: list[tuple[tuple[int, ...], _Explanation]],
+    explained: list[tuple[tuple[int, ...], list[Completion]]],
     fragments: frozenset[int],
     labels: NDArray[np.int32],
-) -> list[tuple[tuple[int, ...], _Explanation]]:
+) -> list[tuple[tuple[int, ...], list[Completion]]]:
     """Add every fragment to the object whose completed region covers most of it (> 50 %)."""
-    regions = [_polygon_mask(e.completions[0].contour, labels.shape) for _, e in explained]
+    regions = [_polygon_mask(comps[0].contour, labels.shape) for _, comps in explained]
     groups = [list(g) for g, _ in explained]
     for u in sorted(fragments):
         px = labels == u
@@ -1400,8 +1464,7 @@ def _merge_candidate(
     explainer: _Explainer,
     labels: NDArray[np.int32],
     obs_of: Any,
-    violation: Any,
-    shape: tuple[int, int],
+    best: Any,
 ) -> float | None:
     """Score of merging two groups (smaller is better), or None when the merge is rejected."""
     ei, ej = explainer.explain(obs_of(gi)), explainer.explain(obs_of(gj))
@@ -1413,20 +1476,21 @@ def _merge_candidate(
     em = explainer.explain(obs_of(gm))
     if em is None:
         return None
-    m = em.completions[0]
-    region = _polygon_mask(m.contour, shape)
+    m, unseen = best(gm, em)
+    if unseen > _MERGE_UNSEEN:
+        return None
+    region = _polygon_mask(m.contour, labels.shape)
     for g in (gi, gj):
         px = np.isin(labels, g)
         if np.count_nonzero(region & px) < _MERGE_COVER * np.count_nonzero(px):
             return None
-    if violation(gm, em) > _MERGE_UNSEEN:
-        return None
-    if max(violation(gi, ei), violation(gj, ej)) > _MERGE_UNSEEN:
+    (ci, ui), (cj, uj) = best(gi, ei), best(gj, ej)
+    if max(ui, uj) > _MERGE_UNSEEN:
         return 0.0  # two objects would need boundary where it would have been seen
-    allowed = max(_MERGE_RMS, _MERGE_RATIO * _pooled_rms([ei, ej]))
-    if em.fit_rms > allowed:
+    allowed = max(_MERGE_RMS, _MERGE_RATIO * _pooled_rms([(ci, ei), (cj, ej)]))
+    if m.fit_rms > allowed:
         return None
-    return float(em.fit_rms / allowed)
+    return float(m.fit_rms / allowed)
 
 
 # ------------------------------------------------------------------------------------------

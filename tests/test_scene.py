@@ -1,0 +1,344 @@
+"""Tests of the whole pipeline on generated scenes with ground truth (shapegrasp.scene)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+from skimage.measure import label as connected
+
+from shapegrasp._piles import make_pile
+from shapegrasp.cli import main
+from shapegrasp.contour import contour_from_mask
+from shapegrasp.datasets import load_toys, read_image, read_mask, toys_path
+from shapegrasp.demo import DEMO_TARGET, demo_scene_path
+from shapegrasp.errors import (
+    InputTypeError,
+    InvalidImageError,
+    InvalidInputError,
+    NotFittedError,
+)
+from shapegrasp.grasp import is_force_closure
+from shapegrasp.model import ShapeLibrary
+from shapegrasp.scene import (
+    BORDER,
+    SceneAnalysis,
+    analyze_scene,
+    boundary_neighbours,
+    segment_image,
+)
+
+FAST = {"prefilter": 3}  # the 3 classes with the best rigid score: enough for 8 toy classes
+
+
+def toy(stem: str) -> np.ndarray:
+    return contour_from_mask(read_mask(toys_path() / f"{stem}.png"))
+
+
+def box(w: float, h: float) -> np.ndarray:
+    u = np.linspace(0.0, 1.0, 60, endpoint=False)
+    corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float)
+    return np.vstack([corners[i] + np.outer(u, corners[(i + 1) % 4] - corners[i]) for i in range(4)])
+
+
+def pile_of(objects) -> tuple:
+    """A pile from (contour, name, placement) triples; labels split into connected pieces."""
+    contours, names, placements = zip(*objects, strict=True)
+    pile = make_pile(list(contours), list(names), placements=list(placements), rng=0)
+    pieces = connected(pile.labels, background=0, connectivity=2).astype(np.int32)
+    return pile, pieces
+
+
+def truth_of(obj, pieces: np.ndarray, pile) -> int:
+    """Pile index (back to front) of the object a scene object was made from."""
+    px = np.isin(pieces, obj.segments)
+    return int(np.bincount(pile.labels[px]).argmax()) - 1
+
+
+@pytest.fixture(scope="module")
+def library() -> ShapeLibrary:
+    # every third toy of each class (numbers 3, 6, 9, 12) is held out: the scenes use them
+    contours, labels = load_toys()
+    keep = [i for i in range(len(labels)) if i % 12 % 3 != 2]
+    return ShapeLibrary(allow_reflection=True, rng=0).fit(
+        [contours[i] for i in keep], [labels[i] for i in keep]
+    )
+
+
+@pytest.fixture(scope="module")
+def on_top(library):
+    """The target mug lies on top of a banana and a hammer (both cut in two by it)."""
+    pile, pieces = pile_of(
+        [
+            (toy("banana-6"), "banana", {"extent": 110, "angle": 0.4, "centre": (120, 130)}),
+            (toy("hammer-3"), "hammer", {"extent": 140, "angle": 2.0, "centre": (190, 120)}),
+            (toy("mug-3"), "mug", {"extent": 100, "angle": 0.2, "centre": (160, 125)}),
+        ]
+    )
+    return pile, pieces, analyze_scene(pieces, library, target="mug", **FAST)
+
+
+@pytest.fixture(scope="module")
+def buried(library):
+    """The target mug lies under a teddy and a box; a fifth of it is visible."""
+    pile, pieces = pile_of(
+        [
+            (toy("mug-6"), "mug", {"extent": 100, "angle": 0.1, "centre": (150, 120)}),
+            (toy("teddy-3"), "teddy", {"extent": 130, "angle": 0.3, "centre": (110, 110)}),
+            (box(150, 40), "box", {"extent": 150, "angle": 1.3, "centre": (185, 125)}),
+        ]
+    )
+    return pile, pieces, analyze_scene(pieces, library, target="mug", **FAST)
+
+
+@pytest.fixture(scope="module")
+def split(library):
+    """A long bar lies across a mug and cuts it into two segments."""
+    pile, pieces = pile_of(
+        [
+            (toy("mug-12"), "mug", {"extent": 120, "angle": 0.2, "centre": (160, 120)}),
+            (box(230, 16), "bar", {"extent": 230, "angle": 1.2, "centre": (158, 118)}),
+        ]
+    )
+    return pile, pieces, analyze_scene(pieces, library, target="mug", **FAST)
+
+
+# -- segmentation ----------------------------------------------------------------------------
+
+
+def iou_by_object(segmentation: np.ndarray, truth: np.ndarray) -> list[float]:
+    """IoU of every true object with the segments lying mostly inside it."""
+    out = []
+    for k in range(1, int(truth.max()) + 1):
+        t = truth == k
+        pred = np.zeros_like(t)
+        for v in np.unique(segmentation[t]):
+            m = segmentation == v
+            if v != 0 and np.count_nonzero(m & t) > 0.5 * np.count_nonzero(m):
+                pred |= m
+        out.append(np.count_nonzero(t & pred) / np.count_nonzero(t | pred))
+    return out
+
+
+def test_segmentation_of_rendered_piles_recovers_the_objects():
+    contours, labels = load_toys()
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        idx = rng.choice(len(labels), 4, replace=False)
+        pile = make_pile([contours[i] for i in idx], [labels[i] for i in idx], rng=rng)
+        seg = segment_image(pile.image)
+        assert seg.dtype == np.int32 and seg.shape == pile.labels.shape
+        assert min(iou_by_object(seg, pile.labels)) > 0.8
+        # background found: almost every true background pixel is labelled 0
+        assert np.mean(seg[pile.labels == 0] == 0) > 0.98
+
+
+def test_segmentation_of_the_bundled_scene_matches_its_ground_truth():
+    image = read_image(demo_scene_path())
+    truth = np.asarray(Image.open(demo_scene_path(labels=True)))
+    seg = segment_image(image)
+    assert seg.max() == truth.max() == 4
+    assert min(iou_by_object(seg, truth)) > 0.9
+    assert demo_scene_path().stat().st_size < 100_000
+
+
+def test_segment_grey_and_labels_are_consecutive():
+    img = np.full((60, 80), 0.8)
+    img[10:30, 10:40] = 0.2
+    img[35:55, 45:75] = 0.5
+    seg = segment_image(img)
+    assert sorted(np.unique(seg).tolist()) == [0, 1, 2]
+    assert np.count_nonzero(seg == 1) == 600 and np.count_nonzero(seg == 2) == 600
+    # uint8 with an alpha channel: same result
+    rgba = np.dstack([np.round(img * 255).astype(np.uint8)] * 3 + [np.full((60, 80), 255, np.uint8)])
+    assert np.array_equal(segment_image(rgba), seg)
+
+
+@pytest.mark.parametrize(
+    ("image", "error", "words"),
+    [
+        ("photo.png", InputTypeError, "read_image"),
+        (np.zeros((20, 20, 2)), InvalidImageError, "(H, W, 3)"),
+        (np.zeros((20, 20, 3), dtype=object), InputTypeError, "numeric"),
+        (np.full((20, 20), np.nan), InvalidImageError, "NaN"),
+        (-np.ones((20, 20)), InvalidImageError, "negative"),
+        (np.zeros((4, 40)), InvalidImageError, "too small"),
+        (np.zeros((20, 20), dtype=complex), InputTypeError, "real"),
+    ],
+)
+def test_segment_image_rejects_bad_images(image, error, words):
+    with pytest.raises(error) as info:
+        segment_image(image)
+    assert words in str(info.value)
+
+
+def test_segment_image_refuses_too_many_pixels():
+    with pytest.raises(InvalidImageError, match="max_pixels=1000"):
+        segment_image(np.zeros((40, 40, 3)), max_pixels=1000)
+    with pytest.raises(InvalidInputError):
+        segment_image(np.zeros((40, 40, 3)), scale=-1.0)
+
+
+# -- contours and neighbours -------------------------------------------------------------------
+
+
+def test_boundary_neighbours_background_other_segment_and_image_border():
+    labels = np.zeros((40, 60), dtype=np.int32)
+    labels[10:30, 0:20] = 1  # touches the left border
+    labels[10:30, 20:40] = 2  # shares its left side with segment 1
+    c = contour_from_mask(labels == 2)
+    nbr = boundary_neighbours(c, labels, 2)
+    left = c[:, 0] < 20
+    assert np.all(nbr[left & (c[:, 1] > 11) & (c[:, 1] < 28)] == 1)
+    assert np.all(nbr[c[:, 0] > 39] == 0)
+    c1 = contour_from_mask(labels == 1)
+    n1 = boundary_neighbours(c1, labels, 1)
+    assert np.all(n1[(c1[:, 0] < 0) & (c1[:, 1] > 11) & (c1[:, 1] < 28)] == BORDER)
+    assert set(np.unique(n1)) == {BORDER, 0, 2}
+
+
+# -- the whole pipeline --------------------------------------------------------------------------
+
+
+def test_target_on_top_is_grasped(on_top):
+    pile, pieces, res = on_top
+    assert isinstance(res, SceneAnalysis)
+    plan = res.plan
+    assert plan["action"] == "grasp"
+    target = res.objects[plan["object"]]
+    assert target.label == "mug" and target.posterior > 0.7
+    assert truth_of(target, pieces, pile) == 2
+    assert target.occluded_by == () and target.visible_fraction == 1.0
+    # the objects under it are in front of nothing and occluded by the mug
+    for obj in res.objects:
+        if obj.id != target.id:
+            assert target.id in obj.occluded_by
+
+
+def snap_and_check(grasp, true_contour: np.ndarray, friction: float) -> bool:
+    """Snap the contacts to the true contour and test force closure with the true normals."""
+    d = np.linalg.norm(true_contour[None] - grasp.contacts[:, None], axis=2)
+    idx = np.argmin(d, axis=1)
+    assert d[np.arange(2), idx].max() < 3.0  # the contacts lie on the true object
+    k = 4
+    tangent = np.roll(true_contour, -k, axis=0) - np.roll(true_contour, k, axis=0)
+    inward = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # positive orientation
+    return bool(is_force_closure(true_contour[idx], inward[idx], friction))
+
+
+def test_planned_grasps_are_force_closed_on_the_true_shape(on_top, split):
+    for pile, _, res in (on_top, split):
+        obj = res.objects[res.plan["object"]]
+        truth = pile.contours[pile.names.index("mug")]
+        assert res.plan["grasp"] is obj.grasps[0]
+        assert snap_and_check(res.plan["grasp"], truth, friction=0.5)
+        # the fingers sit on the observed boundary only
+        for g in obj.grasps:
+            for region in g.indices:
+                assert not obj.completion.hidden[region].any()
+
+
+def test_heavily_occluded_target_makes_us_remove_an_occluder(buried):
+    pile, pieces, res = buried
+    plan = res.plan
+    assert plan["action"] == "remove"
+    removed = res.objects[plan["object"]]
+    assert pile.names[truth_of(removed, pieces, pile)] in ("teddy", "box")
+    assert removed.occluded_by == ()  # something we can lift off the pile now
+    assert plan["reason"]
+
+
+def test_pieces_cut_apart_by_a_bar_are_one_object(split, library):
+    pile, pieces, res = split
+    assert pieces.max() == 3  # mug in two pieces, and the bar
+    mugs = [o for o in res.objects if o.label == "mug"]
+    assert len(mugs) == 1 and len(mugs[0].segments) == 2
+    assert res.plan["action"] == "grasp" and res.plan["object"] == mugs[0].id
+    bar = next(o for o in res.objects if o.id != mugs[0].id)
+    assert mugs[0].occluded_by == (bar.id,)
+    # without grouping the two pieces stay two objects
+    alone = analyze_scene(pieces, library, target="mug", group=False, **FAST)
+    assert len(alone.objects) == 3
+
+
+def test_without_target_the_best_unoccluded_object_is_grasped(library, on_top):
+    _, pieces, _ = on_top
+    res = analyze_scene(pieces, library, **FAST)
+    assert res.plan["action"] == "grasp"
+    assert res.objects[res.plan["object"]].occluded_by == ()
+
+
+def test_to_dict_is_json_and_follows_the_schema(on_top):
+    _, _, res = on_top
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d["plan"]["action"] in ("grasp", "remove")
+    assert isinstance(d["plan"]["object"], int)
+    assert len(d["plan"]["grasp"]["contacts"]) == 2
+    for obj in d["objects"]:
+        assert {"id", "label", "posterior", "contour", "hidden", "grasps"} <= set(obj)
+        assert len(obj["contour"]) == len(obj["hidden"])
+        for g in obj["grasps"]:
+            assert {"contacts", "quality"} <= set(g)
+    assert all(o["front"] != o["behind"] for o in d["occlusions"])
+
+
+def test_pictures(on_top, tmp_path):
+    from shapegrasp.plot import save
+
+    _, _, res = on_top
+    ax = res.plot()
+    save(ax, tmp_path / "one.png")
+    save(res.plot_panels(), tmp_path / "four.png")
+    with Image.open(tmp_path / "four.png") as im:
+        assert im.size[0] > 500
+
+
+def test_analyze_scene_rejects_bad_input(library):
+    labels = np.zeros((40, 40), dtype=np.int32)
+    labels[5:20, 5:20] = 1
+    with pytest.raises(InvalidInputError, match="not a class"):
+        analyze_scene(labels, library, target="unicorn")
+    with pytest.raises(InputTypeError, match="ShapeLibrary"):
+        analyze_scene(labels, object())
+    with pytest.raises(NotFittedError):
+        analyze_scene(labels, ShapeLibrary())
+    with pytest.raises(InvalidImageError, match="negative"):
+        analyze_scene(-labels, library)
+    with pytest.raises(InvalidImageError, match="max_pixels"):
+        analyze_scene(labels, library, segment_options={"max_pixels": 100})
+    with pytest.raises(InvalidInputError):
+        analyze_scene(labels, library, p_threshold=1.5)
+    empty = analyze_scene(np.zeros((30, 30), dtype=np.int32), library)
+    assert empty.objects == [] and empty.plan["action"] == "remove"
+    assert empty.plan["object"] is None
+
+
+# -- command line --------------------------------------------------------------------------------
+
+
+def test_cli_scene_json_and_picture(library, tmp_path, capsys):
+    lib = tmp_path / "lib.npz"
+    library.save(lib)
+    out = tmp_path / "scene.png"
+    argv = ["scene", str(demo_scene_path()), "--library", str(lib), "--target", DEMO_TARGET]
+    argv += ["--labels", str(demo_scene_path(labels=True)), "--json", "--plot", str(out)]
+    assert main(argv) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["plan"]["action"] == "grasp"
+    assert d["objects"][d["plan"]["object"]]["label"] == DEMO_TARGET
+    assert out.stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [["--target", "unicorn"], ["--labels", "missing.png"], ["--library", "missing.npz"]],
+)
+def test_cli_scene_bad_input_is_one_line_exit_2(library, tmp_path, capsys, extra):
+    lib = tmp_path / "lib.npz"
+    library.save(lib)
+    argv = ["scene", str(demo_scene_path()), "--library", str(lib), *extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -98,28 +99,47 @@ def _fmt(x: float, spec: str = ".2f") -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
 
 
+def _lifted(r: dict) -> float:
+    if "target_lifted_rate" in r and r["target_lifted_rate"] is not None:
+        return float(r["target_lifted_rate"])
+    return r["success_rate"] + r.get("target_removed", 0) / r["piles"]
+
+
+def _paired_naive(r: dict, naive: dict | None) -> str:
+    """Mean naive grasps on the piles this run retrieved the target (same seeds)."""
+    if naive is None or "records" not in r or "records" not in naive:
+        return "-"
+    won = [k for k, rec in enumerate(r["records"]) if rec["retrieved"]]
+    if not won:
+        return "n/a"
+    return _fmt(float(np.mean([naive["records"][k]["grasps"] for k in won])))
+
+
 def _table(results: list[dict], piles: int, max_steps: int) -> str:
+    naive = next((r for r in results if r["strategy"] == "naive"), None)
     head = (
-        "| strategy | piles | retrieved | mean grasps | mean grasps (retrieved) | "
-        "1-grasp retrievals | wrong-object grasps | force-closed / executed | s / pile |\n"
-        "|---|---|---|---|---|---|---|---|---|\n"
+        "| strategy | piles | retrieved | target lifted (any action) | mean grasps | "
+        "mean grasps (retrieved) | naive grasps on those piles | 1-grasp retrievals | "
+        "wrong-object grasps | force-closed / executed | s / pile |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
     for r in results:
         rows.append(
-            f"| {r['name']} | {r['piles']} | {r['success_rate']:.0%} | "
+            f"| {r['name']} | {r['piles']} | {r['success_rate']:.0%} | {_lifted(r):.0%} | "
             f"{_fmt(r['mean_grasps'])} | {_fmt(r['mean_grasps_retrieved'])} | "
+            f"{_paired_naive(r, naive)} | "
             f"{r['first_grasp_rate']:.0%} | {r['wrong_object_grasps']} | "
             f"{r['force_closed_grasps']}/{r['executed_grasps']} "
             f"({_fmt(r['force_closure_rate'], '.0%')}) | {r['seconds_per_pile']:.2f} |"
         )
     rows.append(
-        "| paper, figs. 7-8 (naive -> model) | 2 | 2/2 | 3 -> 1 | 3 -> 1 | 2/2 (model) "
+        "| paper, figs. 7-8 (naive -> model) | 2 | 2/2 | 2/2 | 3 -> 1 | 3 -> 1 | 3 | 2/2 (model) "
         "| - | - | - |"
     )
     rows.append(
-        "| paper, 20 piles (model) | 20 | not given | not given | not given | not given "
-        "| not given | 33/35 (94%) | - |"
+        "| paper, 20 piles (model) | 20 | not given | not given | not given | not given | - "
+        "| not given | not given | 33/35 (94%) | - |"
     )
     above = results[0]["mean_objects_above"]
     note = (
@@ -127,7 +147,11 @@ def _table(results: list[dict], piles: int, max_steps: int) -> str:
         f"hidden; mean number of toys to remove before the target is fully visible: "
         f"{above:.2f} (the naive count is this + 1). At most {max_steps} grasps per pile. "
         "A grasp is executed by snapping its contacts to the true contour and testing force "
-        "closure with the true normals (friction 0.5).\n"
+        'closure with the true normals (friction 0.5). "Retrieved" needs a force-closed '
+        'grasp of the target on a "grasp" plan; "target lifted" also counts piles where '
+        'the target was picked up on a "remove" plan (the robot set aside the object it '
+        "was asked for). The paper's 33/35 counts grasps executed on its robot (3 hardware "
+        "failures discounted); ours counts force closure on the true shape.\n"
     )
     return head + "\n".join(rows) + "\n" + note
 
@@ -178,6 +202,8 @@ def _write(payload: dict, results: list[dict], table: str, header: str) -> None:
         lambda tmp: Path(tmp).write_text(md, encoding="utf-8"),
         overwrite=True,
     )
+    for f in ("retrieval.json", "retrieval.md"):
+        os.chmod(RESULTS / f, 0o644)  # mkstemp makes private files
     print(f"wrote {RESULTS / 'retrieval.json'} and {RESULTS / 'retrieval.md'}")
 
 
@@ -200,10 +226,18 @@ def main(argv: list[str] | None = None) -> int:
             for k, v in r.items():
                 if v is None and k != "use_true_labels":
                     r[k] = float("nan")
+        for r in results:
+            r["target_lifted_rate"] = _lifted(r)
         table = _table(results, payload["piles"], payload["max_steps"])
         print(table)
         print(_failure_table(results))
-        _write(payload, results, table, payload["header"])
+        header = payload.get("header") or (
+            f"`python benchmarks/bench_retrieval.py --piles {payload['piles']} "
+            f"--seed {payload['seed']}` ({payload['total_seconds']:.0f} s in all, 2 processes, "
+            "on a shared 2-core machine)."
+        )
+        payload["header"] = header
+        _write(payload, results, table, header)
         return 0
 
     try:

@@ -30,8 +30,6 @@ from shapegrasp.scene import (
     segment_image,
 )
 
-FAST = {"prefilter": 3}  # the 3 classes with the best rigid score: enough for 8 toy classes
-
 
 def toy(stem: str) -> np.ndarray:
     return contour_from_mask(read_mask(toys_path() / f"{stem}.png"))
@@ -40,7 +38,9 @@ def toy(stem: str) -> np.ndarray:
 def box(w: float, h: float) -> np.ndarray:
     u = np.linspace(0.0, 1.0, 60, endpoint=False)
     corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float)
-    return np.vstack([corners[i] + np.outer(u, corners[(i + 1) % 4] - corners[i]) for i in range(4)])
+    return np.vstack(
+        [corners[i] + np.outer(u, corners[(i + 1) % 4] - corners[i]) for i in range(4)]
+    )
 
 
 def pile_of(objects) -> tuple:
@@ -77,7 +77,7 @@ def on_top(library):
             (toy("mug-3"), "mug", {"extent": 100, "angle": 0.2, "centre": (160, 125)}),
         ]
     )
-    return pile, pieces, analyze_scene(pieces, library, target="mug", **FAST)
+    return pile, pieces, analyze_scene(pieces, library, target="mug")
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ def buried(library):
             (box(150, 40), "box", {"extent": 150, "angle": 1.3, "centre": (185, 125)}),
         ]
     )
-    return pile, pieces, analyze_scene(pieces, library, target="mug", **FAST)
+    return pile, pieces, analyze_scene(pieces, library, target="mug")
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +102,7 @@ def split(library):
             (box(230, 16), "bar", {"extent": 230, "angle": 1.2, "centre": (158, 118)}),
         ]
     )
-    return pile, pieces, analyze_scene(pieces, library, target="mug", **FAST)
+    return pile, pieces, analyze_scene(pieces, library, target="mug")
 
 
 # -- segmentation ----------------------------------------------------------------------------
@@ -152,7 +152,9 @@ def test_segment_grey_and_labels_are_consecutive():
     assert sorted(np.unique(seg).tolist()) == [0, 1, 2]
     assert np.count_nonzero(seg == 1) == 600 and np.count_nonzero(seg == 2) == 600
     # uint8 with an alpha channel: same result
-    rgba = np.dstack([np.round(img * 255).astype(np.uint8)] * 3 + [np.full((60, 80), 255, np.uint8)])
+    rgba = np.dstack(
+        [np.round(img * 255).astype(np.uint8)] * 3 + [np.full((60, 80), 255, np.uint8)]
+    )
     assert np.array_equal(segment_image(rgba), seg)
 
 
@@ -259,13 +261,13 @@ def test_pieces_cut_apart_by_a_bar_are_one_object(split, library):
     bar = next(o for o in res.objects if o.id != mugs[0].id)
     assert mugs[0].occluded_by == (bar.id,)
     # without grouping the two pieces stay two objects
-    alone = analyze_scene(pieces, library, target="mug", group=False, **FAST)
+    alone = analyze_scene(pieces, library, target="mug", group=False)
     assert len(alone.objects) == 3
 
 
-def test_without_target_the_best_unoccluded_object_is_grasped(library, on_top):
-    _, pieces, _ = on_top
-    res = analyze_scene(pieces, library, **FAST)
+def test_without_target_the_best_unoccluded_object_is_grasped(library, split):
+    _, pieces, _ = split
+    res = analyze_scene(pieces, library)
     assert res.plan["action"] == "grasp"
     assert res.objects[res.plan["object"]].occluded_by == ()
 

@@ -60,12 +60,14 @@ def render() -> tuple[np.ndarray, np.ndarray]:
 
 
 def png(arr: np.ndarray) -> bytes:
+    """Encode an array as PNG bytes (deterministic for the same array)."""
     buf = io.BytesIO()
     Image.fromarray(arr).save(buf, format="PNG", optimize=True)
     return buf.getvalue()
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Write (or with --check, verify) the demo scene files; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="only verify the files")
     args = parser.parse_args(argv)

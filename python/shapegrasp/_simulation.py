@@ -1003,7 +1003,8 @@ def retrieval_simulation(
         (intended removals), ``failed_grasps``, ``executed_grasps``,
         ``force_closed_grasps``, ``force_closure_rate`` (over executed grasps, NaN if none),
         ``mean_snap_distance`` (pixels), ``target_removed`` (piles ended by picking up the
-        target on a ``"remove"`` plan), ``missed_grasps`` (planned on segments that cover no
+        target on a ``"remove"`` plan), ``target_lifted_rate`` (piles where the target left the
+        pile by either action), ``missed_grasps`` (planned on segments that cover no
         object), ``mean_objects_above`` (mean size of the target's
         blocking set: the naive count is this + 1), ``grasps_per_pile``, ``failures``
         (one reason string per failed pile), ``seconds``, ``seconds_per_pile`` and, with
@@ -1140,6 +1141,12 @@ def _summarise(
         "target_removed": sum(
             1 for r in records for st in r["steps"] if st.get("outcome") == "target_removed"
         ),
+        "target_lifted_rate": sum(
+            1
+            for r in records
+            if any(st.get("outcome") in ("retrieved", "target_removed") for st in r["steps"])
+        )
+        / n,
         "missed_grasps": sum(
             1 for r in records for st in r["steps"] if st.get("outcome") == "missed"
         ),

@@ -122,6 +122,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="occlusion benchmark: test at most this many shapes per class",
     )
+    p.add_argument(
+        "--prefilter",
+        type=int,
+        default=12,
+        help="occlusion benchmark: classes fully completed per observation (default 12)",
+    )
     p.add_argument("--json", action="store_true")
     _library_options(p)
 
@@ -284,6 +290,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             hidden_fractions=args.occlusion,
             folds=args.folds,
             per_class=args.per_class,
+            prefilter=args.prefilter,
             rng=args.seed,
             progress=_progress(),
             **_library_params(args),
@@ -503,6 +510,13 @@ def cmd_scene(args: argparse.Namespace) -> int:
         )
     picture = read_image(args.image)
     options = {} if args.scale is None else {"scale": args.scale}
+    plan_options = {
+        "target": args.target,
+        "p_threshold": args.p_threshold,
+        "min_quality": args.min_quality,
+        "friction": args.friction,
+        "max_width": args.max_width,
+    }
     if args.labels:
         labels = _read_labels(args.labels)
         if labels.shape != picture.shape[:2]:
@@ -510,27 +524,9 @@ def cmd_scene(args: argparse.Namespace) -> int:
                 f"--labels {args.labels} is {labels.shape[1]} x {labels.shape[0]} but the image "
                 f"is {picture.shape[1]} x {picture.shape[0]}"
             )
-        result = analyze_scene(
-            labels,
-            lib,
-            target=args.target,
-            p_threshold=args.p_threshold,
-            min_quality=args.min_quality,
-            friction=args.friction,
-            max_width=args.max_width,
-        )
-        result = replace(result, image=picture)
+        result = replace(analyze_scene(labels, lib, **plan_options), image=picture)
     else:
-        result = analyze_scene(
-            picture,
-            lib,
-            target=args.target,
-            p_threshold=args.p_threshold,
-            min_quality=args.min_quality,
-            friction=args.friction,
-            max_width=args.max_width,
-            segment_options=options,
-        )
+        result = analyze_scene(picture, lib, segment_options=options, **plan_options)
     if args.plot:
         save(result.plot_panels(), args.plot)
     payload = result.to_dict()

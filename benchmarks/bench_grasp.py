@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shapegrasp.complete import sample_completions
+from shapegrasp.complete import grasp_boundary, sample_completions
 from shapegrasp.datasets import load_shapes, load_toys, make_scene
 from shapegrasp.grasp import grasp_robustness, plan_grasps, rank_by_robustness
 from shapegrasp.model import ShapeLibrary
@@ -77,6 +77,10 @@ def main() -> None:
                 samples = sample_completions(comp, lib.models_[comp.label], 20, rng=rng)
                 best = rank_by_robustness(grasps, samples)[0]
                 r["robust"].append(float(grasp_robustness([best], [truth])[0] == 1.0))
+            contour, observed = grasp_boundary(comp, segs)
+            dense = plan_grasps(contour, observed=observed, friction=args.friction)
+            if dense:
+                r["dense"].append(float(grasp_robustness(dense[:1], [truth])[0] == 1.0))
             closed = np.vstack(segs)
             base = plan_grasps(closed, friction=args.friction)
             r["found_line"].append(bool(base))
@@ -97,18 +101,23 @@ def main() -> None:
                 if r["completed"]
                 else None,
                 "force_closure_robust": float(np.mean(r["robust"])) if r["robust"] else None,
+                "force_closure_dense": float(np.mean(r["dense"])) if r["dense"] else None,
                 "grasp_found_line": float(np.mean(r["found_line"])),
                 "force_closure_line": float(np.mean(r["line"])) if r["line"] else None,
             }
             for f, r in rows.items()
         ],
     }
-    print("| hidden | scenes | found | FC completed | FC robust-ranked | FC line baseline |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| hidden | scenes | found | FC completed | FC robust-ranked | FC dense observed "
+        "| FC line baseline |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for row in out["rows"]:
         print(
             f"| {row['hidden_fraction']:.2f} | {row['scenes']} | {row['grasp_found']:.0%} | "
             f"{row['force_closure_completed']:.1%} | {row['force_closure_robust']:.1%} | "
+            f"{row['force_closure_dense']:.1%} | "
             f"{row['force_closure_line']:.1%} |"
         )
     print(

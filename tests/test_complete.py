@@ -166,3 +166,22 @@ def test_tune_chooses_on_training_data_and_records_it():
     assert lib.params["correspondence_options"]["skip_cost"] == lib.extra_["tuned"]["skip_cost"]
     with pytest.raises(errors.InvalidInputError, match="tunable"):
         ShapeLibrary(tune={"n_points": [50]})
+
+
+def test_grasp_boundary_uses_dense_observed_points(toy_library):
+    from shapegrasp.complete import grasp_boundary
+
+    lib, contours, labels = toy_library
+    model = lib.models_["mug"]
+    true, segs, _ = _hide(contours[labels.index("mug")], 12, 0.3, n=600)
+    comp = complete(segs, model)
+    contour, observed = grasp_boundary(comp, segs)
+    dense = segs[0]
+    # every observed point is a point of the visible segment, every other a completed point
+    d_obs = np.min(np.linalg.norm(contour[observed][:, None] - dense[None], axis=2), axis=1)
+    assert d_obs.max() < 1e-9
+    inferred = comp.contour[comp.hidden]
+    d_hid = np.min(np.linalg.norm(contour[~observed][:, None] - inferred[None], axis=2), axis=1)
+    assert d_hid.max() < 1e-9
+    assert observed.sum() > 0.9 * len(dense)
+    assert signed_area(contour) == pytest.approx(signed_area(comp.contour), rel=0.05)

@@ -54,6 +54,7 @@ __all__ = [
     "complete",
     "complete_with_library",
     "sample_completions",
+    "grasp_boundary",
     "as_segments",
     "order_segments",
 ]
@@ -796,3 +797,70 @@ def _to_frame(z: NDArray[np.complex128], reflected: bool) -> NDArray[np.float64]
     if reflected:
         pts = (pts * np.array([1.0, -1.0]))[::-1].copy()
     return pts
+
+
+def grasp_boundary(
+    completion: Completion, segments: Any
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The boundary to plan grasps on: observed arcs at full resolution, the rest inferred.
+
+    A completion holds the observed boundary resampled to the model's n points; its normals
+    are those of that coarse polygon. Grasps are only placed on observed boundary (§VI-A),
+    so planning on the dense observed segments — joined by the completion's inferred points
+    — gives them the normals of the boundary actually seen.
+
+    Parameters
+    ----------
+    completion : Completion
+        A completion of `segments`.
+    segments : list of (k_j, 2) array_like
+        The visible segments it was completed from.
+
+    Returns
+    -------
+    contour : (M, 2) ndarray of float64
+        Dense observed points in order, with the completion's inferred points between them.
+    observed : (M,) ndarray of bool
+        True on observed points.
+    """
+    segs = as_segments(segments)
+    c, hid = completion.contour, completion.hidden
+    n = len(c)
+    if not hid.any():
+        return c.copy(), np.ones(n, dtype=bool)
+    dense = np.vstack(segs)
+    owner = np.concatenate([np.full(len(s), j) for j, s in enumerate(segs)])
+    local = np.concatenate([np.arange(len(s)) for s in segs])
+    # nearest dense observed point of every observed completion point
+    obs_idx = np.flatnonzero(~hid)
+    d = np.linalg.norm(c[obs_idx, None, :] - dense[None, :, :], axis=2)
+    near = np.argmin(d, axis=1)
+    pieces: list[NDArray[np.float64]] = []
+    flags: list[NDArray[np.bool_]] = []
+    start = int(np.flatnonzero(hid)[0])  # walk from a hidden point so runs do not wrap
+    pos = {int(i): k for k, i in enumerate(obs_idx)}
+    k = 0
+    order = (start + np.arange(n)) % n
+    while k < n:
+        i = int(order[k])
+        if hid[i]:
+            pieces.append(c[i : i + 1])
+            flags.append(np.zeros(1, dtype=bool))
+            k += 1
+            continue
+        run = []
+        while k < n and not hid[order[k]]:
+            run.append(int(order[k]))
+            k += 1
+        first, last = near[pos[run[0]]], near[pos[run[-1]]]
+        if owner[first] == owner[last] and local[last] >= local[first]:
+            seg = segs[int(owner[first])][local[first] : local[last] + 1]
+        else:  # a run spanning two segments, or out of order: keep the completion's points
+            seg = c[run]
+        pieces.append(seg)
+        flags.append(np.ones(len(seg), dtype=bool))
+    contour = np.vstack(pieces)
+    observed = np.concatenate(flags)
+    keep = np.ones(len(contour), dtype=bool)
+    keep[1:] = np.any(contour[1:] != contour[:-1], axis=1)
+    return contour[keep], observed[keep]

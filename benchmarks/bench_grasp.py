@@ -54,7 +54,7 @@ def main() -> None:
         members = [i for i in idx[~train] if labels[i] == c]
         test += list(rng.permutation(members)[: args.per_class])
     rows = {
-        f: {"completed": [], "robust": [], "line": [], "found": [], "found_line": []}
+        f: {"completed": [], "dense": [], "robust": [], "line": [], "found": [], "found_line": []}
         for f in args.fractions
     }
     t_complete, t_plan = [], []

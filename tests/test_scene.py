@@ -236,10 +236,13 @@ def test_planned_grasps_are_force_closed_on_the_true_shape(on_top, split):
         truth = pile.contours[pile.names.index("mug")]
         assert res.plan["grasp"] is obj.grasps[0]
         assert snap_and_check(res.plan["grasp"], truth, friction=0.5)
-        # the fingers sit on the observed boundary only
+        # the fingers sit on boundary actually seen: every region point lies on the true
+        # outline (an inferred point would be off it by the completion error)
+        dense = np.asarray(truth, dtype=float)
         for g in obj.grasps:
-            for region in g.indices:
-                assert not obj.completion.hidden[region].any()
+            for region in g.regions:
+                d = np.min(np.linalg.norm(region[:, None] - dense[None], axis=2), axis=1)
+                assert d.max() < 2.0
 
 
 def test_heavily_occluded_target_makes_us_remove_an_occluder(buried):

@@ -50,7 +50,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ._validate import check_positive_int, check_real
-from .complete import Completion, complete
+from .complete import Completion, complete, grasp_boundary
 from .contour import MAX_PIXELS, contour_from_mask, cumulative_arc_length, resample_polyline
 from .errors import InputTypeError, InvalidImageError, InvalidInputError, ShapeGraspError
 from .grasp import Grasp, plan_grasps
@@ -1355,9 +1355,17 @@ def analyze_scene(
     objects: list[SceneObject] = []
     for k, (g, comps) in enumerate(explained):
         best = comps[0]
-        grasps = plan_grasps(
-            best.contour, observed=~best.hidden, friction=friction, max_width=max_width
-        )
+        boundary, seen = best.contour, ~best.hidden
+        if best.hidden.any():
+            # plan on the observed boundary at full resolution (its own normals), with the
+            # completion only where it is hidden; keep the completion if the runs won't do
+            runs, _ = explainer.runs({p: f for u in g for p, f in observed[u].items()})
+            try:
+                if runs:
+                    boundary, seen = grasp_boundary(best, runs)
+            except ShapeGraspError:
+                pass
+        grasps = plan_grasps(boundary, observed=seen, friction=friction, max_width=max_width)
         objects.append(
             SceneObject(
                 id=k,

@@ -16,10 +16,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._simulation import Pile, make_pile, retrieval_simulation
 from ._validate import check_positive_int
 from .errors import InvalidInputError
 
-__all__ = ["stratified_folds", "CVResult", "cross_validate", "summarize_predictions"]
+__all__ = [
+    "stratified_folds",
+    "CVResult",
+    "cross_validate",
+    "summarize_predictions",
+    "retrieval_scores",
+    "occlusion_benchmark",
+    "retrieval_simulation",
+    "Pile",
+    "make_pile",
+]
 
 
 def stratified_folds(labels: Sequence[Any], k: int, *, rng: Any = 0) -> NDArray[np.intp]:

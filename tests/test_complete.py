@@ -258,3 +258,37 @@ def test_touching_segments_of_unequal_length_are_laid_out_as_given(toy_library):
     size = np.sqrt(abs(signed_area(true)))
     assert two.fit_rms / size < 0.01
     assert abs(two.evidence - one.evidence) < 0.05 * abs(one.evidence) + 5.0
+
+
+def test_exemplar_model_completes_a_training_shape_from_its_own_exemplar():
+    from shapegrasp.complete import MAX_COMPLETED_MODES, _modes_to_complete
+    from shapegrasp.datasets import load_toys
+
+    contours, labels = load_toys()
+    train = [c for c, lab in zip(contours, labels, strict=True) if lab == "hammer"]
+    plain = ShapeModel(rng=0).fit(train)
+    kern = ShapeModel(rng=0, exemplars=True).fit(train)
+    assert len(kern.modes_) > MAX_COMPLETED_MODES
+    errs = {}
+    for k in (0, 3):
+        true, segs, hidden_true = _hide(train[k], 30 + 11 * k, 0.3)
+        chosen = _modes_to_complete(as_segments(segs), kern)
+        assert len(chosen) == MAX_COMPLETED_MODES
+        comp = complete(segs, kern)
+        assert comp.mode in chosen
+        size = np.sqrt(abs(signed_area(true)))
+        errs[k] = (
+            _err(hidden_true, comp.contour) / size,
+            _err(hidden_true, complete(segs, plain).contour) / size,
+        )
+        # its own exemplar explains the shape: the completion is close to the truth, and
+        # at least as close as the class-mean Gaussian's
+        assert errs[k][0] < 0.02
+        assert errs[k][0] <= errs[k][1] + 1e-3
+    # still equivariant under a similarity of the observation (the same exemplar wins)
+    _, segs, _ = _hide(train[1], 5, 0.25)
+    base = complete(segs, kern)
+    moved = complete([similarity(s, 1.7, 0.9, (40, -25)) for s in segs], kern)
+    expect = similarity(base.contour, 1.7, 0.9, (40, -25))
+    assert np.abs(moved.contour - expect).max() / np.sqrt(abs(signed_area(expect))) < 1e-6
+    assert moved.mode == base.mode

@@ -145,3 +145,24 @@ def test_not_a_model_file(tmp_path):
         load_library(tmp_path / "z.npz")
     with pytest.raises(FileNotFoundError):
         load_library(tmp_path / "missing.npz")
+
+
+def test_exemplar_library_roundtrip_stores_shared_arrays_once(rng, tmp_path):
+    contours, labels = [], []
+    for name, s in {"a": star(), "b": ellipse()}.items():
+        for _ in range(6):
+            contours.append(s * (1 + 0.02 * rng.standard_normal(s.shape)))
+            labels.append(name)
+    lib = ShapeLibrary(exemplars=True).fit(contours, labels)
+    path = tmp_path / "kern.npz"
+    lib.save(path)
+    with np.load(path) as arrays:
+        assert sum(k.endswith("_components") for k in arrays.files) == 2  # one per class
+    back = ShapeLibrary.load(path)
+    np.testing.assert_array_equal(back.log_likelihoods(contours), lib.log_likelihoods(contours))
+    for label in lib.classes_:
+        a, b = lib.models_[label], back.models_[label]
+        assert len(b.modes_) == 6
+        assert all(m.components is b.class_mode_.components for m in b.modes_)
+        np.testing.assert_array_equal(a.class_mode_.mean, b.class_mode_.mean)
+        np.testing.assert_array_equal(a.mean_shape, b.mean_shape)

@@ -135,3 +135,54 @@ def test_errors():
         ShapeLibrary(n_points=2)
     with pytest.raises(errors.InvalidContourError, match=r"contours\[1\]"):
         ShapeModel().fit([star(), np.full((5, 2), np.nan)])
+
+
+def test_exemplar_modes_are_the_class_gaussian_on_each_training_shape(rng):
+    from shapegrasp.contour import resample
+    from shapegrasp.procrustes import preshape
+
+    train = noisy_copies(star(arms=5), rng, k=8, noise=0.03)
+    plain = ShapeModel().fit(train)
+    kern = ShapeModel(exemplars=True).fit(train)
+    assert len(kern.modes_) == len(train)
+    assert sum(m.weight for m in kern.modes_) == pytest.approx(1.0)
+    cm = kern.class_mode_
+    np.testing.assert_allclose(kern.mean_shape, plain.mean_shape)
+    for mode, c in zip(kern.modes_, train, strict=True):
+        assert mode.components is cm.components and mode.variances is cm.variances
+        assert mode.residual == cm.residual
+        # each mean is its training shape, in the class mean's point order (a cyclic shift)
+        own = preshape(resample(c, 100))
+        assert min(procrustes_distance(np.roll(mode.mean, k), own) for k in range(100)) < 1e-9
+    # a training shape is far more likely under the kernel mixture than under one Gaussian
+    assert np.all(kern.score_samples(train) > plain.score_samples(train))
+
+
+def test_exemplars_need_one_mode():
+    with pytest.raises(errors.InvalidInputError, match="n_modes must be 1"):
+        ShapeModel(exemplars=True, n_modes=2)
+
+
+def test_copap_models_on_the_height_cost(rng):
+    # the class means are learnt with COPAP on height functions; a similarity of a shape
+    # does not change its likelihood
+    shapes = {"star5": star(arms=5), "star3": star(arms=3, depth=0.3), "ellipse": ellipse()}
+    contours, labels = [], []
+    for name, s in shapes.items():
+        cs = noisy_copies(s, rng, k=6)
+        contours += cs
+        labels += [name] * len(cs)
+    opts = {"cost": "height", "window": 5}
+    lib = ShapeLibrary(
+        correspondence="copap", correspondence_options=opts, temperature=1.0, max_iter=3
+    ).fit(contours, labels)
+    test = [noisy_copies(s, rng, k=1)[0] for s in shapes.values()]
+    assert lib.predict(test) == list(shapes)
+    model = lib.models_["star5"]
+    c = contours[0]
+    moved = similarity(c, 2.0, 0.8, (30, -5))
+    assert model.log_likelihood(moved) == pytest.approx(model.log_likelihood(c), abs=1e-6)
+    with pytest.raises(errors.InputTypeError, match="unknown HeightOptions fields"):
+        ShapeModel(correspondence="copap", correspondence_options={"cost": "height", "scales": 3})
+    with pytest.raises(errors.InvalidInputError, match="cost must be one of"):
+        ShapeModel(correspondence="copap", correspondence_options={"cost": "sift"})

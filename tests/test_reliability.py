@@ -264,6 +264,7 @@ def _entries(lib, model):
                 "max_iter",
                 "tol",
                 "rng",
+                "exemplars",
             )
         },
         "ShapeModel(correspondence_options)": lambda g: ShapeModel(
@@ -271,6 +272,12 @@ def _entries(lib, model):
         ),
         "ShapeModel(correspondence_options[skip_cost])": lambda g: ShapeModel(
             correspondence="copap", correspondence_options={"skip_cost": g}
+        ),
+        "ShapeModel(correspondence_options[cost])": lambda g: ShapeModel(
+            correspondence="copap", correspondence_options={"cost": g}
+        ),
+        "ShapeModel(correspondence_options[window])": lambda g: ShapeModel(
+            correspondence="copap", correspondence_options={"cost": "height", "window": g}
         ),
         "ShapeLibrary(n_points)": lambda g: ShapeLibrary(n_points=g),
         "ShapeModel.fit": lambda g: ShapeModel(n_points=16).fit(g),

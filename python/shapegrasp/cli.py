@@ -48,7 +48,18 @@ def _library_options(p: argparse.ArgumentParser) -> None:
         help="how contours are put into the mean's point order (default shift)",
     )
     g.add_argument(
+        "--cost",
+        choices=("plsd", "height"),
+        default=None,
+        help="local cost of --correspondence copap (default plsd)",
+    )
+    g.add_argument(
         "--reflection", action="store_true", help="let shapes match as their mirror image"
+    )
+    g.add_argument(
+        "--exemplars",
+        action="store_true",
+        help="centre the class Gaussian on every training shape (a kernel mixture)",
     )
 
 
@@ -59,7 +70,17 @@ def _library_params(args: argparse.Namespace) -> dict[str, Any]:
         "n_modes": args.modes,
         "correspondence": args.correspondence,
         "allow_reflection": args.reflection,
+        "exemplars": args.exemplars,
+        **_correspondence_options(args),
     }
+
+
+def _correspondence_options(args: argparse.Namespace) -> dict[str, Any]:
+    if args.cost is None:
+        return {}
+    if args.correspondence != "copap":
+        raise UsageError("--cost is an option of --correspondence copap")
+    return {"correspondence_options": {"cost": args.cost}}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -746,12 +746,14 @@ def _complete_segments(
     if hidden_fraction == 0.0 and len(segs) == 1:
         return _complete_closed(segs[0], model)
     mirror_options = [False, True] if model.allow_reflection else [False]
+    chosen = _modes_to_complete(segs, model)
     best = None
     for order in _orders(segs):
         ordered = [segs[i] for i in order]
         for refl in mirror_options:
             obs = _mirror(ordered) if refl else ordered
-            for mode_idx, mode in enumerate(model.modes_):
+            for mode_idx in chosen:
+                mode = model.modes_[mode_idx]
                 for contour, hidden, fit, h, ev in _complete_mode(
                     obs, mode, hidden_fraction=hidden_fraction, n_offsets=n_offsets, iters=iters
                 ):
@@ -787,6 +789,21 @@ def _complete_segments(
     )
 
 
+#: With more modes than this (exemplar models), only the modes whose means fit the
+#: observation best rigidly are completed (chosen on a development fold of MPEG-7 at 30 %
+#: hidden: 4 and 8 ranked the true class the same).
+MAX_COMPLETED_MODES = 4
+
+
+def _modes_to_complete(segs: list[NDArray[np.float64]], model: ShapeModel) -> list[int]:
+    """Indices of the modes to complete: all, or the :data:`MAX_COMPLETED_MODES` best."""
+    if len(model.modes_) <= MAX_COMPLETED_MODES:
+        return list(range(len(model.modes_)))
+    refl = np.full(len(model.modes_), model.allow_reflection)
+    rigid = _rigid_mode_scores(segs, [m.mean for m in model.modes_], refl, _H_GRID)
+    return sorted(np.argsort(rigid, kind="stable")[:MAX_COMPLETED_MODES].tolist())
+
+
 def _hidden_length(pts: NDArray[np.float64], hidden: NDArray[np.bool_]) -> float:
     """Length of the edges with at least one inferred end."""
     nxt = np.roll(pts, -1, axis=0)
@@ -802,8 +819,7 @@ def _complete_closed(contour: NDArray[np.float64], model: ShapeModel) -> Complet
     if len(contour) < 3:
         raise InvalidContourError("a closed contour needs at least 3 points")
     pts = resample(contour, model.n_points)
-    main = max(model.modes_, key=lambda m: m.weight)
-    scale, angle, _ = similarity_fit(main.mean, pts)
+    scale, angle, _ = similarity_fit(model._main_mode().mean, pts)
     centred = pts - pts.mean(axis=0)
     return Completion(
         contour=pts,
@@ -909,27 +925,41 @@ def _rigid_scores(
     """
     rows = [(k, m.mean) for k, c in enumerate(names) for m in library.models_[c].modes_]
     owner = np.array([k for k, _ in rows])
-    by_n: dict[int, list[int]] = {}
-    for r, (_, mean) in enumerate(rows):
-        by_n.setdefault(len(mean), []).append(r)
-    best = np.full(len(rows), np.inf)
     refl_ok = np.array([library.models_[names[k]].allow_reflection for k, _ in rows])
+    best = _rigid_mode_scores(segs, [mean for _, mean in rows], refl_ok)
+    out = np.full(len(names), np.inf)
+    np.minimum.at(out, owner, best)
+    return out
+
+
+def _rigid_mode_scores(
+    segs: list[NDArray[np.float64]],
+    means: list[NDArray[np.complex128]],
+    refl_ok: NDArray[np.bool_],
+    hidden: Sequence[float] = _PREFILTER_H,
+) -> NDArray[np.float64]:
+    """:func:`_rigid_scores` of each mode mean, at each of the `hidden` fractions.
+
+    Mirror images are tried for the modes where `refl_ok`.
+    """
+    by_n: dict[int, list[int]] = {}
+    for r, mean in enumerate(means):
+        by_n.setdefault(len(mean), []).append(r)
+    best = np.full(len(means), np.inf)
     for n, idx in by_n.items():
-        means = np.stack([rows[r][1] for r in idx])
+        stack = np.stack([means[r] for r in idx])
         for refl in (False, True):
             if refl and not refl_ok[idx].any():
                 continue
             obs = _mirror(segs) if refl else segs
-            for h in _PREFILTER_H:
+            for h in hidden:
                 y, o, _ = _layout(obs, n, h)
                 spread = float(np.sum(np.abs(y[o] - y[o].mean()) ** 2))
-                res = _offset_scores(y, o.astype(float), means).min(axis=1) / max(spread, 1e-300)
+                res = _offset_scores(y, o.astype(float), stack).min(axis=1) / max(spread, 1e-300)
                 if refl:
                     res = np.where(refl_ok[idx], res, np.inf)
                 best[idx] = np.minimum(best[idx], res)
-    out = np.full(len(names), np.inf)
-    np.minimum.at(out, owner, best)
-    return out
+    return best
 
 
 def sample_completions(

@@ -3,7 +3,10 @@
 Never pickle: a model file may come from anyone, and ``numpy.load(allow_pickle=False)``
 refuses object arrays. The header (UTF-8 JSON stored as a uint8 array named
 ``__header__``) names the format and version, the library parameters, the classes, and for
-each mode of each class the names of its arrays. Loading checks the version, that every
+each mode of each class the names of its arrays (modes that share their principal directions
+and variances, as the exemplar modes of a class do, store them once: ``"shared"`` names the
+mode whose arrays they use; ``"class_mode"`` is the class Gaussian when it is not itself one
+of the modes). Loading checks the version, that every
 named array is present with the shape and dtype the header implies, and that values are
 finite; anything else is a :class:`~shapegrasp.errors.ModelFileError`.
 
@@ -99,24 +102,20 @@ def save_library(library: ShapeLibrary, path: Any, *, overwrite: bool = False) -
     classes = []
     for ci, label in enumerate(library.classes_):
         model = library.models_[label]
-        modes = []
-        for mi, mode in enumerate(model.modes_):
-            key = f"c{ci}_m{mi}"
-            arrays[f"{key}_mean"] = _complex_to_xy(mode.mean)
-            arrays[f"{key}_components"] = np.asarray(mode.components, dtype=np.float64)
-            arrays[f"{key}_variances"] = np.asarray(mode.variances, dtype=np.float64)
-            modes.append(
-                {"arrays": key, "residual": float(mode.residual), "weight": float(mode.weight)}
-            )
-        classes.append(
-            {
-                "label": label,
-                "size": model.size_,
-                "area": model.area_,
-                "n_train": model.n_train_,
-                "modes": modes,
-            }
-        )
+        shared: dict[tuple[int, int], str] = {}
+        main = model._main_mode()
+        entry: dict[str, Any] = {
+            "label": label,
+            "size": model.size_,
+            "area": model.area_,
+            "n_train": model.n_train_,
+        }
+        if not any(mode is main for mode in model.modes_):
+            entry["class_mode"] = _put_mode(arrays, f"c{ci}_class", main, shared)
+        entry["modes"] = [
+            _put_mode(arrays, f"c{ci}_m{mi}", mode, shared) for mi, mode in enumerate(model.modes_)
+        ]
+        classes.append(entry)
     header = {
         "format": FORMAT,
         "version": VERSION,
@@ -131,6 +130,46 @@ def save_library(library: ShapeLibrary, path: Any, *, overwrite: bool = False) -
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
 
     return atomic_write(path, write, overwrite=overwrite)
+
+
+def _put_mode(
+    arrays: dict[str, np.ndarray], key: str, mode: Any, shared: dict[tuple[int, int], str]
+) -> dict[str, Any]:
+    """Store one mode's arrays under `key` (its directions and variances only once)."""
+    arrays[f"{key}_mean"] = _complex_to_xy(mode.mean)
+    entry: dict[str, Any] = {
+        "arrays": key,
+        "residual": float(mode.residual),
+        "weight": float(mode.weight),
+    }
+    ident = (id(mode.components), id(mode.variances))
+    if ident in shared:
+        entry["shared"] = shared[ident]
+    else:
+        arrays[f"{key}_components"] = np.asarray(mode.components, dtype=np.float64)
+        arrays[f"{key}_variances"] = np.asarray(mode.variances, dtype=np.float64)
+        shared[ident] = key
+    return entry
+
+
+def _read_mode(
+    arrays: Any, m: Any, n: int, p: Path, label: str, cache: dict[str, tuple[Any, Any]]
+) -> Any:
+    """One mode of a header's class entry (shared directions and variances read once)."""
+    from .model import Mode
+
+    key = str(m["arrays"])
+    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p)
+    src = str(m.get("shared", key))
+    if src not in cache:
+        var = _get(arrays, f"{src}_variances", None, p)
+        q = var.shape[0] if var.ndim == 1 else -1
+        cache[src] = (_get(arrays, f"{src}_components", (q, 2 * n), p), var)
+    comps, var = cache[src]
+    residual, weight = float(m["residual"]), float(m["weight"])
+    if not (residual > 0 and 0 < weight <= 1 and np.all(var > 0)):
+        raise ModelFileError(f"{p}: class {label!r} has invalid variances/weight")
+    return Mode(mean_xy[:, 0] + 1j * mean_xy[:, 1], comps, var, residual, weight)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -177,7 +216,7 @@ def load_library(path: Any) -> ShapeLibrary:
         If the file is not a shapegrasp library, is truncated or corrupt, has another
         version, contains pickled objects, or its arrays disagree with its header.
     """
-    from .model import Mode, ShapeLibrary, ShapeModel
+    from .model import ShapeLibrary, ShapeModel
 
     p = as_path(path, "path")
     if not p.is_file():
@@ -221,22 +260,15 @@ def load_library(path: Any) -> ShapeLibrary:
             for entry in header["classes"]:
                 label = str(entry["label"])
                 model = ShapeModel(**params)
-                modes = []
-                for m in entry["modes"]:
-                    key = str(m["arrays"])
-                    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p)
-                    var = _get(arrays, f"{key}_variances", None, p)
-                    q = var.shape[0] if var.ndim == 1 else -1
-                    comps = _get(arrays, f"{key}_components", (q, 2 * n), p)
-                    residual, weight = float(m["residual"]), float(m["weight"])
-                    if not (residual > 0 and 0 < weight <= 1 and np.all(var > 0)):
-                        raise ModelFileError(f"{p}: class {label!r} has invalid variances/weight")
-                    modes.append(
-                        Mode(mean_xy[:, 0] + 1j * mean_xy[:, 1], comps, var, residual, weight)
-                    )
+                cache: dict[str, tuple[Any, Any]] = {}
+                main = None
+                if "class_mode" in entry:
+                    main = _read_mode(arrays, entry["class_mode"], n, p, label, cache)
+                modes = [_read_mode(arrays, m, n, p, label, cache) for m in entry["modes"]]
                 if not modes:
                     raise ModelFileError(f"{p}: class {label!r} has no mode")
                 model.modes_ = modes
+                model.class_mode_ = main if main is not None else model._main_mode()
                 model.size_ = float(entry["size"])
                 model.area_ = float(entry["area"])
                 model.n_train_ = int(entry["n_train"])
@@ -247,7 +279,7 @@ def load_library(path: Any) -> ShapeLibrary:
                 models[label] = model
         except ModelFileError:
             raise
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ModelFileError(
                 f"{p}: header is inconsistent ({type(exc).__name__}: {exc})"
             ) from None

@@ -11,7 +11,10 @@ correspondence and mean estimation (§IV intro): every training contour is put i
 current mean's point order, the mean is re-estimated, until it stops moving.
 
 With ``n_modes > 1`` a class is a mixture of such Gaussians, each in the tangent space of
-its own mean (for classes with several distinct poses or mirror images).
+its own mean (for classes with several distinct poses or mirror images). With
+``exemplars=True`` it is a kernel mixture instead: the class Gaussian's covariance centred on
+every training shape, so that an observation is explained by the training shapes nearest to
+it (what makes nearest-neighbour classifiers strong) while keeping a proper density.
 
 A :class:`ShapeLibrary` holds one model per class and classifies by the posterior with a
 uniform prior (eq. 7–9), scikit-learn style (``fit``, ``predict``, ``predict_proba``,
@@ -155,11 +158,20 @@ class ShapeModel:
         Stop when the mean moves less than this Procrustes distance (radians).
     rng : int or numpy.random.Generator, optional
         Seed for the mixture's clustering.
+    exemplars : bool
+        Make the density a kernel mixture: one Gaussian per training shape, centred on it
+        (aligned to the class mean), with the class Gaussian's principal directions,
+        variances and residual, weight 1/K. Needs ``n_modes=1``. Partial observations are
+        completed with the few exemplars that fit them best (:func:`shapegrasp.complete`).
 
     Attributes
     ----------
     modes_ : list of Mode
-        The fitted Gaussians.
+        The fitted Gaussians (one per training shape with `exemplars`).
+    class_mode_ : Mode
+        The class Gaussian: ``modes_[0]`` for one mode, the heaviest for a mixture, the
+        Gaussian the exemplars share with `exemplars`. :attr:`mean_shape` and :meth:`mode`
+        show it.
     size_ : float
         Mean centroid size of the training contours (pixels): ``sqrt(sum |z - z̄|^2 / n)``.
     area_ : float
@@ -183,6 +195,7 @@ class ShapeModel:
         max_iter: int = 10,
         tol: float = 1e-4,
         rng: Any = None,
+        exemplars: bool = False,
     ) -> None:
         self.n_points = check_positive_int(n_points, "n_points", minimum=8, maximum=MAX_POINTS)
         self.n_components = check_positive_int(n_components, "n_components", minimum=0)
@@ -205,7 +218,14 @@ class ShapeModel:
         self.max_iter = check_positive_int(max_iter, "max_iter")
         self.tol = check_real(tol, "tol", minimum=0)
         self.rng = check_rng(rng)
+        self.exemplars = check_bool(exemplars, "exemplars")
+        if self.exemplars and self.n_modes != 1:
+            raise InvalidInputError(
+                f"exemplars=True centres the one class Gaussian on each training shape; "
+                f"n_modes must be 1, got {self.n_modes}"
+            )
         self.modes_: list[Mode] = []
+        self.class_mode_: Mode | None = None
         self.size_ = float("nan")
         self.area_ = float("nan")
         self.n_train_ = 0
@@ -248,6 +268,12 @@ class ShapeModel:
         if not self.modes_:
             raise NotFittedError("this ShapeModel is not fitted yet; call fit(contours) first")
 
+    def _main_mode(self) -> Mode:
+        """The class Gaussian (:attr:`class_mode_`; the heaviest mode if it is unset)."""
+        if self.class_mode_ is not None:
+            return self.class_mode_
+        return max(self.modes_, key=lambda m: m.weight)
+
     # -- public API ----------------------------------------------------------------------
     def fit(self, contours: Sequence[Any]) -> ShapeModel:
         """Learn the model from contours of one class.
@@ -277,6 +303,10 @@ class ShapeModel:
         modes = [Mode(mean, comps, var, res, 1.0)]
         if self.n_modes > 1 and len(contours) >= 2 * self.n_modes:
             modes = self._fit_mixture(pts, x, mean, res)
+        self.class_mode_ = max(modes, key=lambda m: m.weight)
+        if self.exemplars:
+            # z: the training pre-shapes in the mean's point order (mirrored where matched so)
+            modes = [Mode(zk, comps, var, res, 1.0 / len(z)) for zk in z]
         self.modes_ = modes
         cz = pts[..., 0] + 1j * pts[..., 1]
         cz = cz - cz.mean(axis=-1, keepdims=True)
@@ -396,7 +426,7 @@ class ShapeModel:
         contour : (n_points, 2) ndarray of float64
         """
         self._check_fitted()
-        main = max(self.modes_, key=lambda m: m.weight)
+        main = self._main_mode()
         i = check_int(i, "i")
         if size is not None:
             size = check_real(size, "size", minimum=0, strict_min=True)
@@ -409,29 +439,33 @@ class ShapeModel:
 
     @property
     def mean_shape(self) -> NDArray[np.float64]:
-        """Mean shape of the main mode as an (n_points, 2) contour at the mean training size."""
+        """Mean shape of the class Gaussian as an (n_points, 2) contour at the training size.
+
+        The Gaussian is :attr:`class_mode_`; the size is the mean training size.
+        """
         self._check_fitted()
-        main = max(self.modes_, key=lambda m: m.weight)
+        main = self._main_mode()
         return to_points(main.mean * self.size_ * np.sqrt(self.n_points))
 
 
 def _check_copap_options(options: dict[str, Any]) -> None:
-    """Validate COPAP correspondence options now rather than at fit time."""
-    from .correspond import PLSDOptions
+    """Validate COPAP correspondence options now rather than at fit time.
+
+    The keys are those of :func:`shapegrasp.correspond.align_many`: ``skip_cost``,
+    ``cost`` (``"plsd"`` or ``"height"``), and ``options`` or the fields of that cost's
+    options class.
+    """
+    from .correspond import local_options
 
     opts = dict(options)
     if "skip_cost" in opts:
         check_real(opts.pop("skip_cost"), "correspondence_options['skip_cost']", minimum=0)
-    plsd = opts.pop("options", None)
-    if plsd is not None and not isinstance(plsd, PLSDOptions):
-        raise InputTypeError("correspondence_options['options'] must be a PLSDOptions")
-    if plsd is not None and opts:
-        raise InvalidInputError("pass either options= or PLSD keyword arguments, not both")
-    unknown = sorted(set(opts) - set(PLSDOptions.__dataclass_fields__))
-    if unknown:
-        raise InvalidInputError(f"unknown correspondence_options for copap: {unknown}")
-    if opts:
-        PLSDOptions(**opts)
+    cost = opts.pop("cost", "plsd")
+    given = opts.pop("options", None)
+    try:
+        local_options(cost, given, **opts)
+    except (InputTypeError, InvalidInputError) as exc:
+        raise type(exc)(f"correspondence_options for copap: {exc}") from None
 
 
 def _with_options(params: dict[str, Any], opts: dict[str, Any]) -> dict[str, Any]:

@@ -70,7 +70,7 @@ def plot_model_modes(
     -------
     axes : list of matplotlib Axes
     """
-    dirs = min(n_dirs, len(max(model.modes_, key=lambda m: m.weight).variances))
+    dirs = min(n_dirs, len(model._main_mode().variances))
     if axes is None:
         from matplotlib.figure import Figure
 

@@ -552,9 +552,12 @@ def _calibrate_temperature(
 
 
 #: occluded held-out shapes per inner fold used to calibrate the partial temperature
-_PARTIAL_CALIBRATION = 16
-#: classes completed per calibration observation
-_PARTIAL_PREFILTER = 4
+_PARTIAL_CALIBRATION = 48
+#: classes completed per calibration observation. Observations whose true class this
+#: prefilter drops are left out, so a narrow one keeps only the easy cases and makes the
+#: temperature too low (16 shapes with 4 classes: >5 % detection at 30 % hidden 93.6 %
+#: on a development split of MPEG-7 with exemplar models; 48 with 10: 96.4 %)
+_PARTIAL_PREFILTER = 10
 #: hidden fractions of those calibration observations
 _PARTIAL_FRACTIONS = (0.15, 0.3, 0.45)
 
@@ -626,7 +629,7 @@ class ShapeLibrary:
     partial_temperature : float or "auto"
         The same for partial observations (:meth:`complete`), whose classes are compared
         by the evidence of the visible boundary; ``"auto"`` fits it on occluded held-out
-        shapes of the same inner split (16 per fold, each completed as its 4 most
+        shapes of the same inner split (48 per fold, each completed as its 10 most
         likely classes). Falls back to 1.0 when the classes are too small to split.
     tune : dict of str to sequence, optional
         Correspondence options to choose by inner 2-fold cross-validation on the training

@@ -57,12 +57,27 @@ def test_train_classify_evaluate_roundtrip(tmp_path, capsys):
     assert ev["n"] == 96 and ev["accuracy"] > 0.8
 
 
+def test_train_exemplar_library_on_the_height_cost(tmp_path, capsys):
+    lib = tmp_path / "kern.npz"
+    argv = ["train", str(toys_path()), "-o", str(lib), "--exemplars"]
+    argv += ["--correspondence", "copap", "--cost", "height", "--json"]
+    assert main(argv) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["params"]["exemplars"] is True
+    assert info["params"]["correspondence_options"] == {"cost": "height"}
+    img = sorted(toys_path().glob("hammer-*.png"))[0]
+    assert main(["classify", str(lib), str(img), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["label"] == "hammer"
+
+
 @pytest.mark.parametrize(
     "argv",
     [
         ["classify", "missing.npz", "x.png"],
         ["train", "no-such-folder", "-o", "x.npz"],
         ["evaluate", "no-such-folder"],
+        ["train", str(toys_path()), "-o", "x.npz", "--cost", "height"],  # --cost needs copap
+        ["train", str(toys_path()), "-o", "x.npz", "--exemplars", "--modes", "2"],
         ["nonsense"],
         [],
     ],

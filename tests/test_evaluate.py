@@ -61,3 +61,28 @@ def test_mpeg7_subset_accuracy(mpeg7_dir):
     contours, labels = load_shapes(mpeg7_dir, classes=classes)
     r = cross_validate(contours, labels, folds=5)
     assert r.accuracy > 0.9
+
+
+def test_occlusion_benchmark_observations_add_up(rng):
+    from shapegrasp.evaluate import occlusion_benchmark
+
+    contours, labels = _data(rng, k=6)
+    kw = dict(hidden_fractions=(0.2, 0.4), folds=3, per_class=2, rng=5, temperature=1.0)
+    r = occlusion_benchmark(contours, labels, partial_temperature=1.0, **kw)
+    obs = r["observations"]
+    assert len(obs) == 3 * 2 * 2 and r["n"] == 6
+    for o in obs:
+        assert o["label"] == labels[o["index"]]
+        assert (o["rank"] == 1) == (o["predicted"] == o["label"])
+        assert 0.0 <= o["posterior"] <= 1.0 and (o["rank"] is not None or o["posterior"] == 0)
+    for row in r["rows"]:
+        mine = [o for o in obs if o["hidden_fraction"] == row["hidden_fraction"]]
+        assert row["n"] == len(mine)
+        assert row["accuracy"] == np.mean([o["predicted"] == o["label"] for o in mine])
+        assert row["detect_5pct"] == np.mean([o["posterior"] > 0.05 for o in mine])
+        errs = [o["completion_error"] for o in mine if o["completion_error"] is not None]
+        assert row["completion_error_median"] == pytest.approx(np.median(errs))
+    # stars, ellipses and triangles stay apart with a fifth of the boundary hidden
+    assert r["rows"][0]["accuracy"] == 1.0
+    again = occlusion_benchmark(contours, labels, partial_temperature=1.0, **kw)
+    assert again["observations"] == obs

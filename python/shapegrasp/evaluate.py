@@ -304,7 +304,12 @@ def occlusion_benchmark(
         part closed by a line, full-contour classifier), ``completion_error_median`` and
         ``completion_error_p90`` (mean distance from the true hidden boundary to the
         completion as the true class, over sqrt(true area)), and the same for the
-        straight-line baseline (``line_error_median``, ``line_error_p90``).
+        straight-line baseline (``line_error_median``, ``line_error_p90``). Also
+        ``"observations"``: one dict per observation, to look into what a summary hides —
+        ``index`` (into `contours`), ``fold``, ``label``, ``hidden_fraction``,
+        ``predicted``, ``posterior`` (of the true class, 0 if it was not completed),
+        ``rank`` (of the true class among the completions, 1 = predicted; None if the
+        prefilter dropped it), ``completion_error`` (None when nothing is hidden).
     """
     from tqdm.auto import tqdm
 
@@ -326,6 +331,7 @@ def occlusion_benchmark(
     rows: dict[float, dict[str, list[float]]] = {
         f: {k: [] for k in ("acc", "det", "bacc", "bdet", "err", "lerr")} for f in fracs
     }
+    observations: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     total = int(chosen.sum()) * len(fracs)
     bar = tqdm(total=total, desc="occlusion", unit="obs", disable=not progress, leave=False)
@@ -366,15 +372,28 @@ def occlusion_benchmark(
                     r["bdet"].append(0.0)
                 truth = np.asarray(scene.target)
                 hidden_pts = truth[~np.asarray(scene.visible)]
+                err = None
                 if len(hidden_pts):
                     from .complete import complete as complete_one
 
                     own = complete_one(segs, lib.models_[lab[i]])
                     norm = np.sqrt(abs(signed_area(truth)))
-                    r["err"].append(
-                        float(_polyline_distance(hidden_pts, own.contour).mean() / norm)
-                    )
+                    err = float(_polyline_distance(hidden_pts, own.contour).mean() / norm)
+                    r["err"].append(err)
                     r["lerr"].append(float(_polyline_distance(hidden_pts, closed).mean() / norm))
+                ranks = [k + 1 for k, c in enumerate(comps) if c.label == lab[i]]
+                observations.append(
+                    {
+                        "index": int(i),
+                        "fold": int(f_idx),
+                        "label": lab[i],
+                        "hidden_fraction": frac,
+                        "predicted": comps[0].label,
+                        "posterior": float(post.get(lab[i], 0.0)),
+                        "rank": ranks[0] if ranks else None,
+                        "completion_error": err,
+                    }
+                )
                 bar.update(1)
     bar.close()
     out_rows = []
@@ -405,4 +424,5 @@ def occlusion_benchmark(
         "seconds": time.perf_counter() - t0,
         "params": dict(library_params),
         "rows": out_rows,
+        "observations": observations,
     }

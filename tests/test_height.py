@@ -1,6 +1,7 @@
 """The height-function local cost: Rust kernel vs a numpy reference, invariances, COPAP use."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ from shapegrasp.cli import main
 from shapegrasp.contour import as_contour, resample
 from shapegrasp.correspond import (
     DEFAULT_HEIGHT_SKIP_COST,
+    DEFAULT_PROCRUSTES_WEIGHT,
+    RETRIEVAL_HEIGHT_OPTIONS,
     HeightOptions,
     PLSDOptions,
     copap,
@@ -23,6 +26,8 @@ from shapegrasp.correspond import (
     mirror,
     pairwise_distances,
 )
+from shapegrasp.datasets import load_shapes
+from shapegrasp.procrustes import procrustes_distance
 
 
 def reference_heights(points, window, decay, normalize="local"):
@@ -215,18 +220,43 @@ def test_pairwise_distances_with_height_cost():
     shapes = [blob(rng, 150) for _ in range(3)] + [similarity(star(150), 2, 1, (3, 3))]
     d = pairwise_distances(shapes, cost="height", n_points=40)
     assert np.allclose(d, d.T) and np.all(np.diag(d) == 0) and np.all(d[~np.eye(4, dtype=bool)] > 0)
-    # the default distance is the mean COPAP objective per point, of the contours resampled
-    # once (not twice: resampling resampled points moves them along their chords)
+    # the default distance is the mean COPAP objective per point on the retrieval
+    # descriptors, plus 0.05 times the Procrustes distance of the matched points and the
+    # skipped fraction, of the contours resampled once (not twice: resampling resampled
+    # points moves them along their chords)
+    opt = RETRIEVAL_HEIGHT_OPTIONS
+    assert opt.normalize == "local+point" and DEFAULT_PROCRUSTES_WEIGHT == 0.05
     pts = [resample(as_contour(s), 40) for s in shapes]
+    lam = DEFAULT_HEIGHT_SKIP_COST
+    objective = np.zeros((4, 4))
     for i, j in [(0, 1), (2, 3)]:
-        lam = DEFAULT_HEIGHT_SKIP_COST
-        want = min(
-            copap(height_cost(pts[i], t), skip_cost=lam, solver="all_cuts").cost
+        fits = [
+            (copap(height_cost(pts[i], t, options=opt), skip_cost=lam, solver="all_cuts"), t)
             for t in (pts[j], mirror(pts[j]))
-        )
-        assert d[i, j] == pytest.approx(want / 40, rel=1e-12)
+        ]
+        best, t = min(fits, key=lambda f: f[0].cost)
+        objective[i, j] = best.cost / 40
+        kept = best.assignment >= 0
+        shape = procrustes_distance(pts[i][kept], t[best.assignment[kept]])
+        want = best.cost / 40 + 0.05 * (shape + lam * (1 - kept.mean()))
+        assert d[i, j] == pytest.approx(want, rel=1e-12)
+    do = pairwise_distances(shapes, cost="height", n_points=40, distance="objective")
+    assert do[0, 1] == pytest.approx(objective[0, 1], rel=1e-12)
+    assert do[2, 3] == pytest.approx(objective[2, 3], rel=1e-12)
+    d0 = pairwise_distances(shapes, cost="height", n_points=40, procrustes_weight=0.0)
+    np.testing.assert_allclose(d0, do, rtol=1e-12)
     dp = pairwise_distances(shapes, cost="height", n_points=40, distance="procrustes")
     assert dp.shape == (4, 4) and not np.allclose(dp, d)
+    # fields not given come from the retrieval options; the correspondence default differs
+    dl = pairwise_distances(shapes, cost="height", n_points=40, normalize="local", window=3)
+    assert not np.allclose(dl, d)
+    np.testing.assert_allclose(
+        pairwise_distances(shapes, cost="height", n_points=40, options=replace(opt)), d
+    )
+    with pytest.raises(errors.InvalidInputError, match="procrustes_weight needs"):
+        pairwise_distances(shapes, cost="height", distance="objective", procrustes_weight=1.0)
+    with pytest.raises(errors.InvalidInputError, match="distance must be one of"):
+        pairwise_distances(shapes, cost="height", distance="sum")
     # PLSD stays the default cost
     assert not np.allclose(pairwise_distances(shapes, n_points=40), d)
 
@@ -313,11 +343,25 @@ def test_cli_retrieve_with_height_cost(shapes_dir, capsys, tmp_path):
     assert main([*argv, "--window", "3", "--out", str(out)]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["cost"] == "height" and res["window"] == 3
-    assert res["decay"] == HeightOptions().decay and res["normalize"] == "local"
+    assert res["decay"] == HeightOptions().decay and res["normalize"] == "local+point"
     assert res["skip_cost"] == DEFAULT_HEIGHT_SKIP_COST and res["threads"] >= 1
+    assert res["procrustes_weight"] == DEFAULT_PROCRUSTES_WEIGHT
     assert res["nn1"] == 1.0  # discs and boxes
     d = np.load(out)
     assert d.shape == (6, 6) and np.allclose(d, d.T)
+    # the file holds pairwise_distances at the options the JSON reports
+    contours, _ = load_shapes(shapes_dir)
+    np.testing.assert_allclose(
+        d, pairwise_distances(contours, cost="height", n_points=32, window=3)
+    )
+    flags = ["--normalize", "local", "--procrustes-weight", "0", "--out", str(out), "--force"]
+    assert main([*argv, *flags]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["normalize"] == "local" and res["procrustes_weight"] == 0
+    want = pairwise_distances(
+        contours, cost="height", n_points=32, distance="objective", normalize="local"
+    )
+    np.testing.assert_allclose(np.load(out), want)
     # height is the default; a PLSD-only option, or the rigid method, means PLSD
     assert main(["retrieve", str(shapes_dir), "--points", "32", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["cost"] == "height"
@@ -331,6 +375,9 @@ def test_cli_retrieve_with_height_cost(shapes_dir, capsys, tmp_path):
     [
         (["--cost", "height", "--global-weight", "1"], "global-weight"),
         (["--cost", "plsd", "--window", "3"], "--cost height"),
+        (["--cost", "plsd", "--procrustes-weight", "1"], "--cost height"),
+        (["--cost", "height", "--procrustes-weight", "-1"], "procrustes_weight"),
+        (["--cost", "height", "--normalize", "max"], "invalid choice"),
         (["--method", "shift", "--cost", "height"], "--method copap"),
         (["--cost", "height", "--window", "0"], "window"),
         (["--cost", "height", "--decay", "-1"], "decay"),

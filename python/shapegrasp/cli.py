@@ -131,6 +131,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--window", type=int, default=None, help="height cost: points per smoothing window"
     )
     p.add_argument("--decay", type=float, default=None, help="height cost: weight decay")
+    p.add_argument(
+        "--normalize",
+        choices=("local", "local+point", "radius"),
+        default=None,
+        help="height cost: descriptor normalisation (default local+point)",
+    )
+    p.add_argument(
+        "--procrustes-weight",
+        type=float,
+        default=None,
+        help="height cost: weight of the Procrustes distance of the matched points added "
+        "to the mean local cost (default 0.05; 0: the local cost alone)",
+    )
     p.add_argument("--points", type=int, default=100)
     p.add_argument("--no-reflection", action="store_true", help="do not match mirror images")
     p.add_argument("--out", help="save the distance matrix (.npy)")
@@ -487,8 +500,9 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     from .correspond import (
         DEFAULT_GLOBAL_WEIGHT,
         DEFAULT_HEIGHT_SKIP_COST,
+        DEFAULT_PROCRUSTES_WEIGHT,
         DEFAULT_SKIP_COST,
-        HeightOptions,
+        RETRIEVAL_HEIGHT_OPTIONS,
         pairwise_distances,
     )
     from .datasets import load_shapes
@@ -503,22 +517,33 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     height = args.cost == "height"
     if height and args.global_weight is not None:
         raise UsageError("--global-weight is a PLSD option; it does not apply to --cost height")
-    if not height and (args.window is not None or args.decay is not None):
-        raise UsageError("--window and --decay need --cost height")
+    height_flags = (args.window, args.decay, args.normalize, args.procrustes_weight)
+    if not height and any(v is not None for v in height_flags):
+        raise UsageError(
+            "--window, --decay, --normalize and --procrustes-weight need --cost height"
+        )
     if args.method == "shift" and height:
         raise UsageError("--cost height is an option of --method copap")
     contours, labels = load_shapes(args.data, progress=_progress())
     if height:
-        hopt = HeightOptions(
-            **{k: v for k, v in (("window", args.window), ("decay", args.decay)) if v is not None}
+        given = {"window": args.window, "decay": args.decay, "normalize": args.normalize}
+        hopt = replace(
+            RETRIEVAL_HEIGHT_OPTIONS, **{k: v for k, v in given.items() if v is not None}
         )
         lam = DEFAULT_HEIGHT_SKIP_COST if args.skip_cost is None else args.skip_cost
+        pw = DEFAULT_PROCRUSTES_WEIGHT if args.procrustes_weight is None else args.procrustes_weight
         cost_fields: dict[str, Any] = {
             "window": hopt.window,
             "decay": hopt.decay,
             "normalize": hopt.normalize,
+            "procrustes_weight": pw,
         }
-        options: dict[str, Any] = {"cost": "height", "options": hopt}
+        options: dict[str, Any] = {
+            "cost": "height",
+            "options": hopt,
+            "distance": "objective+procrustes",
+            "procrustes_weight": pw,
+        }
     else:
         lam = DEFAULT_SKIP_COST if args.skip_cost is None else args.skip_cost
         gw = DEFAULT_GLOBAL_WEIGHT if args.global_weight is None else args.global_weight

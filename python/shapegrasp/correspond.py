@@ -19,7 +19,7 @@ source point is simply a row of zero cost (§V-B); see :func:`copap`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -64,7 +64,11 @@ __all__ = [
     "align_many",
     "best_cyclic_shift",
     "mirror",
+    "pairwise_distances",
+    "matched_distance",
     "DEFAULT_SCALES",
+    "RETRIEVAL_HEIGHT_OPTIONS",
+    "DEFAULT_PROCRUSTES_WEIGHT",
 ]
 
 
@@ -423,11 +427,15 @@ class HeightOptions:
         The weight of a window decays as ``exp(-u / decay)``, u the cyclic distance of its
         centre from the point itself as a fraction of half the contour (u in (0, 1]).
         Small values emphasise the neighbourhood; the weights are normalised to sum to 1.
-    normalize : {"local", "radius"}
+    normalize : {"local", "local+point", "radius"}
         ``"local"`` (Wang et al.'s local normalisation): each window's values are divided
         by their largest absolute value over the contour's points, so every window spans
         [-1, 1] and the far windows, whose heights are the largest, do not outweigh the near
-        ones. ``"radius"``: heights in units of the mean distance to the centroid only (the
+        ones. ``"local+point"``: then each point's row is divided by its own largest
+        absolute value as well. That ranks shapes better (the default of
+        :func:`pairwise_distances`) but flattens the descriptors of points on straight
+        runs, which then match less precisely, so correspondence keeps ``"local"``.
+        ``"radius"``: heights in units of the mean distance to the centroid only (the
         earlier behaviour; model files written before this option load with it).
 
     The defaults (and :data:`DEFAULT_HEIGHT_SKIP_COST`) were chosen on the odd-numbered
@@ -477,7 +485,7 @@ class HeightOptions:
 #: Largest window accepted by :class:`HeightOptions` (a bound, not a recommendation).
 MAX_HEIGHT_WINDOW = 100_000
 #: The normalisations of :class:`HeightOptions`.
-HEIGHT_NORMALIZATIONS = ("local", "radius")
+HEIGHT_NORMALIZATIONS = ("local", "local+point", "radius")
 
 
 def _height_options(options: HeightOptions | None, kwargs: dict[str, Any]) -> HeightOptions:
@@ -490,6 +498,8 @@ def _height_options(options: HeightOptions | None, kwargs: dict[str, Any]) -> He
 
 #: The local costs COPAP can run on.
 COSTS = ("plsd", "height")
+#: The pair distances of :func:`pairwise_distances` (method ``"copap"``).
+RETRIEVAL_DISTANCES = ("procrustes", "objective", "objective+procrustes")
 
 
 def local_options(
@@ -551,8 +561,9 @@ def height_descriptors(points: Any, options: HeightOptions | None = None) -> NDA
     cyclic), r the mean distance of the points to their centroid. They are then averaged
     over the windows of :meth:`HeightOptions.windows` and, with ``normalize="local"`` (the
     default), each window (column) is divided by its largest absolute value over the
-    points. Invariant to translation, rotation and scale; a cyclic shift of the points
-    shifts the rows.
+    points; with ``"local+point"`` each row is then divided by its largest absolute value.
+    Invariant to translation, rotation and scale; a cyclic shift of the points shifts the
+    rows.
 
     Parameters
     ----------
@@ -563,7 +574,7 @@ def height_descriptors(points: Any, options: HeightOptions | None = None) -> NDA
     Returns
     -------
     descriptors : (n, d) ndarray of float64
-        Row i the d window means of point i (in [-1, 1] with local normalisation, else in
+        Row i the d window means of point i (in [-1, 1] when normalised, else in
         units of r); d = ``len(windows(n)) - 1``.
     """
     opt = _height_options(options, {})
@@ -587,9 +598,10 @@ def height_descriptors(points: Any, options: HeightOptions | None = None) -> NDA
     h = np.einsum("ijk,ik->ij", pts[idx] - pts[:, None, :], normal)
     edges = opt.windows(n)
     out = np.add.reduceat(h, edges[:-1], axis=1) / np.diff(edges)[None, :]
-    if opt.normalize == "local":
-        top = np.max(np.abs(out), axis=0)
-        out /= np.where(top > 0, top, 1.0)[None, :]  # an all-zero window stays zero
+    axes = {"radius": (), "local": (0,), "local+point": (0, 1)}[opt.normalize]
+    for axis in axes:  # 0: each window over the points, 1: then each point's row
+        top = np.max(np.abs(out), axis=axis, keepdims=True)
+        out /= np.where(top > 0, top, 1.0)  # an all-zero window (or row) stays zero
     return np.ascontiguousarray(out)
 
 
@@ -717,6 +729,12 @@ DEFAULT_SKIP_COST = 0.3
 DEFAULT_GLOBAL_WEIGHT = 0.0
 #: Default COPAP skip cost λ with the height cost (in its units, per unmatched point).
 DEFAULT_HEIGHT_SKIP_COST = 0.25
+#: Height options of :func:`pairwise_distances` (retrieval), where those not given come
+#: from: chosen on the development half of MPEG-7 (``tune_height_local.md``).
+RETRIEVAL_HEIGHT_OPTIONS = HeightOptions(window=3, normalize="local+point")
+#: Weight of the Procrustes distance of the matched points in the retrieval distance
+#: ``"objective+procrustes"`` (radians per unit of mean local cost).
+DEFAULT_PROCRUSTES_WEIGHT = 0.05
 
 
 def correspond_copap(
@@ -1218,6 +1236,20 @@ def matched_distance(
     return d + skip_cost * (1.0 - matched.mean(axis=1))
 
 
+def _matched_distances(
+    points: NDArray[np.float64], batch: CorrespondenceBatch, skip_cost: float, chunk: int
+) -> NDArray[np.float64]:
+    """:func:`matched_distance` of every pair of a batch over `points`, `chunk` at a time."""
+    out = np.empty(len(batch.pairs))
+    for lo, hi in _chunks(len(out), chunk):
+        part = CorrespondenceBatch(
+            batch.pairs[lo:hi], batch.assignment[lo:hi], batch.cost[lo:hi], batch.reflected[lo:hi]
+        )
+        src, tgt = points[part.pairs[:, 0]], points[part.pairs[:, 1]]
+        out[lo:hi] = matched_distance(src, tgt, part, skip_cost=skip_cost)
+    return out
+
+
 def pairwise_distances(
     contours: Any,
     *,
@@ -1227,6 +1259,7 @@ def pairwise_distances(
     allow_reflection: bool = True,
     cost: str = "plsd",
     distance: str | None = None,
+    procrustes_weight: float | None = None,
     options: PLSDOptions | HeightOptions | None = None,
     chunk: int = 4096,
     progress: bool = False,
@@ -1244,13 +1277,24 @@ def pairwise_distances(
         COPAP on a local cost (`cost`), or the rigid-shift Procrustes distance.
     cost : {"plsd", "height"}
         The local cost of COPAP (:func:`plsd_cost` or :func:`height_cost`).
-    distance : {"procrustes", "objective"}, optional
+    distance : {"procrustes", "objective", "objective+procrustes"}, optional
         The distance of a corresponded pair: ``"procrustes"``, :func:`matched_distance`
         (the Procrustes fit of the matched points plus λ per skipped fraction);
         ``"objective"``, the COPAP objective divided by `n_points` (mean local cost per
-        point, skips included). Default: ``"procrustes"`` for PLSD, ``"objective"`` for
-        the height cost (the better of the two for each on a development half of MPEG-7).
-    skip_cost, n_points, allow_reflection, options, chunk, progress, client, **kwargs
+        point, skips included); ``"objective+procrustes"``, the objective plus
+        `procrustes_weight` times the Procrustes distance: the local descriptors say how
+        alike each pair of matched points is, the Procrustes term how well the matched
+        points fit as a whole. Default: ``"procrustes"`` for PLSD,
+        ``"objective+procrustes"`` for the height cost (the best for each on a
+        development half of MPEG-7).
+    procrustes_weight : float, optional
+        Weight of the Procrustes term of ``"objective+procrustes"`` (default
+        :data:`DEFAULT_PROCRUSTES_WEIGHT`).
+    options, **kwargs
+        The local cost's options, as :func:`correspond_many`. With the height cost, the
+        fields not given come from :data:`RETRIEVAL_HEIGHT_OPTIONS` (window 3,
+        ``normalize="local+point"``), not from :class:`HeightOptions`' own defaults.
+    skip_cost, n_points, allow_reflection, chunk, progress, client
         As :func:`correspond_many`.
 
     Returns
@@ -1272,14 +1316,24 @@ def pairwise_distances(
                 sim = np.maximum(sim, sim_m)
             out[i, i + 1 :] = np.arccos(sim)
     elif method == "copap":
+        if cost == "height" and options is None:
+            kwargs = asdict(RETRIEVAL_HEIGHT_OPTIONS) | kwargs
         opt = local_options(cost, options, **kwargs)
         lam = _default_skip(opt, skip_cost)
         if distance is None:
-            distance = "objective" if isinstance(opt, HeightOptions) else "procrustes"
-        if not isinstance(distance, str) or distance not in ("procrustes", "objective"):
+            height = isinstance(opt, HeightOptions)
+            distance = "objective+procrustes" if height else "procrustes"
+        if not isinstance(distance, str) or distance not in RETRIEVAL_DISTANCES:
             raise InvalidInputError(
-                f"distance must be 'procrustes' or 'objective', got {distance!r}"
+                f"distance must be one of {RETRIEVAL_DISTANCES}, got {distance!r}"
             )
+        if procrustes_weight is not None and distance != "objective+procrustes":
+            raise InvalidInputError("procrustes_weight needs distance='objective+procrustes'")
+        weight = check_real(
+            DEFAULT_PROCRUSTES_WEIGHT if procrustes_weight is None else procrustes_weight,
+            "procrustes_weight",
+            minimum=0,
+        )
         # the raw contours: correspond_many resamples them to `pts` itself (resampling
         # `pts` again would move every point a little along its chords)
         batch = correspond_many(
@@ -1296,8 +1350,12 @@ def pairwise_distances(
         )
         if distance == "objective":
             out[iu, ju] = batch.cost / n_points
+        elif distance == "procrustes":
+            out[iu, ju] = _matched_distances(pts, batch, lam, chunk)
         else:
-            out[iu, ju] = matched_distance(pts[iu], pts[ju], batch, skip_cost=lam)
+            out[iu, ju] = batch.cost / n_points + weight * _matched_distances(
+                pts, batch, lam, chunk
+            )
     else:
         raise InvalidInputError(f"method must be 'copap' or 'shift', got {method!r}")
     return out + out.T

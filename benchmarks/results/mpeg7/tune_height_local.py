@@ -17,7 +17,10 @@ order), ``window``, ``decay``, ``skip`` (λ), ``weights`` (``exp``, the library'
 resampled half a step later, keep the cheaper). Scores: bullseye and 1-NN of the COPAP
 objective / n, and the bullseye of that distance divided by a shape complexity (mean over
 points of the std of their descriptor; ``k_sum``: over the sum of the pair's complexities,
-``k_prod``: over their geometric mean).
+``k_prod``: over their geometric mean). ``procrustes``, a list of weights α: also the
+bullseye and 1-NN of objective / n + α (Procrustes distance of the matched points + λ per
+skipped fraction), the library's ``distance="objective+procrustes"``, as
+``procrustes_scores`` (not with ``phase``).
 """
 
 from __future__ import annotations
@@ -30,7 +33,13 @@ import numpy as np
 
 from shapegrasp import _core
 from shapegrasp.contour import as_contour, resample
-from shapegrasp.correspond import HeightOptions, height_descriptors, mirror
+from shapegrasp.correspond import (
+    CorrespondenceBatch,
+    HeightOptions,
+    height_descriptors,
+    matched_distance,
+    mirror,
+)
 from shapegrasp.datasets import load_shapes
 from shapegrasp.evaluate import retrieval_scores
 
@@ -71,22 +80,42 @@ def run(contours: list[np.ndarray], labels: np.ndarray, cfg: dict) -> dict:
     t0 = time.perf_counter()
     desc, w = descriptors(pts, cfg)
     cost = np.full(len(pairs), np.inf)
+    shape = np.zeros(len(pairs))  # Procrustes distance of the cheaper match
     targets = [desc]
     if cfg.get("phase"):  # the targets resampled half a step later
         later, _ = descriptors([resample(as_contour(c), 2 * n)[1::2] for c in contours], cfg)
         targets.append(later)
+    weights = cfg.get("procrustes", [])
+    if weights and cfg.get("phase"):
+        raise SystemExit("procrustes weights are not measured with phase")
     for tdesc in targets:
         every = desc[:count] + tdesc  # sources, then targets, then mirrored targets
-        for shift in (count, 2 * count):
+        for shift, tgt in ((count, pts), (2 * count, [mirror(q) for q in pts])):
             p = pairs.copy()
             p[:, 1] += shift
-            cost = np.minimum(cost, _core.height_correspond_many(every, p, w, skip)[1])
+            a, c = _core.height_correspond_many(every, p, w, skip)
+            if weights:
+                b = CorrespondenceBatch(pairs, a, c, np.zeros(len(c), dtype=bool))
+                dp = matched_distance(np.stack(pts)[iu], np.stack(tgt)[ju], b, skip_cost=skip)
+                shape = np.where(c < cost, dp, shape)
+            cost = np.minimum(cost, c)
     d = np.zeros((count, count))
     d[iu, ju] = cost / n
     d = d + d.T
     out = dict(cfg, seconds=round(time.perf_counter() - t0, 1), threads=_core.num_threads())
     s = retrieval_scores(d, labels)
     out["bullseye"], out["nn1"] = round(100 * s["bullseye"], 2), round(100 * s["nn1"], 2)
+    if weights:
+        g = np.zeros((count, count))
+        g[iu, ju] = shape
+        g = g + g.T
+        out["procrustes_scores"] = {}
+        for a in weights:
+            sa = retrieval_scores(d + a * g, labels)
+            out["procrustes_scores"][str(a)] = [
+                round(100 * sa["bullseye"], 2),
+                round(100 * sa["nn1"], 2),
+            ]
     kappa = np.array([np.mean(np.std(f, axis=1)) for f in desc[:count]])
     for name, scale in (
         ("k_sum", kappa[:, None] + kappa[None, :]),

@@ -223,7 +223,14 @@ def test_posteriors_are_tempered_softmax_of_evidence(toy_library, tmp_path):
 
 
 def test_batched_rigid_prefilter_equals_one_class_at_a_time(toy_library):
-    from shapegrasp.complete import _PREFILTER_H, _layout, _mirror, _offset_scores, _rigid_scores
+    from shapegrasp.complete import (
+        _PREFILTER_GAPS,
+        _PREFILTER_H,
+        _layout,
+        _mirror,
+        _offset_scores,
+        _rigid_scores,
+    )
 
     lib, contours, labels = toy_library
     _, segs, _ = _hide(contours[labels.index("mug") + 3], 5, 0.4)
@@ -237,10 +244,34 @@ def test_batched_rigid_prefilter_equals_one_class_at_a_time(toy_library):
             for refl in [False, True] if model.allow_reflection else [False]:
                 obs = _mirror(segs) if refl else segs
                 for h in _PREFILTER_H:
-                    y, o, _ = _layout(obs, n, h)
-                    r = _offset_scores(y, o.astype(float), mode.mean).min()
-                    best = min(best, r / np.sum(np.abs(y[o] - y[o].mean()) ** 2))
+                    for rule in _PREFILTER_GAPS:
+                        y, o, _ = _layout(obs, n, h, rule)
+                        r = _offset_scores(y, o.astype(float), mode.mean).min()
+                        best = min(best, r / np.sum(np.abs(y[o] - y[o].mean()) ** 2))
         assert got[k] == pytest.approx(best, rel=1e-9)
+
+
+def test_layout_gap_rules():
+    from shapegrasp.complete import _layout
+
+    # three segments with bridges of 5, 10 and 15 units from their ends to the next one's
+    # start: the 30 hidden slots go 5 : 10 : 15, or 10 each
+    segs = [
+        np.array([[0.0, 0.0], [10.0, 0.0]]),
+        np.array([[15.0, 0.0], [25.0, 0.0]]),
+        np.array([[35.0, 0.0], [9.0, 12.0]]),  # 15 from (0, 0)
+    ]
+    for rule, want in (("bridge", [5, 10, 15]), ("equal", [10, 10, 10])):
+        y, obs, counts = _layout(segs, 100, 0.3, rule)
+        assert obs.sum() == 70 and counts.sum() == 70 and obs[0]
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(obs.astype(int)) == 1) + 1])
+        assert len(starts) == 3
+        gaps = np.diff(np.concatenate([starts, [100]])) - counts
+        assert gaps.tolist() == want, rule
+        for seg, a, c in zip(segs, starts, counts, strict=True):  # ends where they were
+            assert y[a] == complex(*seg[0]) and y[a + c - 1] == complex(*seg[-1])
+    with pytest.raises(ValueError, match="gaps must be"):
+        _layout(segs, 100, 0.3, "longest")
 
 
 def test_touching_segments_of_unequal_length_are_laid_out_as_given(toy_library):

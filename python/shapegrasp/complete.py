@@ -395,12 +395,14 @@ def _offset_scores(
 
 
 def _layout(
-    segs: list[NDArray[np.float64]], n: int, hidden_fraction: float
+    segs: list[NDArray[np.float64]], n: int, hidden_fraction: float, gaps: str = "bridge"
 ) -> tuple[NDArray[np.complex128], NDArray[np.bool_], NDArray[np.intp]]:
     """Observed points on n slots: segments evenly resampled, gaps ∝ their bridge length.
 
-    Returns the slots (n,) complex (0 where hidden), the observed mask (n,) and the number
-    of points of each segment.
+    With ``gaps="equal"`` the hidden slots are shared equally between the gaps instead
+    (an occluder can hide a long stretch of boundary between two close ends). Returns the
+    slots (n,) complex (0 where hidden), the observed mask (n,) and the number of points
+    of each segment.
     """
     lengths = np.array([cumulative_arc_length(s, closed=False)[-1] for s in segs])
     n_obs = int(np.clip(round(n * (1.0 - hidden_fraction)), 2 * len(segs), n))
@@ -413,16 +415,20 @@ def _layout(
     bridges = np.array(
         [np.hypot(*(segs[(j + 1) % len(segs)][0] - segs[j][-1])) for j in range(len(segs))]
     )
+    if gaps == "equal":
+        bridges = np.ones(len(segs))
+    elif gaps != "bridge":
+        raise ValueError(f"gaps must be 'bridge' or 'equal', got {gaps!r}")
     if len(segs) == 1 or bridges.sum() <= 0:
-        gaps = np.zeros(len(segs), dtype=int)
-        gaps[-1] = n_hid
+        hid = np.zeros(len(segs), dtype=int)
+        hid[-1] = n_hid
     else:
-        gaps = np.floor(n_hid * bridges / bridges.sum()).astype(int)
-        gaps[np.argmax(bridges)] += n_hid - gaps.sum()
+        hid = np.floor(n_hid * bridges / bridges.sum()).astype(int)
+        hid[np.argmax(bridges)] += n_hid - hid.sum()
     y = np.zeros(n, dtype=np.complex128)
     obs = np.zeros(n, dtype=bool)
     k = 0
-    for s, cnt, gap in zip(segs, counts, gaps, strict=True):
+    for s, cnt, gap in zip(segs, counts, hid, strict=True):
         pts = resample_polyline(s, int(cnt))
         y[k : k + cnt] = pts[:, 0] + 1j * pts[:, 1]
         obs[k : k + cnt] = True
@@ -800,7 +806,7 @@ def _modes_to_complete(segs: list[NDArray[np.float64]], model: ShapeModel) -> li
     if len(model.modes_) <= MAX_COMPLETED_MODES:
         return list(range(len(model.modes_)))
     refl = np.full(len(model.modes_), model.allow_reflection)
-    rigid = _rigid_mode_scores(segs, [m.mean for m in model.modes_], refl, _H_GRID)
+    rigid = _rigid_mode_scores(segs, [m.mean for m in model.modes_], refl, _H_GRID, ("bridge",))
     return sorted(np.argsort(rigid, kind="stable")[:MAX_COMPLETED_MODES].tolist())
 
 
@@ -892,8 +898,12 @@ def _score(c: Completion) -> float:
     return c.log_likelihood if np.isnan(c.evidence) else c.evidence
 
 
-#: hidden fractions at which the prefilter places the observation
-_PREFILTER_H = (0.15, 0.35, 0.55)
+#: hidden fractions at which the prefilter places the observation (none is a fraction the
+#: occlusion benchmark asks for: on MPEG-7 at 30 % hidden this grid ranks the true class
+#: first rigidly in 490 of 560 observations, the earlier (0.15, 0.35, 0.55) in 430)
+_PREFILTER_H = (0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65)
+#: how the prefilter shares the hidden points between the gaps (see :func:`_layout`)
+_PREFILTER_GAPS = ("bridge", "equal")
 
 
 def _prefilter(
@@ -901,9 +911,11 @@ def _prefilter(
 ) -> list[str]:
     """The `keep` classes whose means the observation fits best rigidly (batched FFTs).
 
-    Cheaper second stages were tried (one PPCA fit, or a coarse completion, scored by the
-    evidence); on MPEG-7 at 30 % hidden they ranked the true class no better than the
-    rigid residual, because the evidence needs the refined correspondence to mean much.
+    The rigid placement is tried at the hidden fractions ``_PREFILTER_H`` with both gap
+    rules ``_PREFILTER_GAPS``. Cheaper second stages were tried (one PPCA fit, or a coarse
+    completion, scored by the evidence); on MPEG-7 at 30 % hidden they ranked the true
+    class no better than the rigid residual, because the evidence needs the refined
+    correspondence to mean much.
     """
     rigid = _rigid_scores(segs, library, names)
     return [names[i] for i in np.argsort(rigid, kind="stable")[:keep]]
@@ -919,7 +931,8 @@ def _rigid_scores(
 ) -> NDArray[np.float64]:
     """Relative residual of the best rigid placement of the observation on each class mean.
 
-    Over the modes, reflections and the hidden fractions ``_PREFILTER_H``; the FFTs of
+    Over the modes, reflections, the hidden fractions ``_PREFILTER_H`` and the gap rules
+    ``_PREFILTER_GAPS``; the FFTs of
     all class means are batched. Returns (len(names),) residuals over the observation's
     spread (scale-free).
     """
@@ -937,11 +950,15 @@ def _rigid_mode_scores(
     means: list[NDArray[np.complex128]],
     refl_ok: NDArray[np.bool_],
     hidden: Sequence[float] = _PREFILTER_H,
+    gaps: Sequence[str] = _PREFILTER_GAPS,
 ) -> NDArray[np.float64]:
     """:func:`_rigid_scores` of each mode mean, at each of the `hidden` fractions.
 
-    Mirror images are tried for the modes where `refl_ok`.
+    Mirror images are tried for the modes where `refl_ok`, and each gap rule of
+    :func:`_layout` in `gaps` (one observed segment has one gap: the rules agree).
     """
+    if len(segs) == 1:
+        gaps = gaps[:1]
     by_n: dict[int, list[int]] = {}
     for r, mean in enumerate(means):
         by_n.setdefault(len(mean), []).append(r)
@@ -952,8 +969,8 @@ def _rigid_mode_scores(
             if refl and not refl_ok[idx].any():
                 continue
             obs = _mirror(segs) if refl else segs
-            for h in hidden:
-                y, o, _ = _layout(obs, n, h)
+            for h, rule in itertools.product(hidden, gaps):
+                y, o, _ = _layout(obs, n, h, rule)
                 spread = float(np.sum(np.abs(y[o] - y[o].mean()) ** 2))
                 res = _offset_scores(y, o.astype(float), stack).min(axis=1) / max(spread, 1e-300)
                 if refl:

@@ -729,8 +729,10 @@ DEFAULT_SKIP_COST = 0.3
 DEFAULT_GLOBAL_WEIGHT = 0.0
 #: Default COPAP skip cost λ with the height cost (in its units, per unmatched point).
 DEFAULT_HEIGHT_SKIP_COST = 0.25
-#: Height options of :func:`pairwise_distances` (retrieval), where those not given come
-#: from: chosen on the development half of MPEG-7 (``tune_height_local.md``).
+#: Height options of :func:`pairwise_distances` (retrieval): the fields a call does not
+#: give are taken from these. Chosen on the development half of MPEG-7
+#: (``benchmarks/results/mpeg7/tune_height_local.md``); correspondence keeps
+#: :class:`HeightOptions`' own defaults.
 RETRIEVAL_HEIGHT_OPTIONS = HeightOptions(window=3, normalize="local+point")
 #: Weight of the Procrustes distance of the matched points in the retrieval distance
 #: ``"objective+procrustes"`` (radians per unit of mean local cost).

@@ -1350,14 +1350,12 @@ def pairwise_distances(
             progress=progress,
             client=client,
         )
-        if distance == "objective":
-            out[iu, ju] = batch.cost / n_points
-        elif distance == "procrustes":
+        if distance == "procrustes":
             out[iu, ju] = _matched_distances(pts, batch, lam, chunk)
         else:
-            out[iu, ju] = batch.cost / n_points + weight * _matched_distances(
-                pts, batch, lam, chunk
-            )
+            out[iu, ju] = batch.cost / n_points
+            if distance == "objective+procrustes" and weight > 0:  # weight 0: no fits
+                out[iu, ju] += weight * _matched_distances(pts, batch, lam, chunk)
     else:
         raise InvalidInputError(f"method must be 'copap' or 'shift', got {method!r}")
     return out + out.T

@@ -17,11 +17,9 @@ import argparse
 import json
 
 import numpy as np
+from occlusion_replay import _scenes  # this directory (run as a script)
 
-from shapegrasp._scenes import make_scene
 from shapegrasp.complete import _PREFILTER_GAPS, _PREFILTER_H, _rigid_mode_scores, as_segments
-from shapegrasp.datasets import load_shapes
-from shapegrasp.evaluate import stratified_folds
 from shapegrasp.model import ShapeLibrary
 
 SETTINGS = {
@@ -36,17 +34,11 @@ def main() -> None:
     p.add_argument("--hidden", type=float, default=0.3)
     p.add_argument("--data", default="../shared/data/mpeg7")
     args = p.parse_args()
-    contours, labels = load_shapes(args.data)
-    lab = [str(x) for x in labels]
-    gen = np.random.default_rng(args.seed)  # the draws of occlusion_benchmark, in order
-    fold_of = stratified_folds(lab, 5, rng=gen)
-    chosen = np.zeros(len(lab), dtype=bool)
-    for c in sorted(set(lab)):
-        idx = np.flatnonzero(np.asarray(lab) == c)
-        chosen[gen.permutation(idx)[:2]] = True
+    args.per_class = 2
+    # the draws of occlusion_benchmark, in order (they do not depend on the libraries)
+    obs, fold_of, contours, lab = _scenes(args)
     for f in range(5):
         train = np.flatnonzero(fold_of != f).tolist()
-        test = np.flatnonzero((fold_of == f) & chosen).tolist()
         lib = ShapeLibrary(
             allow_reflection=True, exemplars=True, temperature=1.0, partial_temperature=1.0
         ).fit([contours[i] for i in train], [lab[i] for i in train])
@@ -54,22 +46,14 @@ def main() -> None:
         rows = [(k, m.mean) for k, c in enumerate(names) for m in lib.models_[c].modes_]
         owner = np.array([k for k, _ in rows])
         refl = np.ones(len(rows), dtype=bool)
-        pool = np.flatnonzero(fold_of == f)
-        for i in test:
-            others = [contours[j] for j in gen.permutation(pool)[:6].tolist() if lab[j] != lab[i]]
-            seed = int(gen.integers(2**31))
-            occluders = others[:2] if gen.random() < 0.5 else ()
-            try:
-                scene = make_scene(contours[i], occluders, hidden_fraction=args.hidden, rng=seed)
-            except ValueError:
-                scene = make_scene(contours[i], (), hidden_fraction=args.hidden, rng=seed)
-            segs = as_segments([np.asarray(s) for s in scene.segments])
-            rec = {"index": i, "fold": f, "label": lab[i], "segments": len(segs)}
+        for o in (o for o in obs if o["fold"] == f):
+            segs = as_segments([np.asarray(s) for s in o["segments"]])
+            rec = {"index": o["index"], "fold": f, "label": o["label"], "segments": len(segs)}
             for name, (hidden, gaps) in SETTINGS.items():
                 best = _rigid_mode_scores(segs, [m for _, m in rows], refl, hidden, gaps)
                 score = np.full(len(names), np.inf)
                 np.minimum.at(score, owner, best)
-                rec[name] = int(np.sum(score < score[names.index(lab[i])])) + 1
+                rec[name] = int(np.sum(score < score[names.index(o["label"])])) + 1
             print(json.dumps(rec), flush=True)
 
 

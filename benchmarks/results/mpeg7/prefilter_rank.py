@@ -32,9 +32,9 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("seed", type=int)
     p.add_argument("--hidden", type=float, default=0.3)
+    p.add_argument("--per-class", type=int, default=2)
     p.add_argument("--data", default="../shared/data/mpeg7")
     args = p.parse_args()
-    args.per_class = 2
     # the draws of occlusion_benchmark, in order (they do not depend on the libraries)
     obs, fold_of, contours, lab = _scenes(args)
     for f in range(5):

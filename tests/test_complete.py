@@ -274,6 +274,39 @@ def test_layout_gap_rules():
         _layout(segs, 100, 0.3, "longest")
 
 
+def test_equal_gap_start_completes_a_long_stretch_between_close_ends(toy_library, monkeypatch):
+    """An occluder hides a quarter of the boundary whose two ends are closest together.
+
+    The bridge rule gives that gap few hidden points (its bridge is short); the "equal"
+    start of the fit does not. Against the true hidden contour of a noise-free model
+    sample, fitting from both starts is never worse than from the bridge rule alone, and
+    much better for some classes.
+    """
+    from shapegrasp import complete as C
+    from shapegrasp.evaluate import _polyline_distance
+
+    lib, _, _ = toy_library
+    n, long, short = 240, 60, 12
+    gains = []
+    for name in lib.classes_:
+        model = lib.models_[name]
+        shape = resample(model.sample(1, rng=3, residual=False)[0] + 200.0, n)
+        chord = np.hypot(*(np.roll(shape, -long, axis=0) - shape).T)
+        r = np.roll(shape, -int(np.argmin(chord)), axis=0)  # hidden: r[:long] and a short gap
+        j = long + (n - long - short) // 2
+        segs = [r[long : j + 1], r[j + short :]]
+        truth = np.vstack([r[: long + 1], r[j : j + short + 1]])
+        size = np.sqrt(abs(signed_area(shape)))
+        err = {}
+        for rules in (("bridge",), ("bridge", "equal")):
+            monkeypatch.setattr(C, "_FIT_GAPS", rules)
+            comp = C.complete(segs, model)
+            err[rules] = _polyline_distance(truth, comp.contour).mean() / size
+        gains.append(err[("bridge",)] - err[("bridge", "equal")])
+    assert min(gains) > -1e-9, gains
+    assert sum(g > 0.02 for g in gains) >= 2, gains
+
+
 def test_touching_segments_of_unequal_length_are_laid_out_as_given(toy_library):
     # two visible segments that meet (no hidden gap between them): each must keep its own
     # points; an even split between them would misplace the shorter one's points

@@ -9,6 +9,8 @@ kernels must raise a shapegrasp error, never crash.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -68,23 +70,33 @@ def _observation(rng, contour, hidden, n_segments):
 
 
 def _rust_u(segs, mode, h, n_offsets, iters, refine):
-    """The final positions u of the observed points on the Rust path of `_fit_at`."""
-    y_slots, obs, _ = _core.completion_layout(segs, len(mode.mean), h)
-    scores = C._offset_scores(y_slots, obs.astype(np.float64), mode.mean)
-    out = _core.complete_at(
-        segs,
-        h,
-        np.argsort(scores)[:n_offsets],
-        mode.mean,
-        C._cplx(mode.components),
-        np.maximum(mode.variances - mode.residual, 1e-12),
-        float(mode.residual),
-        float(mode.weight),
-        n_offsets,
-        iters,
-        refine,
-    )
-    return out[6]
+    """The final positions u of the observed points on the Rust path of `_fit_at`.
+
+    One call per gap rule with all `n_offsets` starts; the rule whose fit has the least
+    rms / |a| is the one `_fit_at` keeps.
+    """
+    best = None
+    for rule in C._fit_gaps(segs):
+        y_slots, obs, _ = _core.completion_layout(segs, len(mode.mean), h, rule)
+        scores = C._offset_scores(y_slots, obs.astype(np.float64), mode.mean)
+        out = _core.complete_at(
+            segs,
+            h,
+            np.argsort(scores, kind="stable")[:n_offsets],
+            mode.mean,
+            C._cplx(mode.components),
+            np.maximum(mode.variances - mode.residual, 1e-12),
+            float(mode.residual),
+            float(mode.weight),
+            n_offsets,
+            iters,
+            refine,
+            rule,
+        )
+        key = out[7] / abs(out[2])
+        if best is None or key < best[0]:
+            best = (key, out[6])
+    return best[1]
 
 
 def _assert_same(got, want, scale, where, u=None):
@@ -158,9 +170,9 @@ def test_layout_is_numpys_bit_for_bit(libraries, toys_data):
     """The slots, mask and counts the FFT ranking sees are exactly numpy's `_layout`."""
     rng = np.random.default_rng(6)
     for segs, mode, h, _, _ in _random_cases(rng, libraries["default"], toys_data[0], 200):
-        for n in (len(mode.mean), 37):
-            y, obs, counts = _core.completion_layout(segs, n, h)
-            y0, obs0, counts0 = C._layout(segs, n, h)
+        for n, rule in itertools.product((len(mode.mean), 37), ("bridge", "equal")):
+            y, obs, counts = _core.completion_layout(segs, n, h, rule)
+            y0, obs0, counts0 = C._layout(segs, n, h, rule)
             np.testing.assert_array_equal(obs, obs0)
             np.testing.assert_array_equal(counts, counts0)
             assert np.array_equal(y, y0), np.abs(y - y0).max()
@@ -358,6 +370,23 @@ def test_complete_at_bad_input_raises_a_clear_error(changes, match):
         args = _segment_args() | changes
         with pytest.raises(InvalidInputError, match=match):
             call(_core.completion_layout, args["segments"], 20, args["h"])
+
+
+def test_unknown_gap_rule_is_a_value_error():
+    with pytest.raises(ValueError, match="gaps must be 'bridge' or 'equal', got 'longest'"):
+        _run_at(gaps="longest")
+    with pytest.raises(ValueError, match="gaps must be"):
+        call(_core.completion_layout, _segment_args()["segments"], 20, 0.25, "longest")
+
+
+def test_equal_gap_rule_reaches_the_kernel():
+    """Two segments: the kernel's fit differs between the rules, one segment: it does not."""
+    seg = _segment_args()["segments"][0]
+    two = [seg[:12], seg[16:]]
+    bridge, equal = _run_at(segments=two), _run_at(segments=two, gaps="equal")
+    assert not np.array_equal(bridge[6], equal[6])  # the observed points' positions u
+    one = _run_at(gaps="equal")
+    assert np.array_equal(one[0], _run_at()[0]) and one[10] == _run_at()[10]
 
 
 def test_huge_counts_mean_no_limit():

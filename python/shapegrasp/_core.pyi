@@ -78,7 +78,7 @@ def complete_fit(
     NDArray[np.float64],
 ]: ...
 def completion_layout(
-    segments: list[NDArray[np.float64]], n: int, h: float
+    segments: list[NDArray[np.float64]], n: int, h: float, gaps: str = "bridge"
 ) -> tuple[NDArray[np.complex128], NDArray[np.bool_], NDArray[np.int64]]: ...
 def complete_at(
     segments: list[NDArray[np.float64]],
@@ -92,6 +92,7 @@ def complete_at(
     n_offsets: int,
     iters: int,
     refine: int,
+    gaps: str = "bridge",
 ) -> tuple[
     NDArray[np.complex128],
     NDArray[np.bool_],

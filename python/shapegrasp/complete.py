@@ -508,6 +508,19 @@ _H_GRID = (0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 _CONSISTENT = 0.05
 
 
+#: how the hidden points of several segments are shared between the gaps (see
+#: :func:`_layout`) at the starts of the completion fit; the fit with the least scale-free
+#: residual wins. "equal" rescues an occluder that hides a long stretch between two close
+#: ends (MPEG-7 at 30 % hidden, development seeds 1 and 2 of the occlusion benchmark:
+#: top-1 253 -> 256 of 280, >5 % detection unchanged at 275)
+_FIT_GAPS = ("bridge", "equal")
+
+
+def _fit_gaps(segs: list[NDArray[np.float64]]) -> tuple[str, ...]:
+    """The gap rules the fit starts from (one segment has one gap: the rules agree)."""
+    return _FIT_GAPS if len(segs) > 1 else _FIT_GAPS[:1]
+
+
 def _fit_at(
     segs: list[NDArray[np.float64]],
     mode: Mode,
@@ -521,16 +534,16 @@ def _fit_at(
     Observed points start evenly laid out on the model (best rigid offsets by FFT), then
     the correspondence is refined (§V-B steps 3–4): each observed point moves to its
     nearest position on the fitted shape (monotone along its segment) and the shape is
-    refitted. Returns (contour in model order, hidden mask, fit, inferred fraction g of
-    the perimeter, evidence of the visible boundary).
+    refitted. Several segments are laid out with each gap rule of ``_FIT_GAPS`` (see
+    :func:`_layout`), and the fit with the least scale-free residual is kept. Returns
+    (contour in model order, hidden mask, fit, inferred fraction g of the perimeter,
+    evidence of the visible boundary).
 
     Everything but the rigid ranking of the offsets (numpy's FFT, so that near-ties rank
     exactly as :func:`_offset_scores` ranks them) runs in the Rust core
     (``shapegrasp_core::completion``); :func:`_fit_at_numpy` is the same computation in
     numpy, the oracle of the tests.
     """
-    y_slots, obs, _ = call(_core.completion_layout, segs, len(mode.mean), h)
-    scores = _offset_scores(y_slots, obs.astype(np.float64), mode.mean)
     model = (
         np.ascontiguousarray(mode.mean, dtype=np.complex128),
         _cplx(mode.components),
@@ -539,13 +552,16 @@ def _fit_at(
         float(mode.weight),
     )
     best: tuple[float, Any] | None = None
-    # every one of the best rigid placements is refined: refining only the best-fitting
-    # one lost 4 points of top-1 accuracy at 30 % hidden on a development fold of MPEG-7
-    for s in np.argsort(scores, kind="stable")[:n_offsets]:
-        out = call(_core.complete_at, segs, h, np.array([s]), *model, 1, iters, refine)
-        key = out[7] / abs(out[2])  # rms / |a|: a fit may not win by shrinking the shape
-        if best is None or key < best[0]:
-            best = (key, out)
+    for rule in _fit_gaps(segs):
+        y_slots, obs, _ = call(_core.completion_layout, segs, len(mode.mean), h, rule)
+        scores = _offset_scores(y_slots, obs.astype(np.float64), mode.mean)
+        # every one of the best rigid placements is refined: refining only the best-fitting
+        # one lost 4 points of top-1 accuracy at 30 % hidden on a development fold of MPEG-7
+        for s in np.argsort(scores, kind="stable")[:n_offsets]:
+            out = call(_core.complete_at, segs, h, np.array([s]), *model, 1, iters, refine, rule)
+            key = out[7] / abs(out[2])  # rms / |a|: a fit may not win by shrinking the shape
+            if best is None or key < best[0]:
+                best = (key, out)
     assert best is not None
     contour, hidden, a, t, c, z, _, rms, cov, g, ev = best[1]
     return contour, hidden, _Fit(a, t, c, z, rms, cov), g, ev
@@ -561,49 +577,65 @@ def _fit_at_numpy(
 ) -> tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]:
     """:func:`_fit_at` in numpy: the oracle of the Rust kernel (same algorithm, same result)."""
     n = len(mode.mean)
-    basis = _cplx(mode.components)
-    prior = np.maximum(mode.variances - mode.residual, 1e-12)
-    y_slots, obs, counts = _layout(segs, n, h)
-    scores = _offset_scores(y_slots, obs.astype(np.float64), mode.mean)
-    k_obs = np.flatnonzero(obs)
-    y = y_slots[obs]
-    seg_id = np.repeat(np.arange(len(segs)), counts)
-    # each of the best few rigid placements gets a full fit, refined; the best is kept
-    best: tuple[_Fit, NDArray[np.float64]] | None = None
-    for s in np.argsort(scores, kind="stable")[:n_offsets]:
-        u = (k_obs + s).astype(np.float64)
-        fit = _fit_ppca(y, u, mode.mean, basis, prior, mode.residual, iters)
-        for _ in range(refine):
-            curve = fit.a * fit.z + fit.t
-            u_new = _project(y, curve, u, window=max(3.0, 0.1 * n))
-            for j in range(len(segs)):  # keep each segment's points in order
-                m = seg_id == j
-                u_new[m] = np.maximum.accumulate(u_new[m])
-            fit_new = _fit_ppca(
-                y,
-                u_new,
-                mode.mean,
-                basis,
-                prior,
-                mode.residual,
-                iters,
-                init=(fit.a, fit.t),
-                c0=fit.c,
-            )
-            if fit_new.rms / abs(fit_new.a) > fit.rms / abs(fit.a) * (1 - 1e-3):
-                break
-            fit, u = fit_new, u_new
-        # compare fits scale-free: a fit may not win by shrinking the shape
-        if best is None or fit.rms / abs(fit.a) < best[0].rms / abs(best[0].a):
-            best = (fit, u)
+    # each of the best few rigid placements of each layout gets a full fit, refined; the
+    # best is kept
+    best: tuple[_Fit, NDArray[np.float64], NDArray[np.complex128], NDArray[np.intp]] | None
+    best = None
+    for rule in _fit_gaps(segs):
+        y_slots, obs, counts = _layout(segs, n, h, rule)
+        scores = _offset_scores(y_slots, obs.astype(np.float64), mode.mean)
+        k_obs = np.flatnonzero(obs)
+        y = y_slots[obs]
+        seg_id = np.repeat(np.arange(len(segs)), counts)
+        for s in np.argsort(scores, kind="stable")[:n_offsets]:
+            fit, u = _refined_fit(y, seg_id, (k_obs + s).astype(np.float64), mode, iters, refine)
+            # compare fits scale-free: a fit may not win by shrinking the shape
+            if best is None or fit.rms / abs(fit.a) < best[0].rms / abs(best[0].a):
+                best = (fit, u, y, seg_id)
     assert best is not None
-    fit, u = best
+    fit, u, y, seg_id = best
     contour, hidden = _assemble(fit, y, u, seg_id, n)
     pts = np.column_stack([contour.real, contour.imag])
     perim = _perimeter(contour)
     g = _hidden_length(pts, hidden) / perim if perim > 0 else 0.0
     ev = _evidence(_probe(segs, n), u, seg_id, fit, mode)
     return contour, hidden, fit, float(g), ev
+
+
+def _refined_fit(
+    y: NDArray[np.complex128],
+    seg_id: NDArray[np.intp],
+    u: NDArray[np.float64],
+    mode: Mode,
+    iters: int,
+    refine: int,
+) -> tuple[_Fit, NDArray[np.float64]]:
+    """One start of :func:`_fit_at_numpy`: the PPCA fit at positions u, then refined."""
+    n = len(mode.mean)
+    basis = _cplx(mode.components)
+    prior = np.maximum(mode.variances - mode.residual, 1e-12)
+    fit = _fit_ppca(y, u, mode.mean, basis, prior, mode.residual, iters)
+    for _ in range(refine):
+        curve = fit.a * fit.z + fit.t
+        u_new = _project(y, curve, u, window=max(3.0, 0.1 * n))
+        for j in np.unique(seg_id):  # keep each segment's points in order
+            m = seg_id == j
+            u_new[m] = np.maximum.accumulate(u_new[m])
+        fit_new = _fit_ppca(
+            y,
+            u_new,
+            mode.mean,
+            basis,
+            prior,
+            mode.residual,
+            iters,
+            init=(fit.a, fit.t),
+            c0=fit.c,
+        )
+        if fit_new.rms / abs(fit_new.a) > fit.rms / abs(fit.a) * (1 - 1e-3):
+            break
+        fit, u = fit_new, u_new
+    return fit, u
 
 
 def _assemble(

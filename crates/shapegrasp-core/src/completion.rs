@@ -1138,16 +1138,26 @@ impl Layout {
     }
 }
 
+/// How [`layout`] shares the hidden slots between the gaps of several segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Gaps {
+    /// In proportion to the straight bridge between the two ends of each gap.
+    #[default]
+    Bridge,
+    /// Equally: an occluder can hide a long stretch of boundary between two close ends.
+    Equal,
+}
+
 /// Observed segments on `n` slots with fraction `h` hidden (numpy `_layout`, bit for bit):
 /// `round(n (1 - h))` points (at least 2 per segment, at most `n`) split between the
 /// segments in proportion to their lengths, each segment resampled evenly by arc length,
-/// and the hidden slots split between the gaps in proportion to the straight bridges
-/// between consecutive segments (all after the last segment if there is one).
+/// and the hidden slots split between the gaps by the `gaps` rule (all after the last
+/// segment if there is one).
 ///
 /// `segments` are open polylines (`(x, y)` points) in order around the object.
-pub fn layout(segments: &[&[[f64; 2]]], n: usize, h: f64) -> Result<Layout, CoreError> {
+pub fn layout(segments: &[&[[f64; 2]]], n: usize, h: f64, gaps: Gaps) -> Result<Layout, CoreError> {
     let arcs = validate_segments(segments)?;
-    layout_arcs(segments, &arcs, n, h)
+    layout_arcs(segments, &arcs, n, h, gaps)
 }
 
 fn layout_arcs(
@@ -1155,6 +1165,7 @@ fn layout_arcs(
     arcs: &[Vec<f64>],
     n: usize,
     h: f64,
+    rule: Gaps,
 ) -> Result<Layout, CoreError> {
     let k = segments.len();
     if n < 3 {
@@ -1199,12 +1210,15 @@ fn layout_arcs(
             .collect();
         counts[argmax(&ratio)] += 1;
     }
-    let bridges: Vec<f64> = (0..k)
-        .map(|j| {
-            let (a, b) = (segments[j][segments[j].len() - 1], segments[(j + 1) % k][0]);
-            (b[0] - a[0]).hypot(b[1] - a[1])
-        })
-        .collect();
+    let bridges: Vec<f64> = match rule {
+        Gaps::Bridge => (0..k)
+            .map(|j| {
+                let (a, b) = (segments[j][segments[j].len() - 1], segments[(j + 1) % k][0]);
+                (b[0] - a[0]).hypot(b[1] - a[1])
+            })
+            .collect(),
+        Gaps::Equal => vec![1.0; k],
+    };
     let bsum = pairwise_sum(&bridges);
     let mut gaps = vec![0i64; k];
     if k == 1 || bsum <= 0.0 {
@@ -1409,13 +1423,16 @@ pub struct LayoutCompletion {
     pub evidence: f64,
 }
 
-/// The whole of numpy's `_fit_at` after the rigid ranking: lay the segments out with
-/// fraction `h` hidden ([`layout`]), fit and refine ([`fit_completion`], from the ranked
-/// `offsets` of that layout), assemble the completed contour, its inferred fraction and
-/// the evidence of the visible boundary (`weight` is the Gaussian's mixture weight).
+/// The whole of numpy's `_fit_at` after the rigid ranking, for one gap rule: lay the
+/// segments out with fraction `h` hidden ([`layout`] with `gaps`), fit and refine
+/// ([`fit_completion`], from the ranked `offsets` of that layout), assemble the completed
+/// contour, its inferred fraction and the evidence of the visible boundary (`weight` is
+/// the Gaussian's mixture weight).
+#[allow(clippy::too_many_arguments)]
 pub fn complete_at(
     segments: &[&[[f64; 2]]],
     h: f64,
+    gaps: Gaps,
     offsets: &[usize],
     model: &CompletionModel<'_>,
     weight: f64,
@@ -1427,7 +1444,7 @@ pub fn complete_at(
     }
     let n = model.n();
     let arcs = validate_segments(segments)?;
-    let lay = layout_arcs(segments, &arcs, n, h)?;
+    let lay = layout_arcs(segments, &arcs, n, h, gaps)?;
     let (y, slots) = (lay.points(), lay.slot_indices());
     let obs = LaidOut {
         y: &y,
@@ -1539,7 +1556,7 @@ mod tests {
         // two straight segments of lengths 3 and 1, bridges of length 1 and √5
         let a: [[f64; 2]; 2] = [[0.0, 0.0], [3.0, 0.0]];
         let b: [[f64; 2]; 2] = [[3.0, 1.0], [2.0, 1.0]];
-        let lay = layout(&[&a, &b], 20, 0.4).unwrap_or_else(|e| unreachable!("{e}"));
+        let lay = layout(&[&a, &b], 20, 0.4, Gaps::Bridge).unwrap_or_else(|e| unreachable!("{e}"));
         // 12 observed points: 9 and 3; 8 hidden: floor(8/4) = 2 after a, 6 after b
         assert_eq!(lay.counts, vec![9, 3]);
         let obs: Vec<usize> = lay.slot_indices();
@@ -1550,15 +1567,29 @@ mod tests {
         assert_eq!(lay.slots[4], Complex::new(1.5, 0.0));
         assert_eq!(lay.slots[12], Complex::new(2.5, 1.0));
         // one segment: every hidden slot after it; ties of round() go to even
-        let lay = layout(&[&a], 10, 0.25).unwrap_or_else(|e| unreachable!("{e}"));
+        let lay = layout(&[&a], 10, 0.25, Gaps::Bridge).unwrap_or_else(|e| unreachable!("{e}"));
         assert_eq!(lay.counts, vec![8]); // round(7.5) = 8
-        let lay = layout(&[&a], 10, 0.35).unwrap_or_else(|e| unreachable!("{e}"));
+        let lay = layout(&[&a], 10, 0.35, Gaps::Bridge).unwrap_or_else(|e| unreachable!("{e}"));
         assert_eq!(lay.counts, vec![6]); // round(6.5) = 6
-        assert!(layout(&[&a, &b], 3, 0.4).is_err()); // 2 segments need 4 points
-        assert!(layout(&[&a[..1]], 10, 0.4).is_err());
-        assert!(layout(&[], 10, 0.4).is_err());
-        assert!(layout(&[&a], 10, f64::INFINITY).is_err());
-        assert!(layout(&[&a], usize::MAX, 0.5).is_err());
+        assert!(layout(&[&a, &b], 3, 0.4, Gaps::Bridge).is_err()); // 2 segments need 4 points
+        assert!(layout(&[&a[..1]], 10, 0.4, Gaps::Bridge).is_err());
+        assert!(layout(&[], 10, 0.4, Gaps::Bridge).is_err());
+        assert!(layout(&[&a], 10, f64::INFINITY, Gaps::Bridge).is_err());
+        assert!(layout(&[&a], usize::MAX, 0.5, Gaps::Bridge).is_err());
+        // equal gaps: 8 hidden shared 4 and 4, whatever the bridges
+        let lay = layout(&[&a, &b], 20, 0.4, Gaps::Equal).unwrap_or_else(|e| unreachable!("{e}"));
+        assert_eq!(lay.counts, vec![9, 3]);
+        let want: Vec<usize> = (0..9).chain(13..16).collect();
+        assert_eq!(lay.slot_indices(), want);
+        // 7 hidden: floor(7/2) = 3 each, the remainder to the first gap (numpy's argmax)
+        let lay = layout(&[&a, &b], 20, 0.35, Gaps::Equal).unwrap_or_else(|e| unreachable!("{e}"));
+        let first = lay.slot_indices()[lay.counts[0]];
+        assert_eq!(first, lay.counts[0] + 4);
+        // one segment: the rules agree
+        assert_eq!(
+            layout(&[&a], 10, 0.3, Gaps::Equal).ok(),
+            layout(&[&a], 10, 0.3, Gaps::Bridge).ok()
+        );
     }
 
     /// The evidence against the dense Gaussian log-density it is the Woodbury form of.

@@ -79,7 +79,7 @@ pub use batch::{
 };
 pub use completion::{
     complete_at, fit_completion, layout, CompletionFit, CompletionModel, CompletionOptions,
-    Complex, LaidOut, Layout, LayoutCompletion, PpcaFit,
+    Complex, Gaps, LaidOut, Layout, LayoutCompletion, PpcaFit,
 };
 pub use copap::{
     assignment_cost, copap, copap_all_cuts, copap_brute_force, copap_fixed_cut,

@@ -326,6 +326,17 @@ fn completion_options(
     })
 }
 
+/// The gap rule of a completion layout: "bridge" or "equal" (numpy `_layout`'s `gaps`).
+fn gap_rule(gaps: &str) -> PyResult<core::Gaps> {
+    match gaps {
+        "bridge" => Ok(core::Gaps::Bridge),
+        "equal" => Ok(core::Gaps::Equal),
+        other => Err(PyValueError::new_err(format!(
+            "gaps must be 'bridge' or 'equal', got '{other}'"
+        ))),
+    }
+}
+
 /// (a, t, c (q,), z (n,) complex, u (K,), rms, cov (q, q)) of a completion fit.
 type FitTuple<'py> = (
     Bound<'py, PyComplex>,
@@ -439,12 +450,14 @@ fn segment_list(segments: &[PyReadonlyArray2<'_, f64>]) -> PyResult<Vec<Vec<[f64
 ///
 /// Returns (slots (n,) complex, observed (n,) bool, counts (S,) int64).
 #[pyfunction]
+#[pyo3(signature = (segments, n, h, gaps = "bridge"))]
 #[allow(clippy::type_complexity)]
 fn completion_layout<'py>(
     py: Python<'py>,
     segments: Vec<PyReadonlyArray2<'py, f64>>,
     n: &Bound<'py, PyAny>,
     h: f64,
+    gaps: &str,
 ) -> PyResult<(
     Bound<'py, PyArray1<Complex64>>,
     Bound<'py, PyArray1<bool>>,
@@ -452,10 +465,11 @@ fn completion_layout<'py>(
 )> {
     let segs = segment_list(&segments)?;
     let n = count(n, "n")?;
+    let rule = gap_rule(gaps)?;
     let lay = py
         .detach(|| {
             let views: Vec<&[[f64; 2]]> = segs.iter().map(Vec::as_slice).collect();
-            core::layout(&views, n, h)
+            core::layout(&views, n, h, rule)
         })
         .map_err(completion_to_py)?;
     let counts: Vec<i64> = lay.counts.iter().map(|&c| c as i64).collect();
@@ -472,6 +486,10 @@ fn completion_layout<'py>(
 /// Returns (contour (n,) complex, hidden (n,) bool, a, t, c (q,), z (n,) complex, u (K,),
 /// rms, cov (q, q), g, evidence).
 #[pyfunction]
+#[pyo3(signature = (
+    segments, h, offsets, mean, basis, prior, residual, weight, n_offsets, iters, refine,
+    gaps = "bridge"
+))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn complete_at<'py>(
     py: Python<'py>,
@@ -486,6 +504,7 @@ fn complete_at<'py>(
     n_offsets: &Bound<'py, PyAny>,
     iters: &Bound<'py, PyAny>,
     refine: &Bound<'py, PyAny>,
+    gaps: &str,
 ) -> PyResult<(
     Bound<'py, PyArray1<Complex64>>,
     Bound<'py, PyArray1<bool>>,
@@ -505,11 +524,12 @@ fn complete_at<'py>(
     let ov = index_vec(&offsets, "offsets")?;
     let pv = slice(&prior, "prior")?;
     let opts = completion_options(n_offsets, iters, refine)?;
+    let rule = gap_rule(gaps)?;
     let model = arrays.model(pv, residual);
     let out = py
         .detach(|| {
             let views: Vec<&[[f64; 2]]> = segs.iter().map(Vec::as_slice).collect();
-            core::complete_at(&views, h, &ov, &model, weight, opts)
+            core::complete_at(&views, h, rule, &ov, &model, weight, opts)
         })
         .map_err(completion_to_py)?;
     let (a, t, c, z, u, rms, cov) = fit_tuple(py, out.fit, q)?;

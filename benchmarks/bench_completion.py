@@ -12,6 +12,8 @@ Both are timed in the same run, interleaved, on:
 
 and so is a whole per-class ``complete()`` (the grid of hidden fractions, secant roots,
 orders and mirrors), with ``_fit_at`` swapped for the oracle for the "numpy" column.
+With ``--segments 2`` a second table gives the cost of starting the fit from both gap
+rules (``complete._FIT_GAPS``) against the bridge rule alone, the Rust path both times.
 
 Times are process CPU time (the machine is shared), the median of ``--rounds`` rounds, each
 round at least ``--min-time`` seconds of calls; the ratio is numpy / Rust in this run.
@@ -110,6 +112,20 @@ def cases(
     }
 
 
+def bridge_only(fn: Callable[[], Any]) -> Callable[[], Any]:
+    """`fn` run with the fit started from the bridge layout alone (the code before both)."""
+
+    def run() -> Any:
+        rules = C._FIT_GAPS
+        C._FIT_GAPS = ("bridge",)
+        try:
+            return fn()
+        finally:
+            C._FIT_GAPS = rules
+
+    return run
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(DEFAULT_DATA), help="MPEG-7 folder")
@@ -150,6 +166,15 @@ def main() -> int:
     print("|---|---:|---:|---:|")
     for name, (slow, fast) in res.items():
         print(f"| {name} | {slow * 1e3:.3f} | {fast * 1e3:.3f} | {slow / fast:.1f} |")
+    if args.segments == 2:
+        wholes = {k: pair[1] for k, pair in pairs.items() if "complete()" in k}
+        gaps = measure(
+            {k: (bridge_only(f), f) for k, f in wholes.items()}, args.rounds, args.min_time
+        )
+        print("\n| case (Rust) | bridge rule only ms | both gap rules ms | both / bridge |")
+        print("|---|---:|---:|---:|")
+        for name, (one, both) in gaps.items():
+            print(f"| {name} | {one * 1e3:.3f} | {both * 1e3:.3f} | {both / one:.2f} |")
     if note:
         print(note)
     return 0

@@ -734,7 +734,8 @@ def complete(
     hidden_fraction : float, optional
         Fraction of the perimeter that is hidden; estimated self-consistently if None.
     n_offsets : int
-        Best rigid placements refined by the full fit.
+        Best rigid placements refined by the full fit; with several segments, that many for
+        each of the two ways of sharing the hidden points between the gaps.
     iters : int
         Alternating least-squares steps per fit.
     rng : int or numpy.random.Generator, optional

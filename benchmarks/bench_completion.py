@@ -82,16 +82,16 @@ def measure(
     return {k: (statistics.median(a), statistics.median(b)) for k, (a, b) in times.items()}
 
 
-def with_oracle(fn: Callable[[], Any]) -> Callable[[], Any]:
-    """`fn` run with complete._fit_at replaced by the numpy oracle."""
+def patched(fn: Callable[[], Any], name: str, value: Any) -> Callable[[], Any]:
+    """`fn` run with ``complete.<name>`` set to `value` (restored afterwards)."""
 
     def run() -> Any:
-        fast = C._fit_at
-        C._fit_at = C._fit_at_numpy
+        saved = getattr(C, name)
+        setattr(C, name, value)
         try:
             return fn()
         finally:
-            C._fit_at = fast
+            setattr(C, name, saved)
 
     return run
 
@@ -108,22 +108,8 @@ def cases(
             lambda: C._fit_at_numpy(*fit_args),
             lambda: C._fit_at(*fit_args),
         ),
-        f"{name}: complete(), one class": (with_oracle(whole), whole),
+        f"{name}: complete(), one class": (patched(whole, "_fit_at", C._fit_at_numpy), whole),
     }
-
-
-def bridge_only(fn: Callable[[], Any]) -> Callable[[], Any]:
-    """`fn` run with the fit started from the bridge layout alone (the code before both)."""
-
-    def run() -> Any:
-        rules = C._FIT_GAPS
-        C._FIT_GAPS = ("bridge",)
-        try:
-            return fn()
-        finally:
-            C._FIT_GAPS = rules
-
-    return run
 
 
 def main() -> int:
@@ -169,7 +155,9 @@ def main() -> int:
     if args.segments == 2:
         wholes = {k: pair[1] for k, pair in pairs.items() if "complete()" in k}
         gaps = measure(
-            {k: (bridge_only(f), f) for k, f in wholes.items()}, args.rounds, args.min_time
+            {k: (patched(f, "_FIT_GAPS", ("bridge",)), f) for k, f in wholes.items()},
+            args.rounds,
+            args.min_time,
         )
         print("\n| case (Rust) | bridge rule only ms | both gap rules ms | both / bridge |")
         print("|---|---:|---:|---:|")

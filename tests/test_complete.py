@@ -251,41 +251,6 @@ def test_batched_rigid_prefilter_equals_one_class_at_a_time(toy_library):
         assert got[k] == pytest.approx(best, rel=1e-9)
 
 
-def _star_variants(rng, amp, k):
-    """k five-armed stars whose radius carries random harmonics 2-15 of amplitude ~amp."""
-    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
-    out = []
-    for _ in range(k):
-        r = 1 + 0.3 * np.cos(5 * t)
-        for j in range(2, 16):
-            r = r + amp / np.sqrt(j) * rng.standard_normal() * np.cos(j * t + rng.uniform(0, 7))
-        out.append(40 * np.column_stack([r * np.cos(t), r * np.sin(t)]))
-    return out
-
-
-def test_prefilter_judges_a_class_on_the_scale_of_its_own_variation(monkeypatch):
-    import shapegrasp.complete as C
-
-    # two classes with the same mean shape: one barely varies, the other a lot. A partial
-    # view of a new member of the varied class lies far from the common mean, and the raw
-    # rigid residual often prefers the tight class for it; divided by the class spread,
-    # the prefilter ranks the true class first
-    rng = np.random.default_rng(0)
-    tight, loose = _star_variants(rng, 0.02, 12), _star_variants(rng, 0.2, 12)
-    lib = ShapeLibrary(temperature=1.0, partial_temperature=1.0)
-    lib.fit(tight + loose, ["tight"] * 12 + ["loose"] * 12)
-    spread = {c: lib.models_[c].class_mode_.total_variance for c in lib.classes_}
-    assert spread["loose"] > 20 * spread["tight"]
-    views = [as_segments([resample(c, 240)[:168]]) for c in _star_variants(rng, 0.2, 20)]
-
-    def firsts():
-        return sum(C._prefilter(v, lib, list(lib.classes_), 1) == ["loose"] for v in views)
-
-    assert firsts() >= 19
-    monkeypatch.setattr(C, "_PREFILTER_SPREAD", 0.0)  # the raw residual: a hard case
-    assert firsts() <= 17
-
-
 def test_layout_gap_rules():
     from shapegrasp.complete import _layout
 

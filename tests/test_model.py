@@ -66,16 +66,6 @@ def test_ppca_density_is_normalised_in_low_dimension(rng):
     assert w.mean() == pytest.approx(1.0, abs=0.02)
 
 
-def test_total_variance_is_the_mean_squared_tangent_norm_of_samples(rng):
-    shapes = [blob(rng, n=30, amp=0.3) for _ in range(20)]
-    model = ShapeModel(n_points=30, n_components=3).fit(shapes)
-    mode = model.modes_[0]
-    v = mode.sample_tangent(40_000, rng)
-    # the trace of the covariance: E |v|^2 over draws (sampling error ~ 1 %)
-    assert mode.total_variance == pytest.approx(np.mean(np.sum(v * v, axis=1)), rel=0.03)
-    assert mode.total_variance > np.sum(mode.variances)
-
-
 def test_samples_and_modes_look_like_the_class(rng):
     base = ellipse()
     model = ShapeModel().fit(noisy_copies(base, rng, noise=0.03))

@@ -939,31 +939,18 @@ _PREFILTER_H = (0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65)
 _PREFILTER_GAPS = ("bridge", "equal")
 
 
-#: exponent of the class spread that divides the rigid residual in the prefilter (see
-#: :func:`_prefilter`). On the development seeds 1 and 2 of the MPEG-7 occlusion benchmark
-#: at 30 % hidden, every exponent in 0.2-0.4 keeps the true class among the 20 completed
-#: for all 280 observations (278 with the raw residual, 266 at an exponent of 0.75);
-#: >5 % detection 275 -> 276, top-1 256 -> 255
-_PREFILTER_SPREAD = 0.25
-
-
 def _prefilter(
     segs: list[NDArray[np.float64]], library: Any, names: list[str], keep: int
 ) -> list[str]:
     """The `keep` classes whose means the observation fits best rigidly (batched FFTs).
 
     The rigid placement is tried at the hidden fractions ``_PREFILTER_H`` with both gap
-    rules ``_PREFILTER_GAPS``. A class whose shapes vary more (an articulated animal)
-    leaves a larger residual on its own members, so the residual is divided by the
-    class's spread (:attr:`Mode.total_variance` of its class Gaussian) to the power
-    ``_PREFILTER_SPREAD``. Cheaper second stages were tried (one PPCA fit, or a coarse
+    rules ``_PREFILTER_GAPS``. Cheaper second stages were tried (one PPCA fit, or a coarse
     completion, scored by the evidence); on MPEG-7 at 30 % hidden they ranked the true
     class no better than the rigid residual, because the evidence needs the refined
     correspondence to mean much.
     """
     rigid = _rigid_scores(segs, library, names)
-    spread = np.array([library.models_[c].class_mode_.total_variance for c in names])
-    rigid = rigid / spread**_PREFILTER_SPREAD
     return [names[i] for i in np.argsort(rigid, kind="stable")[:keep]]
 
 

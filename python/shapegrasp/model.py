@@ -94,15 +94,6 @@ class Mode:
         logdet = float(np.sum(np.log(self.variances))) + (d - q) * np.log(self.residual)
         return -0.5 * (maha + logdet + d * _LOG_2PI)
 
-    @property
-    def total_variance(self) -> float:
-        """Expected squared tangent distance of a shape from the mean (tangent units).
-
-        The trace of the covariance: ``sum(variances) + (2n - 4 - q) * residual``.
-        """
-        d = tangent_dimension(len(self.mean))
-        return float(np.sum(self.variances)) + (d - len(self.variances)) * float(self.residual)
-
     def sample_tangent(
         self, k: int, rng: np.random.Generator, *, residual: bool = True
     ) -> NDArray[np.float64]:

@@ -78,6 +78,8 @@ def test_train_exemplar_library_on_the_height_cost(tmp_path, capsys):
         ["evaluate", "no-such-folder"],
         ["train", str(toys_path()), "-o", "x.npz", "--cost", "height"],  # --cost needs copap
         ["train", str(toys_path()), "-o", "x.npz", "--exemplars", "--modes", "2"],
+        ["train", str(toys_path()), "-o", "x.npz", "--cut-width", "-0.1"],
+        ["evaluate", str(toys_path()), "--cut-width", "nan"],
         ["nonsense"],
         [],
     ],

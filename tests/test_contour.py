@@ -1,11 +1,13 @@
 import numpy as np
 import pytest
+from scipy import ndimage as ndi
 
 from conftest import ellipse, star
 from shapegrasp import errors
 from shapegrasp.contour import (
     arc_length,
     as_mask,
+    close_cuts,
     contour_from_mask,
     contours_from_labels,
     contours_from_mask,
@@ -153,3 +155,56 @@ def test_resample_polyline_keeps_ends():
     seg = np.array([[0.0, 0], [10, 0], [10, 10]])
     r = resample_polyline(seg, 5)
     np.testing.assert_allclose(r[[0, 2, -1]], [[0, 0], [10, 0], [10, 10]])
+
+
+def slit_rectangle(width):
+    """A 40 x 80 block with a vertical slit `width` px wide cut 30 px deep from the top."""
+    mask = np.zeros((60, 100), bool)
+    mask[10:50, 10:90] = True
+    mask[10:40, 50 : 50 + width] = False
+    return mask
+
+
+@pytest.mark.parametrize("r", [1, 2, 3.5, 6])
+def test_close_cuts_is_the_closing_by_a_digital_disc(r):
+    # an independent oracle: scipy's dilation then erosion by the same disc, on a padded mask
+    noise = ndi.gaussian_filter(np.random.default_rng(3).random((70, 90)), 3)
+    mask = noise > np.quantile(noise, 0.55)
+    pad = 10
+    yy, xx = np.mgrid[-pad : pad + 1, -pad : pad + 1]
+    disc = xx * xx + yy * yy <= r * r
+    want = ndi.binary_erosion(ndi.binary_dilation(np.pad(mask, pad), disc), disc)
+    want = ndi.binary_fill_holes(want)[pad:-pad, pad:-pad]
+    got = close_cuts(mask, r)
+    assert got.dtype == bool and got.shape == mask.shape
+    assert np.array_equal(got, want)
+    assert np.all(got[mask]) and got.sum() > mask.sum()  # a closing only adds
+    assert np.array_equal(close_cuts(got, r), got)  # and is idempotent
+
+
+def test_close_cuts_bridges_slits_narrower_than_the_width_and_keeps_wider_ones():
+    mask = slit_rectangle(4)
+    side = np.sqrt(mask.sum())
+    full = signed_area(contour_from_mask(slit_rectangle(0)))
+    perimeter = arc_length(contour_from_mask(slit_rectangle(0)))
+    kept = contour_from_mask(mask)  # the slit is traced into: 2 x 30 px more boundary
+    assert arc_length(kept) > perimeter + 55
+    bridged = contour_from_mask(mask, cut_width=5 / side)
+    # the disc dips into the slit's mouth by less than a pixel row: a notch of a few pixels
+    assert full - 4 * 2 <= signed_area(bridged) <= full
+    assert arc_length(bridged) == pytest.approx(perimeter, abs=3)
+    # a width below the slit's leaves it open
+    narrow = contour_from_mask(mask, cut_width=3 / side)
+    assert signed_area(narrow) == pytest.approx(signed_area(kept), abs=1e-9)
+    # a convex object is its own closing
+    assert np.array_equal(close_cuts(disc_mask(), 15), disc_mask())
+    plain = contour_from_mask(disc_mask())
+    assert np.array_equal(contour_from_mask(disc_mask(), cut_width=0.3), plain)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), "0.1", True])
+def test_cut_width_and_radius_are_checked(bad):
+    with pytest.raises((errors.InvalidInputError, errors.InputTypeError)):
+        contour_from_mask(disc_mask(), cut_width=bad)
+    with pytest.raises((errors.InvalidInputError, errors.InputTypeError)):
+        close_cuts(disc_mask(), bad)

@@ -122,3 +122,17 @@ def test_mpeg7_quirks(mpeg7_dir):
     assert labels.count("bottle") == 20 and labels.count("Bone") == 20
     # frog touches the border in every file: still closed curves of plausible size
     assert all(np.ptp(c, axis=0).min() > 20 for c in contours)
+
+
+def test_mpeg7_slits_are_bridged_with_cut_width(mpeg7_dir):
+    from shapegrasp.contour import arc_length, signed_area
+
+    # device9-4 is a disc cut through by a slit of about 10 px (its radius is about 200 px)
+    plain, _ = load_shapes(mpeg7_dir, classes=["device9"], limit_per_class=4)
+    bridged, _ = load_shapes(mpeg7_dir, classes=["device9"], limit_per_class=4, cut_width=0.06)
+    p, b = plain[3], bridged[3]
+    assert signed_area(b) > signed_area(p) * 1.005  # the slit is filled: it only adds
+    r = np.sqrt(signed_area(b) / np.pi)
+    # a disc's perimeter, up to the zig-zag of a digitised circle
+    assert 2 * np.pi * r < arc_length(b) < 1.08 * 2 * np.pi * r
+    assert arc_length(p) > 1.3 * arc_length(b)  # traced into and out of the slit

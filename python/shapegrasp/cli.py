@@ -63,6 +63,18 @@ def _library_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _cut_width_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cut-width",
+        type=float,
+        default=0.0,
+        metavar="W",
+        help="bridge slits narrower than W x sqrt(object area) before tracing each silhouette "
+        "(e.g. 0.06; default 0: trace every slit). Give a library's classify the value it "
+        "was trained with",
+    )
+
+
 def _library_params(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "n_points": args.points,
@@ -105,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", help="write a picture of the first classes' modes (Fig. 2b)")
     p.add_argument("--scheduler", help="Dask scheduler address (fit the classes on a cluster)")
+    _cut_width_option(p)
     _library_options(p)
 
     p = sub.add_parser("classify", help="class posteriors of silhouette images")
@@ -112,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", help="silhouette images (mask or binary image)")
     p.add_argument("--top", type=int, default=3, help="classes to show per file (default 3)")
     p.add_argument("--json", action="store_true")
+    _cut_width_option(p)
 
     p = sub.add_parser("retrieve", help="all-pairs shape retrieval: bullseye and 1-NN")
     p.add_argument("data", help="folder of labelled silhouettes")
@@ -150,6 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--scheduler", help="Dask scheduler address (run the pairs on a cluster)")
     p.add_argument("--json", action="store_true")
+    _cut_width_option(p)
 
     p = sub.add_parser("evaluate", help="cross-validated classification accuracy")
     p.add_argument("data", help="folder of labelled silhouettes")
@@ -176,6 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="occlusion benchmark: classes fully completed per observation (default 12)",
     )
     p.add_argument("--json", action="store_true")
+    _cut_width_option(p)
     _library_options(p)
 
     p = sub.add_parser("complete", help="complete an occluded object of a label image (Fig. 5)")
@@ -245,7 +261,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.plot and Path(args.plot).exists() and not args.force:
         raise UsageError(f"{args.plot} exists; pass --force to overwrite it")
     t0 = time.perf_counter()
-    contours, labels = load_shapes(args.data, progress=_progress())
+    contours, labels = load_shapes(args.data, progress=_progress(), cut_width=args.cut_width)
     lib = ShapeLibrary(**_library_params(args)).fit(
         contours, labels, progress=_progress(), client=args.scheduler
     )
@@ -283,7 +299,7 @@ def cmd_classify(args: argparse.Namespace) -> int:
     from .model import ShapeLibrary
 
     lib = ShapeLibrary.load(args.library)
-    contours = [contour_from_mask(read_mask(f)) for f in args.files]
+    contours = [contour_from_mask(read_mask(f), cut_width=args.cut_width) for f in args.files]
     proba = lib.predict_proba(contours)
     results = []
     lines = []
@@ -300,7 +316,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from .datasets import load_shapes
     from .evaluate import cross_validate
 
-    contours, labels = load_shapes(args.data, progress=_progress())
+    contours, labels = load_shapes(args.data, progress=_progress(), cut_width=args.cut_width)
     res = cross_validate(
         contours,
         labels,
@@ -324,6 +340,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "params",
         )
     }
+    payload["cut_width"] = args.cut_width
     text = (
         f"{res.folds}-fold CV on {res.n} shapes, {res.classes} classes: "
         f"accuracy {res.accuracy:.2%}, >5% detection {res.detect_5pct:.2%} ({res.seconds:.1f} s)"
@@ -524,7 +541,7 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
         )
     if args.method == "shift" and height:
         raise UsageError("--cost height is an option of --method copap")
-    contours, labels = load_shapes(args.data, progress=_progress())
+    contours, labels = load_shapes(args.data, progress=_progress(), cut_width=args.cut_width)
     if height:
         given = {"window": args.window, "decay": args.decay, "normalize": args.normalize}
         hopt = replace(

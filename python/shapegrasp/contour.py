@@ -30,6 +30,7 @@ from .errors import InputTypeError, InvalidImageError
 
 __all__ = [
     "as_mask",
+    "close_cuts",
     "contour_from_mask",
     "contours_from_mask",
     "contours_from_labels",
@@ -137,7 +138,43 @@ def _components(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.i
     return labels, sizes
 
 
-def contour_from_mask(mask: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.float64]:
+def close_cuts(mask: Any, radius: float) -> NDArray[np.bool_]:
+    """Bridge slits and narrow channels of a mask: a morphological closing by a disc.
+
+    The closing fills every part of the background that a disc of the given radius cannot
+    enter from outside: slits cut into a silhouette, the gap of a ring that is not quite
+    closed, narrow spaces between legs. A gripper finger cannot enter them either. Holes
+    left by the closing are filled. The mask is padded first, so objects touching the
+    image border are closed as if the image went on with background.
+
+    Parameters
+    ----------
+    mask : (H, W) array_like of bool
+        The object.
+    radius : float
+        Radius of the disc, in pixels (0: the mask is returned unchanged, as a copy).
+
+    Returns
+    -------
+    closed : (H, W) ndarray of bool
+        The closed mask; it contains `mask`.
+    """
+    m = as_mask(mask)
+    r = check_real(radius, "radius", minimum=0.0)
+    if r == 0 or not m.any():
+        return m.copy()
+    pad = int(np.ceil(r)) + 1
+    padded = np.pad(m, pad)
+    # closing = erosion of the dilation, both by a disc, through exact Euclidean distances
+    dilated = ndi.distance_transform_edt(~padded) <= r
+    closed = ndi.distance_transform_edt(dilated) > r
+    closed = ndi.binary_fill_holes(closed | padded)
+    return np.asarray(closed[pad:-pad, pad:-pad], dtype=bool)
+
+
+def contour_from_mask(
+    mask: Any, *, cut_width: float = 0.0, max_pixels: int = MAX_PIXELS
+) -> NDArray[np.float64]:
     """Outer boundary of the largest 8-connected foreground component, with sub-pixel accuracy.
 
     Holes are ignored (the outer boundary is what a gripper touches); the image is padded
@@ -148,6 +185,11 @@ def contour_from_mask(mask: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.
     ----------
     mask : (H, W) array_like of bool
         Non-zero pixels are the object.
+    cut_width : float
+        Bridge slits and channels narrower than this, as a fraction of the square root of
+        the component's area (dimensionless; 0.05 bridges a slit 5 px wide in an object of
+        100 × 100 px), with :func:`close_cuts`, before tracing. 0 (the default) traces
+        the boundary as it is.
     max_pixels : int
         Refuse images with more pixels than this.
 
@@ -173,8 +215,13 @@ def contour_from_mask(mask: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.
     m = as_mask(mask, max_pixels=max_pixels)
     if not m.any():
         raise InvalidImageError("mask has no foreground pixel")
+    cut_width = check_real(cut_width, "cut_width", minimum=0.0)
     labels, sizes = _components(m)
-    return _trace_outer(labels == int(np.argmax(sizes)))
+    k = int(np.argmax(sizes))
+    obj = labels == k
+    if cut_width > 0:
+        obj = close_cuts(obj, 0.5 * cut_width * np.sqrt(float(sizes[k])))
+    return _trace_outer(obj)
 
 
 def contours_from_mask(

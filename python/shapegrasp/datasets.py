@@ -170,6 +170,7 @@ def load_shapes(
     classes: Iterable[str] | None = None,
     limit_per_class: int | None = None,
     progress: bool = False,
+    cut_width: float = 0.0,
     max_pixels: int = MAX_PIXELS,
 ) -> tuple[list[NDArray[np.float64]], list[str]]:
     """Read a folder of labelled silhouettes into contours and labels.
@@ -186,6 +187,9 @@ def load_shapes(
         Keep the first k images of each class (ordered by number).
     progress : bool
         Show a progress bar on stderr.
+    cut_width : float
+        Bridge slits narrower than this fraction of the square root of each object's area
+        before tracing (see :func:`~shapegrasp.contour.contour_from_mask`; 0: none).
     max_pixels : int
         Refuse images larger than this.
 
@@ -225,7 +229,9 @@ def load_shapes(
     contours, labels = [], []
     for label, _, f in tqdm(entries, desc="read", unit="img", disable=not progress, leave=False):
         try:
-            contours.append(contour_from_mask(read_mask(f, max_pixels=max_pixels)))
+            contours.append(
+                contour_from_mask(read_mask(f, max_pixels=max_pixels), cut_width=cut_width)
+            )
         except InvalidImageError as exc:
             msg = str(exc)
             raise InvalidImageError(msg if str(f) in msg else f"{f}: {msg}") from None

@@ -41,7 +41,7 @@ from shapegrasp.model import ShapeLibrary
 
 def _scenes(args: argparse.Namespace) -> tuple[list[dict], np.ndarray, list, list[str]]:
     """The benchmark's folds and scenes for one seed (the draws of occlusion_benchmark)."""
-    contours, labels = load_shapes(args.data)
+    contours, labels = load_shapes(args.data, cut_width=args.cut_width)
     lab = [str(x) for x in labels]
     gen = np.random.default_rng(args.seed)
     fold_of = stratified_folds(lab, 5, rng=gen)
@@ -150,6 +150,7 @@ def main() -> None:
     p.add_argument("--hidden", type=float, default=0.3)
     p.add_argument("--per-class", type=int, default=2)
     p.add_argument("--prefilter", type=int, default=20)
+    p.add_argument("--cut-width", type=float, default=0.0, help="cache: bridge slits (load_shapes)")
     p.add_argument("--tag", default="base", help="run: name of the output file")
     p.add_argument("--check", help="run: an `evaluate --json` output of the same seed")
     args = p.parse_args()

@@ -175,11 +175,11 @@ def test_close_cuts_is_the_closing_by_a_digital_disc(r):
     disc = xx * xx + yy * yy <= r * r
     want = ndi.binary_erosion(ndi.binary_dilation(np.pad(mask, pad), disc), disc)
     want = ndi.binary_fill_holes(want)[pad:-pad, pad:-pad]
-    got = close_cuts(mask, r)
+    got = close_cuts(mask, r, elongation=0)
     assert got.dtype == bool and got.shape == mask.shape
     assert np.array_equal(got, want)
     assert np.all(got[mask]) and got.sum() > mask.sum()  # a closing only adds
-    assert np.array_equal(close_cuts(got, r), got)  # and is idempotent
+    assert np.array_equal(close_cuts(got, r, elongation=0), got)  # and is idempotent
 
 
 def test_close_cuts_bridges_slits_narrower_than_the_width_and_keeps_wider_ones():
@@ -208,3 +208,21 @@ def test_cut_width_and_radius_are_checked(bad):
         contour_from_mask(disc_mask(), cut_width=bad)
     with pytest.raises((errors.InvalidInputError, errors.InputTypeError)):
         close_cuts(disc_mask(), bad)
+
+
+def test_close_cuts_bridges_slits_not_the_narrow_ends_of_wedges():
+    # a block with a V-shaped notch (a wedge 24 px wide at its mouth, 24 px deep) and a slit
+    mask = np.zeros((70, 120), bool)
+    mask[10:60, 10:110] = True
+    yy, xx = np.mgrid[:70, :120]
+    mask[(yy >= 10) & (np.abs(xx - 35) < (34 - yy) / 2)] = False
+    mask[10:45, 80:84] = False
+    closing = close_cuts(mask, 4, elongation=0)
+    bridged = close_cuts(mask, 4)
+    wedge = (xx < 60) & (yy >= 10) & ~mask
+    slit = np.zeros_like(mask)
+    slit[10:45, 80:84] = True
+    # the closing fills both (but for a notch of a few pixels at the slit's mouth)
+    assert closing[wedge].sum() > 10 and closing[slit].mean() > 0.95
+    assert bridged[slit].mean() > 0.95 and not bridged[wedge].any()  # the slit only
+    assert np.all(bridged[mask])

@@ -138,37 +138,54 @@ def _components(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.i
     return labels, sizes
 
 
-def close_cuts(mask: Any, radius: float) -> NDArray[np.bool_]:
-    """Bridge slits and narrow channels of a mask: a morphological closing by a disc.
+def close_cuts(mask: Any, radius: float, *, elongation: float = 3.0) -> NDArray[np.bool_]:
+    """Bridge the slits of a mask: the elongated parts of a morphological closing by a disc.
 
     The closing fills every part of the background that a disc of the given radius cannot
     enter from outside: slits cut into a silhouette, the gap of a ring that is not quite
-    closed, narrow spaces between legs. A gripper finger cannot enter them either. Holes
-    left by the closing are filled. The mask is padded first, so objects touching the
-    image border are closed as if the image went on with background.
+    closed, but also the narrow ends of the spaces between legs or toes. Each connected
+    piece that the closing adds is kept only if it is a slit: its area is at least
+    `elongation` times the square of its thickness (twice its largest inscribed radius),
+    so a slit at least `elongation` times as long as it is wide. The narrow end of a wedge
+    is about as long as it is wide and stays open. Holes are filled. The mask is padded
+    first, so objects touching the image border are closed as if the image went on with
+    background.
 
     Parameters
     ----------
     mask : (H, W) array_like of bool
         The object.
     radius : float
-        Radius of the disc, in pixels (0: the mask is returned unchanged, as a copy).
+        Radius of the disc, in pixels; slits narrower than twice this are bridged
+        (0: the mask is returned unchanged, as a copy).
+    elongation : float
+        Smallest length / width ratio of a bridged piece (dimensionless; 0 keeps the whole
+        closing).
 
     Returns
     -------
     closed : (H, W) ndarray of bool
-        The closed mask; it contains `mask`.
+        The mask with its slits bridged; it contains `mask`.
     """
     m = as_mask(mask)
     r = check_real(radius, "radius", minimum=0.0)
+    elongation = check_real(elongation, "elongation", minimum=0.0)
     if r == 0 or not m.any():
         return m.copy()
     pad = int(np.ceil(r)) + 1
     padded = np.pad(m, pad)
     # closing = erosion of the dilation, both by a disc, through exact Euclidean distances
     dilated = ndi.distance_transform_edt(~padded) <= r
-    closed = ndi.distance_transform_edt(dilated) > r
-    closed = ndi.binary_fill_holes(closed | padded)
+    closed = ndi.binary_fill_holes((ndi.distance_transform_edt(dilated) > r) | padded)
+    if elongation > 0:
+        added = closed & ~padded
+        pieces, count = ndi.label(added, structure=np.ones((3, 3), dtype=bool))
+        if count:
+            index = np.arange(1, count + 1)
+            area = ndi.sum_labels(added, pieces, index)
+            thickness = 2.0 * ndi.maximum(ndi.distance_transform_edt(added), pieces, index)
+            slit = np.concatenate([[False], area >= elongation * thickness**2])
+            closed = padded | slit[pieces]
     return np.asarray(closed[pad:-pad, pad:-pad], dtype=bool)
 
 

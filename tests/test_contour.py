@@ -202,12 +202,12 @@ def test_close_cuts_bridges_slits_narrower_than_the_width_and_keeps_wider_ones()
     assert np.array_equal(contour_from_mask(disc_mask(), cut_width=0.3), plain)
 
 
-@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), "0.1", True])
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), float("inf"), "0.1", True, 1.5])
 def test_cut_width_and_radius_are_checked(bad):
     with pytest.raises((errors.InvalidInputError, errors.InputTypeError)):
         contour_from_mask(disc_mask(), cut_width=bad)
     with pytest.raises((errors.InvalidInputError, errors.InputTypeError)):
-        close_cuts(disc_mask(), bad)
+        close_cuts(disc_mask(), bad if bad != 1.5 else 1e5)
 
 
 def test_close_cuts_bridges_slits_not_the_narrow_ends_of_wedges():

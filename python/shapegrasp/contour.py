@@ -26,7 +26,7 @@ from ._validate import (
     check_positive_int,
     check_real,
 )
-from .errors import InputTypeError, InvalidImageError
+from .errors import InputTypeError, InvalidImageError, InvalidInputError
 
 __all__ = [
     "as_mask",
@@ -173,6 +173,11 @@ def close_cuts(mask: Any, radius: float, *, elongation: float = 3.0) -> NDArray[
     if r == 0 or not m.any():
         return m.copy()
     pad = int(np.ceil(r)) + 1
+    if (m.shape[0] + 2 * pad) * (m.shape[1] + 2 * pad) > MAX_PIXELS:
+        raise InvalidInputError(
+            f"radius {r:g} px pads a {m.shape[0]} x {m.shape[1]} mask beyond "
+            f"{MAX_PIXELS} pixels; a slit is narrower than its object"
+        )
     padded = np.pad(m, pad)
     # closing = erosion of the dilation, both by a disc, through exact Euclidean distances
     dilated = ndi.distance_transform_edt(~padded) <= r
@@ -205,8 +210,8 @@ def contour_from_mask(
     cut_width : float
         Bridge slits and channels narrower than this, as a fraction of the square root of
         the component's area (dimensionless; 0.05 bridges a slit 5 px wide in an object of
-        100 × 100 px), with :func:`close_cuts`, before tracing. 0 (the default) traces
-        the boundary as it is.
+        100 × 100 px; at most 1), with :func:`close_cuts`, before tracing. 0 (the
+        default) traces the boundary as it is.
     max_pixels : int
         Refuse images with more pixels than this.
 
@@ -232,7 +237,7 @@ def contour_from_mask(
     m = as_mask(mask, max_pixels=max_pixels)
     if not m.any():
         raise InvalidImageError("mask has no foreground pixel")
-    cut_width = check_real(cut_width, "cut_width", minimum=0.0)
+    cut_width = check_real(cut_width, "cut_width", minimum=0.0, maximum=1.0)
     labels, sizes = _components(m)
     k = int(np.argmax(sizes))
     obj = labels == k

@@ -190,7 +190,8 @@ def close_cuts(mask: Any, radius: float, *, elongation: float = 3.0) -> NDArray[
             area = ndi.sum_labels(added, pieces, index)
             thickness = 2.0 * ndi.maximum(ndi.distance_transform_edt(added), pieces, index)
             slit = np.concatenate([[False], area >= elongation * thickness**2])
-            closed = padded | slit[pieces]
+            # dropping a piece can reopen a hole that bridged slits enclose
+            closed = ndi.binary_fill_holes(padded | slit[pieces])
     return np.asarray(closed[pad:-pad, pad:-pad], dtype=bool)
 
 

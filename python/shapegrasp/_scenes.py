@@ -47,10 +47,10 @@ from matplotlib.path import Path as _MplPath
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
+from ._files import atomic_write
 from ._validate import as_contour, check_positive_int, check_real
 from .contour import cumulative_arc_length, resample, signed_area
 from .errors import InputTypeError, InvalidImageError, InvalidInputError
-from .io import atomic_write
 
 __all__ = [
     "Scene",

@@ -514,6 +514,7 @@ def _save_npy(path: str, array: Any) -> None:
 
 def cmd_retrieve(args: argparse.Namespace) -> int:
     from ._core import num_threads
+    from ._files import atomic_write
     from .correspond import (
         DEFAULT_GLOBAL_WEIGHT,
         DEFAULT_HEIGHT_SKIP_COST,
@@ -524,7 +525,6 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     )
     from .datasets import load_shapes
     from .evaluate import retrieval_scores
-    from .io import atomic_write
 
     if args.out and Path(args.out).exists() and not args.force:
         raise UsageError(f"{args.out} exists; pass --force to overwrite it")

@@ -34,9 +34,9 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
     """Run the demo, writing into `out`; returns the JSON summary (also written there)."""
     from matplotlib.figure import Figure
 
+    from ._files import atomic_write
     from .datasets import load_toys
     from .evaluate import summarize_predictions
-    from .io import atomic_write
     from .model import ShapeLibrary
     from .plot import plot_contour, plot_model_modes, save
 
@@ -104,8 +104,8 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
 
 def _run_scene(lib: Any, out: Path) -> dict[str, Any]:
     """Algorithm 1 on the bundled scene; writes scene.png and scene.json into `out`."""
+    from ._files import atomic_write
     from .datasets import read_image
-    from .io import atomic_write
     from .plot import save
     from .scene import analyze_scene
 

@@ -26,17 +26,22 @@ Start workers with one Dask thread each and let rayon use the cores (``dask work
 
 from __future__ import annotations
 
-import math
-import time
-import uuid
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InputTypeError, ShapeGraspError
+from ._executor import (
+    BLOCKS_PER_THREAD,
+    DEFAULT_RETRIES,
+    MIN_BLOCK,
+    block_size,
+    get_client,
+    map_blocks,
+    native_ready,
+)
+from .errors import DaskUnavailableError, SchedulerConnectionError
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -57,233 +62,6 @@ __all__ = [
     "BLOCKS_PER_THREAD",
 ]
 
-#: Times a task that raised is re-run before the error is reported. (A task whose worker
-#: died is rescheduled by Dask without counting against this.)
-DEFAULT_RETRIES = 1
-
-#: Fewest pairs per task when blocks are made smaller than ``chunk`` to balance the load: a
-#: task costs a few milliseconds of scheduling and every native call copies all descriptors,
-#: while a pair costs about 1–2 ms of one core.
-MIN_BLOCK = 256
-
-#: Blocks are made small enough for at least this many tasks per worker thread (down to
-#: :data:`MIN_BLOCK`), so that no worker idles long at the end or after a failure.
-BLOCKS_PER_THREAD = 4
-
-
-class DaskUnavailableError(ShapeGraspError, ImportError):
-    """``client=`` was given but ``dask.distributed`` is not installed."""
-
-
-class SchedulerConnectionError(ShapeGraspError, OSError):
-    """No Dask scheduler answered at the given address."""
-
-
-def _distributed() -> Any:
-    try:
-        import distributed
-    except ImportError as exc:
-        raise DaskUnavailableError(
-            'running on a Dask cluster needs dask.distributed: pip install "shapegrasp[dask]"'
-        ) from exc
-    return distributed
-
-
-@contextmanager
-def get_client(client: Client | str) -> Iterator[Client]:
-    """A Dask client for `client`: the client itself, or a new one connected to an address.
-
-    A client opened here (from an address) is closed when the ``with`` block ends; a
-    client passed in is left open.
-
-    Parameters
-    ----------
-    client : dask.distributed.Client or str
-        A connected client, or a scheduler address such as ``"tcp://127.0.0.1:8786"``.
-
-    Yields
-    ------
-    dask.distributed.Client
-
-    Raises
-    ------
-    DaskUnavailableError
-        ``dask.distributed`` is not installed.
-    SchedulerConnectionError
-        No scheduler answered at the address.
-    InputTypeError
-        `client` is neither a Client nor a string.
-
-    Examples
-    --------
-    >>> from shapegrasp.distributed import get_client
-    >>> with get_client("tcp://127.0.0.1:8786") as c:  # doctest: +SKIP
-    ...     print(sum(c.nthreads().values()), "worker threads")
-    """
-    distributed = _distributed()
-    if isinstance(client, distributed.Client):
-        yield client
-        return
-    if not isinstance(client, str):
-        raise InputTypeError(
-            "client must be a dask.distributed.Client or a scheduler address string, "
-            f"got {type(client).__name__}"
-        )
-    try:
-        opened = distributed.Client(client, set_as_default=False)
-    except (OSError, ValueError) as exc:  # TimeoutError is an OSError
-        raise SchedulerConnectionError(
-            f"could not connect to a Dask scheduler at {client!r}: {exc}"
-        ) from exc
-    try:
-        yield opened
-    finally:
-        opened.close()
-
-
-def _timed(
-    item: Any, *, task: Callable[[Any, Any], Any], data: Any
-) -> tuple[Any, float, float, int]:
-    """Run ``task(data, item)`` on a worker; also return its wall and CPU seconds, rayon threads."""
-    from . import _core
-
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = task(data, item)
-    return out, time.perf_counter() - t0, time.process_time() - c0, int(_core.num_threads())
-
-
-def map_blocks(
-    client: Client,
-    func: Callable[[Any, Any], Any],
-    shared: Any,
-    items: Sequence[Any],
-    *,
-    name: str = "task",
-    progress: bool = False,
-    weights: Sequence[int] | None = None,
-    unit: str = "task",
-    retries: int = DEFAULT_RETRIES,
-    stats: dict[str, Any] | None = None,
-) -> list[Any]:
-    """``[func(shared, item) for item in items]`` on a Dask cluster, `shared` sent once.
-
-    `shared` is scattered to every worker (``broadcast=True``) and each item is one task;
-    results come back as the tasks complete and are returned in item order. `func` must be
-    a pure, module-level (picklable) function: a task lost with its worker is re-run.
-
-    Parameters
-    ----------
-    client : dask.distributed.Client
-    func : callable
-        ``func(shared, item) -> result``.
-    shared : object
-        Input common to all tasks (picklable).
-    items : sequence
-        One task per item (small: sent with the task).
-    name : str
-        Name of the tasks on the dashboard (``shapegrasp-<name>-<token>-<i>``).
-    progress : bool
-        Progress bar (tqdm, stderr) following the completed futures.
-    weights : sequence of int, optional
-        Progress units of each item (default 1 each), counted in `unit`.
-    unit : str
-        Unit of the progress bar.
-    retries : int
-        Re-runs of a task that raised before the error is raised here.
-    stats : dict, optional
-        Filled with measurements: ``task_seconds`` and ``task_cpu_seconds`` (lists in item
-        order, wall and CPU time of the worker process measured inside the tasks),
-        ``rayon_threads`` (sorted thread counts seen in the tasks), ``scatter_seconds`` and
-        ``wall_seconds``.
-
-    Returns
-    -------
-    results : list
-        ``func(shared, item)`` for each item, in order.
-    """
-    from tqdm.auto import tqdm
-
-    distributed = _distributed()
-    items = list(items)
-    weights = [1] * len(items) if weights is None else [int(w) for w in weights]
-    t0 = time.perf_counter()
-    if not items:
-        if stats is not None:
-            stats.update(
-                task_seconds=[],
-                task_cpu_seconds=[],
-                rayon_threads=[],
-                scatter_seconds=0.0,
-                wall_seconds=0.0,
-            )
-        return []
-    [shared_f] = client.scatter([shared], broadcast=True, hash=False)
-    t_scatter = time.perf_counter() - t0
-    token = uuid.uuid4().hex
-    keys = [f"shapegrasp-{name}-{token}-{i}" for i in range(len(items))]
-    futures: list[Any] = client.map(
-        _timed, items, key=keys, retries=retries, task=func, data=shared_f
-    )
-    index = {f.key: i for i, f in enumerate(futures)}
-    results: list[Any] = [None] * len(items)
-    seconds = [0.0] * len(items)
-    cpu = [0.0] * len(items)
-    threads: set[int] = set()
-    done = False
-    try:
-        with tqdm(
-            total=sum(weights), desc=name, unit=unit, disable=not progress, leave=False
-        ) as bar:
-            for fut, res in distributed.as_completed(futures, loop=client.loop, with_results=True):
-                i = index[fut.key]
-                if fut.status != "finished":  # cancelled (errors are raised by as_completed)
-                    raise ShapeGraspError(f"Dask task {fut.key} was {fut.status}")
-                results[i], seconds[i], cpu[i], nthreads = res
-                threads.add(nthreads)
-                futures[i] = None  # free the result on the cluster
-                bar.update(weights[i])
-        done = True
-    finally:
-        pending = [f for f in futures if f is not None]
-        if not done and pending:  # an error or Ctrl-C: do not leave the cluster busy
-            client.cancel(pending)
-        del pending, futures, shared_f
-    if stats is not None:
-        stats.update(
-            task_seconds=seconds,
-            task_cpu_seconds=cpu,
-            rayon_threads=sorted(threads),
-            scatter_seconds=t_scatter,
-            wall_seconds=time.perf_counter() - t0,
-        )
-    return results
-
-
-def block_size(total: int, chunk: int, threads: int) -> int:
-    """Pairs per task: at most `chunk`, smaller for at least a few tasks per worker thread.
-
-    ``min(chunk, max(MIN_BLOCK, ceil(total / (BLOCKS_PER_THREAD · threads))))``.
-
-    Examples
-    --------
-    >>> from shapegrasp.distributed import block_size
-    >>> block_size(979_300, 4096, 32), block_size(10_000, 4096, 4), block_size(3000, 8, 2)
-    (4096, 625, 8)
-    """
-    balanced = math.ceil(total / (BLOCKS_PER_THREAD * max(int(threads), 1)))
-    return max(1, min(int(chunk), max(MIN_BLOCK, balanced)))
-
-
-def _native_ready(a: NDArray[Any]) -> NDArray[Any]:
-    """`a` itself if C-contiguous and aligned, else an aligned copy (same values).
-
-    Dask may rebuild arrays on memory that is not aligned to their dtype (e.g. arrays sent
-    as task arguments); the Rust core accepts only aligned, C-contiguous arrays.
-    """
-    if a.flags.c_contiguous and a.flags.aligned:
-        return a
-    return np.require(a, requirements=["C", "A"])
-
 
 def _solve_block(shared: tuple[Any, ...], bounds: tuple[int, int]) -> tuple[Any, ...]:
     """Task: the native batch over pairs ``bounds[0]:bounds[1]`` of the scattered list."""
@@ -294,9 +72,9 @@ def _solve_block(shared: tuple[Any, ...], bounds: tuple[int, int]) -> tuple[Any,
         # in place, once per worker: the copies hold the same values, later tasks reuse them
         arrays = desc[part]
         for k, arr in enumerate(arrays):
-            arrays[k] = _native_ready(arr)
+            arrays[k] = native_ready(arr)
     a, b = bounds
-    return solve_pairs(desc, _native_ready(pairs[a:b]), opt, skip_cost)
+    return solve_pairs(desc, native_ready(pairs[a:b]), opt, skip_cost)
 
 
 def run_pairs(

@@ -19,6 +19,9 @@ __all__ = [
     "NotFittedError",
     "InputTypeError",
     "MissingFileError",
+    "CompletionError",
+    "DaskUnavailableError",
+    "SchedulerConnectionError",
 ]
 
 
@@ -56,3 +59,15 @@ class NotFittedError(ShapeGraspError, RuntimeError):
 
 class MissingFileError(ShapeGraspError, FileNotFoundError):
     """A file or folder named by an argument does not exist (also a FileNotFoundError)."""
+
+
+class CompletionError(InvalidInputError):
+    """A shape completion cannot be computed from the given observation and model."""
+
+
+class DaskUnavailableError(ShapeGraspError, ImportError):
+    """``client=`` was given but ``dask.distributed`` is not installed."""
+
+
+class SchedulerConnectionError(ShapeGraspError, OSError):
+    """No Dask scheduler answered at the given address."""

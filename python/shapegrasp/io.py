@@ -19,8 +19,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import os
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
@@ -28,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._files import atomic_write
 from ._validate import as_path
 from .errors import MissingFileError, ModelFileError
 
@@ -42,40 +41,6 @@ VERSION = 1
 #: What zipfile raises for damaged members besides BadZipFile: corrupt deflate data, and
 #: header flags (compression method, encryption) flipped to values it does not support.
 _CORRUPT_ZIP = (zlib.error, NotImplementedError)
-
-
-def atomic_write(path: Any, write: Any, *, overwrite: bool = False, suffix: str = "") -> Path:
-    """Call ``write(tmp_path)`` and rename the result onto `path` atomically.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Destination.
-    write : callable
-        Writes the file to the temporary path it is given.
-    overwrite : bool
-        Replace an existing file; otherwise an existing `path` raises FileExistsError.
-    suffix : str
-        Suffix of the temporary file (some writers append an extension otherwise).
-
-    Returns
-    -------
-    path : pathlib.Path
-    """
-    dest = Path(path)
-    if dest.exists() and not overwrite:
-        raise FileExistsError(f"{dest} exists; pass overwrite=True (CLI: --force) to replace it")
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix + ".tmp", dir=dest.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, dest)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return dest
 
 
 def _complex_to_xy(z: np.ndarray) -> np.ndarray:

@@ -479,6 +479,12 @@ def _jsonable_opts(opts: dict[str, Any]) -> dict[str, Any]:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}
 
 
+def _fit_model(shared: tuple[Sequence[Any], dict[str, Any]], idx: NDArray[np.intp]) -> ShapeModel:
+    """Task: fit one class's :class:`ShapeModel` on ``contours[idx]`` (a pure function)."""
+    contours, params = shared
+    return ShapeModel(**params).fit([contours[i] for i in idx])
+
+
 def _fit_models(
     contours: Sequence[Any],
     classes: list[str],
@@ -486,19 +492,21 @@ def _fit_models(
     params: dict[str, Any],
     progress: bool,
     client: Any,
+    executor: Any = None,
 ) -> dict[str, ShapeModel]:
-    if client is not None:
-        from .distributed import fit_models
+    from ._executor import map_blocks, resolve
 
-        fitted = fit_models(client, contours, groups, params, progress=progress)
-        return dict(zip(classes, fitted, strict=True))
-    from tqdm.auto import tqdm
-
-    models: dict[str, ShapeModel] = {}
-    bar = tqdm(classes, desc="fit", unit="class", disable=not progress, leave=False)
-    for c, idx in zip(bar, groups, strict=True):
-        models[c] = ShapeModel(**params).fit([contours[i] for i in idx])
-    return models
+    with resolve(client, executor) as target:
+        fitted = map_blocks(
+            target,
+            _fit_model,
+            (list(contours), dict(params)),
+            [np.asarray(g, dtype=np.intp) for g in groups],
+            name="fit",
+            progress=progress,
+            unit="class",
+        )
+    return dict(zip(classes, fitted, strict=True))
 
 
 def _calibrate_temperature(

@@ -128,7 +128,7 @@ def save(fig_or_ax: Any, path: Any, *, dpi: int = 120) -> None:
     """Save the figure of `fig_or_ax` to `path` atomically (PNG, PDF, SVG by suffix)."""
     from pathlib import Path
 
-    from .io import atomic_write
+    from ._files import atomic_write
 
     fig = fig_or_ax if hasattr(fig_or_ax, "savefig") else fig_or_ax.figure
     suffix = Path(path).suffix or ".png"

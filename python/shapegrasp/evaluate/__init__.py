@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._simulation import Pile, make_pile, retrieval_simulation
-from ._validate import check_positive_int
-from .errors import InvalidInputError
+from .._executor import map_blocks, resolve
+from .._simulation import Pile, make_pile, retrieval_simulation
+from .._validate import check_positive_int
+from ..errors import InvalidInputError
 
 __all__ = [
     "stratified_folds",
@@ -113,6 +114,7 @@ def cross_validate(
     rng: Any = 0,
     progress: bool = False,
     client: Any = None,
+    executor: Any = None,
     **library_params: Any,
 ) -> CVResult:
     """Stratified k-fold cross-validation of a :class:`~shapegrasp.model.ShapeLibrary`.
@@ -133,6 +135,9 @@ def cross_validate(
         result is the local one, except that a ``numpy.random.Generator`` passed as the
         library's `rng` is copied into every fold instead of being drawn from in turn (pass
         an int seed for runs that agree).
+    executor : concurrent.futures.Executor, optional
+        Run the folds on any executor instead (``ProcessPoolExecutor()``,
+        ``client.get_executor()``); not together with `client`.
     **library_params
         Passed to :class:`~shapegrasp.model.ShapeLibrary`.
 
@@ -140,9 +145,7 @@ def cross_validate(
     -------
     CVResult
     """
-    from tqdm.auto import tqdm
-
-    from .model import ShapeLibrary
+    from ..model import ShapeLibrary
 
     if len(contours) != len(labels):
         raise InvalidInputError(f"got {len(contours)} contours but {len(labels)} labels")
@@ -153,16 +156,10 @@ def cross_validate(
     proba = np.zeros((len(lab), len(names)))
     t0 = time.perf_counter()
     shared = (list(contours), lab, fold_of, dict(library_params))
-    if client is not None:
-        from .distributed import get_client, map_blocks
-
-        with get_client(client) as c:
-            results = map_blocks(
-                c, _fold_proba, shared, range(folds), name="cv", progress=progress, unit="fold"
-            )
-    else:
-        bar = tqdm(range(folds), desc="cv", unit="fold", disable=not progress, leave=False)
-        results = [_fold_proba(shared, f) for f in bar]
+    with resolve(client, executor) as target:
+        results = map_blocks(
+            target, _fold_proba, shared, range(folds), name="cv", progress=progress, unit="fold"
+        )
     for f, (classes, p) in enumerate(results):
         cols = np.array([names.index(c) for c in classes], dtype=np.intp)
         proba[np.ix_(np.flatnonzero(fold_of == f), cols)] = p
@@ -185,7 +182,7 @@ def _fold_proba(
 
     A pure function of the fold index (it is also a Dask task).
     """
-    from .model import ShapeLibrary
+    from ..model import ShapeLibrary
 
     contours, lab, fold_of, library_params = shared
     train = np.flatnonzero(fold_of != fold)
@@ -313,9 +310,9 @@ def occlusion_benchmark(
     """
     from tqdm.auto import tqdm
 
-    from ._scenes import make_scene
-    from .contour import signed_area
-    from .model import ShapeLibrary
+    from .._scenes import make_scene
+    from ..contour import signed_area
+    from ..model import ShapeLibrary
 
     lab = [str(x) for x in labels]
     names = sorted(set(lab))
@@ -374,7 +371,7 @@ def occlusion_benchmark(
                 hidden_pts = truth[~np.asarray(scene.visible)]
                 err = None
                 if len(hidden_pts):
-                    from .complete import complete as complete_one
+                    from ..complete import complete as complete_one
 
                     own = complete_one(segs, lib.models_[lab[i]])
                     norm = np.sqrt(abs(signed_area(truth)))

@@ -1,0 +1,57 @@
+"""Writing files safely: atomically (never a half-written file), with the user's umask.
+
+Base layer: every module that writes a file (model files, pictures, JSON, scene folders)
+goes through :func:`atomic_write`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+__all__ = ["atomic_write"]
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: Any, write: Any, *, overwrite: bool = False, suffix: str = "") -> Path:
+    """Call ``write(tmp_path)`` and rename the result onto `path` atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination.
+    write : callable
+        Writes the file to the temporary path it is given.
+    overwrite : bool
+        Replace an existing file; otherwise an existing `path` raises FileExistsError.
+    suffix : str
+        Suffix of the temporary file (some writers append an extension otherwise).
+
+    Returns
+    -------
+    path : pathlib.Path
+    """
+    dest = Path(path)
+    if dest.exists() and not overwrite:
+        raise FileExistsError(f"{dest} exists; pass overwrite=True (CLI: --force) to replace it")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix + ".tmp", dir=dest.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        # mkstemp makes the file 0600; a file we write is the user's, readable as the umask says
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, dest)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return dest

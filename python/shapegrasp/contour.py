@@ -40,6 +40,8 @@ __all__ = [
     "resample",
     "resample_polyline",
     "signed_area",
+    "polygon_mask",
+    "cyclic_runs",
     "MAX_PIXELS",
 ]
 
@@ -390,3 +392,66 @@ def resample_polyline(segment: Any, n: int) -> NDArray[np.float64]:
     s = cumulative_arc_length(pts, closed=False)
     t = np.linspace(0.0, s[-1], n)
     return np.column_stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])])
+
+
+def polygon_mask(contour: NDArray[np.float64], shape: tuple[int, int]) -> NDArray[np.bool_]:
+    """Pixels of an (H, W) image whose centres lie inside the closed polygon `contour`.
+
+    Parameters
+    ----------
+    contour : (N, 2) ndarray of float64
+        Vertices (x, y) in pixels, x = column, y = row; the polygon closes itself.
+    shape : (int, int)
+        ``(H, W)`` of the mask.
+
+    Returns
+    -------
+    mask : (H, W) ndarray of bool
+        :func:`skimage.draw.polygon`'s pixels; parts outside the image are cut off.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.contour import polygon_mask
+    >>> int(polygon_mask(np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 4.0], [1.0, 4.0]]), (6, 8)).sum())
+    20
+    """
+    from skimage.draw import polygon
+
+    rr, cc = polygon(contour[:, 1], contour[:, 0], shape=shape)
+    mask = np.zeros(shape, dtype=bool)
+    mask[rr, cc] = True
+    return mask
+
+
+def cyclic_runs(flags: NDArray[np.bool_]) -> list[NDArray[np.intp]]:
+    """Index arrays of the maximal cyclic runs of True in `flags` (a run may wrap the end).
+
+    Parameters
+    ----------
+    flags : (n,) ndarray of bool
+
+    Returns
+    -------
+    runs : list of (k_i,) ndarray of intp
+        Each run's indices in cyclic order, the runs in the order met going forward from the
+        first False entry (all of ``range(n)`` when every flag is True, none when none is).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.contour import cyclic_runs
+    >>> [r.tolist() for r in cyclic_runs(np.array([True, False, True, True, False, True]))]
+    [[2, 3], [5, 0]]
+    """
+    n = len(flags)
+    if flags.all():
+        return [np.arange(n)]
+    if not flags.any():
+        return []
+    h0 = int(np.flatnonzero(~flags)[0])
+    order = (np.arange(n) + h0) % n  # starts at a False entry: no run wraps in this order
+    v = flags[order].astype(np.int8)
+    d = np.diff(np.concatenate([[0], v, [0]]))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return [order[a:b] for a, b in zip(starts, ends, strict=True)]

@@ -25,7 +25,7 @@ import numpy as np
 from shapegrasp.complete import grasp_boundary, sample_completions
 from shapegrasp.datasets import load_shapes, load_toys, make_scene
 from shapegrasp.grasp import grasp_robustness, plan_grasps, rank_by_robustness
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 
 
 def main() -> None:

@@ -36,7 +36,7 @@ import numpy as np
 
 from shapegrasp.datasets import load_toys
 from shapegrasp.io import atomic_write
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

@@ -29,7 +29,7 @@ from skimage.measure import label as connected
 
 from shapegrasp._piles import make_pile
 from shapegrasp.datasets import load_shapes
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 from shapegrasp.scene import analyze_scene
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mpeg7"

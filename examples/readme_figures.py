@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from shapegrasp.contour import resample
 from shapegrasp.datasets import load_toys
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 from shapegrasp.plot import plot_completion, plot_model_modes, save
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/images")

@@ -10,7 +10,8 @@ from shapegrasp.complete import (
     sample_completions,
 )
 from shapegrasp.contour import resample, signed_area
-from shapegrasp.model import ShapeLibrary, ShapeModel
+from shapegrasp.library import ShapeLibrary
+from shapegrasp.model import ShapeModel
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from shapegrasp import complete as C
 from shapegrasp._native import call
 from shapegrasp.contour import resample
 from shapegrasp.errors import InvalidInputError
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 
 N_DENSE = 240
 

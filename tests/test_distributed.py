@@ -27,7 +27,7 @@ from shapegrasp.correspond import (
 )
 from shapegrasp.datasets import toys_path
 from shapegrasp.evaluate import cross_validate
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 
 pytestmark = pytest.mark.dask
 

@@ -8,7 +8,7 @@ import pytest
 from conftest import ellipse, star
 from shapegrasp import errors
 from shapegrasp.io import load_library, save_library
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 
 
 @pytest.fixture

@@ -3,7 +3,8 @@ import pytest
 
 from conftest import blob, ellipse, similarity, star
 from shapegrasp import errors
-from shapegrasp.model import ShapeLibrary, ShapeModel
+from shapegrasp.library import ShapeLibrary
+from shapegrasp.model import ShapeModel
 from shapegrasp.procrustes import procrustes_distance
 
 

@@ -55,7 +55,8 @@ from shapegrasp.datasets import mask_from_image, read_image, read_mask
 from shapegrasp.errors import ShapeGraspError
 from shapegrasp.grasp import is_force_closure, plan_grasps
 from shapegrasp.io import atomic_write, load_library, save_library
-from shapegrasp.model import ShapeLibrary, ShapeModel
+from shapegrasp.library import ShapeLibrary
+from shapegrasp.model import ShapeModel
 from shapegrasp.procrustes import (
     from_tangent,
     full_procrustes_distance,

@@ -21,7 +21,7 @@ from shapegrasp.errors import (
     NotFittedError,
 )
 from shapegrasp.grasp import is_force_closure
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 from shapegrasp.scene import (
     BORDER,
     SceneAnalysis,

@@ -413,7 +413,7 @@ def test_bad_arguments():
 @pytest.fixture(scope="module")
 def toy_library():
     from shapegrasp.datasets import load_toys
-    from shapegrasp.model import ShapeLibrary
+    from shapegrasp.library import ShapeLibrary
 
     contours, labels = load_toys()
     return ShapeLibrary().fit(contours, labels)

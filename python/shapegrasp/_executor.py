@@ -126,7 +126,7 @@ def _timed(
     item: Any, *, task: Callable[[Any, Any], Any], data: Any
 ) -> tuple[Any, float, float, int]:
     """Run ``task(data, item)`` on a worker; also return its wall and CPU seconds, rayon threads."""
-    from . import _core
+    from ._native import _core
 
     t0, c0 = time.perf_counter(), time.process_time()
     out = task(data, item)

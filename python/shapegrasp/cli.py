@@ -253,7 +253,7 @@ def _progress() -> bool:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from .datasets import load_shapes
-    from .model import ShapeLibrary
+    from .library import ShapeLibrary
 
     out = Path(args.output)
     if out.exists() and not args.force:
@@ -296,7 +296,7 @@ def _plot_library(lib: Any, path: str, max_classes: int = 4) -> None:
 def cmd_classify(args: argparse.Namespace) -> int:
     from .contour import contour_from_mask
     from .datasets import read_mask
-    from .model import ShapeLibrary
+    from .library import ShapeLibrary
 
     lib = ShapeLibrary.load(args.library)
     contours = [contour_from_mask(read_mask(f), cut_width=args.cut_width) for f in args.files]
@@ -405,7 +405,7 @@ def cmd_complete(args: argparse.Namespace) -> int:
     from matplotlib.figure import Figure
 
     from .errors import InvalidInputError
-    from .model import ShapeLibrary
+    from .library import ShapeLibrary
     from .plot import plot_completion, save
 
     lib = ShapeLibrary.load(args.library)
@@ -452,7 +452,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     from .datasets import read_mask
     from .errors import InvalidInputError
     from .grasp import plan_grasps
-    from .model import ShapeLibrary
+    from .library import ShapeLibrary
 
     observed = None
     completion = None
@@ -606,7 +606,7 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
 def cmd_scene(args: argparse.Namespace) -> int:
     from .datasets import read_image
     from .errors import InvalidInputError
-    from .model import ShapeLibrary
+    from .library import ShapeLibrary
     from .plot import save
     from .scene import analyze_scene
 

@@ -54,7 +54,6 @@ if TYPE_CHECKING:
 __all__ = [
     "Completion",
     "complete",
-    "complete_with_library",
     "sample_completions",
     "grasp_boundary",
     "as_segments",
@@ -96,7 +95,7 @@ class Completion:
         Log-likelihood of the observed points alone in the image frame: the class model's
         marginal density of the visible boundary, hidden points integrated out (§V-A,
         eq. 32). Comparable across classes for one observation; the posteriors of
-        :func:`complete_with_library` use it. NaN when not computed.
+        :func:`~shapegrasp.library.complete_with_library` use it. NaN when not computed.
     """
 
     contour: NDArray[np.float64]
@@ -869,58 +868,6 @@ def _complete_closed(contour: NDArray[np.float64], model: ShapeModel) -> Complet
         translation=pts.mean(axis=0),
         hidden_fraction=0.0,
     )
-
-
-def complete_with_library(
-    library: Any,
-    segments: Any,
-    *,
-    top: int | None = None,
-    prefilter: int | None = 12,
-    **options: Any,
-) -> list[Completion]:
-    """Complete an observation as every class of a library; sorted by posterior (eq. 33).
-
-    Parameters
-    ----------
-    library : ShapeLibrary
-    segments : list of (k_j, 2) array_like
-    top : int, optional
-        Return only the `top` most probable completions.
-    prefilter : int, optional
-        Fully complete only this many classes, chosen by the cheap rigid placement residual
-        of the observation against each class mean (others get posterior 0). None: all.
-    **options
-        Passed to :func:`complete`.
-
-    Returns
-    -------
-    completions : list of Completion
-        With `label` and `posterior` set; posteriors (over the completed classes) sum to 1.
-    """
-    from .model import ShapeLibrary
-
-    if not isinstance(library, ShapeLibrary):
-        raise InputTypeError(f"library must be a ShapeLibrary, got {type(library).__name__}")
-    library._check_fitted()
-    if top is not None:
-        top = check_positive_int(top, "top")
-    if prefilter is not None:
-        prefilter = check_positive_int(prefilter, "prefilter")
-    segs = as_segments(segments)
-    names = list(library.classes_)
-    if prefilter is not None and prefilter < len(names):
-        names = _prefilter(segs, library, names, prefilter)
-    opts = _check_options(**options)
-    comps = [_complete_segments(segs, library.models_[c], *opts) for c in names]
-    partial = any(not np.isnan(c.evidence) for c in comps)
-    temp = library.partial_temperature_ if partial else library.temperature_
-    ll = np.array([_score(c) for c in comps]) / temp
-    post = np.exp(ll - ll.max())
-    post /= post.sum()
-    out = [c.with_posterior(n, p) for c, n, p in zip(comps, names, post, strict=True)]
-    out.sort(key=lambda c: -c.posterior)
-    return out[:top] if top is not None else out
 
 
 def _score(c: Completion) -> float:

@@ -37,7 +37,7 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
     from ._files import atomic_write
     from .datasets import load_toys
     from .evaluate import summarize_predictions
-    from .model import ShapeLibrary
+    from .library import ShapeLibrary
     from .plot import plot_contour, plot_model_modes, save
 
     out.mkdir(parents=True, exist_ok=True)

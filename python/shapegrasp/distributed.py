@@ -2,7 +2,7 @@
 
 The functions that grow with the square of the data — :func:`~shapegrasp.correspond.
 correspond_many` and :func:`~shapegrasp.correspond.pairwise_distances` (retrieval),
-:func:`~shapegrasp.evaluate.cross_validate` and :meth:`~shapegrasp.model.ShapeLibrary.fit`
+:func:`~shapegrasp.evaluate.cross_validate` and :meth:`~shapegrasp.library.ShapeLibrary.fit`
 — take ``client=``: a :class:`dask.distributed.Client`, or the address of a scheduler such
 as ``"tcp://127.0.0.1:8786"`` (a client is then opened for the call and closed after it).
 Without it everything runs locally and Dask is never imported.
@@ -170,7 +170,7 @@ def fit_models(
 ) -> list[ShapeModel]:
     """Fit one :class:`~shapegrasp.model.ShapeModel` per group of contours, one task each.
 
-    Used by :meth:`~shapegrasp.model.ShapeLibrary.fit`; the contours are scattered once.
+    Used by :meth:`~shapegrasp.library.ShapeLibrary.fit`; the contours are scattered once.
 
     Parameters
     ----------

@@ -24,7 +24,7 @@ grasp-or-remove decision of §VI, in the style of the experiments of §VII (Figs
    apart by an occluder are merged when one completed shape explains them consistently
    with the image (see :func:`analyze_scene`, "Grouping rule").
 5. **Complete, classify, grasp**: each object's visible runs are completed as the best
-   classes of the library (:meth:`~shapegrasp.model.ShapeLibrary.complete`), and
+   classes of the library (:meth:`~shapegrasp.library.ShapeLibrary.complete`), and
    two-finger grasps are planned on the completed contour with finger regions on the
    observed boundary only (§VI-A, :func:`~shapegrasp.grasp.plan_grasps`).
 6. **Decide** (§VI): grasp the target now if its class posterior exceeds a threshold (0.7
@@ -1181,7 +1181,7 @@ def analyze_scene(
         Completions kept per object (the best and ``top_classes - 1`` alternatives).
     prefilter : int or None
         Classes fully completed per observation, picked by a cheap rigid score
-        (:meth:`~shapegrasp.model.ShapeLibrary.complete`); None completes every class.
+        (:meth:`~shapegrasp.library.ShapeLibrary.complete`); None completes every class.
         The cost of a scene is about (number of library calls) x (prefilter) class
         completions (about 10 ms each). On 4-object MPEG-7 piles against 70 classes
         (``benchmarks/bench_scene.py``), 5 and 8 gave the same top-class accuracy (34 %

@@ -36,7 +36,7 @@ from shapegrasp._scenes import make_scene
 from shapegrasp.complete import _score
 from shapegrasp.datasets import load_shapes
 from shapegrasp.evaluate import stratified_folds
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 
 
 def _scenes(args: argparse.Namespace) -> tuple[list[dict], np.ndarray, list, list[str]]:

@@ -20,7 +20,7 @@ import numpy as np
 from occlusion_replay import _scenes  # this directory (run as a script)
 
 from shapegrasp.complete import _PREFILTER_GAPS, _PREFILTER_H, _rigid_mode_scores, as_segments
-from shapegrasp.model import ShapeLibrary
+from shapegrasp.library import ShapeLibrary
 
 SETTINGS = {
     "earlier": ((0.15, 0.35, 0.55), ("bridge",)),

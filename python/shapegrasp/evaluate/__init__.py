@@ -1,7 +1,7 @@
 """Evaluation protocols: cross-validated classification (paper §VII) and its tables.
 
 :func:`cross_validate` runs stratified, seeded k-fold cross-validation of a
-:class:`~shapegrasp.model.ShapeLibrary` and reports the paper's figures: accuracy, the
+:class:`~shapegrasp.library.ShapeLibrary` and reports the paper's figures: accuracy, the
 ">5% detection" rate (the true class gets posterior > 0.05, Table I), per-class accuracy
 and the confusion matrix.
 """
@@ -18,8 +18,8 @@ from numpy.typing import NDArray
 
 from .._executor import map_blocks, resolve
 from .._simulation import Pile, make_pile, retrieval_simulation
-from .._validate import check_positive_int
 from ..errors import InvalidInputError
+from ..library import stratified_folds
 
 __all__ = [
     "stratified_folds",
@@ -32,37 +32,6 @@ __all__ = [
     "Pile",
     "make_pile",
 ]
-
-
-def stratified_folds(labels: Sequence[Any], k: int, *, rng: Any = 0) -> NDArray[np.intp]:
-    """Assign each item a fold in 0..k-1 so that every class is spread evenly over folds.
-
-    Parameters
-    ----------
-    labels : sequence
-        Class of each item.
-    k : int
-        Number of folds (>= 2, at most the size of the smallest class).
-    rng : int or numpy.random.Generator
-        Seed for the shuffle within each class.
-
-    Returns
-    -------
-    folds : (len(labels),) ndarray of intp
-    """
-    k = check_positive_int(k, "folds", minimum=2)
-    lab = np.asarray([str(x) for x in labels])
-    gen = np.random.default_rng(rng)
-    folds = np.empty(len(lab), dtype=np.intp)
-    for c in sorted(set(lab.tolist())):
-        idx = np.flatnonzero(lab == c)
-        if len(idx) < k:
-            raise InvalidInputError(
-                f"class {c!r} has {len(idx)} items, fewer than folds={k}; use fewer folds"
-            )
-        perm = gen.permutation(idx)
-        folds[perm] = np.arange(len(perm)) % k
-    return folds
 
 
 @dataclass
@@ -117,7 +86,7 @@ def cross_validate(
     executor: Any = None,
     **library_params: Any,
 ) -> CVResult:
-    """Stratified k-fold cross-validation of a :class:`~shapegrasp.model.ShapeLibrary`.
+    """Stratified k-fold cross-validation of a :class:`~shapegrasp.library.ShapeLibrary`.
 
     Parameters
     ----------
@@ -139,13 +108,13 @@ def cross_validate(
         Run the folds on any executor instead (``ProcessPoolExecutor()``,
         ``client.get_executor()``); not together with `client`.
     **library_params
-        Passed to :class:`~shapegrasp.model.ShapeLibrary`.
+        Passed to :class:`~shapegrasp.library.ShapeLibrary`.
 
     Returns
     -------
     CVResult
     """
-    from ..model import ShapeLibrary
+    from ..library import ShapeLibrary
 
     if len(contours) != len(labels):
         raise InvalidInputError(f"got {len(contours)} contours but {len(labels)} labels")
@@ -182,7 +151,7 @@ def _fold_proba(
 
     A pure function of the fold index (it is also a Dask task).
     """
-    from ..model import ShapeLibrary
+    from ..library import ShapeLibrary
 
     contours, lab, fold_of, library_params = shared
     train = np.flatnonzero(fold_of != fold)
@@ -286,11 +255,11 @@ def occlusion_benchmark(
         Seed of folds, scenes and subsampling.
     prefilter : int or None
         Classes fully completed per observation (see
-        :func:`shapegrasp.complete.complete_with_library`).
+        :func:`shapegrasp.library.complete_with_library`).
     progress : bool
         Progress bar on stderr.
     **library_params
-        Passed to :class:`~shapegrasp.model.ShapeLibrary`.
+        Passed to :class:`~shapegrasp.library.ShapeLibrary`.
 
     Returns
     -------
@@ -312,7 +281,7 @@ def occlusion_benchmark(
 
     from .._scenes import make_scene
     from ..contour import signed_area
-    from ..model import ShapeLibrary
+    from ..library import ShapeLibrary
 
     lab = [str(x) for x in labels]
     names = sorted(set(lab))

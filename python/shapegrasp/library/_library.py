@@ -1,0 +1,411 @@
+"""The multi-class shape library: classification of complete and partial shapes.
+
+Library layer, paper §III-B (shape classification, eq. 7–9) and §V-A (the partial shape
+class likelihood, eq. 33). A :class:`ShapeLibrary` holds one
+:class:`~shapegrasp.model.ShapeModel` per class and classifies by the posterior with a
+uniform prior, scikit-learn style (``fit``, ``predict``, ``predict_proba``, ``score``,
+``classes_``); a partial observation is completed as each class first
+(:func:`complete_with_library`) and the classes are compared by the evidence of its visible
+boundary. The posteriors' temperatures are calibrated on the training data
+(:mod:`shapegrasp.library.calibrate`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import logsumexp
+
+from .._executor import map_blocks, resolve
+from .._validate import as_contour, as_sequence, check_positive_int, check_real
+from ..complete import (
+    Completion,
+    _check_options,
+    _complete_segments,
+    _prefilter,
+    _score,
+    as_segments,
+)
+from ..contour import resample
+from ..errors import InputTypeError, InvalidInputError, NotFittedError
+from ..model import ShapeModel
+from .calibrate import calibrate_temperature, stratified_folds
+from .modelfile import load_library, save_library
+
+__all__ = ["ShapeLibrary", "complete_with_library"]
+
+
+def _with_options(params: dict[str, Any], opts: dict[str, Any]) -> dict[str, Any]:
+    out = dict(params)
+    co = dict(out.get("correspondence_options") or {})
+    co.update({k: (tuple(v) if isinstance(v, list) else v) for k, v in opts.items()})
+    out["correspondence_options"] = co
+    return out
+
+
+def _jsonable_opts(opts: dict[str, Any]) -> dict[str, Any]:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}
+
+
+def _fit_model(shared: tuple[Sequence[Any], dict[str, Any]], idx: NDArray[np.intp]) -> ShapeModel:
+    """Task: fit one class's :class:`ShapeModel` on ``contours[idx]`` (a pure function)."""
+    contours, params = shared
+    return ShapeModel(**params).fit([contours[i] for i in idx])
+
+
+def _fit_models(
+    contours: Sequence[Any],
+    classes: list[str],
+    groups: list[NDArray[np.intp]],
+    params: dict[str, Any],
+    progress: bool,
+    client: Any,
+    executor: Any = None,
+) -> dict[str, ShapeModel]:
+    with resolve(client, executor) as target:
+        fitted = map_blocks(
+            target,
+            _fit_model,
+            (list(contours), dict(params)),
+            [np.asarray(g, dtype=np.intp) for g in groups],
+            name="fit",
+            progress=progress,
+            unit="class",
+        )
+    return dict(zip(classes, fitted, strict=True))
+
+
+def complete_with_library(
+    library: Any,
+    segments: Any,
+    *,
+    top: int | None = None,
+    prefilter: int | None = 12,
+    **options: Any,
+) -> list[Completion]:
+    """Complete an observation as every class of a library; sorted by posterior (eq. 33).
+
+    Parameters
+    ----------
+    library : ShapeLibrary
+    segments : list of (k_j, 2) array_like
+    top : int, optional
+        Return only the `top` most probable completions.
+    prefilter : int, optional
+        Fully complete only this many classes, chosen by the cheap rigid placement residual
+        of the observation against each class mean (others get posterior 0). None: all.
+    **options
+        Passed to :func:`~shapegrasp.complete.complete`.
+
+    Returns
+    -------
+    completions : list of Completion
+        With `label` and `posterior` set; posteriors (over the completed classes) sum to 1.
+    """
+    if not isinstance(library, ShapeLibrary):
+        raise InputTypeError(f"library must be a ShapeLibrary, got {type(library).__name__}")
+    library._check_fitted()
+    if top is not None:
+        top = check_positive_int(top, "top")
+    if prefilter is not None:
+        prefilter = check_positive_int(prefilter, "prefilter")
+    segs = as_segments(segments)
+    names = list(library.classes_)
+    if prefilter is not None and prefilter < len(names):
+        names = _prefilter(segs, library, names, prefilter)
+    opts = _check_options(**options)
+    comps = [_complete_segments(segs, library.models_[c], *opts) for c in names]
+    partial = any(not np.isnan(c.evidence) for c in comps)
+    temp = library.partial_temperature_ if partial else library.temperature_
+    ll = np.array([_score(c) for c in comps]) / temp
+    post = np.exp(ll - ll.max())
+    post /= post.sum()
+    out = [c.with_posterior(n, p) for c, n, p in zip(comps, names, post, strict=True)]
+    out.sort(key=lambda c: -c.posterior)
+    return out[:top] if top is not None else out
+
+
+def _is_contour(obs: Any) -> bool:
+    """A complete contour is one (N, 2) array; a partial observation is a list of them."""
+    if isinstance(obs, np.ndarray):
+        return obs.ndim in (2, 3) and obs.dtype != object
+    if isinstance(obs, (list, tuple)) and obs and isinstance(obs[0], np.ndarray):
+        return False
+    return np.asarray(obs, dtype=object).ndim == 2
+
+
+class ShapeLibrary:
+    """One :class:`ShapeModel` per object class, with maximum-posterior classification.
+
+    Parameters
+    ----------
+    temperature : float or "auto"
+        Posteriors are ``softmax(log p(m | C_i) / T)``. The tangent-space density counts its
+        2n - 4 coordinates as independent evidence, but neighbouring contour points are
+        strongly correlated, so raw posteriors are far too sharp (the paper's >5% detection
+        rate then equals the accuracy). ``"auto"`` fits T on the training data only: an
+        inner 2-fold split, T maximising the held-out log posterior of the true class
+        (with the rigid correspondence, for speed). 1.0 gives the raw posteriors.
+    partial_temperature : float or "auto"
+        The same for partial observations (:meth:`complete`), whose classes are compared
+        by the evidence of the visible boundary; ``"auto"`` fits it on occluded held-out
+        shapes of the same inner split (48 per fold, each completed as its 10 most
+        likely classes). Falls back to 1.0 when the classes are too small to split.
+    tune : dict of str to sequence, optional
+        Correspondence options to choose by inner 2-fold cross-validation on the training
+        data, e.g. ``{"skip_cost": [0.2, 0.3, 0.5], "global_weight": [0.0, 0.3]}``; every
+        combination is tried and the most accurate is used (recorded in ``extra_``).
+    n_points, n_components, n_modes, correspondence, allow_reflection, \
+correspondence_options, min_variance, max_iter, tol, rng
+        Passed to each class's :class:`ShapeModel`.
+
+    Attributes
+    ----------
+    classes_ : list of str
+        Class labels, sorted.
+    models_ : dict of str to ShapeModel
+        The fitted class models.
+    temperature_ : float
+        The posterior temperature in use.
+    partial_temperature_ : float
+        The posterior temperature of partial observations.
+    extra_ : dict
+        Metadata stored in the model file: the temperature, the tuned options and their
+        inner-CV accuracies.
+
+    Examples
+    --------
+    >>> from shapegrasp import ShapeLibrary, load_toys
+    >>> contours, labels = load_toys()
+    >>> lib = ShapeLibrary().fit(contours[::2], labels[::2])
+    >>> lib.score(contours[1::2], labels[1::2]) > 0.8
+    True
+    """
+
+    def __init__(
+        self,
+        *,
+        temperature: float | str = "auto",
+        partial_temperature: float | str = "auto",
+        tune: dict[str, Any] | None = None,
+        **params: Any,
+    ) -> None:
+        ShapeModel(**params)  # validate now, not at fit time
+        if temperature != "auto":
+            check_real(temperature, "temperature", minimum=0, strict_min=True)
+        if partial_temperature != "auto":
+            check_real(partial_temperature, "partial_temperature", minimum=0, strict_min=True)
+        self.temperature = temperature
+        self.partial_temperature = partial_temperature
+        self.tune = {str(k): list(v) for k, v in (tune or {}).items()}
+        for key, values in self.tune.items():
+            if key not in ("skip_cost", "global_weight", "scales", "samples") or not values:
+                raise InvalidInputError(
+                    f"tune: {key!r} is not a tunable correspondence option, or has no values"
+                )
+        self.params = dict(params)
+        self.classes_: list[str] = []
+        self.models_: dict[str, ShapeModel] = {}
+        self.temperature_ = 1.0 if temperature == "auto" else float(temperature)
+        self.partial_temperature_ = (
+            1.0 if partial_temperature == "auto" else float(partial_temperature)
+        )
+        #: JSON-friendly metadata stored in the model file (e.g. parameters chosen by CV)
+        self.extra_: dict[str, Any] = {}
+
+    def fit(
+        self,
+        contours: Sequence[Any],
+        labels: Sequence[Any],
+        *,
+        progress: bool = False,
+        client: Any = None,
+    ) -> ShapeLibrary:
+        """Learn one model per class.
+
+        Parameters
+        ----------
+        contours : sequence of (N_i, 2) array_like
+            Closed contours.
+        labels : sequence of str
+            Class label of each contour (at least 2 contours per class).
+        progress : bool
+            Show a progress bar (stderr) over the classes.
+        client : dask.distributed.Client or str, optional
+            Fit the classes on a Dask cluster, one task per class, the contours scattered
+            once (see :mod:`shapegrasp.distributed`); the models are those of a local fit
+            (with an int `rng`: a Generator is copied into each task, not drawn from in turn).
+
+        Returns
+        -------
+        self : ShapeLibrary
+        """
+        contours = as_sequence(contours, "contours")
+        labels = [str(x) for x in as_sequence(labels, "labels")]
+        if len(labels) != len(contours):
+            raise InvalidInputError(
+                f"got {len(contours)} contours but {len(labels)} labels; they must match"
+            )
+        if not labels:
+            raise InvalidInputError("cannot fit a library on no contours")
+        classes = sorted(set(labels))
+        lab = np.asarray(labels)
+        groups = [np.flatnonzero(lab == c) for c in classes]
+        for c, idx in zip(classes, groups, strict=True):
+            if len(idx) < 2:
+                raise InvalidInputError(f"class {c!r} has {len(idx)} contour; at least 2 needed")
+        extra: dict[str, Any] = {}
+        if self.tune:
+            best, table = self._select(contours, labels)
+            self.params = _with_options(self.params, best)
+            extra["tuned"] = best
+            extra["tuning"] = table
+        self.classes_ = classes
+        self.models_ = _fit_models(contours, classes, groups, self.params, progress, client)
+        if self.temperature == "auto" or self.partial_temperature == "auto":
+            full_t, partial_t = calibrate_temperature(
+                ShapeLibrary,
+                contours,
+                labels,
+                self.params,
+                partial=self.partial_temperature == "auto",
+            )
+            if self.temperature == "auto":
+                self.temperature_ = full_t
+            if self.partial_temperature == "auto":
+                self.partial_temperature_ = 1.0 if partial_t is None else partial_t
+        extra["temperature"] = self.temperature_
+        extra["partial_temperature"] = self.partial_temperature_
+        self.extra_ = extra
+        return self
+
+    def _select(
+        self, contours: Sequence[Any], labels: list[str]
+    ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        """Inner 2-fold CV over the `tune` grid; returns the best options and the table."""
+        import itertools
+
+        keys = sorted(self.tune)
+        folds = stratified_folds(labels, 2, rng=0)
+        table: list[dict[str, Any]] = []
+        tried: list[dict[str, Any]] = []
+        for combo in itertools.product(*(self.tune[k] for k in keys)):
+            opts = dict(zip(keys, combo, strict=True))
+            params = _with_options(self.params, opts)
+            correct = 0
+            for f in (0, 1):
+                tr, te = np.flatnonzero(folds != f).tolist(), np.flatnonzero(folds == f).tolist()
+                lib = ShapeLibrary(temperature=1.0, partial_temperature=1.0, **params).fit(
+                    [contours[i] for i in tr], [labels[i] for i in tr]
+                )
+                pred = lib.predict([contours[i] for i in te])
+                correct += sum(p == labels[i] for p, i in zip(pred, te, strict=True))
+            tried.append(opts)
+            table.append({"options": _jsonable_opts(opts), "accuracy": correct / len(labels)})
+        best = int(np.argmax([row["accuracy"] for row in table]))  # the first of ties
+        return _jsonable_opts(tried[best]), table
+
+    def _check_fitted(self) -> None:
+        if not self.models_:
+            raise NotFittedError("this ShapeLibrary is not fitted yet; call fit() first")
+
+    @property
+    def n_points(self) -> int:
+        """Points per resampled contour."""
+        return int(self.params.get("n_points", 100))
+
+    def log_likelihoods(self, contours: Sequence[Any]) -> NDArray[np.float64]:
+        """Log-likelihood of each contour under each class, ``log p(m | C_i)``.
+
+        Parameters
+        ----------
+        contours : sequence of (N_j, 2) array_like
+
+        Returns
+        -------
+        loglik : (len(contours), len(classes_)) ndarray of float64
+        """
+        self._check_fitted()
+        if isinstance(contours, np.ndarray) and contours.ndim == 2:
+            raise InvalidInputError("contours must be a sequence of (N, 2) arrays, got one array")
+        contours = as_sequence(contours, "contours")
+        pts = np.empty((len(contours), self.n_points, 2))
+        for i, c in enumerate(contours):
+            pts[i] = resample(as_contour(c, name=f"contours[{i}]"), self.n_points)
+        return np.stack([self.models_[c]._score_resampled(pts) for c in self.classes_], axis=1)
+
+    def predict_proba(self, observations: Sequence[Any]) -> NDArray[np.float64]:
+        """Posterior class probabilities with a uniform prior (eq. 7–9, and eq. 33).
+
+        Parameters
+        ----------
+        observations : sequence
+            Each item a complete contour ((N, 2) array), or a partial observation: a list
+            of open segments ((k_j, 2) arrays) in order around the object, which is
+            completed as each class first (:meth:`complete`).
+
+        Returns
+        -------
+        proba : (len(observations), len(classes_)) ndarray of float64
+            Rows sum to 1; columns follow `classes_`.
+        """
+        observations = as_sequence(observations, "observations")
+        partial = [not _is_contour(o) for o in observations]
+        out = np.zeros((len(observations), len(self.classes_)))
+        full_idx = [i for i, p in enumerate(partial) if not p]
+        if full_idx:
+            ll = self.log_likelihoods([observations[i] for i in full_idx])
+            ll = ll / self.temperature_
+            out[full_idx] = np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
+        col = {c: k for k, c in enumerate(self.classes_)}
+        for i in (i for i, p in enumerate(partial) if p):
+            for comp in self.complete(observations[i]):
+                out[i, col[comp.label]] = comp.posterior
+        return out
+
+    def complete(self, segments: Any, *, top: int | None = None, **options: Any) -> list[Any]:
+        """Complete a partial observation as each class, sorted by posterior (§V-A, eq. 33).
+
+        Parameters
+        ----------
+        segments : list of (k_j, 2) array_like
+            Visible boundary segments in order around the object.
+        top : int, optional
+            Return only the most probable `top` completions.
+        **options
+            Passed to :func:`complete_with_library` (e.g. ``prefilter``).
+
+        Returns
+        -------
+        completions : list of Completion
+            ``.label``, ``.posterior``, ``.contour`` (n, 2) in the input frame, ``.hidden``.
+        """
+        return complete_with_library(self, segments, top=top, **options)
+
+    def predict(self, observations: Sequence[Any]) -> list[str]:
+        """Maximum-posterior class of each observation (eq. 9); see :meth:`predict_proba`."""
+        proba = self.predict_proba(observations)
+        return [self.classes_[i] for i in np.argmax(proba, axis=1)]
+
+    def score(self, contours: Sequence[Any], labels: Sequence[Any]) -> float:
+        """Classification accuracy on labelled contours."""
+        labels = as_sequence(labels, "labels")
+        contours = as_sequence(contours, "contours")
+        if len(labels) != len(contours):
+            raise InvalidInputError(
+                f"got {len(contours)} contours but {len(labels)} labels; they must match"
+            )
+        pred = self.predict(contours)
+        return float(np.mean([p == str(t) for p, t in zip(pred, labels, strict=True)]))
+
+    def save(self, path: Any, *, overwrite: bool = False) -> None:
+        """Write the library to a ``.npz`` model file (arrays + versioned JSON header)."""
+        save_library(self, path, overwrite=overwrite)
+
+    @classmethod
+    def load(cls, path: Any) -> ShapeLibrary:
+        """Read a library written by :meth:`save`; refuses unknown versions and pickles."""
+        return load_library(path, cls)

@@ -1,0 +1,297 @@
+"""The shapegrasp model file: a ``.npz`` of plain arrays plus a versioned JSON header.
+
+Never pickle: a model file may come from anyone, and ``numpy.load(allow_pickle=False)``
+refuses object arrays. The header (UTF-8 JSON stored as a uint8 array named
+``__header__``) names the format and version, the library parameters, the classes, and for
+each mode of each class the names of its arrays (modes that share their principal directions
+and variances, as the exemplar modes of a class do, store them once: ``"shared"`` names the
+mode whose arrays they use; ``"class_mode"`` is the class Gaussian when it is not itself one
+of the modes). Loading checks the version, that every
+named array is present with the shape and dtype the header implies, and that values are
+finite; anything else is a :class:`~shapegrasp.errors.ModelFileError`.
+
+Files are written atomically: to a temporary file in the same folder, then renamed, so an
+interrupted write never leaves a half-written library behind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import zipfile
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._files import atomic_write
+from .._validate import as_path
+from ..correspond import copap_options
+from ..errors import MissingFileError, ModelFileError
+from ..model import Mode, ShapeModel
+
+__all__ = ["save_library", "load_library", "FORMAT", "VERSION"]
+
+FORMAT = "shapegrasp-library"
+VERSION = 1
+
+#: What zipfile raises for damaged members besides BadZipFile: corrupt deflate data, and
+#: header flags (compression method, encryption) flipped to values it does not support.
+_CORRUPT_ZIP = (zlib.error, NotImplementedError)
+
+
+def _complex_to_xy(z: np.ndarray) -> np.ndarray:
+    return np.stack([z.real, z.imag], axis=-1).astype(np.float64)
+
+
+def save_library(library: Any, path: Any, *, overwrite: bool = False) -> Path:
+    """Write a fitted library to `path` (``.npz``); see the module docstring for the format.
+
+    Parameters
+    ----------
+    library : ShapeLibrary
+        A fitted library.
+    path : str or os.PathLike
+        Destination file.
+    overwrite : bool
+        Replace an existing file (otherwise FileExistsError).
+
+    Returns
+    -------
+    path : pathlib.Path
+    """
+    library._check_fitted()
+    arrays: dict[str, np.ndarray] = {}
+    classes = []
+    for ci, label in enumerate(library.classes_):
+        model = library.models_[label]
+        shared: dict[tuple[int, int], str] = {}
+        main = model._main_mode()
+        entry: dict[str, Any] = {
+            "label": label,
+            "size": model.size_,
+            "area": model.area_,
+            "n_train": model.n_train_,
+        }
+        if not any(mode is main for mode in model.modes_):
+            entry["class_mode"] = _put_mode(arrays, f"c{ci}_class", main, shared)
+        entry["modes"] = [
+            _put_mode(arrays, f"c{ci}_m{mi}", mode, shared) for mi, mode in enumerate(model.modes_)
+        ]
+        classes.append(entry)
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "params": _jsonable(_explicit_options(library.params)),
+        "classes": classes,
+        "extra": _jsonable(getattr(library, "extra_", {})),
+    }
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
+
+    return atomic_write(path, write, overwrite=overwrite)
+
+
+def _put_mode(
+    arrays: dict[str, np.ndarray], key: str, mode: Any, shared: dict[tuple[int, int], str]
+) -> dict[str, Any]:
+    """Store one mode's arrays under `key` (its directions and variances only once)."""
+    arrays[f"{key}_mean"] = _complex_to_xy(mode.mean)
+    entry: dict[str, Any] = {
+        "arrays": key,
+        "residual": float(mode.residual),
+        "weight": float(mode.weight),
+    }
+    ident = (id(mode.components), id(mode.variances))
+    if ident in shared:
+        entry["shared"] = shared[ident]
+    else:
+        arrays[f"{key}_components"] = np.asarray(mode.components, dtype=np.float64)
+        arrays[f"{key}_variances"] = np.asarray(mode.variances, dtype=np.float64)
+        shared[ident] = key
+    return entry
+
+
+def _read_mode(
+    arrays: Any, m: Any, n: int, p: Path, label: str, cache: dict[str, tuple[Any, Any]]
+) -> Any:
+    """One mode of a header's class entry (shared directions and variances read once)."""
+    key = str(m["arrays"])
+    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p)
+    src = str(m.get("shared", key))
+    if src not in cache:
+        var = _get(arrays, f"{src}_variances", None, p)
+        q = var.shape[0] if var.ndim == 1 else -1
+        cache[src] = (_get(arrays, f"{src}_components", (q, 2 * n), p), var)
+    comps, var = cache[src]
+    residual, weight = float(m["residual"]), float(m["weight"])
+    if not (residual > 0 and 0 < weight <= 1 and np.all(var > 0)):
+        raise ModelFileError(f"{p}: class {label!r} has invalid variances/weight")
+    return Mode(mean_xy[:, 0] + 1j * mean_xy[:, 1], comps, var, residual, weight)
+
+
+def _explicit_options(params: dict[str, Any]) -> dict[str, Any]:
+    """`params` with the height cost's options written out field by field.
+
+    A file then computes the same descriptors whatever this library's defaults become,
+    and a ``HeightOptions`` object (not JSON) is stored as its fields.
+    """
+    co = params.get("correspondence_options") or {}
+    if co.get("cost") != "height":
+        return params
+    skip, opt = copap_options(co)
+    out: dict[str, Any] = {"cost": "height", **dataclasses.asdict(opt)}
+    if skip is not None:
+        out["skip_cost"] = skip
+    return dict(params, correspondence_options=out)
+
+
+def _upgrade_params(params: dict[str, Any]) -> dict[str, Any]:
+    """Parameters of an older file in today's terms.
+
+    Files written before ``HeightOptions.normalize`` existed computed height descriptors
+    in units of the radius, with the defaults of then (``window=10``, ``decay=0.25``):
+    say so explicitly.
+    """
+    co = params.get("correspondence_options")
+    if isinstance(co, dict) and co.get("cost") == "height" and "normalize" not in co:
+        if "options" not in co:
+            old = {"window": 10, "decay": 0.25, **co, "normalize": "radius"}
+            params = dict(params, correspondence_options=old)
+    return params
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    raise TypeError(f"cannot store {type(obj).__name__} in a model file header")
+
+
+def _get(arrays: Any, name: str, shape: tuple[int, ...] | None, path: Path) -> np.ndarray:
+    if name not in arrays.files:
+        raise ModelFileError(f"{path}: array {name!r} named by the header is missing")
+    try:
+        a = arrays[name]
+    except ValueError as exc:  # object arrays need pickle: refused
+        raise ModelFileError(f"{path}: array {name!r} is not a plain array ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError, *_CORRUPT_ZIP) as exc:
+        raise ModelFileError(f"{path}: array {name!r} is unreadable ({exc})") from None
+    if a.dtype != np.float64 or (shape is not None and a.shape != shape):
+        raise ModelFileError(
+            f"{path}: array {name!r} has dtype {a.dtype} and shape {a.shape}, "
+            f"expected float64 {shape}"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ModelFileError(f"{path}: array {name!r} contains NaN or infinite values")
+    return a
+
+
+def load_library(path: Any, library_cls: Any) -> Any:
+    """Read a library written by :func:`save_library` as an instance of `library_cls`.
+
+    Raises
+    ------
+    MissingFileError
+        If `path` does not exist (also a FileNotFoundError).
+    ModelFileError
+        If the file is not a shapegrasp library, is truncated or corrupt, has another
+        version, contains pickled objects, or its arrays disagree with its header.
+    """
+    p = as_path(path, "path")
+    if not p.is_file():
+        raise MissingFileError(f"no model file at {p}")
+    try:
+        # model files are small: read them whole, so a corrupt one leaves no open handle
+        arrays = np.load(io.BytesIO(p.read_bytes()), allow_pickle=False)
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, *_CORRUPT_ZIP) as exc:
+        raise ModelFileError(f"{p}: not a readable .npz model file ({exc})") from None
+    if not isinstance(arrays, np.lib.npyio.NpzFile):
+        raise ModelFileError(f"{p}: not an .npz archive")
+    with arrays:
+        if "__header__" not in arrays.files:
+            raise ModelFileError(f"{p}: no shapegrasp header; not a shapegrasp model file")
+        try:
+            raw = arrays["__header__"]
+            header = json.loads(bytes(np.asarray(raw, dtype=np.uint8)).decode("utf-8"))
+        except (
+            ValueError,
+            UnicodeDecodeError,
+            RecursionError,  # absurdly nested JSON
+            zipfile.BadZipFile,
+            *_CORRUPT_ZIP,
+            OSError,
+            EOFError,
+        ) as exc:
+            raise ModelFileError(f"{p}: header is not valid JSON ({exc})") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise ModelFileError(f"{p}: not a {FORMAT} file")
+        version = header.get("version")
+        if version != VERSION:
+            raise ModelFileError(
+                f"{p}: model file version {version!r} is not supported by this shapegrasp "
+                f"(reads version {VERSION}); re-train or upgrade"
+            )
+        try:
+            params = _upgrade_params(dict(header["params"]))
+            lib = library_cls(**params)
+            n = lib.n_points
+            models = {}
+            for entry in header["classes"]:
+                label = str(entry["label"])
+                model = ShapeModel(**params)
+                cache: dict[str, tuple[Any, Any]] = {}
+                main = None
+                if "class_mode" in entry:
+                    main = _read_mode(arrays, entry["class_mode"], n, p, label, cache)
+                modes = [_read_mode(arrays, m, n, p, label, cache) for m in entry["modes"]]
+                if not modes:
+                    raise ModelFileError(f"{p}: class {label!r} has no mode")
+                model.modes_ = modes
+                model.class_mode_ = main if main is not None else model._main_mode()
+                model.size_ = float(entry["size"])
+                model.area_ = float(entry["area"])
+                model.n_train_ = int(entry["n_train"])
+                if not (np.isfinite(model.size_) and model.size_ > 0 and np.isfinite(model.area_)):
+                    raise ModelFileError(f"{p}: class {label!r} has an invalid size or area")
+                if label in models:
+                    raise ModelFileError(f"{p}: class {label!r} appears twice")
+                models[label] = model
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ModelFileError(
+                f"{p}: header is inconsistent ({type(exc).__name__}: {exc})"
+            ) from None
+    if not models:
+        raise ModelFileError(f"{p}: library has no class")
+    lib.classes_ = sorted(models)
+    lib.models_ = models
+    extra = header.get("extra") or {}
+    if not isinstance(extra, dict):
+        raise ModelFileError(f"{p}: header field 'extra' is not a JSON object")
+    lib.extra_ = dict(extra)
+    # files written before partial posteriors had their own temperature: 1.0 (raw)
+    for key in ("temperature", "partial_temperature"):
+        value = lib.extra_.get(key, 1.0)
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not np.isfinite(value)
+            or value <= 0
+        ):
+            raise ModelFileError(f"{p}: invalid posterior {key.replace('_', ' ')} {value!r}")
+        setattr(lib, key + "_", float(value))
+    return lib

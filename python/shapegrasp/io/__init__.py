@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ._files import atomic_write
-from .library import ShapeLibrary
-from .library.modelfile import FORMAT, VERSION
+from .._files import atomic_write
+from ..library import ShapeLibrary
+from ..library.modelfile import FORMAT, VERSION
 
 __all__ = ["save_library", "load_library", "FORMAT", "VERSION", "atomic_write"]
 
@@ -33,7 +33,7 @@ def save_library(library: ShapeLibrary, path: Any, *, overwrite: bool = False) -
     -------
     path : pathlib.Path
     """
-    from .library.modelfile import save_library as _save
+    from ..library.modelfile import save_library as _save
 
     return _save(library, path, overwrite=overwrite)
 

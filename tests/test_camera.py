@@ -1,0 +1,91 @@
+import numpy as np
+import pytest
+
+from shapegrasp.camera import Camera, TableFrame, as_camera
+from shapegrasp.errors import InputTypeError, InvalidInputError
+
+CAM = Camera(fx=525.0, fy=520.0, cx=319.5, cy=239.5, width=640, height=480)
+
+
+def test_backproject_and_project_are_inverse():
+    rng = np.random.default_rng(0)
+    uv = rng.uniform([0, 0], [640, 480], size=(50, 2))
+    z = rng.uniform(0.5, 1.5, size=50)
+    p = CAM.backproject_points(uv, z)
+    np.testing.assert_allclose(p[:, 2], z)
+    np.testing.assert_allclose(CAM.project(p), uv, atol=1e-9)
+
+
+def test_backproject_image_matches_points_and_keeps_nan():
+    d = np.full((480, 640), 0.8)
+    d[10, 20] = np.nan
+    pts = CAM.backproject(d)
+    assert pts.shape == (480, 640, 3)
+    assert np.isnan(pts[10, 20]).all()
+    np.testing.assert_allclose(pts[100, 200], CAM.backproject_points([[200, 100]], [0.8])[0])
+    # the principal point looks straight ahead
+    np.testing.assert_allclose(CAM.backproject_points([[319.5, 239.5]], [2.0]), [[0, 0, 2.0]])
+
+
+def test_points_behind_the_camera_project_to_nan():
+    assert np.isnan(CAM.project([[0.0, 0.0, -1.0]])).all()
+
+
+def test_as_camera_reads_both_forms_and_checks_sizes():
+    k = [525.0, 0, 319.5, 0, 520.0, 239.5, 0, 0, 1]
+    assert as_camera({"K": k, "width": 640, "height": 480}) == CAM
+    assert as_camera({"fx": 525, "fy": 520, "cx": 319.5, "cy": 239.5}).K[0, 0] == 525
+    CAM.check_image((480, 640, 3))
+    with pytest.raises(InvalidInputError, match="640x480"):
+        CAM.check_image((240, 320))
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"fx": 1, "fy": 1, "cx": 0},
+        {"fx": 0, "fy": 1, "cx": 0, "cy": 0},
+        {"fx": -5, "fy": 1, "cx": 0, "cy": 0},
+        {"fx": float("nan"), "fy": 1, "cx": 0, "cy": 0},
+        {"K": [1, 2, 3]},
+        {"K": [1, 0.5, 0, 0, 1, 0, 0, 0, 1]},
+        {"fx": 1, "fy": 1, "cx": 0, "cy": 0, "width": 0},
+    ],
+)
+def test_bad_intrinsics_are_refused(bad):
+    with pytest.raises(InvalidInputError):
+        as_camera(bad)
+
+
+def test_camera_of_the_wrong_type():
+    with pytest.raises(InputTypeError):
+        as_camera([525, 525, 320, 240])
+    with pytest.raises(InputTypeError):
+        Camera("525", 1, 0, 0)
+
+
+def test_table_frame_is_orthonormal_and_maps_the_plane_to_height_zero():
+    # a table 0.8 m below a camera tilted by 30 degrees
+    t = np.radians(30)
+    normal = np.array([0.0, -np.cos(t), -np.sin(t)])
+    origin = np.array([0.0, 0.2, 0.8])
+    frame = TableFrame.from_plane(origin, -normal)  # flipped on purpose: it points it up
+    np.testing.assert_allclose(frame.rotation @ frame.rotation.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(frame.rotation) == pytest.approx(1.0)
+    np.testing.assert_allclose(frame.normal, normal)
+    assert frame.tilt_degrees == pytest.approx(60.0)
+    # points on the plane have height 0 and come back where they were
+    rng = np.random.default_rng(1)
+    u = np.cross(normal, [1.0, 0, 0])
+    on = origin + rng.normal(size=(20, 1)) * u + rng.normal(size=(20, 1)) * [1.0, 0, 0]
+    np.testing.assert_allclose(frame.height(on), 0, atol=1e-12)
+    np.testing.assert_allclose(frame.to_table(on)[:, 2], 0, atol=1e-12)
+    np.testing.assert_allclose(frame.to_camera(frame.to_table(on)), on, atol=1e-12)
+    # the camera is above the table
+    assert frame.height([0.0, 0.0, 0.0]) > 0
+
+
+def test_top_down_camera_keeps_image_right_as_table_x():
+    frame = TableFrame.from_plane([0.0, 0.0, 0.9], [0.0, 0.0, -1.0])
+    assert frame.tilt_degrees == pytest.approx(0.0)
+    np.testing.assert_allclose(frame.to_table([[0.1, 0.0, 0.9]]), [[0.1, 0.0, 0.0]], atol=1e-12)

@@ -11,6 +11,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from .errors import InvalidInputError, MissingFileError
+
 __all__ = ["atomic_write"]
 
 
@@ -21,7 +23,9 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: Any, write: Any, *, overwrite: bool = False, suffix: str = "") -> Path:
+def atomic_write(
+    path: Any, write: Any, *, overwrite: bool = False, suffix: str = "", parents: bool = True
+) -> Path:
     """Call ``write(tmp_path)`` and rename the result onto `path` atomically.
 
     Parameters
@@ -34,15 +38,23 @@ def atomic_write(path: Any, write: Any, *, overwrite: bool = False, suffix: str 
         Replace an existing file; otherwise an existing `path` raises FileExistsError.
     suffix : str
         Suffix of the temporary file (some writers append an extension otherwise).
+    parents : bool
+        Create missing folders above `path`. Files a user names (``-o``, ``--plot``,
+        ``--out``) pass False: a mistyped path should not silently make a tree of folders.
 
     Returns
     -------
     path : pathlib.Path
     """
     dest = Path(path)
+    if dest.is_dir():
+        raise InvalidInputError(f"{dest} is a folder; give a file name")
     if dest.exists() and not overwrite:
         raise FileExistsError(f"{dest} exists; pass overwrite=True (CLI: --force) to replace it")
-    dest.parent.mkdir(parents=True, exist_ok=True)
+    if parents:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+    elif not dest.parent.is_dir():
+        raise MissingFileError(f"cannot write {dest}: the folder {dest.parent} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix + ".tmp", dir=dest.parent)
     os.close(fd)
     try:

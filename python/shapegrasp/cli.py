@@ -586,7 +586,7 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - t0
     scores = retrieval_scores(d, labels)
     if args.out:
-        atomic_write(args.out, lambda tmp: _save_npy(tmp, d), overwrite=args.force)
+        atomic_write(args.out, lambda tmp: _save_npy(tmp, d), overwrite=args.force, parents=False)
     payload = scores | {"method": args.method, "cost": args.cost, "skip_cost": lam} | cost_fields
     payload |= {
         "points": args.points,

@@ -136,6 +136,7 @@ def save(fig_or_ax: Any, path: Any, *, dpi: int = 120) -> None:
         path,
         lambda tmp: fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format=suffix[1:]),
         overwrite=True,
+        parents=False,
     )
 
 

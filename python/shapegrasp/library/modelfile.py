@@ -94,7 +94,7 @@ def save_library(library: Any, path: Any, *, overwrite: bool = False) -> Path:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
 
-    return atomic_write(path, write, overwrite=overwrite)
+    return atomic_write(path, write, overwrite=overwrite, parents=False)
 
 
 def _put_mode(

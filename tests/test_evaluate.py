@@ -86,3 +86,22 @@ def test_occlusion_benchmark_observations_add_up(rng):
     assert r["rows"][0]["accuracy"] == 1.0
     again = occlusion_benchmark(contours, labels, partial_temperature=1.0, **kw)
     assert again["observations"] == obs
+
+
+def test_bullseye_window_is_twice_each_class_size():
+    from shapegrasp.evaluate import retrieval_scores
+
+    # two classes of 2 and one of 3 on a line: every query's window is 2 x its class size
+    x = np.array([0.0, 0.1, 5.0, 5.1, 10.0, 10.1, 10.2])
+    labels = ["a", "a", "b", "b", "c", "c", "c"]
+    d = np.abs(x[:, None] - x[None, :])
+    assert retrieval_scores(d, labels)["bullseye"] == 1.0
+    # a fixed window of 1 finds only the query itself: 7 of the 7 + ... same-class pairs
+    assert retrieval_scores(d, labels, top=1)["bullseye"] == 7 / 17
+    # the old fixed 40-shape window would count every same-class shape even when far away:
+    far = d.copy()
+    far[0, 1] = far[1, 0] = 100.0
+    assert (
+        retrieval_scores(far, labels)["bullseye"]
+        < retrieval_scores(far, labels, top=40)["bullseye"]
+    )

@@ -28,7 +28,7 @@ def test_roundtrip_gives_identical_predictions(library, tmp_path):
     path = tmp_path / "lib.npz"
     lib.save(path)
     back = ShapeLibrary.load(path)
-    assert back.classes_ == lib.classes_
+    assert back.classes_.tolist() == lib.classes_.tolist()
     assert back.params == lib.params
     assert back.extra_ == {"note": "test"}
     np.testing.assert_array_equal(back.log_likelihoods(contours), lib.log_likelihoods(contours))
@@ -42,7 +42,7 @@ def test_refuses_to_overwrite_without_flag(library, tmp_path):
         save_library(lib, path)
     assert path.read_bytes() == b"keep me"
     save_library(lib, path, overwrite=True)
-    assert load_library(path).classes_ == ["a", "b"]
+    assert load_library(path).classes_.tolist() == ["a", "b"]
 
 
 def test_interrupted_write_leaves_no_file(library, tmp_path, monkeypatch):

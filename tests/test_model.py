@@ -102,9 +102,9 @@ def test_library_fit_predict_and_proba(rng):
         contours += cs
         labels += [name] * len(cs)
     lib = ShapeLibrary().fit(contours, labels)
-    assert lib.classes_ == sorted(shapes)
+    assert lib.classes_.tolist() == sorted(shapes)
     test = [noisy_copies(s, rng, k=1)[0] for s in shapes.values()]
-    assert lib.predict(test) == list(shapes)
+    assert lib.predict(test).tolist() == list(shapes)
     p = lib.predict_proba(test)
     np.testing.assert_allclose(p.sum(axis=1), 1.0)
     assert lib.score(test, list(shapes)) == 1.0
@@ -118,7 +118,7 @@ def test_reflection_option_matches_mirror_images(rng):
         noisy_copies(base, rng) + noisy_copies(star(arms=4), rng),
         ["blob"] * 12 + ["star"] * 12,
     )
-    assert lib.predict([mirrored]) == ["blob"]
+    assert lib.predict([mirrored]).tolist() == ["blob"]
 
 
 def test_errors():
@@ -178,7 +178,7 @@ def test_copap_models_on_the_height_cost(rng):
         correspondence="copap", correspondence_options=opts, temperature=1.0, max_iter=3
     ).fit(contours, labels)
     test = [noisy_copies(s, rng, k=1)[0] for s in shapes.values()]
-    assert lib.predict(test) == list(shapes)
+    assert lib.predict(test).tolist() == list(shapes)
     model = lib.models_["star5"]
     c = contours[0]
     moved = similarity(c, 2.0, 0.8, (30, -5))
@@ -187,3 +187,48 @@ def test_copap_models_on_the_height_cost(rng):
         ShapeModel(correspondence="copap", correspondence_options={"cost": "height", "scales": 3})
     with pytest.raises(errors.InvalidInputError, match="cost must be one of"):
         ShapeModel(correspondence="copap", correspondence_options={"cost": "sift"})
+
+
+# -- scikit-learn manners (#24) ------------------------------------------------------------
+def test_library_parameters_round_trip_and_show_in_repr():
+    lib = ShapeLibrary(n_components=2, temperature=2.0, exemplars=True)
+    params = lib.get_params()
+    assert params["n_components"] == 2 and params["temperature"] == 2.0
+    assert params["exemplars"] is True
+    again = ShapeLibrary(**params)
+    assert again.get_params() == params
+    assert repr(lib) == "ShapeLibrary(temperature=2.0, n_components=2, exemplars=True)"
+    assert lib.set_params(n_components=4) is lib
+    assert lib.get_params()["n_components"] == 4
+    with pytest.raises(errors.InvalidInputError):
+        lib.set_params(n_components=-1)
+    assert lib.get_params()["n_components"] == 4  # a refused change leaves the library as it was
+
+
+def test_sklearn_clone_if_available():
+    base = pytest.importorskip("sklearn.base", reason="scikit-learn is not a dependency")
+    lib = ShapeLibrary(n_components=2, tune={"skip_cost": [0.2, 0.3]})
+    assert base.clone(lib).get_params() == lib.get_params()
+
+
+def test_mistyped_keyword_names_the_library():
+    with pytest.raises(TypeError, match=r"ShapeLibrary got unexpected keyword.*'n_component'"):
+        ShapeLibrary(n_component=3)
+
+
+def test_components_beyond_the_tangent_space_are_refused():
+    with pytest.raises(errors.InvalidInputError, match="tangent space of 100-point shapes has 196"):
+        ShapeModel(n_components=500)
+    assert ShapeModel(n_points=20, n_components=35).n_components == 35
+
+
+def test_predict_returns_an_array_and_one_contour_is_explained(rng):
+    contours = noisy_copies(star(arms=5), rng, k=4) + noisy_copies(ellipse(), rng, k=4)
+    labels = ["star"] * 4 + ["ellipse"] * 4
+    lib = ShapeLibrary(temperature=1.0, partial_temperature=1.0).fit(contours, labels)
+    assert isinstance(lib.classes_, np.ndarray) and lib.classes_.dtype.kind == "U"
+    one = contours[0]
+    pred = lib.predict([one])
+    assert isinstance(pred, np.ndarray) and pred.shape == (1,)
+    with pytest.raises(errors.InvalidInputError, match=r"wrap it in a list"):
+        lib.predict_proba(one)

@@ -946,7 +946,7 @@ def test_unnamed_pickled_member_is_never_unpickled(library_bytes, tmp_path):
     with zipfile.ZipFile(path, "a") as zf:
         zf.writestr("payload.npy", buf.getvalue())
     lib = load_library(path)
-    assert lib.classes_ == ["ellipse", "star"]
+    assert lib.classes_.tolist() == ["ellipse", "star"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -992,7 +992,7 @@ def test_interrupted_overwrite_keeps_the_old_library(fitted, tmp_path, monkeypat
         save_library(lib, path, overwrite=True)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["lib.npz"]
-    assert load_library(path).classes_ == lib.classes_
+    assert load_library(path).classes_.tolist() == lib.classes_.tolist()
 
 
 def test_interrupted_plot_save_leaves_nothing(tmp_path, monkeypatch):
@@ -1140,7 +1140,7 @@ def test_cli_interrupted_train_keeps_the_old_library(shapes_dir, tmp_path, monke
     assert "interrupted" in line
     assert out.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["lib.npz"]
-    assert load_library(out).classes_ == ["box", "disc"]
+    assert load_library(out).classes_.tolist() == ["box", "disc"]
 
 
 def test_cli_interrupted_first_train_leaves_no_file(shapes_dir, tmp_path, monkeypatch, capsys):

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._progress import progress_bar
 from .errors import DaskUnavailableError, InputTypeError, SchedulerConnectionError, ShapeGraspError
 
 if TYPE_CHECKING:
@@ -210,17 +211,13 @@ def _map_executor(
     unit: str,
     stats: dict[str, Any] | None,
 ) -> list[Any]:
-    from tqdm.auto import tqdm
-
     t0 = time.perf_counter()
     futures = [executor.submit(func, shared, item) for item in items]
     index = {id(f): i for i, f in enumerate(futures)}
     results: list[Any] = [None] * len(items)
     done = False
     try:
-        with tqdm(
-            total=sum(weights), desc=name, unit=unit, disable=not progress, leave=False
-        ) as bar:
+        with progress_bar(progress, total=sum(weights), desc=name, unit=unit) as bar:
             for fut in concurrent.futures.as_completed(futures):
                 i = index[id(fut)]
                 results[i] = fut.result()
@@ -268,7 +265,7 @@ def map_blocks(
     name : str
         Name of the tasks on the dashboard (``shapegrasp-<name>-<token>-<i>``).
     progress : bool
-        Progress bar (tqdm, stderr) following the completed futures.
+        Progress on stderr (:func:`shapegrasp._progress.progress_bar`) as the items complete.
     weights : sequence of int, optional
         Progress units of each item (default 1 each), counted in `unit`.
     unit : str
@@ -286,16 +283,12 @@ def map_blocks(
     results : list
         ``func(shared, item)`` for each item, in order.
     """
-    from tqdm.auto import tqdm
-
     items = list(items)
     weights = [1] * len(items) if weights is None else [int(w) for w in weights]
     if client is None:
         t_local = time.perf_counter()
         out = []
-        with tqdm(
-            total=sum(weights), desc=name, unit=unit, disable=not progress, leave=False
-        ) as bar:
+        with progress_bar(progress, total=sum(weights), desc=name, unit=unit) as bar:
             for item, w in zip(items, weights, strict=True):
                 out.append(func(shared, item))
                 bar.update(w)
@@ -345,9 +338,7 @@ def map_blocks(
     threads: set[int] = set()
     done = False
     try:
-        with tqdm(
-            total=sum(weights), desc=name, unit=unit, disable=not progress, leave=False
-        ) as bar:
+        with progress_bar(progress, total=sum(weights), desc=name, unit=unit) as bar:
             for fut, res in distributed.as_completed(futures, loop=client.loop, with_results=True):
                 i = index[fut.key]
                 if fut.status != "finished":  # cancelled (errors are raised by as_completed)

@@ -222,15 +222,23 @@ def check_rng(value: Any, name: str = "rng") -> Any:
 
 
 def check_positive_int(
-    value: Any, name: str, *, minimum: int = 1, maximum: int | None = None
+    value: Any,
+    name: str,
+    *,
+    minimum: int = 1,
+    maximum: int | None = None,
+    why: str = "memory bound",
 ) -> int:
-    """Return `value` as an int >= `minimum` (and <= `maximum`), or raise a clear error."""
+    """Return `value` as an int >= `minimum` (and <= `maximum`), or raise a clear error.
+
+    `why` says in the message why there is a maximum.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InputTypeError(f"{name} must be an integer, got {type(value).__name__}")
     if value < minimum:
         raise InvalidInputError(f"{name} must be >= {minimum}, got {value}")
     if maximum is not None and value > maximum:
-        raise InvalidInputError(f"{name} must be <= {maximum} (memory bound), got {value}")
+        raise InvalidInputError(f"{name} must be <= {maximum} ({why}), got {value}")
     return int(value)
 
 

@@ -36,11 +36,38 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}{'es' if word.endswith('s') else 's'}"
+
+
+def _common_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress on stderr (errors are still printed)"
+    )
+
+
 def _library_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("shape model")
-    g.add_argument("--points", type=int, default=100, help="points per contour (default 100)")
-    g.add_argument("--components", type=int, default=3, help="principal components (default 3)")
-    g.add_argument("--modes", type=int, default=1, help="Gaussians per class (default 1)")
+    g.add_argument("--points", type=_count, default=100, help="points per contour (default 100)")
+    g.add_argument(
+        "--components",
+        type=int,
+        default=3,
+        help="principal components per class (default 3; at most 2 x points - 5)",
+    )
+    g.add_argument("--modes", type=_count, default=1, help="Gaussians per class (default 1)")
     g.add_argument(
         "--correspondence",
         choices=("shift", "copap"),
@@ -95,6 +122,30 @@ def _correspondence_options(args: argparse.Namespace) -> dict[str, Any]:
     return {"correspondence_options": {"cost": args.cost}}
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("shapegrasp")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "(not installed)"
+
+
+def _load_library(path: str, usage: str) -> Any:
+    """The library at `path`, or a usage error that says what the file looks like instead."""
+    from .library import ShapeLibrary
+
+    p = Path(path)
+    if p.is_file():
+        with open(p, "rb") as fh:
+            magic = fh.read(8)
+        if not magic.startswith(b"PK"):  # .npz model files are zip archives
+            image = magic[:4] in (b"\x89PNG", b"GIF8") or magic[:2] == b"\xff\xd8"
+            hint = f"; it is an image: did you swap the arguments? usage: {usage}" if image else ""
+            raise UsageError(f"{path} is not a shapegrasp library (.npz model file){hint}")
+    return ShapeLibrary.load(p)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``shapegrasp`` command."""
     parser = _Parser(
@@ -102,20 +153,21 @@ def build_parser() -> argparse.ArgumentParser:
         description="Shape models, completion and grasp planning for partly seen objects.",
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    parser.add_argument("--version", action="version", version=f"shapegrasp {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("demo", help="train on the bundled toys and classify held-out ones")
     p.add_argument(
         "--out", default="shapegrasp-demo", help="output folder (default ./shapegrasp-demo)"
     )
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _common_options(p)
 
     p = sub.add_parser("train", help="learn a shape library from a folder of silhouettes")
     p.add_argument("data", help="folder of <class>-<k>.<ext> images or one sub-folder per class")
     p.add_argument("-o", "--output", required=True, help="library file to write (.npz)")
     p.add_argument("--force", action="store_true", help="overwrite an existing library file")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", help="write a picture of the first classes' modes (Fig. 2b)")
+    _common_options(p)
+    p.add_argument("--plot", help="write a picture of every class's modes (Fig. 2b)")
     p.add_argument("--scheduler", help="Dask scheduler address (fit the classes on a cluster)")
     _cut_width_option(p)
     _library_options(p)
@@ -123,13 +175,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("classify", help="class posteriors of silhouette images")
     p.add_argument("library", help="library file (.npz)")
     p.add_argument("files", nargs="+", help="silhouette images (mask or binary image)")
-    p.add_argument("--top", type=int, default=3, help="classes to show per file (default 3)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--top", type=_count, default=3, help="classes to show per file (default 3)")
+    _common_options(p)
     _cut_width_option(p)
 
     p = sub.add_parser("retrieve", help="all-pairs shape retrieval: bullseye and 1-NN")
     p.add_argument("data", help="folder of labelled silhouettes")
-    p.add_argument("--method", choices=("copap", "shift"), default="copap")
+    p.add_argument(
+        "--method",
+        choices=("copap", "shift"),
+        default="copap",
+        help="COPAP correspondences (default) or the best cyclic shift (rigid, fast)",
+    )
     p.add_argument(
         "--cost",
         choices=("plsd", "height"),
@@ -158,18 +215,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="height cost: weight of the Procrustes distance of the matched points added "
         "to the mean local cost (default 0.05; 0: the local cost alone)",
     )
-    p.add_argument("--points", type=int, default=100)
+    p.add_argument("--points", type=_count, default=100, help="points per contour (default 100)")
     p.add_argument("--no-reflection", action="store_true", help="do not match mirror images")
-    p.add_argument("--out", help="save the distance matrix (.npy)")
+    p.add_argument("--out", help="save the distance matrix (a .npy file)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--scheduler", help="Dask scheduler address (run the pairs on a cluster)")
-    p.add_argument("--json", action="store_true")
+    _common_options(p)
     _cut_width_option(p)
 
     p = sub.add_parser("evaluate", help="cross-validated classification accuracy")
     p.add_argument("data", help="folder of labelled silhouettes")
-    p.add_argument("--folds", type=int, default=5)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--folds", type=_count, default=5, help="stratified cross-validation folds (default 5)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the folds and the occlusion scenes (0)"
+    )
     p.add_argument("--scheduler", help="Dask scheduler address (run the folds on a cluster)")
     p.add_argument(
         "--occlusion",
@@ -180,17 +241,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--per-class",
-        type=int,
+        type=_count,
         default=None,
         help="occlusion benchmark: test at most this many shapes per class",
     )
     p.add_argument(
         "--prefilter",
-        type=int,
+        type=_count,
         default=12,
         help="occlusion benchmark: classes fully completed per observation (default 12)",
     )
-    p.add_argument("--json", action="store_true")
+    _common_options(p)
     _cut_width_option(p)
     _library_options(p)
 
@@ -198,9 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("library", help="library file (.npz)")
     p.add_argument("labels", help="label image (PNG of integer labels, 0 = background)")
     p.add_argument("--object", type=int, required=True, help="label value of the object")
-    p.add_argument("--top", type=int, default=3, help="completions to report (default 3)")
+    p.add_argument("--top", type=_count, default=3, help="completions to report (default 3)")
     p.add_argument("--plot", help="picture of the partial contour completed as the top classes")
-    p.add_argument("--json", action="store_true")
+    _common_options(p)
 
     p = sub.add_parser("grasp", help="plan two-finger grasps on a mask, contour or label image")
     p.add_argument("file", help="mask image, contour file (.npy/.csv/.txt of x y rows), or labels")
@@ -208,9 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--object", type=int, help="label value of the object in a label image")
     p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
-    p.add_argument("--top", type=int, default=5)
+    p.add_argument("--top", type=_count, default=5, help="grasps to report (default 5)")
     p.add_argument("--plot", help="picture of the contour and the best grasp")
-    p.add_argument("--json", action="store_true")
+    _common_options(p)
 
     p = sub.add_parser("scene", help="Algorithm 1 on a photograph or label image: grasp or remove")
     p.add_argument("image", help="colour or grey picture of the scene (PNG, JPEG, ...)")
@@ -226,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
     p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
-    p.add_argument("--json", action="store_true")
+    _common_options(p)
     return parser
 
 
@@ -247,8 +308,9 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-def _progress() -> bool:
-    return sys.stderr.isatty()
+def _progress(args: argparse.Namespace) -> bool:
+    """Report long steps unless --quiet: a bar on a terminal, a line per step otherwise."""
+    return not getattr(args, "quiet", False)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -261,9 +323,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.plot and Path(args.plot).exists() and not args.force:
         raise UsageError(f"{args.plot} exists; pass --force to overwrite it")
     t0 = time.perf_counter()
-    contours, labels = load_shapes(args.data, progress=_progress(), cut_width=args.cut_width)
+    contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
     lib = ShapeLibrary(**_library_params(args)).fit(
-        contours, labels, progress=_progress(), client=args.scheduler
+        contours, labels, progress=_progress(args), client=args.scheduler
     )
     lib.save(out, overwrite=args.force)
     if args.plot:
@@ -275,36 +337,57 @@ def cmd_train(args: argparse.Namespace) -> int:
         "seconds": time.perf_counter() - t0,
         "params": lib.params,
     }
-    _emit(args, payload, f"wrote {out}: {len(lib.classes_)} classes from {len(labels)} shapes")
+    _emit(
+        args,
+        payload,
+        f"wrote {out}: {_plural(len(lib.classes_), 'class')} from {_plural(len(labels), 'shape')}",
+    )
     return 0
 
 
-def _plot_library(lib: Any, path: str, max_classes: int = 4) -> None:
+def _plot_library(lib: Any, path: str, max_classes: int = 48) -> None:
+    """Fig. 2(b) for every class (up to `max_classes`, said in the title): PC 1 and PC 2."""
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
 
     from .plot import plot_model_modes, save
 
     names = lib.classes_[:max_classes]
-    fig = Figure(figsize=(6.4, 3.0 * len(names)))
-    for r, name in enumerate(names):
-        axes = [fig.add_subplot(len(names), 2, 2 * r + k + 1) for k in range(2)]
+    per_row = 3  # classes per row, two panels each
+    rows = -(-len(names) // per_row)
+    fig = Figure(figsize=(2.2 * 2 * per_row, 2.3 * rows + 0.9))
+    for k, name in enumerate(names):
+        r, c = divmod(k, per_row)
+        axes = [fig.add_subplot(rows, 2 * per_row, r * 2 * per_row + 2 * c + j + 1) for j in (0, 1)]
         plot_model_modes(lib.models_[name], title=name, axes=axes)
-    fig.suptitle("Mean shape (red) and ±1, ±2 s.d. along the first two principal directions")
+    shown = (
+        f"all {len(names)} classes"
+        if len(names) == len(lib.classes_)
+        else f"the first {len(names)} of {len(lib.classes_)} classes"
+    )
+    fig.suptitle(
+        f"Class models ({shown}): mean and shapes along the first two principal directions"
+    )
+    handles = [
+        Line2D([], [], color="tab:red", lw=2, label="mean shape"),
+        Line2D([], [], color="tab:green", lw=1.2, label="-1, -2 s.d."),
+        Line2D([], [], color="tab:blue", lw=1.2, label="+1, +2 s.d."),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False)
     save(fig, path)
 
 
 def cmd_classify(args: argparse.Namespace) -> int:
     from .contour import contour_from_mask
     from .datasets import read_mask
-    from .library import ShapeLibrary
 
-    lib = ShapeLibrary.load(args.library)
+    lib = _load_library(args.library, "classify LIBRARY IMAGE...")
     contours = [contour_from_mask(read_mask(f), cut_width=args.cut_width) for f in args.files]
     proba = lib.predict_proba(contours)
     results = []
     lines = []
     for f, row in zip(args.files, proba, strict=True):
-        order = np.argsort(row)[::-1][: max(1, args.top)]
+        order = np.argsort(row)[::-1][: args.top]
         top = [{"label": lib.classes_[i], "posterior": float(row[i])} for i in order]
         results.append({"file": f, "label": top[0]["label"], "top": top})
         lines.append(f"{f}: " + ", ".join(f"{t['label']} {t['posterior']:.3f}" for t in top))
@@ -316,13 +399,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from .datasets import load_shapes
     from .evaluate import cross_validate
 
-    contours, labels = load_shapes(args.data, progress=_progress(), cut_width=args.cut_width)
+    contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
     res = cross_validate(
         contours,
         labels,
         folds=args.folds,
         rng=args.seed,
-        progress=_progress(),
+        progress=_progress(args),
         client=args.scheduler,
         **_library_params(args),
     )
@@ -356,7 +439,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             per_class=args.per_class,
             prefilter=args.prefilter,
             rng=args.seed,
-            progress=_progress(),
+            progress=_progress(args),
             **_library_params(args),
         )
         payload["occlusion"] = occ
@@ -405,15 +488,14 @@ def cmd_complete(args: argparse.Namespace) -> int:
     from matplotlib.figure import Figure
 
     from .errors import InvalidInputError
-    from .library import ShapeLibrary
     from .plot import plot_completion, save
 
-    lib = ShapeLibrary.load(args.library)
+    lib = _load_library(args.library, "complete LIBRARY LABELS --object K")
     labels = _read_labels(args.labels)
     contour, observed, runs = _observation(labels, args.object)
     if not runs:
         raise InvalidInputError(f"object {args.object} has no boundary against the background")
-    comps = lib.complete(runs, top=max(1, args.top))
+    comps = lib.complete(runs, top=args.top)
     if args.plot:
         fig = Figure(figsize=(3.2 * (len(comps) + 1), 3.4))
         ax = fig.add_subplot(1, len(comps) + 1, 1)
@@ -452,7 +534,6 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     from .datasets import read_mask
     from .errors import InvalidInputError
     from .grasp import plan_grasps
-    from .library import ShapeLibrary
 
     observed = None
     completion = None
@@ -461,7 +542,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         labels = _read_labels(args.file)
         contour, observed, runs = _observation(labels, args.object)
         if args.library:
-            lib = ShapeLibrary.load(args.library)
+            lib = _load_library(args.library, "grasp FILE --library L --object K")
             completion = lib.complete(runs, top=1)[0]
             contour, observed = completion.contour, ~completion.hidden
     elif contour is None:
@@ -473,7 +554,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         observed=observed,
         friction=args.friction,
         max_width=args.max_width,
-        top=max(1, args.top),
+        top=args.top,
     )
     if args.plot:
         from .plot import new_axes, plot_completion, plot_contour, save
@@ -526,6 +607,8 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     from .datasets import load_shapes
     from .evaluate import retrieval_scores
 
+    if args.out and Path(args.out).suffix.lower() != ".npy":
+        raise UsageError(f"--out {args.out}: the distance matrix is written as .npy; name it so")
     if args.out and Path(args.out).exists() and not args.force:
         raise UsageError(f"{args.out} exists; pass --force to overwrite it")
     if args.cost is None:  # height measured better on held-out classes (docs/algorithms.md)
@@ -541,7 +624,7 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
         )
     if args.method == "shift" and height:
         raise UsageError("--cost height is an option of --method copap")
-    contours, labels = load_shapes(args.data, progress=_progress(), cut_width=args.cut_width)
+    contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
     if height:
         given = {"window": args.window, "decay": args.decay, "normalize": args.normalize}
         hopt = replace(
@@ -574,7 +657,7 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
             skip_cost=lam,
             n_points=args.points,
             allow_reflection=not args.no_reflection,
-            progress=_progress(),
+            progress=_progress(args),
             client=args.scheduler,
             **options,
         )
@@ -587,7 +670,9 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     scores = retrieval_scores(d, labels)
     if args.out:
         atomic_write(args.out, lambda tmp: _save_npy(tmp, d), overwrite=args.force, parents=False)
-    payload = scores | {"method": args.method, "cost": args.cost, "skip_cost": lam} | cost_fields
+    payload = scores | {"method": args.method}
+    if args.method == "copap":  # the rigid shift has no local cost, skip cost or weights
+        payload |= {"cost": args.cost, "skip_cost": lam} | cost_fields
     payload |= {
         "points": args.points,
         "threads": num_threads(),
@@ -606,11 +691,10 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
 def cmd_scene(args: argparse.Namespace) -> int:
     from .datasets import read_image
     from .errors import InvalidInputError
-    from .library import ShapeLibrary
     from .plot import save
     from .scene import analyze_scene
 
-    lib = ShapeLibrary.load(args.library)
+    lib = _load_library(args.library, "scene IMAGE --library L")
     if args.target is not None and args.target not in lib.classes_:
         raise InvalidInputError(
             f"--target {args.target!r} is not a class of {args.library}; classes: "

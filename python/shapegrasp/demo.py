@@ -51,9 +51,9 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
     lib = ShapeLibrary(allow_reflection=True, rng=seed).fit(train_c, train_l)
     lib.save(out / "library.npz", overwrite=True)
     proba = lib.predict_proba(test_c)
-    summary = summarize_predictions(proba, test_l, lib.classes_)
+    summary = summarize_predictions(proba, test_l, lib.classes_.tolist())
 
-    names = lib.classes_
+    names = lib.classes_.tolist()
     fig = Figure(figsize=(6.4, 1.9 * len(names)))
     for r, name in enumerate(names):
         axes = [fig.add_subplot(len(names), 2, 2 * r + k + 1) for k in range(2)]

@@ -139,7 +139,9 @@ class ShapeModel:
     n_points : int
         Points per contour after resampling by arc length (paper §VII: 100).
     n_components : int
-        Principal components kept per Gaussian (paper §VII: 3).
+        Principal components kept per Gaussian (paper §VII: 3); at most 2 n_points - 5,
+        and in practice no more than the class's training shapes (extra ones get the
+        residual variance).
     n_modes : int
         Gaussians in the mixture (1 = the paper's single Gaussian).
     correspondence : {"shift", "copap"}
@@ -197,7 +199,16 @@ class ShapeModel:
         exemplars: bool = False,
     ) -> None:
         self.n_points = check_positive_int(n_points, "n_points", minimum=8, maximum=MAX_POINTS)
-        self.n_components = check_positive_int(n_components, "n_components", minimum=0)
+        # q principal directions of the (2n - 4)-dimensional tangent space leave at least one
+        # for the isotropic residual, or the density would not be proper
+        self.n_components = check_positive_int(
+            n_components,
+            "n_components",
+            minimum=0,
+            maximum=int(tangent_dimension(self.n_points)) - 1,
+            why=f"the tangent space of {self.n_points}-point shapes has "
+            f"{int(tangent_dimension(self.n_points))} dimensions",
+        )
         self.n_modes = check_positive_int(n_modes, "n_modes")
         if not isinstance(correspondence, str) or correspondence not in CORRESPONDENCE_METHODS:
             raise InvalidInputError(

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from .._executor import map_blocks, resolve
 from .._simulation import Pile, make_pile, retrieval_simulation
+from .._validate import check_positive_int
 from ..errors import InvalidInputError
 from ..library import stratified_folds
 
@@ -159,10 +160,12 @@ def _fold_proba(
     # only complete contours are classified here: no need to calibrate partial posteriors
     library_params = {"partial_temperature": 1.0, **library_params}
     lib = ShapeLibrary(**library_params).fit([contours[i] for i in train], [lab[i] for i in train])
-    return lib.classes_, lib.predict_proba([contours[i] for i in test])
+    return [str(c) for c in lib.classes_], lib.predict_proba([contours[i] for i in test])
 
 
-def retrieval_scores(distances: Any, labels: Sequence[Any], *, top: int = 40) -> dict[str, Any]:
+def retrieval_scores(
+    distances: Any, labels: Sequence[Any], *, top: int | None = None
+) -> dict[str, Any]:
     """Retrieval figures of a distance matrix: bullseye, leave-one-out 1-NN, Kimia top-10.
 
     Parameters
@@ -171,14 +174,15 @@ def retrieval_scores(distances: Any, labels: Sequence[Any], *, top: int = 40) ->
         Symmetric shape distances.
     labels : sequence of str
         Class of each shape.
-    top : int
-        Bullseye window (MPEG-7: 40, twice the class size).
+    top : int, optional
+        Bullseye window. Default: twice each query's class size, as the bullseye test
+        defines it (MPEG-7: 40); an int fixes it for every query.
 
     Returns
     -------
     scores : dict
         ``bullseye`` — same-class shapes among each query's `top` nearest (the query
-        itself included, as in the MPEG-7 protocol), over ``k × class size``;
+        itself included, as in the MPEG-7 protocol), over the sum of the class sizes;
         ``nn1`` — leave-one-out 1-NN accuracy (the query excluded); ``top_k_hits`` — list
         of 10 counts, entry r the number of queries whose (r + 1)-th nearest other shape is
         of their class (the Kimia-99 protocol).
@@ -196,7 +200,12 @@ def retrieval_scores(distances: Any, labels: Sequence[Any], *, top: int = 40) ->
     order = np.argsort(dd, axis=1, kind="stable")
     hits = np.take_along_axis(same, order, axis=1)
     class_size = same.sum(axis=1)
-    bullseye = float(hits[:, :top].sum() / class_size.sum())
+    if top is None:
+        window = 2 * class_size
+    else:
+        window = np.full(k, check_positive_int(top, "top"))
+    in_window = np.arange(k)[None, :] < window[:, None]
+    bullseye = float((hits & in_window).sum() / class_size.sum())
     others = hits[:, 1:]
     return {
         "bullseye": bullseye,

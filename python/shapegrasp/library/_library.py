@@ -12,6 +12,7 @@ boundary. The posteriors' temperatures are calibrated on the training data
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,6 +37,11 @@ from .calibrate import calibrate_temperature, stratified_folds
 from .modelfile import load_library, save_library
 
 __all__ = ["ShapeLibrary", "complete_with_library"]
+
+#: keyword arguments that a library passes on to each class's ShapeModel
+_MODEL_PARAMS = tuple(
+    name for name in inspect.signature(ShapeModel.__init__).parameters if name != "self"
+)
 
 
 def _with_options(params: dict[str, Any], opts: dict[str, Any]) -> dict[str, Any]:
@@ -113,7 +119,7 @@ def complete_with_library(
     if prefilter is not None:
         prefilter = check_positive_int(prefilter, "prefilter")
     segs = as_segments(segments)
-    names = list(library.classes_)
+    names = list(library._classes)
     if prefilter is not None and prefilter < len(names):
         names = _prefilter(segs, library, names, prefilter)
     opts = _check_options(**options)
@@ -126,6 +132,20 @@ def complete_with_library(
     out = [c.with_posterior(n, p) for c, n, p in zip(comps, names, post, strict=True)]
     out.sort(key=lambda c: -c.posterior)
     return out[:top] if top is not None else out
+
+
+def _refuse_one_contour(observations: Any, name: str) -> None:
+    """A lone (N, 2) contour where a sequence of observations is expected: say how to fix it."""
+    arr = observations if isinstance(observations, np.ndarray) else None
+    if arr is None and isinstance(observations, (list, tuple)) and observations:
+        first = observations[0]
+        if not isinstance(first, np.ndarray) and np.ndim(first) == 1 and len(first) == 2:
+            arr = np.asarray(observations, dtype=object)
+    if arr is not None and arr.ndim == 2 and arr.shape[-1] == 2 and arr.dtype != object:
+        raise InvalidInputError(
+            f"{name} must be a sequence of observations, got one ({len(arr)}, 2) contour; "
+            f"wrap it in a list: [contour]"
+        )
 
 
 def _is_contour(obs: Any) -> bool:
@@ -159,12 +179,13 @@ class ShapeLibrary:
         data, e.g. ``{"skip_cost": [0.2, 0.3, 0.5], "global_weight": [0.0, 0.3]}``; every
         combination is tried and the most accurate is used (recorded in ``extra_``).
     n_points, n_components, n_modes, correspondence, allow_reflection, \
-correspondence_options, min_variance, max_iter, tol, rng
-        Passed to each class's :class:`ShapeModel`.
+correspondence_options, min_variance, max_iter, tol, rng, exemplars
+        Passed to each class's :class:`~shapegrasp.model.ShapeModel` (see there);
+        ``exemplars=True`` makes each class a kernel mixture centred on its training shapes.
 
     Attributes
     ----------
-    classes_ : list of str
+    classes_ : (K,) ndarray of str
         Class labels, sorted.
     models_ : dict of str to ShapeModel
         The fitted class models.
@@ -193,7 +214,15 @@ correspondence_options, min_variance, max_iter, tol, rng
         tune: dict[str, Any] | None = None,
         **params: Any,
     ) -> None:
+        unknown = sorted(set(params) - set(_MODEL_PARAMS))
+        if unknown:
+            raise InputTypeError(
+                f"ShapeLibrary got unexpected keyword argument(s) {', '.join(map(repr, unknown))}; "
+                f"it takes temperature, partial_temperature, tune and the ShapeModel "
+                f"parameters {', '.join(_MODEL_PARAMS)}"
+            )
         ShapeModel(**params)  # validate now, not at fit time
+        self._tune_arg = tune
         if temperature != "auto":
             check_real(temperature, "temperature", minimum=0, strict_min=True)
         if partial_temperature != "auto":
@@ -207,7 +236,7 @@ correspondence_options, min_variance, max_iter, tol, rng
                     f"tune: {key!r} is not a tunable correspondence option, or has no values"
                 )
         self.params = dict(params)
-        self.classes_: list[str] = []
+        self._classes: list[str] = []
         self.models_: dict[str, ShapeModel] = {}
         self.temperature_ = 1.0 if temperature == "auto" else float(temperature)
         self.partial_temperature_ = (
@@ -215,6 +244,57 @@ correspondence_options, min_variance, max_iter, tol, rng
         )
         #: JSON-friendly metadata stored in the model file (e.g. parameters chosen by CV)
         self.extra_: dict[str, Any] = {}
+
+    @property
+    def classes_(self) -> NDArray[np.str_]:
+        """Class labels, sorted: a (K,) array of str (empty before :meth:`fit`)."""
+        return np.array(self._classes, dtype=str)
+
+    @classes_.setter
+    def classes_(self, value: Sequence[str]) -> None:
+        self._classes = [str(v) for v in value]
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The constructor's parameters, scikit-learn style (``sklearn.base.clone`` works).
+
+        Parameters
+        ----------
+        deep : bool
+            Accepted for scikit-learn; there are no nested estimators.
+
+        Returns
+        -------
+        params : dict
+        """
+        return {
+            "temperature": self.temperature,
+            "partial_temperature": self.partial_temperature,
+            "tune": self._tune_arg,
+            **self.params,
+        }
+
+    def set_params(self, **params: Any) -> ShapeLibrary:
+        """Change constructor parameters (validated as by the constructor); returns self.
+
+        The library must be fitted again for them to take effect.
+        """
+        merged = {**self.get_params(), **params}
+        fresh = ShapeLibrary(**merged)  # validates every value and name
+        self.temperature = fresh.temperature
+        self.partial_temperature = fresh.partial_temperature
+        self._tune_arg, self.tune = fresh._tune_arg, fresh.tune
+        self.params = fresh.params
+        return self
+
+    def __repr__(self) -> str:
+        defaults = {"temperature": "auto", "partial_temperature": "auto", "tune": None}
+        shown = [
+            f"{k}={v!r}"
+            for k, v in self.get_params().items()
+            if k not in defaults or v != defaults[k]
+        ]
+        fitted = f", {len(self._classes)} classes fitted" if self._classes else ""
+        return f"ShapeLibrary({', '.join(shown)}){fitted}"
 
     def fit(
         self,
@@ -263,7 +343,7 @@ correspondence_options, min_variance, max_iter, tol, rng
             self.params = _with_options(self.params, best)
             extra["tuned"] = best
             extra["tuning"] = table
-        self.classes_ = classes
+        self._classes = classes
         self.models_ = _fit_models(contours, classes, groups, self.params, progress, client)
         if self.temperature == "auto" or self.partial_temperature == "auto":
             full_t, partial_t = calibrate_temperature(
@@ -272,6 +352,7 @@ correspondence_options, min_variance, max_iter, tol, rng
                 labels,
                 self.params,
                 partial=self.partial_temperature == "auto",
+                progress=progress,
             )
             if self.temperature == "auto":
                 self.temperature_ = full_t
@@ -352,6 +433,7 @@ correspondence_options, min_variance, max_iter, tol, rng
         proba : (len(observations), len(classes_)) ndarray of float64
             Rows sum to 1; columns follow `classes_`.
         """
+        _refuse_one_contour(observations, "observations")
         observations = as_sequence(observations, "observations")
         partial = [not _is_contour(o) for o in observations]
         out = np.zeros((len(observations), len(self.classes_)))
@@ -385,10 +467,15 @@ correspondence_options, min_variance, max_iter, tol, rng
         """
         return complete_with_library(self, segments, top=top, **options)
 
-    def predict(self, observations: Sequence[Any]) -> list[str]:
-        """Maximum-posterior class of each observation (eq. 9); see :meth:`predict_proba`."""
+    def predict(self, observations: Sequence[Any]) -> NDArray[np.str_]:
+        """Maximum-posterior class of each observation (eq. 9); see :meth:`predict_proba`.
+
+        Returns
+        -------
+        labels : (len(observations),) ndarray of str
+        """
         proba = self.predict_proba(observations)
-        return [self.classes_[i] for i in np.argmax(proba, axis=1)]
+        return self.classes_[np.argmax(proba, axis=1)]
 
     def score(self, contours: Sequence[Any], labels: Sequence[Any]) -> float:
         """Classification accuracy on labelled contours."""

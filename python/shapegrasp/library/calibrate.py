@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import logsumexp
 
+from .._progress import progress_bar
 from .._scenes import make_scene
 from .._validate import check_positive_int
 from ..complete import _score
@@ -62,6 +63,7 @@ def calibrate_temperature(
     params: dict[str, Any],
     *,
     partial: bool = True,
+    progress: bool = False,
 ) -> tuple[float, float | None]:
     """Posterior temperatures from an inner 2-fold split of the training data.
 
@@ -70,6 +72,7 @@ def calibrate_temperature(
     of the true class. The partial-observation temperature is fitted the same way on the
     evidence of occluded held-out shapes (see :func:`partial_scores`). Classes with
     fewer than 4 examples cannot be split: T = 1 and no partial temperature (None).
+    With `progress`, each inner fold is reported (:mod:`shapegrasp._progress`).
     `library_cls` is the :class:`~shapegrasp.library.ShapeLibrary` class (passed in so that
     this module does not import the one that uses it).
     """
@@ -83,17 +86,21 @@ def calibrate_temperature(
     rows, truth = [], []
     partial_rows: list[NDArray[np.float64]] = []
     partial_truth: list[int] = []
-    for f in (0, 1):
-        tr, te = np.flatnonzero(folds != f).tolist(), np.flatnonzero(folds == f).tolist()
-        lib = library_cls(temperature=1.0, partial_temperature=1.0, **fast).fit(
-            [contours[i] for i in tr], [labels[i] for i in tr]
-        )
-        rows.append(lib.log_likelihoods([contours[i] for i in te]))
-        truth += [lib.classes_.index(labels[i]) for i in te]
-        if partial:
-            sc, tt = partial_scores(lib, [contours[i] for i in te], [labels[i] for i in te], f)
-            partial_rows += sc
-            partial_truth += tt
+    with progress_bar(progress, total=2, desc="calibrate posteriors", unit="inner fold") as bar:
+        for f in (0, 1):
+            tr, te = np.flatnonzero(folds != f).tolist(), np.flatnonzero(folds == f).tolist()
+            lib = library_cls(temperature=1.0, partial_temperature=1.0, **fast).fit(
+                [contours[i] for i in tr], [labels[i] for i in tr]
+            )
+            rows.append(lib.log_likelihoods([contours[i] for i in te]))
+            col = {str(c): k for k, c in enumerate(lib.classes_)}
+            truth += [col[labels[i]] for i in te]
+            if partial:
+                te_c, te_l = [contours[i] for i in te], [labels[i] for i in te]
+                sc, tt = partial_scores(lib, te_c, te_l, f)
+                partial_rows += sc
+                partial_truth += tt
+            bar.update(1)
 
     def fit_t(ll: NDArray[np.float64], t_idx: NDArray[np.intp]) -> float:
         def nll(log_t: float) -> float:

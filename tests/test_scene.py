@@ -290,12 +290,12 @@ def test_to_dict_is_json_and_follows_the_schema(on_top):
 
 
 def test_pictures(on_top, tmp_path):
-    from shapegrasp.plot import save
+    from shapegrasp.plot import plot_scene, plot_scene_panels, save
 
     _, _, res = on_top
-    ax = res.plot()
+    ax = plot_scene(res)
     save(ax, tmp_path / "one.png")
-    save(res.plot_panels(), tmp_path / "four.png")
+    save(plot_scene_panels(res), tmp_path / "four.png")
     with Image.open(tmp_path / "four.png") as im:
         assert im.size[0] > 500
 

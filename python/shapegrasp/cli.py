@@ -607,7 +607,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
     from .datasets import read_image
     from .errors import InvalidInputError
     from .model import ShapeLibrary
-    from .plot import save
+    from .plot import plot_scene_panels, save
     from .scene import analyze_scene
 
     lib = ShapeLibrary.load(args.library)
@@ -636,7 +636,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
     else:
         result = analyze_scene(picture, lib, segment_options=options, **plan_options)
     if args.plot:
-        save(result.plot_panels(), args.plot)
+        save(plot_scene_panels(result), args.plot)
     payload = result.to_dict()
     plan = result.plan
     lines = [

@@ -106,13 +106,13 @@ def _run_scene(lib: Any, out: Path) -> dict[str, Any]:
     """Algorithm 1 on the bundled scene; writes scene.png and scene.json into `out`."""
     from ._files import atomic_write
     from .datasets import read_image
-    from .plot import save
+    from .plot import plot_scene_panels, save
     from .scene import analyze_scene
 
     picture = read_image(demo_scene_path())
     analysis = analyze_scene(picture, lib, target=DEMO_TARGET)
     scene_png = out / "scene.png"
-    save(analysis.plot_panels(), scene_png)
+    save(plot_scene_panels(analysis), scene_png)
     scene_json = out / "scene.json"
     payload = analysis.to_dict()
     atomic_write(

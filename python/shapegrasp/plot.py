@@ -171,3 +171,176 @@ def plot_completion(
         ax.set_title(title, fontsize=9)
     _frame(ax)
     return ax
+
+
+# ------------------------------------------------------------------------------------------
+# scenes (shapegrasp.scene.SceneAnalysis)
+# ------------------------------------------------------------------------------------------
+
+__all__ += ["plot_scene", "plot_scene_panels"]
+
+if TYPE_CHECKING:
+    from .scene import SceneAnalysis, SceneObject
+
+
+def plot_scene(analysis: SceneAnalysis, ax: Any = None) -> Any:
+    """A scene analysis in the style of the paper's Figs. 7f / 8f; returns the Axes.
+
+    The image (or the label image) underneath, every segment's contour thin, every
+    object's completion (observed part solid, inferred part dashed, labelled with its
+    class and posterior) and the chosen grasp's contacts as circles.
+
+    Parameters
+    ----------
+    analysis : SceneAnalysis
+        The result of :func:`shapegrasp.scene.analyze_scene`.
+    ax : matplotlib Axes, optional
+        Where to draw; default a new figure sized to the image's aspect.
+    """
+    ax = new_axes(ax, figsize=(6, 6 * analysis.labels.shape[0] / analysis.labels.shape[1]))
+    _scene_background(analysis, ax)
+    _scene_contours(analysis, ax)
+    _scene_completions(analysis, ax)
+    _scene_plan(analysis, ax)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return ax
+
+
+def plot_scene_panels(analysis: SceneAnalysis) -> Any:
+    """A 2 x 2 figure of a scene analysis like the paper's Figs. 7–8; returns the Figure.
+
+    Panels: (a) the picture (or the label image), (b) the segmentation, (c) the
+    contours, (d) the completions with the chosen grasp. The Figure is not registered
+    with pyplot; save it with :func:`save`.
+    """
+    from matplotlib.figure import Figure
+
+    from .contour import contours_from_labels
+    from .scene.decide import plan_text
+
+    h, w = analysis.labels.shape
+    fig = Figure(figsize=(9, 9 * h / w + 0.6))
+    axes = [fig.add_subplot(2, 2, k + 1) for k in range(4)]
+    if analysis.image is not None:
+        cmap = "gray" if np.ndim(analysis.image) == 2 else None
+        axes[0].imshow(analysis.image, interpolation="nearest", cmap=cmap)
+    else:
+        axes[0].imshow(_scene_label_colours(analysis), interpolation="nearest")
+    axes[0].set_title("(a) image", fontsize=9)
+    axes[1].imshow(_scene_label_colours(analysis), interpolation="nearest")
+    axes[1].set_title(f"(b) segmentation ({int(analysis.labels.max())} segments)", fontsize=9)
+    axes[2].imshow(np.full((h, w, 3), 1.0))
+    table = _scene_colour_table(int(analysis.labels.max()) + 1)
+    for value, c in contours_from_labels(analysis.labels).items():
+        cc = np.vstack([c, c[:1]])
+        axes[2].plot(cc[:, 0], cc[:, 1], color=table[value], lw=1.2)
+    axes[2].set_title("(c) contours", fontsize=9)
+    _scene_background(analysis, axes[3])
+    _scene_completions(analysis, axes[3])
+    _scene_plan(analysis, axes[3])
+    axes[3].set_title("(d) completions and plan", fontsize=9)
+    for ax in axes:
+        ax.set_xlim(-0.5, w - 0.5)
+        ax.set_ylim(h - 0.5, -0.5)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(plan_text(analysis.plan, analysis.objects), fontsize=9)
+    return fig
+
+
+def _scene_colour_table(k: int) -> np.ndarray:
+    """Colours of labels 0..k-1: 0 white, the others from a fixed seed (same in every picture)."""
+    gen = np.random.default_rng(7)
+    table = 0.25 + 0.7 * gen.random((max(k, 1), 3))
+    table[0] = (1.0, 1.0, 1.0)
+    return table
+
+
+def _scene_label_colours(analysis: SceneAnalysis) -> np.ndarray:
+    table = _scene_colour_table(int(analysis.labels.max()) + 1)
+    return table[analysis.labels]
+
+
+def _scene_background(analysis: SceneAnalysis, ax: Any) -> None:
+    h, w = analysis.labels.shape
+    if analysis.image is not None:
+        cmap = "gray" if np.ndim(analysis.image) == 2 else None
+        ax.imshow(analysis.image, interpolation="nearest", alpha=0.6, cmap=cmap)
+    else:
+        ax.imshow(_scene_label_colours(analysis), interpolation="nearest", alpha=0.5)
+    ax.set_xlim(-0.5, w - 0.5)
+    ax.set_ylim(h - 0.5, -0.5)
+    ax.set_aspect("equal")
+
+
+def _scene_contours(analysis: SceneAnalysis, ax: Any) -> None:
+    from .contour import contours_from_labels
+
+    for c in contours_from_labels(analysis.labels).values():
+        cc = np.vstack([c, c[:1]])
+        ax.plot(cc[:, 0], cc[:, 1], color="k", lw=0.5, alpha=0.6)
+
+
+def _scene_completions(analysis: SceneAnalysis, ax: Any) -> None:
+    target = analysis.plan.get("object")
+    for obj in analysis.objects:
+        colour = "tab:red" if obj.id == target else "tab:blue"
+        c, hid = obj.completion.contour, obj.completion.hidden
+        n = len(c)
+        inferred = hid | np.roll(hid, -1)  # edge k -> k+1 touches an inferred point
+        for flag in (False, True):
+            xs: list[float] = []
+            ys: list[float] = []
+            for k in np.flatnonzero(inferred == flag):
+                a, b = c[k], c[(k + 1) % n]
+                xs += [a[0], b[0], np.nan]
+                ys += [a[1], b[1], np.nan]
+            if xs and flag:  # inferred: dashed on a white underlay (it crosses occluders)
+                ax.plot(xs, ys, color="white", lw=3.2, alpha=0.9)
+                ax.plot(xs, ys, color=colour, lw=1.8, ls=(0, (3, 2)))
+            elif xs:
+                ax.plot(xs, ys, color=colour, lw=2.2)
+        if len(analysis.objects) > 12 and obj.id != target:
+            continue  # a cluttered photo: name only the object of the plan
+        centre = _scene_label_anchor(analysis, obj)
+        ax.text(
+            centre[0],
+            centre[1],
+            f"{obj.id}: {obj.label} {obj.posterior:.2f}",
+            fontsize=7,
+            ha="center",
+            va="center",
+            color="k",
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "alpha": 0.7, "lw": 0},
+        )
+
+
+def _scene_label_anchor(analysis: SceneAnalysis, obj: SceneObject) -> np.ndarray:
+    """A visible pixel of the object near the middle of its largest segment, (x, y)."""
+    labels = analysis.labels
+    sizes = [np.count_nonzero(labels == u) for u in obj.segments]
+    rows, cols = np.nonzero(labels == obj.segments[int(np.argmax(sizes))])
+    if len(rows) == 0:
+        return np.asarray(obj.completion.contour.mean(axis=0), dtype=np.float64)
+    k = int(np.argmin((rows - rows.mean()) ** 2 + (cols - cols.mean()) ** 2))
+    return np.array([cols[k], rows[k]], dtype=np.float64)
+
+
+def _scene_plan(analysis: SceneAnalysis, ax: Any) -> None:
+    from .scene.decide import plan_text
+
+    g = analysis.plan.get("grasp")
+    if g is not None:
+        ax.plot(g.contacts[:, 0], g.contacts[:, 1], "-", color="tab:cyan", lw=1.0)
+        ax.plot(
+            g.contacts[:, 0],
+            g.contacts[:, 1],
+            "o",
+            ms=11,
+            mfc="none",
+            mec="tab:cyan",
+            mew=2.5,
+        )
+    ax.set_title(plan_text(analysis.plan, analysis.objects), fontsize=8)

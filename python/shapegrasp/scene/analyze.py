@@ -1,0 +1,314 @@
+"""Algorithm 1 on one image: segment -> order -> group -> complete and grasp -> decide.
+
+:func:`analyze_scene` drives the stages (:mod:`.segment`, :mod:`.order`, :mod:`.group`,
+:mod:`.decide`) and returns a :class:`SceneAnalysis`; the stages never import this module.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._validate import check_positive_int, check_real
+from ..complete import Completion, grasp_boundary
+from ..contour import MAX_PIXELS
+from ..errors import InputTypeError, InvalidInputError, ShapeGraspError
+from ..grasp import plan_grasps
+from ._explain import _Explainer, _Visibility
+from ._types import _MIN_OBJECT_LENGTH, SceneObject
+from .decide import _plan
+from .group import _absorb_fragments, _group_objects
+from .order import _DepthOrder, _object_occluders, _occlusion_order, _segments
+from .segment import _as_labels, segment_image
+
+__all__ = ["analyze_scene", "SceneAnalysis", "SceneObject"]
+
+
+@dataclass(frozen=True, eq=False)
+class SceneAnalysis:
+    """The result of :func:`analyze_scene` (drawn by :func:`shapegrasp.plot.plot_scene`).
+
+    Attributes
+    ----------
+    labels : (H, W) ndarray of int32
+        The segmentation used (0 background), after enclosed segments were merged.
+    objects : list of SceneObject
+        The objects found, by id.
+    plan : dict
+        ``{"action": "grasp" | "remove", "object": id or None, "grasp": Grasp or None,
+        "reason": str}``.
+    target : str or None
+        The class that was asked for.
+    image : ndarray or None
+        The input picture (None when a label image was given).
+    timings : dict of str to float
+        Seconds spent in "segmentation", "contours", "depth", "grouping", "completion"
+        (which includes the library's work for depth and grouping), "grasps", "total", and
+        "library" (all shape completion and classification calls together).
+    occlusions : list of (int, int, str)
+        For every pair of adjacent segments, ``(front, behind, cue)``: the labels of the
+        segment in front and of the one behind, and what decided it ("junction", "model"
+        or "tie").
+    """
+
+    labels: NDArray[np.int32]
+    objects: list[SceneObject]
+    plan: dict[str, Any]
+    target: str | None
+    image: NDArray[Any] | None = field(default=None, repr=False)
+    timings: dict[str, float] = field(default_factory=dict)
+    occlusions: list[tuple[int, int, str]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict: ``{"objects": [...], "plan": {...}, "target": ...}``.
+
+        Every object has ``id``, ``label``, ``posterior``, ``contour`` ((n, 2) lists),
+        ``hidden`` (n bools), ``grasps`` (each with ``contacts`` and ``quality``, and more);
+        the plan has ``action``, ``object``, ``grasp`` (a grasp dict or None) and ``reason``.
+        """
+        plan = dict(self.plan)
+        g = plan.get("grasp")
+        plan["grasp"] = g.to_dict() if g is not None else None
+        return {
+            "target": self.target,
+            "size": list(self.labels.shape),
+            "objects": [o.to_dict() for o in self.objects],
+            "plan": plan,
+            "occlusions": [
+                {"front": int(a), "behind": int(b), "cue": c} for a, b, c in self.occlusions
+            ],
+            "timings": dict(self.timings),
+        }
+
+
+def analyze_scene(
+    image_or_labels: Any,
+    library: Any,
+    *,
+    target: str | None = None,
+    p_threshold: float = 0.7,
+    min_quality: float = 0.02,
+    friction: float = 0.5,
+    max_width: float | None = None,
+    segment_options: dict[str, Any] | None = None,
+    top_classes: int = 3,
+    prefilter: int | None = 5,
+    group: bool = True,
+) -> SceneAnalysis:
+    """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
+
+    Parameters
+    ----------
+    image_or_labels : array_like
+        A picture (grey float (H, W), or colour (H, W, 3) / (H, W, 4)), segmented with
+        :func:`segment_image`; or a label image: a 2-D *integer* (or bool) array (0
+        background, one value per segment), used as it is. A label made of several
+        connected pieces is taken as one object seen in pieces. (A grey uint8 photo must
+        therefore be segmented with :func:`segment_image` first, or passed as float.)
+    library : ShapeLibrary
+        Fitted class models.
+    target : str, optional
+        The class to retrieve (§VI). None: grasp the best unoccluded object.
+    p_threshold : float
+        Class posterior the target must exceed to be grasped now (paper: 0.7).
+    min_quality : float
+        Smallest acceptable grasp quality (Nguyen's criterion, see
+        :class:`~shapegrasp.grasp.Grasp`).
+    friction : float
+        Coulomb friction coefficient of the fingers.
+    max_width : float, optional
+        Largest gripper opening in pixels.
+    segment_options : dict, optional
+        Keyword arguments of :func:`segment_image`.
+    top_classes : int
+        Completions kept per object (the best and ``top_classes - 1`` alternatives).
+    prefilter : int or None
+        Classes fully completed per observation, picked by a cheap rigid score
+        (:meth:`~shapegrasp.model.ShapeLibrary.complete`); None completes every class.
+        The cost of a scene is about (number of library calls) x (prefilter) class
+        completions (about 10 ms each). On 4-object MPEG-7 piles against 70 classes
+        (``benchmarks/bench_scene.py``), 5 and 8 gave the same top-class accuracy (34 %
+        from label images, 28-29 % from rendered ones); 5 keeps a scene under 1 s.
+    group : bool
+        Merge pieces of one object cut apart by an occluder (see below).
+
+    Returns
+    -------
+    SceneAnalysis
+
+    Notes
+    -----
+    **Observed boundary.** A contour point is observed when the label just outside it is
+    the background or a segment that lies behind this one; it is hidden when it borders a
+    segment in front or the image border. The observation of an object is the list of its
+    maximal runs of observed points (open polylines of at least 2 points and at least
+    max(4 px, 2 % of the piece's perimeter)), in contour order.
+
+    **Consistency with the image.** A completion's inferred boundary must lie where
+    something could hide it: on the segments in front of the object (widened by 3 px for
+    the junctions), on fragments, or outside the image. Completions with more than 15 % of
+    their inferred points elsewhere (open background, the object's own visible pixels, a
+    segment that is not in front of it) would have been seen; they get posterior 0 and
+    the posteriors are renormalised over the others (if none is consistent, the least
+    inconsistent are kept). This matters: the completion log-likelihood favours shapes
+    with many inferred points, so without it a small visible part often "completes" best
+    as a large object lying mostly over open table.
+
+    **Depth rule.** For adjacent segments u, v, let J(u) be the mean absolute turning angle
+    of u's contour at the junctions (the ends of its runs bordering v, over ±4 px). If
+    ``|J(u) - J(v)| >= 0.5`` rad, the segment that turns less is in front. Otherwise the
+    class models decide through ``s(u) = (ℓ_full - ℓ_part) / (h_part - h_full)``: ℓ_full
+    is the log-likelihood of the best class for u's contour taken as wholly its own,
+    ℓ_part that of the best consistent completion of its background-bordering runs only,
+    h their numbers of inferred model points; the segment with the larger s is in front.
+    In the model score, a segment with no background-bordering run is in front of all its
+    neighbours. On 65
+    adjacent pairs of random 2–4-toy piles the junction cue alone was right 92 % of the
+    time, the model score alone 86 %, this combination 95 % (ambiguous junctions, where
+    the junction cue is a coin flip, are the model's strong case).
+
+    **Grouping rule.** Segments whose visible boundary is shorter than 30 px are
+    fragments: not reported as objects (each is attached to the object whose completion
+    covers it), and boundary may be inferred over them. Two groups of segments U, V that
+    do not touch but lie behind a common occluder are candidates for one object. Their
+    visible runs are completed together (best consistent completion M) and the merge is
+    accepted when M is consistent with the image, covers at least 80 % of the pixels of U
+    and of V, and one object explains the pieces at least as well as two: either the
+    separate completions of U or V are inconsistent with the image (they would need
+    boundary where it would have been seen), or M's misfit to the observed boundary (RMS,
+    pixels) is at most max(1.5 px, 1.5 x the pooled misfit of the separate completions).
+    Candidates further apart than max(20 px, half the larger piece's extent) are not
+    tried. Merges are made greedily, best first, until no candidate passes, so an object
+    may be assembled from several pieces. A label of the input image made of several
+    connected pieces is taken as one object from the start.
+
+    **Plan** (§VI). With a `target`: the object whose completions give the target class
+    the highest posterior. If that posterior exceeds `p_threshold` and the object has a
+    grasp of quality >= `min_quality` — or any grasp, when nothing lies on it (removing
+    other objects could not reveal more of it) — ``{"action": "grasp"}`` on it. Otherwise
+    ``{"action": "remove"}`` of an occluder of the target: among the objects in front of
+    it (followed up to the top of the pile), an unoccluded one, preferring the best
+    grasp. If the target is not found (no object gives it posterior >= 0.05) or nothing
+    lies on it, the object to remove is the top of the pile: an unoccluded object, the
+    one lying on the most others, then the best grasp. Without a target: grasp the
+    unoccluded object with the largest posterior x grasp quality.
+    """
+    t_start = time.perf_counter()
+    if not hasattr(library, "complete") or not hasattr(library, "classes_"):
+        raise InputTypeError(f"library must be a ShapeLibrary, got {type(library).__name__}")
+    library._check_fitted()
+    if target is not None:
+        if not isinstance(target, str):
+            raise InputTypeError(f"target must be a class name (str), got {type(target).__name__}")
+        if target not in library.classes_:
+            raise InvalidInputError(
+                f"target {target!r} is not a class of the library; classes: "
+                + ", ".join(library.classes_)
+            )
+    p_threshold = check_real(p_threshold, "p_threshold", minimum=0.0, maximum=1.0)
+    min_quality = check_real(min_quality, "min_quality", minimum=0.0)
+    friction = check_real(friction, "friction", minimum=0.0)
+    if max_width is not None:
+        max_width = check_real(max_width, "max_width", minimum=0.0, strict_min=True)
+    top_classes = check_positive_int(top_classes, "top_classes")
+    if prefilter is not None:
+        prefilter = check_positive_int(prefilter, "prefilter")
+    options = dict(segment_options or {})
+    timings: dict[str, float] = {}
+
+    # 1. segmentation (or the given label image)
+    t0 = time.perf_counter()
+    arr = np.asarray(image_or_labels) if not isinstance(image_or_labels, (str, bytes)) else None
+    picture: NDArray[Any] | None = None
+    if (
+        arr is not None
+        and arr.ndim == 2
+        and (np.issubdtype(arr.dtype, np.integer) or arr.dtype == np.bool_)
+    ):
+        labels = _as_labels(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
+    else:
+        picture = np.asarray(image_or_labels)
+        labels = segment_image(image_or_labels, **options)
+    timings["segmentation"] = time.perf_counter() - t0
+
+    # 2. contours and who borders whom
+    t0 = time.perf_counter()
+    segments = _segments(labels)
+    labels = segments.labels
+    timings["contours"] = time.perf_counter() - t0
+    explainer = _Explainer(library, segments.pieces, top=top_classes, prefilter=prefilter)
+    visibility = _Visibility(labels)
+
+    # 3. depth order between adjacent segments; each one's observed boundary
+    t0 = time.perf_counter()
+    order = _DepthOrder(explainer, segments.by_label, segments.neighbours, visibility)
+    occlusions = _occlusion_order(segments, order.decide)
+    observed, front_of = occlusions.observed, occlusions.front_of
+    timings["depth"] = time.perf_counter() - t0
+
+    # 4. grouping
+    t0 = time.perf_counter()
+    groups, fragments = _group_objects(segments, occlusions, explainer, visibility, merge=group)
+    timings["grouping"] = time.perf_counter() - t0
+
+    # 5. completion, classification and grasps per object
+    t0 = time.perf_counter()
+    explained: list[tuple[tuple[int, ...], list[Completion]]] = []
+    for g in groups:
+        e = explainer.explain({p: f for u in g for p, f in observed[u].items()})
+        if e is None or e.visible_length < _MIN_OBJECT_LENGTH:
+            continue
+        fronts = frozenset(set().union(*(front_of[u] for u in g)) - set(g))
+        explained.append((g, e.ranked(visibility.mask(fronts))[:top_classes]))
+    if fragments and explained:
+        explained = _absorb_fragments(explained, fragments, labels)
+    timings["completion"] = time.perf_counter() - t0 + timings["depth"] + timings["grouping"]
+    t0 = time.perf_counter()
+    occluders, depth = _object_occluders([g for g, _ in explained], front_of)
+    objects: list[SceneObject] = []
+    for k, (g, comps) in enumerate(explained):
+        best = comps[0]
+        boundary, seen = best.contour, ~best.hidden
+        if best.hidden.any():
+            # plan on the observed boundary at full resolution (its own normals), with the
+            # completion only where it is hidden; keep the completion if the runs won't do
+            runs, _ = explainer.runs({p: f for u in g for p, f in observed[u].items()})
+            try:
+                if runs:
+                    boundary, seen = grasp_boundary(best, runs)
+            except ShapeGraspError:
+                pass
+        grasps = plan_grasps(boundary, observed=seen, friction=friction, max_width=max_width)
+        objects.append(
+            SceneObject(
+                id=k,
+                segments=tuple(int(u) for u in g),
+                label=best.label,
+                posterior=float(best.posterior),
+                completion=best,
+                alternatives=list(comps[1:]),
+                grasps=grasps,
+                occluded_by=occluders[k],
+                visible_fraction=float(1.0 - best.hidden_fraction),
+                depth=depth[k],
+            )
+        )
+    timings["grasps"] = time.perf_counter() - t0
+
+    # 6. the decision
+    plan = _plan(objects, target, p_threshold, min_quality)
+    timings["total"] = time.perf_counter() - t_start
+    timings["library"] = explainer.seconds
+    return SceneAnalysis(
+        labels=labels,
+        objects=objects,
+        plan=plan,
+        target=target,
+        image=picture,
+        timings=timings,
+        occlusions=occlusions.pairs,
+    )

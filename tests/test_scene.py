@@ -300,6 +300,56 @@ def test_pictures(on_top, tmp_path):
         assert im.size[0] > 500
 
 
+def test_plot_scene_draws_into_a_given_axes(split):
+    from matplotlib.figure import Figure
+
+    from shapegrasp.plot import plot_scene
+
+    _, _, res = split
+    ax = Figure().add_subplot(1, 1, 1)
+    assert plot_scene(res, ax) is ax
+    # one labelled completion per object, the plan in the title
+    assert len(ax.texts) == len(res.objects)
+    assert ax.get_title().startswith("grasp object")
+    assert not hasattr(res, "plot")  # results know nothing of matplotlib
+
+
+def test_the_scene_stage_imports_no_plotting():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, shapegrasp.scene; "
+        "print(sorted(m for m in ('shapegrasp.plot', 'matplotlib.pyplot') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "[]"
+
+
+def test_the_stages_never_import_the_driver():
+    """Data flow one way: segment -> order -> group -> decide; analyze imports them all."""
+    import ast
+    from pathlib import Path
+
+    import shapegrasp.scene
+
+    root = Path(shapegrasp.scene.__file__).parent
+    stages = ["_types", "_explain", "segment", "order", "group", "decide"]
+    later = {s: stages[stages.index(s) + 1 :] + ["analyze"] for s in stages}
+    for stage in stages:
+        tree = ast.parse((root / f"{stage}.py").read_text())
+        imported = {
+            node.module
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module
+        }
+        assert not imported & set(later[stage]), (stage, imported)
+    for module in root.glob("*.py"):
+        assert len(module.read_text().splitlines()) <= 700, module.name
+
+
 def test_analyze_scene_rejects_bad_input(library):
     labels = np.zeros((40, 40), dtype=np.int32)
     labels[5:20, 5:20] = 1

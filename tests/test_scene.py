@@ -340,11 +340,11 @@ def test_the_stages_never_import_the_driver():
     later = {s: stages[stages.index(s) + 1 :] + ["analyze"] for s in stages}
     for stage in stages:
         tree = ast.parse((root / f"{stage}.py").read_text())
-        imported = {
-            node.module
-            for node in ast.walk(tree)
-            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module
-        }
+        imported: set[str] = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                # "from .x import y" names module x; "from . import x" names x
+                imported |= {node.module} if node.module else {n.name for n in node.names}
         assert not imported & set(later[stage]), (stage, imported)
     for module in root.glob("*.py"):
         assert len(module.read_text().splitlines()) <= 700, module.name

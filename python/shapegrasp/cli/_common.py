@@ -1,0 +1,99 @@
+"""What every command shares: usage errors, output, progress, reading a library."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ShapeGraspError
+
+__all__ = ["UsageError"]
+
+
+class UsageError(ShapeGraspError, ValueError):
+    """A command-line usage error (exit status 2)."""
+
+
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}{'es' if word.endswith('s') else 's'}"
+
+
+def _library_params(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "n_points": args.points,
+        "n_components": args.components,
+        "n_modes": args.modes,
+        "correspondence": args.correspondence,
+        "allow_reflection": args.reflection,
+        "exemplars": args.exemplars,
+        **_correspondence_options(args),
+    }
+
+
+def _correspondence_options(args: argparse.Namespace) -> dict[str, Any]:
+    if args.cost is None:
+        return {}
+    if args.correspondence != "copap":
+        raise UsageError("--cost is an option of --correspondence copap")
+    return {"correspondence_options": {"cost": args.cost}}
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("shapegrasp")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "(not installed)"
+
+
+def _load_library(path: str, usage: str) -> Any:
+    """The library at `path`, or a usage error that says what the file looks like instead."""
+    from ..library import ShapeLibrary
+
+    p = Path(path)
+    if p.is_file():
+        with open(p, "rb") as fh:
+            magic = fh.read(8)
+        if not magic.startswith(b"PK"):  # .npz model files are zip archives
+            image = magic[:4] in (b"\x89PNG", b"GIF8") or magic[:2] == b"\xff\xd8"
+            hint = f"; it is an image: did you swap the arguments? usage: {usage}" if image else ""
+            raise UsageError(f"{path} is not a shapegrasp library (.npz model file){hint}")
+    return ShapeLibrary.load(p)
+
+
+def _emit(args: argparse.Namespace, payload: dict[str, Any], text: str) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(payload, default=_json_default))
+    else:
+        print(text)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """Report long steps unless --quiet: a bar on a terminal, a line per step otherwise."""
+    return not getattr(args, "quiet", False)

@@ -1,0 +1,214 @@
+"""The argument parser of the ``shapegrasp`` command."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ._common import _count, _version
+
+__all__ = ["build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit status 2)."""
+
+    def error(self, message: str) -> Any:
+        """Print `message` as one line and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _common_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress on stderr (errors are still printed)"
+    )
+
+
+def _library_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("shape model")
+    g.add_argument("--points", type=_count, default=100, help="points per contour (default 100)")
+    g.add_argument(
+        "--components",
+        type=int,
+        default=3,
+        help="principal components per class (default 3; at most 2 x points - 5)",
+    )
+    g.add_argument("--modes", type=_count, default=1, help="Gaussians per class (default 1)")
+    g.add_argument(
+        "--correspondence",
+        choices=("shift", "copap"),
+        default="shift",
+        help="how contours are put into the mean's point order (default shift)",
+    )
+    g.add_argument(
+        "--cost",
+        choices=("plsd", "height"),
+        default=None,
+        help="local cost of --correspondence copap (default plsd)",
+    )
+    g.add_argument(
+        "--reflection", action="store_true", help="let shapes match as their mirror image"
+    )
+    g.add_argument(
+        "--exemplars",
+        action="store_true",
+        help="centre the class Gaussian on every training shape (a kernel mixture)",
+    )
+
+
+def _cut_width_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cut-width",
+        type=float,
+        default=0.0,
+        metavar="W",
+        help="bridge slits narrower than W x sqrt(object area) before tracing each silhouette "
+        "(e.g. 0.06; default 0: trace every slit). Give a library's classify the value it "
+        "was trained with",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``shapegrasp`` command."""
+    parser = _Parser(
+        prog="shapegrasp",
+        description="Shape models, completion and grasp planning for partly seen objects.",
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    parser.add_argument("--version", action="version", version=f"shapegrasp {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("demo", help="train on the bundled toys and classify held-out ones")
+    p.add_argument(
+        "--out", default="shapegrasp-demo", help="output folder (default ./shapegrasp-demo)"
+    )
+    _common_options(p)
+
+    p = sub.add_parser("train", help="learn a shape library from a folder of silhouettes")
+    p.add_argument("data", help="folder of <class>-<k>.<ext> images or one sub-folder per class")
+    p.add_argument("-o", "--output", required=True, help="library file to write (.npz)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing library file")
+    _common_options(p)
+    p.add_argument("--plot", help="write a picture of every class's modes (Fig. 2b)")
+    p.add_argument("--scheduler", help="Dask scheduler address (fit the classes on a cluster)")
+    _cut_width_option(p)
+    _library_options(p)
+
+    p = sub.add_parser("classify", help="class posteriors of silhouette images")
+    p.add_argument("library", help="library file (.npz)")
+    p.add_argument("files", nargs="+", help="silhouette images (mask or binary image)")
+    p.add_argument("--top", type=_count, default=3, help="classes to show per file (default 3)")
+    _common_options(p)
+    _cut_width_option(p)
+
+    p = sub.add_parser("retrieve", help="all-pairs shape retrieval: bullseye and 1-NN")
+    p.add_argument("data", help="folder of labelled silhouettes")
+    p.add_argument(
+        "--method",
+        choices=("copap", "shift"),
+        default="copap",
+        help="COPAP correspondences (default) or the best cyclic shift (rigid, fast)",
+    )
+    p.add_argument(
+        "--cost",
+        choices=("plsd", "height"),
+        default=None,
+        help="local cost of COPAP: height functions (default; PLSD when --global-weight "
+        "is given) or PLSD",
+    )
+    p.add_argument("--skip-cost", type=float, default=None, help="COPAP skip cost λ")
+    p.add_argument(
+        "--global-weight", type=float, default=None, help="weight of the global PLSD term"
+    )
+    p.add_argument(
+        "--window", type=int, default=None, help="height cost: points per smoothing window"
+    )
+    p.add_argument("--decay", type=float, default=None, help="height cost: weight decay")
+    p.add_argument(
+        "--normalize",
+        choices=("local", "local+point", "radius"),
+        default=None,
+        help="height cost: descriptor normalisation (default local+point)",
+    )
+    p.add_argument(
+        "--procrustes-weight",
+        type=float,
+        default=None,
+        help="height cost: weight of the Procrustes distance of the matched points added "
+        "to the mean local cost (default 0.05; 0: the local cost alone)",
+    )
+    p.add_argument("--points", type=_count, default=100, help="points per contour (default 100)")
+    p.add_argument("--no-reflection", action="store_true", help="do not match mirror images")
+    p.add_argument("--out", help="save the distance matrix (a .npy file)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.add_argument("--scheduler", help="Dask scheduler address (run the pairs on a cluster)")
+    _common_options(p)
+    _cut_width_option(p)
+
+    p = sub.add_parser("evaluate", help="cross-validated classification accuracy")
+    p.add_argument("data", help="folder of labelled silhouettes")
+    p.add_argument(
+        "--folds", type=_count, default=5, help="stratified cross-validation folds (default 5)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the folds and the occlusion scenes (0)"
+    )
+    p.add_argument("--scheduler", help="Dask scheduler address (run the folds on a cluster)")
+    p.add_argument(
+        "--occlusion",
+        type=float,
+        nargs="+",
+        metavar="F",
+        help="also run the occlusion benchmark at these hidden fractions (e.g. 0.1 0.3 0.6)",
+    )
+    p.add_argument(
+        "--per-class",
+        type=_count,
+        default=None,
+        help="occlusion benchmark: test at most this many shapes per class",
+    )
+    p.add_argument(
+        "--prefilter",
+        type=_count,
+        default=12,
+        help="occlusion benchmark: classes fully completed per observation (default 12)",
+    )
+    _common_options(p)
+    _cut_width_option(p)
+    _library_options(p)
+
+    p = sub.add_parser("complete", help="complete an occluded object of a label image (Fig. 5)")
+    p.add_argument("library", help="library file (.npz)")
+    p.add_argument("labels", help="label image (PNG of integer labels, 0 = background)")
+    p.add_argument("--object", type=int, required=True, help="label value of the object")
+    p.add_argument("--top", type=_count, default=3, help="completions to report (default 3)")
+    p.add_argument("--plot", help="picture of the partial contour completed as the top classes")
+    _common_options(p)
+
+    p = sub.add_parser("grasp", help="plan two-finger grasps on a mask, contour or label image")
+    p.add_argument("file", help="mask image, contour file (.npy/.csv/.txt of x y rows), or labels")
+    p.add_argument("--library", help="with a label image and --object: plan on the completion")
+    p.add_argument("--object", type=int, help="label value of the object in a label image")
+    p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
+    p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
+    p.add_argument("--top", type=_count, default=5, help="grasps to report (default 5)")
+    p.add_argument("--plot", help="picture of the contour and the best grasp")
+    _common_options(p)
+
+    p = sub.add_parser("scene", help="Algorithm 1 on a photograph or label image: grasp or remove")
+    p.add_argument("image", help="colour or grey picture of the scene (PNG, JPEG, ...)")
+    p.add_argument("--library", required=True, help="library file (.npz)")
+    p.add_argument("--target", help="class to retrieve (default: the best unoccluded object)")
+    p.add_argument(
+        "--labels",
+        help="label image (PNG of integer labels, 0 = background) used instead of segmenting IMAGE",
+    )
+    p.add_argument("--p-threshold", type=float, default=0.7, help="posterior to grasp (0.7)")
+    p.add_argument("--min-quality", type=float, default=0.02, help="grasp quality (0.02)")
+    p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
+    p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
+    p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
+    p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
+    _common_options(p)
+    return parser

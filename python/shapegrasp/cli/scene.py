@@ -1,0 +1,190 @@
+"""Commands on one scene: complete an object, plan grasps, run Algorithm 1."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._common import _emit, _load_library
+
+__all__ = ["cmd_complete", "cmd_grasp", "cmd_scene"]
+
+
+def _read_labels(path: str) -> Any:
+    from ..datasets import read_image
+    from ..errors import InvalidImageError
+
+    lab = read_image(path)
+    if lab.ndim != 2:
+        raise InvalidImageError(f"{path}: a label image must be single-channel, got {lab.shape}")
+    return np.asarray(lab).astype(np.int64)
+
+
+def _observation(labels: Any, k: int) -> tuple[Any, Any, list[Any]]:
+    """Contour of label k, which points border the background, and the visible runs."""
+    from ..contour import contour_from_mask, cyclic_runs
+    from ..errors import InvalidInputError
+    from ..scene import boundary_neighbours
+
+    if not np.any(labels == k):
+        raise InvalidInputError(f"label {k} does not occur in the label image")
+    contour = contour_from_mask(labels == k)
+    observed = boundary_neighbours(contour, labels, k) == 0
+    runs = [contour[r] for r in cyclic_runs(observed) if len(r) >= 2]
+    return contour, observed, runs
+
+
+def cmd_complete(args: argparse.Namespace) -> int:
+    """``shapegrasp complete``: complete an occluded object of a label image."""
+    from matplotlib.figure import Figure
+
+    from ..errors import InvalidInputError
+    from ..plot import plot_completion, save
+
+    lib = _load_library(args.library, "complete LIBRARY LABELS --object K")
+    labels = _read_labels(args.labels)
+    contour, observed, runs = _observation(labels, args.object)
+    if not runs:
+        raise InvalidInputError(f"object {args.object} has no boundary against the background")
+    comps = lib.complete(runs, top=args.top)
+    if args.plot:
+        fig = Figure(figsize=(3.2 * (len(comps) + 1), 3.4))
+        ax = fig.add_subplot(1, len(comps) + 1, 1)
+        for r in runs:
+            ax.plot(r[:, 0], r[:, 1], color="k", lw=2)
+        ax.set_title(f"object {args.object}: visible boundary", fontsize=9)
+        ax.set_aspect("equal")
+        ax.invert_yaxis()
+        for j, comp in enumerate(comps):
+            plot_completion(comp, ax=fig.add_subplot(1, len(comps) + 1, j + 2))
+        save(fig, args.plot)
+    payload = {"object": args.object, "completions": [c.to_dict() for c in comps]}
+    text = "\n".join(
+        f"{c.label}: posterior {c.posterior:.3f}, {c.hidden_fraction:.0%} inferred" for c in comps
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def _read_contour_file(path: str) -> Any:
+    from ..errors import InvalidInputError
+
+    p = Path(path)
+    if p.suffix.lower() == ".npy":
+        return np.load(p, allow_pickle=False)
+    if p.suffix.lower() in (".csv", ".txt"):
+        try:
+            return np.loadtxt(p, delimiter="," if p.suffix.lower() == ".csv" else None, ndmin=2)
+        except ValueError as exc:
+            raise InvalidInputError(f"{p}: not a table of x y rows ({exc})") from None
+    return None
+
+
+def cmd_grasp(args: argparse.Namespace) -> int:
+    """``shapegrasp grasp``: two-finger grasps on a mask, contour or label image."""
+    from ..contour import contour_from_mask
+    from ..datasets import read_mask
+    from ..errors import InvalidInputError
+    from ..grasp import plan_grasps
+
+    observed = None
+    completion = None
+    contour = _read_contour_file(args.file)
+    if contour is None and args.object is not None:
+        labels = _read_labels(args.file)
+        contour, observed, runs = _observation(labels, args.object)
+        if args.library:
+            lib = _load_library(args.library, "grasp FILE --library L --object K")
+            completion = lib.complete(runs, top=1)[0]
+            contour, observed = completion.contour, ~completion.hidden
+    elif contour is None:
+        if args.library:
+            raise InvalidInputError("--library needs a label image and --object K")
+        contour = contour_from_mask(read_mask(args.file))
+    grasps = plan_grasps(
+        contour,
+        observed=observed,
+        friction=args.friction,
+        max_width=args.max_width,
+        top=args.top,
+    )
+    if args.plot:
+        from ..plot import new_axes, plot_completion, plot_contour, save
+
+        ax = new_axes(figsize=(5, 5))
+        if completion is not None:
+            plot_completion(completion, ax=ax, color="0.3")
+        else:
+            plot_contour(contour, ax=ax, color="0.3")
+        if grasps:
+            grasps[0].plot(ax=ax)
+        ax.set_title(
+            f"{len(grasps)} grasp(s); best quality {grasps[0].quality:.3f}"
+            if grasps
+            else "no force-closure grasp",
+            fontsize=9,
+        )
+        save(ax, args.plot)
+    payload = {
+        "grasps": [g.to_dict() for g in grasps],
+        "completion": None if completion is None else completion.to_dict(),
+    }
+    text = (
+        "\n".join(
+            f"grasp {i}: contacts {np.round(g.contacts, 1).tolist()}, quality {g.quality:.3f}"
+            for i, g in enumerate(grasps)
+        )
+        or "no force-closure grasp on the visible boundary"
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def cmd_scene(args: argparse.Namespace) -> int:
+    """``shapegrasp scene``: Algorithm 1 on one frame; grasp or remove."""
+    from ..datasets import read_image
+    from ..errors import InvalidInputError
+    from ..plot import plot_scene_panels, save
+    from ..scene import analyze_scene
+
+    lib = _load_library(args.library, "scene IMAGE --library L")
+    if args.target is not None and args.target not in lib.classes_:
+        raise InvalidInputError(
+            f"--target {args.target!r} is not a class of {args.library}; classes: "
+            + ", ".join(lib.classes_)
+        )
+    picture = read_image(args.image)
+    options = {} if args.scale is None else {"scale": args.scale}
+    plan_options = {
+        "target": args.target,
+        "p_threshold": args.p_threshold,
+        "min_quality": args.min_quality,
+        "friction": args.friction,
+        "max_width": args.max_width,
+    }
+    if args.labels:
+        labels = _read_labels(args.labels)
+        if labels.shape != picture.shape[:2]:
+            raise InvalidInputError(
+                f"--labels {args.labels} is {labels.shape[1]} x {labels.shape[0]} but the image "
+                f"is {picture.shape[1]} x {picture.shape[0]}"
+            )
+        result = replace(analyze_scene(labels, lib, **plan_options), image=picture)
+    else:
+        result = analyze_scene(picture, lib, segment_options=options, **plan_options)
+    if args.plot:
+        save(plot_scene_panels(result), args.plot)
+    payload = result.to_dict()
+    plan = result.plan
+    lines = [
+        f"object {o.id}: {o.label} (p={o.posterior:.2f}), {o.visible_fraction:.0%} visible"
+        + (f", under {', '.join(map(str, o.occluded_by))}" if o.occluded_by else "")
+        for o in result.objects
+    ]
+    lines.append(f"plan: {plan['action']} object {plan['object']}: {plan['reason']}")
+    _emit(args, payload, "\n".join(lines))
+    return 0

@@ -1,0 +1,291 @@
+"""Commands on silhouettes and libraries: train, classify, evaluate, retrieve, demo."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._common import (
+    UsageError,
+    _emit,
+    _library_params,
+    _load_library,
+    _plural,
+    _progress,
+)
+
+__all__ = ["cmd_train", "cmd_classify", "cmd_evaluate", "cmd_retrieve", "cmd_demo"]
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """``shapegrasp train``: learn a library from a folder of silhouettes."""
+    from ..datasets import load_shapes
+    from ..library import ShapeLibrary
+
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists; pass --force to overwrite it")
+    if args.plot and Path(args.plot).exists() and not args.force:
+        raise UsageError(f"{args.plot} exists; pass --force to overwrite it")
+    t0 = time.perf_counter()
+    contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
+    lib = ShapeLibrary(**_library_params(args)).fit(
+        contours, labels, progress=_progress(args), client=args.scheduler
+    )
+    lib.save(out, overwrite=args.force)
+    if args.plot:
+        _plot_library(lib, args.plot)
+    payload = {
+        "library": str(out),
+        "classes": lib.classes_,
+        "n": len(labels),
+        "seconds": time.perf_counter() - t0,
+        "params": lib.params,
+    }
+    _emit(
+        args,
+        payload,
+        f"wrote {out}: {_plural(len(lib.classes_), 'class')} from {_plural(len(labels), 'shape')}",
+    )
+    return 0
+
+
+def _plot_library(lib: Any, path: str, max_classes: int = 48) -> None:
+    """Fig. 2(b) for every class (up to `max_classes`, said in the title): PC 1 and PC 2."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    from ..plot import plot_model_modes, save
+
+    names = lib.classes_[:max_classes]
+    per_row = 3  # classes per row, two panels each
+    rows = -(-len(names) // per_row)
+    fig = Figure(figsize=(2.2 * 2 * per_row, 2.3 * rows + 0.9))
+    for k, name in enumerate(names):
+        r, c = divmod(k, per_row)
+        axes = [fig.add_subplot(rows, 2 * per_row, r * 2 * per_row + 2 * c + j + 1) for j in (0, 1)]
+        plot_model_modes(lib.models_[name], title=name, axes=axes)
+    shown = (
+        f"all {len(names)} classes"
+        if len(names) == len(lib.classes_)
+        else f"the first {len(names)} of {len(lib.classes_)} classes"
+    )
+    fig.suptitle(
+        f"Class models ({shown}): mean and shapes along the first two principal directions"
+    )
+    handles = [
+        Line2D([], [], color="tab:red", lw=2, label="mean shape"),
+        Line2D([], [], color="tab:green", lw=1.2, label="-1, -2 s.d."),
+        Line2D([], [], color="tab:blue", lw=1.2, label="+1, +2 s.d."),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False)
+    save(fig, path)
+
+
+def cmd_classify(args: argparse.Namespace) -> int:
+    """``shapegrasp classify``: class posteriors of silhouette images."""
+    from ..contour import contour_from_mask
+    from ..datasets import read_mask
+
+    lib = _load_library(args.library, "classify LIBRARY IMAGE...")
+    contours = [contour_from_mask(read_mask(f), cut_width=args.cut_width) for f in args.files]
+    proba = lib.predict_proba(contours)
+    results = []
+    lines = []
+    for f, row in zip(args.files, proba, strict=True):
+        order = np.argsort(row)[::-1][: args.top]
+        top = [{"label": lib.classes_[i], "posterior": float(row[i])} for i in order]
+        results.append({"file": f, "label": top[0]["label"], "top": top})
+        lines.append(f"{f}: " + ", ".join(f"{t['label']} {t['posterior']:.3f}" for t in top))
+    _emit(args, {"results": results}, "\n".join(lines))
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """``shapegrasp evaluate``: cross-validation and the occlusion benchmark."""
+    from ..datasets import load_shapes
+    from ..evaluate import cross_validate
+
+    contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
+    res = cross_validate(
+        contours,
+        labels,
+        folds=args.folds,
+        rng=args.seed,
+        progress=_progress(args),
+        client=args.scheduler,
+        **_library_params(args),
+    )
+    d = res.to_dict()
+    payload = {
+        k: d[k]
+        for k in (
+            "folds",
+            "n",
+            "classes",
+            "accuracy",
+            "detect_5pct",
+            "per_class",
+            "seconds",
+            "params",
+        )
+    }
+    payload["cut_width"] = args.cut_width
+    text = (
+        f"{res.folds}-fold CV on {res.n} shapes, {res.classes} classes: "
+        f"accuracy {res.accuracy:.2%}, >5% detection {res.detect_5pct:.2%} ({res.seconds:.1f} s)"
+    )
+    if args.occlusion:
+        from ..evaluate import occlusion_benchmark
+
+        occ = occlusion_benchmark(
+            contours,
+            labels,
+            hidden_fractions=args.occlusion,
+            folds=args.folds,
+            per_class=args.per_class,
+            prefilter=args.prefilter,
+            rng=args.seed,
+            progress=_progress(args),
+            **_library_params(args),
+        )
+        payload["occlusion"] = occ
+        lines = [text, "hidden  n     partial  >5%det  baseline  err_med  err_p90  line_med"]
+        for r in occ["rows"]:
+            lines.append(
+                f"{r['hidden_fraction']:<6.2f}  {r['n']:<5d} {r['accuracy']:7.2%}  "
+                f"{r['detect_5pct']:6.2%}  {r['baseline_accuracy']:8.2%}  "
+                f"{_pct(r['completion_error_median'])}  {_pct(r['completion_error_p90'])}  "
+                f"{_pct(r['line_error_median'])}"
+            )
+        text = "\n".join(lines)
+    _emit(args, payload, text)
+    return 0
+
+
+def _pct(v: float | None) -> str:
+    return "    -  " if v is None else f"{v:7.2%}"
+
+
+def _save_npy(path: str, array: Any) -> None:
+    with open(path, "wb") as fh:  # np.save(path) would append ".npy" to the temporary name
+        np.save(fh, array)
+
+
+def cmd_retrieve(args: argparse.Namespace) -> int:
+    """``shapegrasp retrieve``: all-pairs retrieval, bullseye and 1-NN."""
+    from .._core import num_threads
+    from .._files import atomic_write
+    from ..correspond import (
+        DEFAULT_GLOBAL_WEIGHT,
+        DEFAULT_HEIGHT_SKIP_COST,
+        DEFAULT_PROCRUSTES_WEIGHT,
+        DEFAULT_SKIP_COST,
+        RETRIEVAL_HEIGHT_OPTIONS,
+        pairwise_distances,
+    )
+    from ..datasets import load_shapes
+    from ..evaluate import retrieval_scores
+
+    if args.out and Path(args.out).suffix.lower() != ".npy":
+        raise UsageError(f"--out {args.out}: the distance matrix is written as .npy; name it so")
+    if args.out and Path(args.out).exists() and not args.force:
+        raise UsageError(f"{args.out} exists; pass --force to overwrite it")
+    if args.cost is None:  # height measured better on held-out classes (docs/algorithms.md)
+        plsd_asked = args.global_weight is not None or args.method == "shift"
+        args.cost = "plsd" if plsd_asked else "height"
+    height = args.cost == "height"
+    if height and args.global_weight is not None:
+        raise UsageError("--global-weight is a PLSD option; it does not apply to --cost height")
+    height_flags = (args.window, args.decay, args.normalize, args.procrustes_weight)
+    if not height and any(v is not None for v in height_flags):
+        raise UsageError(
+            "--window, --decay, --normalize and --procrustes-weight need --cost height"
+        )
+    if args.method == "shift" and height:
+        raise UsageError("--cost height is an option of --method copap")
+    contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
+    if height:
+        given = {"window": args.window, "decay": args.decay, "normalize": args.normalize}
+        hopt = replace(
+            RETRIEVAL_HEIGHT_OPTIONS, **{k: v for k, v in given.items() if v is not None}
+        )
+        lam = DEFAULT_HEIGHT_SKIP_COST if args.skip_cost is None else args.skip_cost
+        pw = DEFAULT_PROCRUSTES_WEIGHT if args.procrustes_weight is None else args.procrustes_weight
+        cost_fields: dict[str, Any] = {
+            "window": hopt.window,
+            "decay": hopt.decay,
+            "normalize": hopt.normalize,
+            "procrustes_weight": pw,
+        }
+        options: dict[str, Any] = {
+            "cost": "height",
+            "options": hopt,
+            "distance": "objective+procrustes",
+            "procrustes_weight": pw,
+        }
+    else:
+        lam = DEFAULT_SKIP_COST if args.skip_cost is None else args.skip_cost
+        gw = DEFAULT_GLOBAL_WEIGHT if args.global_weight is None else args.global_weight
+        cost_fields = {"global_weight": gw}
+        options = {"global_weight": gw}
+    t0 = time.perf_counter()
+    d = (
+        pairwise_distances(
+            contours,
+            method=args.method,
+            skip_cost=lam,
+            n_points=args.points,
+            allow_reflection=not args.no_reflection,
+            progress=_progress(args),
+            client=args.scheduler,
+            **options,
+        )
+        if args.method == "copap"
+        else pairwise_distances(
+            contours, method="shift", n_points=args.points, allow_reflection=not args.no_reflection
+        )
+    )
+    seconds = time.perf_counter() - t0
+    scores = retrieval_scores(d, labels)
+    if args.out:
+        atomic_write(args.out, lambda tmp: _save_npy(tmp, d), overwrite=args.force, parents=False)
+    payload = scores | {"method": args.method}
+    if args.method == "copap":  # the rigid shift has no local cost, skip cost or weights
+        payload |= {"cost": args.cost, "skip_cost": lam} | cost_fields
+    payload |= {
+        "points": args.points,
+        "threads": num_threads(),
+        "seconds": seconds,
+        "pairs": len(labels) * (len(labels) - 1) // 2,
+    }
+    name = f"copap/{args.cost}" if args.method == "copap" else args.method
+    text = (
+        f"{len(labels)} shapes, {name}: bullseye {scores['bullseye']:.2%}, "
+        f"LOO 1-NN {scores['nn1']:.2%} ({seconds:.1f} s)"
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """``shapegrasp demo``: the bundled toys and demo scene."""
+    from ..demo import run_demo
+
+    summary = run_demo(Path(args.out))
+    scene = summary["scene"]
+    text = "\n".join(
+        [f"wrote {p}" for p in summary["files"]]
+        + [f"held-out accuracy on the bundled toys: {summary['accuracy']:.1%}"]
+        + [
+            f"scene: {len(scene['objects'])} objects; target {scene['target']}: "
+            f"{scene['action']} object {scene['object']} ({scene['label']}): {scene['reason']}"
+        ]
+    )
+    _emit(args, summary, text)
+    return 0

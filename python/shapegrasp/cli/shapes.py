@@ -99,7 +99,7 @@ def cmd_classify(args: argparse.Namespace) -> int:
     lines = []
     for f, row in zip(args.files, proba, strict=True):
         order = np.argsort(row)[::-1][: args.top]
-        top = [{"label": lib.classes_[i], "posterior": float(row[i])} for i in order]
+        top = [{"label": str(lib.classes_[i]), "posterior": float(row[i])} for i in order]
         results.append({"file": f, "label": top[0]["label"], "top": top})
         lines.append(f"{f}: " + ", ".join(f"{t['label']} {t['posterior']:.3f}" for t in top))
     _emit(args, {"results": results}, "\n".join(lines))

@@ -448,7 +448,9 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 out[i, col[comp.label]] = comp.posterior
         return out
 
-    def complete(self, segments: Any, *, top: int | None = None, **options: Any) -> list[Any]:
+    def complete(
+        self, segments: Any, *, top: int | None = None, **options: Any
+    ) -> list[Completion]:
         """Complete a partial observation as each class, sorted by posterior (§V-A, eq. 33).
 
         Parameters

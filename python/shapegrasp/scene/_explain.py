@@ -155,9 +155,9 @@ class _Explainer:
         post /= post.sum()
         order = np.argsort(-ll)[: max(1, self.top)]
         comps = [
-            complete([contour], lib.models_[lib.classes_[i]], hidden_fraction=0.0).with_posterior(
-                lib.classes_[i], float(post[i])
-            )
+            complete(
+                [contour], lib.models_[str(lib.classes_[i])], hidden_fraction=0.0
+            ).with_posterior(str(lib.classes_[i]), float(post[i]))
             for i in order
         ]
         return _Explanation(comps, float(cumulative_arc_length(contour)[-1]), lib.temperature_)

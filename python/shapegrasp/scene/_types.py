@@ -108,6 +108,13 @@ class SceneObject:
     visible_fraction: float
     depth: int = 0
 
+    def __repr__(self) -> str:
+        under = f", under {list(self.occluded_by)}" if self.occluded_by else ""
+        return (
+            f"SceneObject(id={self.id}, label={self.label!r}, posterior={self.posterior:.3f}, "
+            f"{self.visible_fraction:.0%} visible, {len(self.grasps)} grasps{under})"
+        )
+
     @property
     def best_grasp(self) -> Grasp | None:
         """The best grasp, or None."""

@@ -63,6 +63,18 @@ class SceneAnalysis:
     timings: dict[str, float] = field(default_factory=dict)
     occlusions: list[tuple[int, int, str]] = field(default_factory=list)
 
+    def __repr__(self) -> str:
+        """A summary a person reads: the objects, the plan, the size and the time."""
+        h, w = self.labels.shape
+        objs = ", ".join(f"{o.id}: {o.label} {o.posterior:.2f}" for o in self.objects)
+        secs = self.timings.get("total")
+        when = f", {secs:.2f} s" if secs is not None else ""
+        return (
+            f"SceneAnalysis({w}x{h} pixels, {len(self.objects)} objects [{objs}], "
+            f"target={self.target!r}, plan={self.plan.get('action')} object "
+            f"{self.plan.get('object')}{when})"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict: ``{"objects": [...], "plan": {...}, "target": ...}``.
 

@@ -48,6 +48,14 @@ IMAGE_SUFFIXES = (".png", ".gif", ".bmp", ".pgm", ".ppm", ".pbm", ".tif", ".tiff
 _NAME = re.compile(r"^(?P<label>.+?)[-_ ]0*(?P<index>\d+)$")
 
 
+#: stems that cameras and phones give their pictures (IMG_0001, DSC01234, PXL_20240101_...,
+#: DCIM, GOPR0001, Screenshot 12): a "class" parsed from them is not a class
+_CAMERA_NAME = re.compile(
+    r"^(img|dsc|dscn|dscf|dcim|pxl|gopr|gp|mvimg|vid|photo|image|screenshot|scan|frame|p)$",
+    re.IGNORECASE,
+)
+
+
 def parse_name(stem: str) -> tuple[str, int] | None:
     """Split an MPEG-7 style file stem ``<class>-<k>`` into (class, k); None if no match."""
     m = _NAME.match(stem)
@@ -223,6 +231,14 @@ def load_shapes(
     if not entries:
         raise InvalidInputError(
             f"{root} holds no labelled silhouette images (<class>-<k>.png or class folders)"
+        )
+    camera = sorted({e[0] for e in entries if _CAMERA_NAME.match(e[0])})
+    if camera:
+        example = next(e[2].name for e in entries if e[0] == camera[0])
+        raise InvalidInputError(
+            f"{root}: files like {example} are named as a camera names its pictures, so "
+            f"{', '.join(map(repr, camera))} would become a class; name the files "
+            "<class>-<k>.png or put each class in its own folder"
         )
     from tqdm.auto import tqdm
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 
 from ..errors import ShapeGraspError
@@ -42,7 +43,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return COMMANDS[args.command](args)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            status = COMMANDS[args.command](args)
+        for w in caught:  # one line each, like the errors
+            print(f"shapegrasp {args.command}: warning: {w.message}", file=sys.stderr)
+        return status
     except (ShapeGraspError, OSError) as exc:  # bad input, or a file that cannot be used
         print(f"shapegrasp {args.command}: error: {exc}", file=sys.stderr)
         return 2

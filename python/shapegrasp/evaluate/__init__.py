@@ -120,6 +120,11 @@ def cross_validate(
     if len(contours) != len(labels):
         raise InvalidInputError(f"got {len(contours)} contours but {len(labels)} labels")
     lab = [str(x) for x in labels]
+    if len(set(lab)) < 2:
+        raise InvalidInputError(
+            f"cross-validation needs at least 2 classes, got {len(set(lab))}: the accuracy of "
+            "a one-class library is 100 % by construction"
+        )
     names = sorted(set(lab))
     fold_of = stratified_folds(lab, folds, rng=rng)
     ShapeLibrary(**library_params)  # bad parameters fail here, before any work is sent

@@ -13,6 +13,7 @@ boundary. The posteriors' temperatures are calibrated on the training data
 from __future__ import annotations
 
 import inspect
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -337,6 +338,13 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         for c, idx in zip(classes, groups, strict=True):
             if len(idx) < 2:
                 raise InvalidInputError(f"class {c!r} has {len(idx)} contour; at least 2 needed")
+        if len(classes) == 1:
+            warnings.warn(
+                f"a one-class library ({classes[0]!r}) gives every shape that class with "
+                "posterior 1: there is nothing to compare it with",
+                UserWarning,
+                stacklevel=2,
+            )
         extra: dict[str, Any] = {}
         if self.tune:
             best, table = self._select(contours, labels)

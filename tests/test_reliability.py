@@ -291,10 +291,13 @@ def _entries(lib, model):
         "ShapeModel.mode(i)": lambda g: model.mode(g, 1.0),
         "ShapeModel.mode(t)": lambda g: model.mode(0, g),
         "ShapeModel.mode(size)": lambda g: model.mode(0, 1.0, size=g),
-        "ShapeLibrary.fit(contours)": lambda g: ShapeLibrary(n_points=16).fit(g, ["a"] * 4),
-        "ShapeLibrary.fit(labels)": lambda g: ShapeLibrary(n_points=16).fit([GOOD] * 4, g),
+        "ShapeLibrary.fit(contours)": lambda g: ShapeLibrary(n_points=16).fit(g, ["a", "b"] * 2),
+        # garbage labels may well make one class: its warning is not what is tested here
+        "ShapeLibrary.fit(labels)": lambda g: _no_warnings(
+            lambda: ShapeLibrary(n_points=16).fit([GOOD] * 4, g)
+        ),
         "ShapeLibrary.fit([..., g])": lambda g: ShapeLibrary(n_points=16).fit(
-            [GOOD, GOOD * 2, g], ["a", "a", "a"]
+            [GOOD, GOOD * 2, g, GOOD * 3], ["a", "a", "b", "b"]
         ),
         "ShapeLibrary.predict": lib.predict,
         "ShapeLibrary.predict([g])": lambda g: lib.predict([g]),
@@ -352,6 +355,14 @@ CLASSIC_GARBAGE = {
     "set": {1, 2},
     "generator": None,  # replaced per call (generators are single-use)
 }
+
+
+def _no_warnings(fn):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return fn()
 
 
 @pytest.mark.parametrize("entry", _ENTRY_NAMES)
@@ -1048,7 +1059,13 @@ def test_interrupted_scene_save_keeps_old_files(tmp_path, monkeypatch):
 
 def _one_error_line(capsys, status, code=2):
     err = capsys.readouterr().err
-    lines = err.strip().splitlines()
+    # progress of the steps before the error is reported as "shapegrasp: <step> ..." lines
+    progress = [
+        ln
+        for ln in err.strip().splitlines()
+        if ln.startswith("shapegrasp: ") and (ln.endswith(" ...") or " done in " in ln)
+    ]
+    lines = [ln for ln in err.strip().splitlines() if ln not in progress]
     assert status == code, err
     assert len(lines) == 1, err
     assert "Traceback" not in err
@@ -1060,7 +1077,7 @@ def _one_error_line(capsys, status, code=2):
     [
         (["nonsense"], "invalid choice"),
         (["train"], "required"),
-        (["train", "{data}", "-o", "{tmp}/l.npz", "--points", "many"], "invalid int"),
+        (["train", "{data}", "-o", "{tmp}/l.npz", "--points", "many"], "whole number"),
         (["train", "{data}", "-o", "{tmp}/l.npz", "--points", "3"], "n_points must be >= 8"),
         (["train", "{data}", "-o", "{tmp}/l.npz", "--points", "10000000000"], "n_points must"),
         (["train", "{data}", "-o", "{tmp}/l.npz", "--components", "-1"], "n_components"),

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._scenes import Scene, load_scene, make_scene, make_scenes, segment_observation
+from ._progress import progress_bar
 from ._validate import as_array, as_path
 from .contour import MAX_PIXELS, contour_from_mask
 from .errors import InvalidImageError, InvalidInputError, MissingFileError
@@ -240,18 +241,18 @@ def load_shapes(
             f"{', '.join(map(repr, camera))} would become a class; name the files "
             "<class>-<k>.png or put each class in its own folder"
         )
-    from tqdm.auto import tqdm
-
     contours, labels = [], []
-    for label, _, f in tqdm(entries, desc="read", unit="img", disable=not progress, leave=False):
-        try:
-            contours.append(
-                contour_from_mask(read_mask(f, max_pixels=max_pixels), cut_width=cut_width)
-            )
-        except InvalidImageError as exc:
-            msg = str(exc)
-            raise InvalidImageError(msg if str(f) in msg else f"{f}: {msg}") from None
-        labels.append(label)
+    with progress_bar(progress, total=len(entries), desc="read", unit="image") as bar:
+        for label, _, f in entries:
+            try:
+                contours.append(
+                    contour_from_mask(read_mask(f, max_pixels=max_pixels), cut_width=cut_width)
+                )
+            except InvalidImageError as exc:
+                msg = str(exc)
+                raise InvalidImageError(msg if str(f) in msg else f"{f}: {msg}") from None
+            labels.append(label)
+            bar.update(1)
     return contours, labels
 
 

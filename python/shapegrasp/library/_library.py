@@ -338,13 +338,6 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         for c, idx in zip(classes, groups, strict=True):
             if len(idx) < 2:
                 raise InvalidInputError(f"class {c!r} has {len(idx)} contour; at least 2 needed")
-        if len(classes) == 1:
-            warnings.warn(
-                f"a one-class library ({classes[0]!r}) gives every shape that class with "
-                "posterior 1: there is nothing to compare it with",
-                UserWarning,
-                stacklevel=2,
-            )
         extra: dict[str, Any] = {}
         if self.tune:
             best, table = self._select(contours, labels)
@@ -353,6 +346,13 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             extra["tuning"] = table
         self._classes = classes
         self.models_ = _fit_models(contours, classes, groups, self.params, progress, client)
+        if len(classes) == 1:
+            warnings.warn(
+                f"a one-class library ({classes[0]!r}) gives every shape that class with "
+                "posterior 1: there is nothing to compare it with",
+                UserWarning,
+                stacklevel=2,
+            )
         if self.temperature == "auto" or self.partial_temperature == "auto":
             full_t, partial_t = calibrate_temperature(
                 ShapeLibrary,

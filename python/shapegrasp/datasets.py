@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._scenes import Scene, load_scene, make_scene, make_scenes, segment_observation
 from ._progress import progress_bar
+from ._scenes import Scene, load_scene, make_scene, make_scenes, segment_observation
 from ._validate import as_array, as_path
 from .contour import MAX_PIXELS, contour_from_mask
 from .errors import InvalidImageError, InvalidInputError, MissingFileError

@@ -139,9 +139,10 @@ def _refuse_one_contour(observations: Any, name: str) -> None:
     """A lone (N, 2) contour where a sequence of observations is expected: say how to fix it."""
     arr = observations if isinstance(observations, np.ndarray) else None
     if arr is None and isinstance(observations, (list, tuple)) and observations:
-        first = observations[0]
-        if not isinstance(first, np.ndarray) and np.ndim(first) == 1 and len(first) == 2:
-            arr = np.asarray(observations, dtype=object)
+        try:  # a list of (x, y) pairs is one contour too
+            arr = np.asarray(observations, dtype=np.float64)
+        except (TypeError, ValueError):  # ragged or not numbers: a sequence of observations
+            return
     if arr is not None and arr.ndim == 2 and arr.shape[-1] == 2 and arr.dtype != object:
         raise InvalidInputError(
             f"{name} must be a sequence of observations, got one ({len(arr)}, 2) contour; "

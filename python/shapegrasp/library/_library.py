@@ -138,12 +138,22 @@ def complete_with_library(
 def _refuse_one_contour(observations: Any, name: str) -> None:
     """A lone (N, 2) contour where a sequence of observations is expected: say how to fix it."""
     arr = observations if isinstance(observations, np.ndarray) else None
-    if arr is None and isinstance(observations, (list, tuple)) and observations:
-        try:  # a list of (x, y) pairs is one contour too
-            arr = np.asarray(observations, dtype=np.float64)
-        except (TypeError, ValueError):  # ragged or not numbers: a sequence of observations
-            return
-    if arr is not None and arr.ndim == 2 and arr.shape[-1] == 2 and arr.dtype != object:
+    if arr is None and isinstance(observations, (list, tuple)) and len(observations) >= 3:
+        # a list of (x, y) pairs of plain numbers is one contour too
+        head = observations[:3]
+        if all(
+            isinstance(p, (list, tuple))
+            and len(p) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
+            for p in head
+        ):
+            arr = np.zeros((len(observations), 2))
+    if (
+        arr is not None
+        and arr.ndim == 2
+        and arr.shape[-1] == 2
+        and (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer))
+    ):
         raise InvalidInputError(
             f"{name} must be a sequence of observations, got one ({len(arr)}, 2) contour; "
             f"wrap it in a list: [contour]"

@@ -1,9 +1,9 @@
 """Robot retrieval benchmark: grasps needed to retrieve a buried toy (paper §VII).
 
 Trains a shape library on the bundled toys (``load_toys()``), draws seeded random piles
-(``shapegrasp._simulation.make_pile``: 3-6 toys, the desired class under at least one other
+(``shapegrasp.synthetic.make_pile``: 3-6 toys, the desired class under at least one other
 toy with 10-50 % of its boundary hidden) and runs the retrieval loop of
-``shapegrasp._simulation.retrieval_simulation`` on the same piles with
+``shapegrasp.evaluate.retrieval_simulation`` on the same piles with
 
 * the naive strategy (remove everything above the target using the true depth order, then
   grasp the fully visible target),
@@ -53,7 +53,7 @@ def _library() -> ShapeLibrary:
 
 
 def _run(name: str, piles: int, seed: int, max_steps: int, analyze_options: dict) -> dict:
-    from shapegrasp._simulation import retrieval_simulation
+    from shapegrasp.evaluate import retrieval_simulation
 
     lib = _library()  # cheap (< 1 s); avoids pickling the library into the workers
     partial = RESULTS / f".partial-{name.split()[0]}-{'-'.join(name.split()[1:])}.jsonl"

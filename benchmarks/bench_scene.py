@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 from skimage.measure import label as connected
 
-from shapegrasp._piles import make_pile
 from shapegrasp.datasets import load_shapes
 from shapegrasp.model import ShapeLibrary
 from shapegrasp.scene import analyze_scene
+from shapegrasp.synthetic import pile_from_contours as make_pile
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mpeg7"
 STAGES = ("segmentation", "contours", "library", "grasps", "total")

@@ -1026,7 +1026,7 @@ def test_interrupted_scene_save_keeps_old_files(tmp_path, monkeypatch):
     def interrupted(tmp):
         raise KeyboardInterrupt
 
-    import shapegrasp._scenes as scenes_mod
+    import shapegrasp.synthetic.scenes as scenes_mod
 
     real = scenes_mod.atomic_write
 

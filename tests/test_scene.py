@@ -9,7 +9,6 @@ import pytest
 from PIL import Image
 from skimage.measure import label as connected
 
-from shapegrasp._piles import make_pile
 from shapegrasp.cli import main
 from shapegrasp.contour import contour_from_mask
 from shapegrasp.datasets import load_toys, read_image, read_mask, toys_path
@@ -29,6 +28,7 @@ from shapegrasp.scene import (
     boundary_neighbours,
     segment_image,
 )
+from shapegrasp.synthetic import pile_from_contours as make_pile
 
 
 def toy(stem: str) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Tests of the occlusion benchmark scenes (shapegrasp._scenes)."""
+"""Tests of the occlusion benchmark scenes (shapegrasp.synthetic: scenes, occlusion)."""
 
 from __future__ import annotations
 
@@ -12,14 +12,6 @@ from matplotlib.path import Path as MplPath
 from skimage.draw import polygon as draw_polygon
 
 from conftest import star
-from shapegrasp._scenes import (
-    Scene,
-    _fill,
-    load_scene,
-    make_scene,
-    make_scenes,
-    segment_observation,
-)
 from shapegrasp.contour import cumulative_arc_length
 from shapegrasp.errors import (
     InputTypeError,
@@ -28,6 +20,14 @@ from shapegrasp.errors import (
     InvalidInputError,
     ShapeGraspError,
 )
+from shapegrasp.synthetic import (
+    Scene,
+    load_scene,
+    make_scene,
+    make_scenes,
+    segment_observation,
+)
+from shapegrasp.synthetic.render import fill_polygon as _fill
 
 
 def disc(n: int = 200, r: float = 30.0) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Tests of shapegrasp._simulation: rendered piles of toys and the robot retrieval loop.
+"""Tests of the robot retrieval study (shapegrasp.evaluate.simulation) and its piles of toys.
 
 The loop is tested with stub policies that know the truth (a perfect policy, an oracle that
 removes the blockers first, a policy whose grasps are never force-closed, one that grasps the
@@ -14,16 +14,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from shapegrasp._simulation import (
-    BACKGROUND,
-    PALETTE,
-    Pile,
-    check_grasp,
-    make_pile,
-    retrieval_simulation,
-)
 from shapegrasp.errors import InputTypeError, InvalidInputError
+from shapegrasp.evaluate.simulation import check_grasp, retrieval_simulation
 from shapegrasp.grasp import plan_grasps
+from shapegrasp.synthetic import BACKGROUND, PALETTE, Pile, make_pile
 
 SIZE = (160, 160)
 
@@ -90,7 +84,7 @@ def test_labels_follow_depth_order():
     d = np.where(masks, depth[:, None, None], np.iinfo(np.int64).max)
     expected = np.where(masks.any(axis=0), np.argmin(d, axis=0) + 1, 0)
     np.testing.assert_array_equal(lab, expected)
-    np.testing.assert_array_equal(pile.labels(), expected)
+    np.testing.assert_array_equal(pile.labels, expected)
 
 
 def test_render_colours_are_flat_and_distinct():
@@ -125,7 +119,7 @@ def test_remove():
     assert sorted(o["depth"] for o in smaller.objects) == [0, 1, 2]
     assert [o["label"] for o in smaller.objects] == ["mug", "banana", "fish"]
     assert smaller.target == "banana"
-    lab = smaller.labels()
+    lab = smaller.labels
     assert not np.any(lab == 4)
     # the hammer's pixels outside the mug are table now
     hammer = pile.objects[k]["mask"]
@@ -291,7 +285,7 @@ def test_perfect_policy_on_rendered_images():
 
     def analyze(image, library, **kw):
         seen.append(image.shape)
-        return inner(piles[0].labels(), library, **kw)
+        return inner(piles[0].labels, library, **kw)
 
     res = retrieval_simulation(None, piles=piles, analyze=analyze)
     assert seen == [(320, 320, 3)]

@@ -1,4 +1,4 @@
-"""Tests of the procedural toy silhouettes (shapegrasp._toys) and the bundled PNG files."""
+"""Tests of the procedural toy silhouettes (shapegrasp.synthetic.toys) and the bundled PNG files."""
 
 from __future__ import annotations
 
@@ -27,11 +27,11 @@ def _is_ours(name: str) -> bool:
 
 @pytest.fixture(scope="module")
 def toymod() -> types.ModuleType:
-    """shapegrasp._toys, imported normally or, if the package cannot be imported (not on
+    """shapegrasp.synthetic.toys, imported normally or, if the package cannot be imported (not on
     the path, or its __init__ needs the unbuilt compiled core), loaded from the source tree
     under a bare package object that is removed from sys.modules again afterwards."""
     try:
-        return importlib.import_module("shapegrasp._toys")
+        return importlib.import_module("shapegrasp.synthetic.toys")
     except ImportError:
         pass
     saved = {k: v for k, v in sys.modules.items() if _is_ours(k)}
@@ -41,7 +41,7 @@ def toymod() -> types.ModuleType:
     pkg.__path__ = [str(PKG_DIR)]
     sys.modules["shapegrasp"] = pkg
     try:
-        return importlib.import_module("shapegrasp._toys")
+        return importlib.import_module("shapegrasp.synthetic.toys")
     finally:
         for k in [k for k in sys.modules if _is_ours(k)]:
             del sys.modules[k]

@@ -41,9 +41,9 @@ SEED = 7
 def render() -> tuple[np.ndarray, np.ndarray]:
     """The picture (H, W, 3) uint8 and its label image (H, W) uint8."""
     sys.path.insert(0, str(ROOT / "python"))
-    from shapegrasp._piles import make_pile
     from shapegrasp.contour import contour_from_mask
     from shapegrasp.datasets import read_mask, toys_path
+    from shapegrasp.synthetic import pile_from_contours as make_pile
 
     contours = [contour_from_mask(read_mask(toys_path() / f"{stem}.png")) for stem, _, _ in OBJECTS]
     pile = make_pile(

@@ -5,7 +5,7 @@ Usage (from anywhere; the repository layout is found from this file's location):
     python3 tools/make_toy_data.py            # (re)write the PNG files
     python3 tools/make_toy_data.py --check    # only verify that the files are up to date
 
-The files are ``<class>-<k>.png`` for every class of ``shapegrasp._toys.TOY_CLASSES`` and
+The files are ``<class>-<k>.png`` for every class of ``shapegrasp.synthetic.toys.TOY_CLASSES`` and
 k = 1..12 (MPEG-7 naming, not zero-padded): 8-bit greyscale, 128 x 128, 0 = background,
 255 = object. They are ``toy_dataset(12, rng=2026, size=128)`` in order, so re-running the
 script reproduces them byte for byte. Needs only numpy, scipy, scikit-image and pillow; the
@@ -30,10 +30,10 @@ OUT_DIR = PKG_DIR / "data" / "toys"
 
 
 def load_toys() -> types.ModuleType:
-    """Import shapegrasp._toys from this checkout, without needing the compiled core."""
+    """Import shapegrasp.synthetic.toys from this checkout, without needing the compiled core."""
     sys.path.insert(0, str(PKG_DIR.parent))
     try:
-        return importlib.import_module("shapegrasp._toys")
+        return importlib.import_module("shapegrasp.synthetic.toys")
     except ImportError:
         # the package __init__ may import the (unbuilt) Rust extension: load the pure
         # Python submodules under a bare package object instead
@@ -42,7 +42,7 @@ def load_toys() -> types.ModuleType:
         pkg = types.ModuleType("shapegrasp")
         pkg.__path__ = [str(PKG_DIR)]
         sys.modules["shapegrasp"] = pkg
-        return importlib.import_module("shapegrasp._toys")
+        return importlib.import_module("shapegrasp.synthetic.toys")
 
 
 def png_bytes(mask: np.ndarray) -> bytes:

@@ -9,7 +9,7 @@ detected: the background is the value that covers most of the image border. The 
 image is padded before tracing (517 MPEG-7 shapes touch the border).
 
 The bundled ``toys`` set (:func:`load_toys`) is made by shapegrasp's own generator
-(:mod:`shapegrasp._toys`), so it can ship with the package.
+(:mod:`shapegrasp.synthetic.toys`), so it can ship with the package.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._scenes import Scene, load_scene, make_scene, make_scenes, segment_observation
 from ._validate import as_array, as_path
 from .contour import MAX_PIXELS, contour_from_mask
 from .errors import InvalidImageError, InvalidInputError, MissingFileError
+from .synthetic import Scene, load_scene, make_scene, make_scenes, segment_observation
 
 __all__ = [
     "IMAGE_SUFFIXES",

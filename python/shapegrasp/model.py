@@ -578,9 +578,9 @@ def _partial_scores(
     occluders at one of ``_PARTIAL_FRACTIONS``; an observation whose true class the
     prefilter dropped says nothing about the temperature and is left out.
     """
-    from ._scenes import make_scene
     from .complete import _score, complete_with_library
     from .errors import ShapeGraspError
+    from .synthetic import make_scene
 
     gen = np.random.default_rng(seed)
     by_class: dict[str, list[int]] = {}

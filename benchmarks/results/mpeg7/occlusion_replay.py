@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from shapegrasp._scenes import make_scene
 from shapegrasp.complete import _score
 from shapegrasp.datasets import load_shapes
 from shapegrasp.evaluate import stratified_folds
 from shapegrasp.model import ShapeLibrary
+from shapegrasp.synthetic import make_scene
 
 
 def _scenes(args: argparse.Namespace) -> tuple[list[dict], np.ndarray, list, list[str]]:

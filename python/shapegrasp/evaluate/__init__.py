@@ -17,9 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._executor import map_blocks, resolve
-from .._simulation import Pile, make_pile, retrieval_simulation
 from .._validate import check_positive_int
 from ..errors import InvalidInputError
+from ..synthetic import Pile, make_pile
+from .simulation import retrieval_simulation
 
 __all__ = [
     "stratified_folds",
@@ -310,9 +311,9 @@ def occlusion_benchmark(
     """
     from tqdm.auto import tqdm
 
-    from .._scenes import make_scene
     from ..contour import signed_area
     from ..model import ShapeLibrary
+    from ..synthetic import make_scene
 
     lab = [str(x) for x in labels]
     names = sorted(set(lab))

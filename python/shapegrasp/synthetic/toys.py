@@ -15,11 +15,12 @@ y up) as an ordered list of filled polygons that are added to or cut from the si
 polygons). The vertices are then mapped into the image by a random similarity transform
 (rotation in [0, 2*pi), scale +-15 % about a nominal size, small translation) followed by a
 low-frequency random displacement field, and the polygons are rasterised with
-:func:`skimage.draw.polygon`. No reflection is applied. Each mask is checked to be one
-8-connected component, to keep a margin of at least 4 pixels to the image border and to
-have a foreground fraction within [``MIN_FRACTION``, ``MAX_FRACTION``] (after dropping
-rasterisation crumbs of a few stray pixels and filling pinholes); a draw that fails is
-discarded and redrawn from the same generator, so results stay deterministic.
+:func:`shapegrasp.contour.polygon_mask` (the pixels of :func:`skimage.draw.polygon`).
+No reflection is applied. Each mask is checked to be one 8-connected component, to keep a
+margin of at least 4 pixels to the image border and to have a foreground fraction within
+[``MIN_FRACTION``, ``MAX_FRACTION``] (after dropping rasterisation crumbs of a few stray
+pixels and filling pinholes); a draw that fails is discarded and redrawn from the same
+generator, so results stay deterministic.
 
 The bundled PNG files in ``shapegrasp/data/toys/`` are written by ``tools/make_toy_data.py``
 with :func:`toy_dataset` and the seed :data:`BUNDLED_SEED`.
@@ -33,11 +34,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull
-from skimage.draw import polygon as _draw_polygon
 from skimage.measure import label as _label
 
-from ._validate import check_positive_int
-from .errors import InvalidInputError
+from .._validate import check_positive_int
+from ..contour import polygon_mask
+from ..errors import InvalidInputError
 
 __all__ = [
     "TOY_CLASSES",
@@ -500,8 +501,7 @@ def _warp_field(rng: np.random.Generator, size: int) -> Callable[[Polygon], Poly
 def _rasterise(ops: Ops, size: int) -> NDArray[np.bool_]:
     mask = np.zeros((size, size), dtype=bool)
     for add, pts in ops:
-        rr, cc = _draw_polygon(pts[:, 1], pts[:, 0], shape=mask.shape)
-        mask[rr, cc] = add
+        mask[polygon_mask(pts, mask.shape)] = add
     return mask
 
 

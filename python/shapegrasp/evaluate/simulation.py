@@ -7,12 +7,11 @@ model-based robot classifies and completes the partly hidden contours and grasps
 object at once when it can (3 grasps down to 1 on the two examples; 33 of 35 grasps executed
 on the 20 piles). This module re-creates that experiment synthetically, with the truth known:
 
-* :class:`Pile` is a stack of toy silhouettes (from :func:`shapegrasp._toys.toy_mask`) in an
-  image, each with a flat colour and a depth rank; :meth:`Pile.render` draws it back to front
-  on a textured background with blur and sensor noise and returns the ground-truth label image
-  of the top-most object at each pixel.
-* :func:`make_pile` places random toys with overlaps (every object stays at least 40 %
-  visible) and, by default, buries the desired class under at least one other object.
+* the piles are :class:`shapegrasp.synthetic.Pile` objects drawn by
+  :func:`shapegrasp.synthetic.make_pile`: random toys with overlaps (every object stays at
+  least 40 % visible), the desired class buried under at least one other object by default;
+  :meth:`~shapegrasp.synthetic.Pile.render` draws a pile as a photograph of a wood table
+  and returns the ground-truth label image of the top-most object at each pixel;
 * :func:`retrieval_simulation` runs the robot loop on seeded piles: render, analyse the
   image with :func:`shapegrasp.scene.analyze_scene` (segmentation, classification, completion,
   grasp planning and the grasp-or-remove decision of §VI), execute the plan on the *true*
@@ -38,95 +37,27 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage as ndi
 
-from ._toys import TOY_CLASSES, toy_mask
-from ._validate import check_positive_int, check_real
-from .contour import arc_length, contour_from_mask, resample
-from .errors import InputTypeError, InvalidInputError, ShapeGraspError
-from .grasp import Grasp, _default_window, _normals, is_force_closure, plan_grasps
+from .._validate import check_positive_int, check_real
+from ..errors import InputTypeError, InvalidInputError, ShapeGraspError
+from ..grasp import Grasp, _default_window, _normals, is_force_closure, plan_grasps
+from ..synthetic import Pile, make_pile
 
-__all__ = [
-    "Pile",
-    "make_pile",
-    "retrieval_simulation",
-    "true_contour",
-    "check_grasp",
-    "PALETTE",
-    "BACKGROUND",
-]
-
-#: Flat object colours (RGB), saturated and far from each other and from :data:`BACKGROUND`.
-PALETTE: tuple[tuple[int, int, int], ...] = (
-    (205, 35, 35),  # red
-    (35, 150, 60),  # green
-    (40, 70, 205),  # blue
-    (235, 205, 30),  # yellow
-    (145, 50, 175),  # purple
-    (30, 185, 200),  # cyan
-    (225, 60, 160),  # magenta
-    (245, 130, 20),  # orange
-    (25, 25, 30),  # black
-    (120, 200, 40),  # lime
-)
-#: Mean colour (RGB) of the table: a light, low-contrast wood grain is drawn around it.
-BACKGROUND: tuple[int, int, int] = (200, 190, 172)
+__all__ = ["retrieval_simulation", "check_grasp", "STRATEGIES"]
 
 #: Strategies of :func:`retrieval_simulation`.
 STRATEGIES: tuple[str, ...] = ("model", "naive")
 
-_GRAIN_AMPLITUDE = 7.0  # peak amplitude of the wood grain, grey levels
-_BLOTCH_AMPLITUDE = 4.0  # standard deviation of the low-frequency background blotches
-_CONTOUR_SPACING = 2.0  # pixels between the points of a resampled true contour
 _SAME_GRASP = 3.0  # pixels: two contact pairs closer than this are the same grasp
 
 
 # --------------------------------------------------------------------------------------------
-# Ground-truth geometry helpers
+# Executing a grasp on the true shape
 # --------------------------------------------------------------------------------------------
-
-
-def true_contour(mask: ArrayLike) -> NDArray[np.float64]:
-    """Full outer contour of an object mask, resampled to about 2 px spacing.
-
-    Parameters
-    ----------
-    mask : (H, W) array_like of bool
-        The object's silhouette in image coordinates.
-
-    Returns
-    -------
-    (N, 2) ndarray of float64
-        Closed contour (x, y), positive orientation, evenly spaced by arc length, with
-        ``N = clip(round(perimeter / 2), 100, 800)``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> m = np.zeros((60, 60), bool); m[10:50, 20:40] = True
-    >>> true_contour(m).shape
-    (100, 2)
-    """
-    c = contour_from_mask(mask)
-    n = int(np.clip(round(arc_length(c) / _CONTOUR_SPACING), 100, 800))
-    return resample(c, n)
-
-
-def _touches(mask: NDArray[np.bool_], pts: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """True where `mask` covers one of the (up to 4) pixels around each sub-pixel point."""
-    h, w = mask.shape
-    out = np.zeros(len(pts), dtype=bool)
-    for fx in (np.floor, np.ceil):
-        for fy in (np.floor, np.ceil):
-            x = np.clip(fx(pts[:, 0]).astype(np.intp), 0, w - 1)
-            y = np.clip(fy(pts[:, 1]).astype(np.intp), 0, h - 1)
-            out |= mask[y, x]
-    return out
 
 
 def check_grasp(
@@ -143,7 +74,7 @@ def check_grasp(
     contacts : (2, 2) array_like
         Planned finger points (x, y).
     contour : (N, 2) array_like
-        The object's true closed contour (e.g. from :func:`true_contour`), densely sampled.
+        The object's true closed contour (e.g. from :func:`~shapegrasp.synthetic.true_contour`).
     friction : float
         Coulomb friction coefficient (>= 0).
     normal_window : int, optional
@@ -192,462 +123,6 @@ def check_grasp(
     if not np.all(np.isfinite(nq)) or idx[0] == idx[1]:
         return False, snap, idx
     return bool(is_force_closure(q, nq, mu)), snap, idx
-
-
-# --------------------------------------------------------------------------------------------
-# The pile
-# --------------------------------------------------------------------------------------------
-
-
-def _as_size(size: Any) -> tuple[int, int]:
-    if isinstance(size, (int, np.integer)):
-        size = (int(size), int(size))
-    try:
-        h, w = (int(s) for s in size)
-    except (TypeError, ValueError):
-        raise InputTypeError(f"size must be an int or a pair (H, W), got {size!r}") from None
-    if h < 64 or w < 64:
-        raise InvalidInputError(f"size must be at least 64 x 64 pixels, got {(h, w)}")
-    return h, w
-
-
-@dataclass(frozen=True, eq=False)
-class Pile:
-    """A pile of flat objects seen from above, with its ground truth.
-
-    Parameters
-    ----------
-    objects : list of dict
-        One dict per object with keys ``"label"`` (str, the object class), ``"mask"``
-        ((H, W) bool, the object's full silhouette in image coordinates), ``"colour"``
-        ((r, g, b) ints in 0..255) and ``"depth"`` (int rank, 0 = top-most; ranks are
-        distinct). An optional ``"id"`` (int) names the object across :meth:`remove`
-        (default: its position in the list). The dicts are copied; masks become read-only.
-    size : (int, int)
-        Image size (H, W) in pixels.
-    target : str, optional
-        The class the robot is asked to retrieve (informational; used by
-        :func:`retrieval_simulation`).
-
-    Notes
-    -----
-    The ground-truth label of a pixel is ``index + 1`` of the top-most object covering it
-    (index = position in `objects`), 0 for the table.
-    """
-
-    objects: list[dict[str, Any]]
-    size: tuple[int, int]
-    target: str | None = None
-    _cache: dict[Any, Any] = field(default_factory=dict, init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        size = _as_size(self.size)
-        objs: list[dict[str, Any]] = []
-        for k, o in enumerate(self.objects):
-            if not isinstance(o, Mapping):
-                raise InputTypeError(f"objects[{k}] must be a dict, got {type(o).__name__}")
-            missing = {"label", "mask", "colour", "depth"} - set(o)
-            if missing:
-                raise InvalidInputError(f"objects[{k}] lacks the keys {sorted(missing)}")
-            mask = np.array(o["mask"], dtype=bool, copy=True)
-            if mask.shape != size:
-                raise InvalidInputError(
-                    f"objects[{k}]['mask'] has shape {mask.shape}, expected {size}"
-                )
-            if not mask.any():
-                raise InvalidInputError(f"objects[{k}]['mask'] is empty")
-            mask.setflags(write=False)
-            colour = tuple(int(c) for c in o["colour"])
-            if len(colour) != 3 or not all(0 <= c <= 255 for c in colour):
-                raise InvalidInputError(f"objects[{k}]['colour'] must be 3 ints in 0..255")
-            d = dict(o)
-            d.update(
-                label=str(o["label"]),
-                mask=mask,
-                colour=colour,
-                depth=int(o["depth"]),
-                id=int(o.get("id", k)),
-            )
-            objs.append(d)
-        depths = [o["depth"] for o in objs]
-        if len(set(depths)) != len(depths):
-            raise InvalidInputError(f"object depth ranks must be distinct, got {depths}")
-        ids = [o["id"] for o in objs]
-        if len(set(ids)) != len(ids):
-            raise InvalidInputError(f"object ids must be distinct, got {ids}")
-        object.__setattr__(self, "objects", objs)
-        object.__setattr__(self, "size", size)
-        if self.target is not None:
-            object.__setattr__(self, "target", str(self.target))
-
-    def __len__(self) -> int:
-        return len(self.objects)
-
-    def __repr__(self) -> str:
-        top = [self.objects[i]["label"] for i in self.order()]
-        return f"Pile(size={self.size}, target={self.target!r}, objects top-first={top})"
-
-    # -- structure ---------------------------------------------------------------------------
-
-    def order(self) -> list[int]:
-        """Object indices from the top-most to the bottom-most."""
-        return sorted(range(len(self.objects)), key=lambda i: self.objects[i]["depth"])
-
-    def index_of(self, object_id: int) -> int:
-        """Position in :attr:`objects` of the object with the given ``"id"``.
-
-        Raises
-        ------
-        KeyError
-            If no object has that id.
-        """
-        for i, o in enumerate(self.objects):
-            if o["id"] == object_id:
-                return i
-        raise KeyError(object_id)
-
-    def find(self, label: str) -> list[int]:
-        """Indices of the objects of class `label`, top-most first."""
-        return [i for i in self.order() if self.objects[i]["label"] == label]
-
-    @property
-    def target_index(self) -> int | None:
-        """Index of the top-most object of the :attr:`target` class (None if absent)."""
-        if self.target is None:
-            return None
-        found = self.find(self.target)
-        return found[0] if found else None
-
-    def _check_index(self, index: int) -> int:
-        if not isinstance(index, (int, np.integer)) or isinstance(index, bool):
-            raise InputTypeError(f"index must be an int, got {type(index).__name__}")
-        if not 0 <= int(index) < len(self.objects):
-            raise InvalidInputError(f"index {index} out of range for {len(self.objects)} objects")
-        return int(index)
-
-    def above(self, index: int) -> list[int]:
-        """Objects that overlap object `index` and lie above it, top-most first."""
-        i = self._check_index(index)
-        mi, di = self.objects[i]["mask"], self.objects[i]["depth"]
-        return [
-            j
-            for j in self.order()
-            if self.objects[j]["depth"] < di and bool(np.any(self.objects[j]["mask"] & mi))
-        ]
-
-    def blocking(self, index: int) -> list[int]:
-        """Objects to remove before object `index` is fully visible, top-most first.
-
-        The objects above `index` that overlap it and, recursively, the objects above those
-        that overlap them: removing them top-most first, every object is fully visible when
-        its turn comes, and so is `index` at the end.
-        """
-        todo = list(self.above(index))
-        found: set[int] = set(todo)
-        while todo:
-            j = todo.pop()
-            for k in self.above(j):
-                if k not in found:
-                    found.add(k)
-                    todo.append(k)
-        return [j for j in self.order() if j in found]
-
-    def occluder_mask(self, index: int) -> NDArray[np.bool_]:
-        """Union of the masks of all objects above object `index`, (H, W) bool."""
-        i = self._check_index(index)
-        out = np.zeros(self.size, dtype=bool)
-        for o in self.objects:
-            if o["depth"] < self.objects[i]["depth"]:
-                out |= o["mask"]
-        return out
-
-    def labels(self) -> NDArray[np.int32]:
-        """Ground-truth label image (H, W) int32: top-most object index + 1, 0 background."""
-        if "labels" not in self._cache:
-            lab = np.zeros(self.size, dtype=np.int32)
-            for i in self.order()[::-1]:
-                lab[self.objects[i]["mask"]] = i + 1
-            lab.setflags(write=False)
-            self._cache["labels"] = lab
-        out: NDArray[np.int32] = self._cache["labels"]
-        return out.copy()
-
-    def visible_fraction(self, index: int) -> float:
-        """Fraction of object `index`'s area that no object above covers."""
-        i = self._check_index(index)
-        mask = self.objects[i]["mask"]
-        return float(np.count_nonzero(mask & ~self.occluder_mask(i)) / np.count_nonzero(mask))
-
-    def contour(self, index: int) -> NDArray[np.float64]:
-        """True full contour of object `index` (see :func:`true_contour`), read-only."""
-        i = self._check_index(index)
-        key = ("contour", self.objects[i]["id"])
-        if key not in self._cache:
-            c = true_contour(self.objects[i]["mask"])
-            c.setflags(write=False)
-            self._cache[key] = c
-        out: NDArray[np.float64] = self._cache[key]
-        return out
-
-    def hidden(self, index: int) -> NDArray[np.bool_]:
-        """Per point of :meth:`contour`, whether an object above covers the boundary there."""
-        i = self._check_index(index)
-        return _touches(self.occluder_mask(i), self.contour(i))
-
-    def hidden_fraction(self, index: int) -> float:
-        """Arc-length fraction of object `index`'s true boundary hidden by objects above."""
-        return float(np.mean(self.hidden(index)))  # the contour is evenly spaced
-
-    # -- changes and pictures ----------------------------------------------------------------
-
-    def remove(self, index: int) -> Pile:
-        """A new pile without object `index`.
-
-        The other objects keep their ids, masks and colours; depth ranks are renumbered
-        0, 1, ... in the same order, and the indices after `index` shift down by one.
-        """
-        i = self._check_index(index)
-        rest = [dict(o) for k, o in enumerate(self.objects) if k != i]
-        for rank, o in enumerate(sorted(rest, key=lambda o: o["depth"])):
-            o["depth"] = rank
-        pile = Pile(rest, self.size, self.target)
-        for key, value in self._cache.items():  # contours do not change
-            if isinstance(key, tuple) and key[1] != self.objects[i]["id"]:
-                pile._cache[key] = value
-        return pile
-
-    def render(
-        self, rng: Any = None, *, noise: float = 4.0, blur: float = 0.5
-    ) -> tuple[NDArray[np.uint8], NDArray[np.int32]]:
-        """Draw the pile as a colour photograph of the table, and its ground truth.
-
-        The table is a light, low-contrast wood grain with blotches; the objects are painted
-        back to front in their flat colours; the picture is blurred slightly
-        (:func:`scipy.ndimage.gaussian_filter`) and Gaussian sensor noise is added.
-
-        Parameters
-        ----------
-        rng : numpy.random.Generator or int or None
-            Source of the background texture and the noise; anything
-            :func:`numpy.random.default_rng` accepts. The same seed gives the same image.
-        noise : float, default 4.0
-            Standard deviation of the sensor noise, grey levels (>= 0).
-        blur : float, default 0.5
-            Standard deviation of the Gaussian blur, pixels (>= 0).
-
-        Returns
-        -------
-        image : (H, W, 3) ndarray of uint8
-            RGB image.
-        labels : (H, W) ndarray of int32
-            Ground truth, see :meth:`labels`.
-
-        Examples
-        --------
-        >>> pile = make_pile(0, n_objects=3)
-        >>> image, labels = pile.render(1)
-        >>> image.shape, image.dtype.name, sorted(set(labels.ravel().tolist()))
-        ((320, 320, 3), 'uint8', [0, 1, 2, 3])
-        """
-        noise = check_real(noise, "noise", minimum=0.0)
-        blur = check_real(blur, "blur", minimum=0.0)
-        gen = np.random.default_rng(rng)
-        h, w = self.size
-        img = _background(gen, h, w)
-        for i in self.order()[::-1]:
-            img[self.objects[i]["mask"]] = self.objects[i]["colour"]
-        if blur > 0:
-            img = ndi.gaussian_filter(img, sigma=(blur, blur, 0.0), mode="nearest")
-        if noise > 0:
-            img += gen.normal(0.0, noise, img.shape)
-        image = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-        return image, self.labels()
-
-
-def _background(gen: np.random.Generator, h: int, w: int) -> NDArray[np.float64]:
-    """Light wood-grain table texture (H, W, 3) float64 around :data:`BACKGROUND`."""
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
-    angle = gen.uniform(0.0, np.pi)
-    u = xx * np.cos(angle) + yy * np.sin(angle)
-    v = -xx * np.sin(angle) + yy * np.cos(angle)
-    freq = gen.uniform(0.10, 0.18)  # rad per pixel: stripes 35-60 px apart
-    wobble = gen.uniform(4.0, 10.0) * np.sin(v * gen.uniform(0.01, 0.03) + gen.uniform(0, 6.3))
-    grain = np.sin(freq * (u + wobble)) + 0.4 * np.sin(2.7 * freq * (u + 0.5 * wobble))
-    grain *= _GRAIN_AMPLITUDE / 1.4
-    blotch = ndi.gaussian_filter(gen.standard_normal((h, w)), sigma=12.0, mode="wrap")
-    blotch *= _BLOTCH_AMPLITUDE / max(float(blotch.std()), 1e-12)
-    shade = grain + blotch
-    base = np.asarray(BACKGROUND, dtype=np.float64)
-    tint = np.array([1.0, 0.9, 0.75])  # darker grain is browner
-    return base[None, None, :] + shade[..., None] * tint[None, None, :]
-
-
-def make_pile(
-    rng: Any = None,
-    *,
-    n_objects: int | tuple[int, int] = (3, 6),
-    size: int | tuple[int, int] = (320, 320),
-    classes: Sequence[str] = TOY_CLASSES,
-    target: str | None = None,
-    occlude_target: bool = True,
-    object_size: float = 0.4,
-    min_visible: float = 0.4,
-    hidden_range: tuple[float, float] = (0.1, 0.5),
-    max_tries: int = 400,
-) -> Pile:
-    """Draw a random pile of toys with overlaps, the desired class partly buried.
-
-    Silhouettes come from :func:`shapegrasp._toys.toy_mask` in a square box of side
-    ``object_size * min(H, W)`` (objects span about a third of the image). Each is placed at
-    a random position around the image centre, the depth order is a random permutation, and
-    the draw is accepted when every object overlaps another one, every object keeps at least
-    `min_visible` of its area in view and, if `occlude_target`, the target lies below at least
-    one overlapping object with a hidden fraction of its boundary within `hidden_range`.
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator or int or None
-        Source of randomness; the pile is deterministic given an int seed.
-    n_objects : int or (int, int), default (3, 6)
-        Number of objects, or an inclusive range to draw it from; at least 1 (2 with
-        `occlude_target`) and at most ``len(PALETTE)``.
-    size : int or (int, int), default (320, 320)
-        Image size (H, W).
-    classes : sequence of str, default all toy classes
-        Classes to draw the objects from. The non-target objects get distinct classes when
-        there are enough of them.
-    target : str, optional
-        Class to retrieve; drawn from `classes` if None. Exactly one object of this class is
-        in the pile.
-    occlude_target : bool, default True
-        Bury the target as described above; otherwise its depth is left to chance.
-    object_size : float, default 0.4
-        Side of a silhouette's box as a fraction of the image's smaller side.
-    min_visible : float, default 0.4
-        Smallest visible area fraction of every object.
-    hidden_range : (float, float), default (0.1, 0.5)
-        Accepted hidden boundary fraction of the target, with `occlude_target`.
-    max_tries : int, default 400
-        Placements to try (new silhouettes are drawn every 50) before giving up.
-
-    Returns
-    -------
-    Pile
-        With ``target`` set; object ids are 0..n-1.
-
-    Raises
-    ------
-    InvalidInputError
-        Bad arguments.
-    RuntimeError
-        If no acceptable placement was found in `max_tries`.
-
-    Examples
-    --------
-    >>> pile = make_pile(3, n_objects=4, target="banana")
-    >>> len(pile), pile.target, pile.objects[pile.target_index]["label"]
-    (4, 'banana', 'banana')
-    >>> len(pile.above(pile.target_index)) >= 1
-    True
-    """
-    gen = np.random.default_rng(rng)
-    h, w = _as_size(size)
-    if isinstance(n_objects, (int, np.integer)):
-        lo = hi = int(n_objects)
-    else:
-        lo, hi = (int(v) for v in n_objects)
-    if lo < (2 if occlude_target else 1) or hi < lo or hi > len(PALETTE):
-        raise InvalidInputError(
-            f"n_objects must be in [{2 if occlude_target else 1}, {len(PALETTE)}] "
-            f"(a range lo <= hi), got {n_objects!r}"
-        )
-    if isinstance(classes, str):
-        classes = [classes]
-    pool_all = [str(c) for c in classes]
-    if not pool_all:
-        raise InvalidInputError("classes must not be empty")
-    box = int(
-        round(check_real(object_size, "object_size", minimum=0.0, strict_min=True) * min(h, w))
-    )
-    if box < 64 or box > min(h, w):
-        raise InvalidInputError(
-            f"object_size gives silhouettes of {box} px; they must be 64 px to min(H, W)"
-        )
-    min_visible = check_real(min_visible, "min_visible", minimum=0.0, maximum=1.0)
-    hid_lo, hid_hi = (float(v) for v in hidden_range)
-    max_tries = check_positive_int(max_tries, "max_tries")
-
-    n = int(gen.integers(lo, hi + 1))
-    tgt = str(gen.choice(pool_all)) if target is None else str(target)
-    pool = [c for c in pool_all if c != tgt]
-    if n > 1 and not pool:
-        raise InvalidInputError("classes must contain a class other than the target")
-    others = (
-        [str(c) for c in gen.choice(pool, size=n - 1, replace=len(pool) < n - 1)] if n > 1 else []
-    )
-    labels = [tgt, *others]
-    perm = gen.permutation(n)  # object index order: the target is not always first
-    labels = [labels[k] for k in perm]
-    t_index = int(np.flatnonzero(perm == 0)[0])
-    colours = [PALETTE[k] for k in gen.choice(len(PALETTE), size=n, replace=False)]
-
-    masks: list[NDArray[np.bool_]] = []
-    spread = 0.13 * min(h, w)
-    for attempt in range(max_tries):
-        if attempt % 50 == 0:
-            masks = [toy_mask(c, gen, size=box) for c in labels]
-        depth = gen.permutation(n)
-        if occlude_target and depth[t_index] == 0:
-            other = int(gen.integers(0, n - 1))
-            other += other >= t_index
-            depth[t_index], depth[other] = depth[other], depth[t_index]
-        full = []
-        for m in masks:
-            cy = gen.normal(0.5 * h, spread)
-            cx = gen.normal(0.5 * w, spread)
-            r0 = int(np.clip(round(cy - 0.5 * box), 0, h - box))
-            c0 = int(np.clip(round(cx - 0.5 * box), 0, w - box))
-            fm = np.zeros((h, w), dtype=bool)
-            fm[r0 : r0 + box, c0 : c0 + box] = m
-            full.append(fm)
-        objs = [
-            {"label": labels[k], "mask": full[k], "colour": colours[k], "depth": int(depth[k])}
-            for k in range(n)
-        ]
-        pile = Pile(objs, (h, w), tgt)
-        if not _acceptable(pile, t_index, min_visible, occlude_target, hid_lo, hid_hi):
-            continue
-        return pile
-    raise RuntimeError(
-        f"could not place {n} objects in a {h} x {w} image in {max_tries} tries; "
-        "try a larger image, fewer objects or a smaller object_size"
-    )
-
-
-def _acceptable(
-    pile: Pile,
-    t_index: int,
-    min_visible: float,
-    occlude_target: bool,
-    hid_lo: float,
-    hid_hi: float,
-) -> bool:
-    n = len(pile)
-    masks = [o["mask"] for o in pile.objects]
-    if n > 1:
-        for i in range(n):
-            if not any(bool(np.any(masks[i] & masks[j])) for j in range(n) if j != i):
-                return False
-    lab = pile.labels()
-    for i in range(n):
-        if np.count_nonzero(lab == i + 1) < min_visible * np.count_nonzero(masks[i]):
-            return False
-    if occlude_target:
-        if not pile.above(t_index):
-            return False
-        if not hid_lo <= pile.hidden_fraction(t_index) <= hid_hi:
-            return False
-    return True
 
 
 # --------------------------------------------------------------------------------------------
@@ -1031,7 +506,7 @@ def retrieval_simulation(
     if snap_tolerance is not None:
         snap_tolerance = check_real(snap_tolerance, "snap_tolerance", minimum=0.0)
     if strategy == "model" and analyze is None:
-        from .scene import analyze_scene
+        from ..scene import analyze_scene
 
         analyze = analyze_scene
 

@@ -14,7 +14,10 @@ contours and masks only (they import the geometry and base layers, nothing above
 
 One renderer (:func:`render_labels`, :mod:`~shapegrasp.synthetic.render`) paints every
 label image in flat colours of one palette module (:mod:`~shapegrasp.synthetic.palette`)
-on a table texture, with blur and sensor noise.
+on a table texture, with blur and sensor noise. A new generator (RGB-D frames of a tilted
+camera, say) is a module of its own that returns :class:`Pile` objects in the convention
+below (per-object extras such as a height ride along as further keys of the object dicts)
+and draws its colour picture through :mod:`~shapegrasp.synthetic.render`.
 
 The depth convention
 --------------------

@@ -92,8 +92,8 @@ class Pile:
         ``"colour"`` ((r, g, b) ints in 0..255) and ``"depth"`` (int rank from the top:
         0 = top-most; ranks are distinct). An optional ``"id"`` (int) names the object
         across :meth:`remove` (default: its position in the list) and an optional
-        ``"outline"`` ((N, 2) float64) holds the polygon the mask was filled from. The dicts
-        are copied; masks become read-only.
+        ``"outline"`` ((N, 2) float64) holds the polygon the mask was filled from; other
+        keys are kept as they are. The dicts are copied; masks become read-only.
     size : (int, int)
         Image size (H, W) in pixels, at least 16 x 16.
     target : str, optional

@@ -43,6 +43,9 @@ from numpy.typing import NDArray
 from .._files import atomic_write
 from .._validate import check_positive_int, check_real
 from ..errors import InputTypeError, InvalidImageError, InvalidInputError
+from .palette import PALETTE, colour_cycle
+from .pile import Pile
+from .render import fill_polygon
 
 __all__ = [
     "Scene",
@@ -240,6 +243,35 @@ class Scene:
     def size(self) -> tuple[int, int]:
         """(H, W) of the label image, in pixels."""
         return (int(self.labels.shape[0]), int(self.labels.shape[1]))
+
+    def as_pile(self) -> Pile:
+        """The scene as a :class:`~shapegrasp.synthetic.Pile`: the target, then the occluders.
+
+        Each object's mask is its full polygon filled as the scene was painted
+        (:func:`~shapegrasp.synthetic.render.fill_polygon`), with ``"outline"`` that polygon,
+        ``depth`` as :attr:`depth` and a colour of :data:`~shapegrasp.synthetic.PALETTE`, so
+        ``scene.as_pile().labels`` equals :attr:`labels` and the pile can be rendered.
+
+        Returns
+        -------
+        Pile
+            ``target`` set to :attr:`label`; object labels :attr:`label` and
+            :attr:`occluder_labels` (or "").
+        """
+        polygons = [self.target, *self.occluders]
+        names = [self.label, *(self.occluder_labels or [""] * len(self.occluders))]
+        colours = colour_cycle(len(polygons), PALETTE)
+        objects = [
+            {
+                "label": names[i],
+                "mask": fill_polygon(poly, self.size),
+                "colour": colours[i],
+                "depth": d,
+                "outline": poly,
+            }
+            for i, (poly, d) in enumerate(zip(polygons, self.depth, strict=True))
+        ]
+        return Pile(objects, self.size, self.label or None)
 
     def __eq__(self, other: object) -> bool:
         """Field-wise equality, arrays compared element-wise (exactly)."""

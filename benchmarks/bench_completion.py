@@ -43,7 +43,8 @@ import numpy as np  # noqa: E402
 from shapegrasp import complete as C  # noqa: E402
 from shapegrasp.contour import resample  # noqa: E402
 from shapegrasp.datasets import load_shapes, load_toys  # noqa: E402
-from shapegrasp.model import ShapeLibrary, ShapeModel  # noqa: E402
+from shapegrasp.library import ShapeLibrary  # noqa: E402
+from shapegrasp.model import ShapeModel  # noqa: E402
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mpeg7"
 

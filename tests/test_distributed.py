@@ -205,7 +205,7 @@ def test_local_path_never_imports_dask():
         "import shapegrasp, sys\n"
         "from shapegrasp.correspond import correspond_many, pairwise_distances\n"
         "from shapegrasp.evaluate import cross_validate\n"
-        "from shapegrasp.model import ShapeLibrary\n"
+        "from shapegrasp.library import ShapeLibrary\n"
         "import shapegrasp.distributed, shapegrasp.cli\n"
         "c, l = shapegrasp.load_toys()\n"
         "correspond_many(c[:4], allow_reflection=True)\n"

@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 from scipy.special import logsumexp
 
 from .._progress import progress_bar
-from .._scenes import make_scene
 from .._validate import check_positive_int
 from ..complete import _score
 from ..errors import InvalidInputError, ShapeGraspError
+from ..synthetic import make_scene
 
 __all__ = ["stratified_folds", "calibrate_temperature", "partial_scores"]
 

@@ -5,8 +5,8 @@ distance being the COPAP objective / n plus beta x the matched points' Procruste
 ``windows S1,S2,...``: windows of these lengths in the first half of each height function
 (mirrored in the second), instead of equal ones.
 
-    RAYON_NUM_THREADS=1 python benchmarks/results/mpeg7/tune_height_variants.py mix 1
-    RAYON_NUM_THREADS=1 python benchmarks/results/mpeg7/tune_height_variants.py \
+    RAYON_NUM_THREADS=1 python benchmarks/experiments/tune_height_variants.py mix 1
+    RAYON_NUM_THREADS=1 python benchmarks/experiments/tune_height_variants.py \
         windows 1,1,2,3,5,8,12,17 --decay 0.5
 """
 

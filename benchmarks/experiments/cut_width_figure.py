@@ -1,7 +1,7 @@
 """Picture of what ``cut_width`` does on MPEG-7: traced contours with and without slit bridging.
 
-    python benchmarks/results/mpeg7/cut_width_figure.py [--data ../shared/data/mpeg7] \\
-        [--out benchmarks/results/mpeg7/cut_width.png]
+    python benchmarks/experiments/cut_width_figure.py [--data ../shared/data/mpeg7] \\
+        [--out docs/images/cut_width.png]
 
 Top row: the outer contour as traced (it runs into every slit). Bottom row: with
 ``cut_width=0.06`` (slits narrower than 6 % of sqrt(area) and at least 3x as long as wide
@@ -38,7 +38,7 @@ FILES = [
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", default="../shared/data/mpeg7")
-    p.add_argument("--out", default="benchmarks/results/mpeg7/cut_width.png")
+    p.add_argument("--out", default="docs/images/cut_width.png")
     p.add_argument("--cut-width", type=float, default=0.06)
     args = p.parse_args()
     data = Path(args.data)

@@ -8,7 +8,7 @@ fractions 0.15, 0.35, 0.55; gaps in proportion to their bridges) and the current
 (``_PREFILTER_H`` and ``_PREFILTER_GAPS``). Nothing is completed, so the libraries are
 fitted without temperature calibration. One JSON line per observation:
 
-    RAYON_NUM_THREADS=1 python benchmarks/results/mpeg7/prefilter_rank.py 3 > ranks3.jsonl
+    RAYON_NUM_THREADS=1 python benchmarks/experiments/prefilter_rank.py 3 > ranks3.jsonl
 """
 
 from __future__ import annotations

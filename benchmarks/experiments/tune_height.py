@@ -7,7 +7,7 @@ other 35. Each configuration is one all-pairs retrieval exactly as
 both pair distances (``objective`` and ``procrustes``), and appended as one JSON line to
 ``--out``.
 
-    RAYON_NUM_THREADS=1 python benchmarks/results/mpeg7/tune_height.py \
+    RAYON_NUM_THREADS=1 python benchmarks/experiments/tune_height.py \
         '[{"window": 5, "decay": 0.1, "skip_cost": 0.1}]' --out tune_height.jsonl
 """
 

@@ -7,12 +7,13 @@ scoring, those libraries do not change; only the completions do. This script spl
 two:
 
     # once per seed: the scenes (the benchmark's draws, in its order) and the 5 libraries
-    python benchmarks/results/mpeg7/occlusion_replay.py cache 1 --dir /tmp/replay
+    python benchmarks/experiments/occlusion_replay.py cache 1 --dir /tmp/replay
     # after each change to the completion: complete every cached observation
-    python benchmarks/results/mpeg7/occlusion_replay.py run 1 --dir /tmp/replay --tag base
+    python benchmarks/experiments/occlusion_replay.py run 1 --dir /tmp/replay --tag base
     # the same figures as the CLI run of the same seed (observation by observation)?
-    python benchmarks/results/mpeg7/occlusion_replay.py run 0 --dir /tmp/replay \\
-        --check benchmarks/results/mpeg7/occlusion7_seed0.json
+    python benchmarks/experiments/occlusion_replay.py cache 0 --dir /tmp/replay --cut-width 0.06
+    python benchmarks/experiments/occlusion_replay.py run 0 --dir /tmp/replay \\
+        --check benchmarks/results/mpeg7/occlusion10_seed0.json
 
 ``run`` writes one JSON line per observation to ``DIR/out_SEED_TAG.jsonl`` (label, number
 of segments, predicted class, posterior of the true class, the partial temperature and

@@ -6,7 +6,7 @@ the library's native batch, with descriptors computed from the library's radius-
 and normalised here, so every variant runs on the same code path. One JSON line per
 configuration on stdout:
 
-    RAYON_NUM_THREADS=2 python benchmarks/results/mpeg7/tune_height_local.py \
+    RAYON_NUM_THREADS=2 python benchmarks/experiments/tune_height_local.py \
         '[{"normalize": "radius", "window": 10}, {"normalize": "window", "window": 5}]'
 
 Keys: ``normalize`` (``radius``: none; ``window``: each window over its largest magnitude

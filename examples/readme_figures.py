@@ -1,4 +1,4 @@
-"""Make the pictures in the README from the bundled toy data.
+"""Make the pictures of docs/results.md from the bundled toy data.
 
     python examples/readme_figures.py [OUT_DIR]    (default: docs/images)
 
@@ -14,9 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from shapegrasp.contour import resample
-from shapegrasp.datasets import load_toys
-from shapegrasp.model import ShapeLibrary
+from shapegrasp import ShapeLibrary, load_toys, resample
 from shapegrasp.plot import plot_completion, plot_model_modes, save
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/images")

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from shapegrasp import ShapeLibrary, load_toys, resample
+from shapegrasp.contour import resample
+from shapegrasp.datasets import load_toys
+from shapegrasp.model import ShapeLibrary
 from shapegrasp.plot import plot_completion, plot_model_modes, save
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/images")

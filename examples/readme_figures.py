@@ -1,4 +1,4 @@
-"""Make the pictures in the README from the bundled toy data.
+"""Make the pictures of docs/results.md from the bundled toy data.
 
     python examples/readme_figures.py [OUT_DIR]    (default: docs/images)
 

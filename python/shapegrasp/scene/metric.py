@@ -1,0 +1,148 @@
+"""Grasps in metres: an image-space grasp lifted onto the measured object (RGB-D frames).
+
+Scene stage (issue 20, item 4). With a depth image, the camera's intrinsics and the support
+plane, each finger contact found on the object's outline in the image is placed on the
+object's side in 3-D: the measured points of the object near the contact pixel give where
+the side is (their median position in the table frame), and the fingers of a top-down
+parallel gripper close at half the object's height above the table. The opening is the
+distance between the two contacts; the approach height is the object's top above the table.
+
+Units: pixels in, metres out; camera frame x right, y down, z forward (REP 103's optical
+frame); table frame z up along the plane's normal (:class:`~shapegrasp.camera.TableFrame`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+
+from ..camera import Camera, TableFrame
+
+__all__ = ["MetricGrasp", "metric_grasp", "object_points"]
+
+#: radius (pixels) around a contact pixel in which the object's measured points are pooled:
+#: a few pixels, as depth edges are blurred and dropped over about that width on
+#: Kinect-class sensors
+_CONTACT_RADIUS = 4
+
+
+@dataclass(frozen=True)
+class MetricGrasp:
+    """A grasp in metres.
+
+    Attributes
+    ----------
+    contacts_3d : (2, 3) ndarray of float64
+        The two finger contacts, camera frame (metres).
+    contacts_table : (2, 3) ndarray of float64
+        The same in the table frame; z is the closing height above the table.
+    opening : float
+        Distance between the contacts (metres): the gripper opening the grasp needs.
+    approach_height : float
+        Height of the object's top above the table (metres): the fingers come down from
+        above it.
+    """
+
+    contacts_3d: NDArray[np.float64]
+    contacts_table: NDArray[np.float64]
+    opening: float
+    approach_height: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly fields (lists of floats)."""
+        return {
+            "contacts_3d": self.contacts_3d.tolist(),
+            "contacts_table": self.contacts_table.tolist(),
+            "opening": self.opening,
+            "approach_height": self.approach_height,
+        }
+
+
+def object_points(
+    mask: NDArray[np.bool_], depth: NDArray[np.float64], camera: Camera, table: TableFrame
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """Measured points of an object in the table frame.
+
+    Parameters
+    ----------
+    mask : (H, W) ndarray of bool
+        The object's pixels.
+    depth : (H, W) ndarray of float64
+        Metres, NaN where nothing was measured.
+    camera : Camera
+    table : TableFrame
+
+    Returns
+    -------
+    points : (K, 3) ndarray of float64
+        Table-frame points of the measured pixels of the object.
+    pixels : (K, 2) ndarray of float64
+        Their (x, y) pixel coordinates.
+    index : (K,) ndarray of intp
+        Their flat pixel indices.
+    """
+    sel = mask & np.isfinite(depth)
+    idx = np.flatnonzero(sel)
+    ys, xs = np.divmod(idx, mask.shape[1])
+    pix = np.column_stack([xs, ys]).astype(np.float64)
+    pts = table.to_table(camera.backproject_points(pix, depth.reshape(-1)[idx]))
+    return pts, pix, idx
+
+
+def metric_grasp(
+    contacts: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    depth: NDArray[np.float64],
+    camera: Camera,
+    table: TableFrame,
+) -> MetricGrasp | None:
+    """Lift a grasp's two image contacts onto the object's side, in metres.
+
+    Parameters
+    ----------
+    contacts : (2, 2) ndarray of float64
+        The finger contacts (x, y) in pixels, on the object's outline.
+    mask : (H, W) ndarray of bool
+        The object's visible pixels.
+    depth : (H, W) ndarray of float64
+        Metres, NaN where nothing was measured.
+    camera : Camera
+    table : TableFrame
+
+    Returns
+    -------
+    MetricGrasp or None
+        None when the object has no measured point near a contact, or no height above the
+        table (nothing to close on).
+    """
+    pts, pix, _ = object_points(mask, depth, camera, table)
+    if len(pts) == 0:
+        return None
+    # the object's top: a high quantile, robust to a few flying pixels at its edges
+    top = float(np.quantile(pts[:, 2], 0.95))
+    if not top > 0:
+        return None
+    # pixels near each contact, inside the object (pooled over a small disc; if none is
+    # measured there, the nearest measured pixels of the object)
+    out = []
+    for c in np.asarray(contacts, dtype=np.float64).reshape(2, 2):
+        d2 = np.sum((pix - c) ** 2, axis=1)
+        near = d2 <= _CONTACT_RADIUS**2
+        if not near.any():
+            near = d2 <= np.min(d2) + 2.0
+        xy = np.median(pts[near, :2], axis=0)
+        out.append([xy[0], xy[1], 0.5 * top])
+    table_xyz = np.asarray(out, dtype=np.float64)
+    cam = table.to_camera(table_xyz)
+    opening = float(np.linalg.norm(table_xyz[0, :2] - table_xyz[1, :2]))
+    return MetricGrasp(cam, table_xyz, opening, top)
+
+
+def object_mask(labels: NDArray[Any], segments: tuple[int, ...]) -> NDArray[np.bool_]:
+    """The pixels of an object made of label values `segments`, holes filled."""
+    m = np.isin(labels, np.asarray(segments))
+    return np.asarray(ndi.binary_fill_holes(m), dtype=bool)

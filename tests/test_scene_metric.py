@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+
+from shapegrasp.camera import Camera, TableFrame
+from shapegrasp.scene.metric import metric_grasp, object_mask
+
+CAM = Camera(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height=480)
+
+
+def _box_scene(tilt_deg=0.0):
+    """Depth of a 10 x 6 x 5 cm box on a table 0.8 m below a (possibly tilted) camera."""
+    t = np.radians(tilt_deg)
+    up = np.array([0.0, -np.sin(t), -np.cos(t)])  # the normal, towards the camera
+    origin = np.array([0.0, 0.0, 0.8 / np.cos(t)])  # where the optical axis meets the table
+    table = TableFrame.from_plane(origin, up)
+    ex, ey = table.rotation[0], table.rotation[1]
+    h, w = 480, 640
+    xs, ys = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    rays = np.stack([(xs - CAM.cx) / CAM.fx, (ys - CAM.cy) / CAM.fy, np.ones_like(xs)], -1)
+    depth = np.full((h, w), np.nan)
+    mask = np.zeros((h, w), bool)
+    # the table: ray . up * s = origin . up
+    s_table = (origin @ up) / (rays @ up)
+    depth[:] = s_table
+    # the box's top face at height 0.05: a plane through origin + 0.05 up
+    top_o = origin + 0.05 * up
+    s_top = (top_o @ up) / (rays @ up)
+    p = rays * s_top[..., None] - origin
+    u, v = p @ ex, p @ ey
+    on_top = (np.abs(u) <= 0.05) & (np.abs(v) <= 0.03)
+    depth[on_top] = s_top[on_top]
+    mask |= on_top
+    return depth, mask, table
+
+
+def test_contacts_lie_on_the_box_sides_in_metres():
+    depth, mask, table = _box_scene()
+    ys, xs = np.nonzero(mask)
+    row = int(np.median(ys))
+    left, right = xs[ys == row].min(), xs[ys == row].max()
+    g = metric_grasp(np.array([[left, row], [right, row]], float), mask, depth, CAM, table)
+    assert g is not None
+    # the sides are at x = -5 cm and +5 cm of the table frame; a pixel here is ~1.4 mm
+    np.testing.assert_allclose(np.sort(g.contacts_table[:, 0]), [-0.05, 0.05], atol=0.004)
+    np.testing.assert_allclose(g.contacts_table[:, 2], 0.025, atol=1e-3)  # half the height
+    assert g.opening == pytest.approx(0.10, abs=0.008)
+    assert g.approach_height == pytest.approx(0.05, abs=1e-3)
+    # camera-frame contacts are the same points
+    np.testing.assert_allclose(table.to_table(g.contacts_3d), g.contacts_table, atol=1e-12)
+    assert np.all(g.contacts_3d[:, 2] > 0.7)
+
+
+def test_tilted_view_gives_the_same_metric_opening():
+    depth, mask, table = _box_scene(tilt_deg=40.0)
+    assert table.tilt_degrees == pytest.approx(40.0)
+    ys, xs = np.nonzero(mask)
+    row = int(np.median(ys))
+    left, right = xs[ys == row].min(), xs[ys == row].max()
+    g = metric_grasp(np.array([[left, row], [right, row]], float), mask, depth, CAM, table)
+    assert g is not None and g.opening == pytest.approx(0.10, abs=0.01)
+
+
+def test_nothing_measured_gives_no_metric_grasp():
+    depth, mask, table = _box_scene()
+    depth[mask] = np.nan
+    assert metric_grasp(np.array([[300.0, 240], [340, 240]]), mask, depth, CAM, table) is None
+
+
+def test_object_mask_fills_holes():
+    labels = np.zeros((9, 9), int)
+    labels[2:7, 2:7] = 3
+    labels[4, 4] = 0
+    m = object_mask(labels, (3,))
+    assert m.sum() == 25

@@ -240,11 +240,11 @@ def test_given_silhouettes_masks_and_classes():
 
 def test_fifteen_objects_render_quickly():
     make_rgbd_scene(n_objects=2, rng=0, size=(60, 80))  # imports
-    start = time.perf_counter()
+    start = time.process_time()  # CPU time: the test machine is shared
     scene = make_rgbd_scene(n_objects=15, rng=16, tilt_degrees=30.0)
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     assert len(scene.objects) >= 12
-    assert elapsed < 5.0  # about 0.5 s on an idle core; the CI machine is shared
+    assert elapsed < 2.0  # about 0.5 s (0.35 s of it rendering) on one core
 
 
 @pytest.mark.parametrize(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -220,6 +221,35 @@ def test_save_load_round_trip(tmp_path):
     (folder / "masks.npz").unlink()
     with pytest.raises(MissingFileError, match="masks.npz"):
         load_rgbd_scene(folder)
+
+
+def test_round_trip_of_an_endless_table_writes_standard_json(tmp_path):
+    scene = make_rgbd_scene(n_objects=1, rng=18, size=(60, 80), room=False)
+    folder = scene.save(tmp_path / "f")
+    assert "Infinity" not in (folder / "truth.json").read_text()
+    np.testing.assert_array_equal(
+        load_rgbd_scene(folder).table_extent, [-np.inf, np.inf, -np.inf, np.inf]
+    )
+
+
+def test_bundled_demo_frame_is_the_tools_output():
+    import importlib.util
+
+    from shapegrasp.synthetic_rgbd import KINECT_FOCAL
+
+    root = Path(__file__).resolve().parents[1]
+    folder = root / "python" / "shapegrasp" / "data" / "demo_rgbd"
+    scene = load_rgbd_scene(folder)
+    assert scene.rgb.shape == (480, 640, 3) and scene.camera.fx == KINECT_FOCAL
+    assert any(o.support is not None for o in scene.objects)
+    assert any(o.occluded_by for o in scene.objects)
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 1_000_000
+    spec = importlib.util.spec_from_file_location(
+        "make_demo_rgbd", root / "tools" / "make_demo_rgbd.py"
+    )
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.same(folder, tool.render()) == []
 
 
 def test_arrays_are_read_only():

@@ -1,11 +1,11 @@
-"""The ray caster and textures behind :mod:`shapegrasp.synthetic_rgbd` (private).
+"""The renderer behind :mod:`shapegrasp.synthetic_rgbd` (private): z-buffer, shadows, textures.
 
-Every pixel's ray is cast against the table plane, the room (floor and far wall) and each
-prism: the ray crosses a prism's height slab between two points of the table plane; it hits
-the top face when the upper point is inside the footprint, else the first side wall its 2-D
-path crosses. The same 2-D segment test finds the shadows cast towards the light and towards
-the sensor's IR projector. All arrays are vectorised over pixels, in chunks.
-"""
+A prism's faces (its top and the side walls facing the viewpoint) are scan-converted in the
+view: a cell belongs to a face when its centre lies inside the face's projected polygon, and
+its depth is where the cell's ray meets the face's plane; the nearest face wins. The same
+z-buffer, seen from the light along parallel rays, is the shadow map of the shading, and seen
+from the IR projector (the camera moved by the baseline) it tells which points the sensor
+cannot triangulate. The table, floor and wall are planes intersected analytically per pixel."""
 
 from __future__ import annotations
 
@@ -397,7 +397,7 @@ def render(
     floor: float,
     wall: float,
 ) -> dict[str, Any]:
-    """Render one frame; returns its arrays and ground truth (see synthetic_rgbd._render)."""
+    """Render one frame: rgb, depth and the ground truth (masks, base heights, depth order)."""
     h, w = int(camera.height or 0), int(camera.width or 0)
     n_px = h * w
     c, e = _rays(camera, table, (h, w))

@@ -12,12 +12,13 @@ footprint polygon in the table frame (:class:`shapegrasp.camera.TableFrame`) ext
 its base height (0 on the table, or the top of the object it rests on) up by its height.
 Optionally a floor and a wall lie beyond the table's edge.
 
-Rendering. Every pixel's ray is cast against the table plane, the room and each prism (its
-top face and side walls): the ray crosses the prism's height slab between two points of the
-table plane; it hits the top face when the upper point is inside the footprint, else the
-first side wall its 2-D path crosses. Colour is a procedural texture (wood, cloth or stone
-table; stripes, blotches and printed-looking text on objects) under Lambertian shading from a
-directional light, with shadows cast by the prisms (a segment test towards the light).
+Rendering. Each pixel's depth is where its ray meets the nearest surface: the table plane,
+the room, or a prism's top face or a side wall facing the camera; which face a ray meets is
+found by scan conversion of the faces' projections (pixel centres inside the projected
+polygon), the depth by intersecting the ray with that face's plane. Colour is a procedural
+texture (wood, gingham or stone table; stripes, blotches and printed-looking text labels on
+objects) under Lambertian shading from a directional light, with the shadows the prisms
+cast (a shadow map along the light's direction).
 
 Depth, as a structured-light sensor measures it:
 
@@ -243,7 +244,7 @@ class RGBDScene:
             "format": RGBD_FORMAT,
             "version": RGBD_VERSION,
             "table": {"origin": self.table.origin.tolist(), "normal": self.table.normal.tolist()},
-            "table_extent": self.table_extent.tolist(),
+            "table_extent": [v if math.isfinite(v) else None for v in self.table_extent.tolist()],
             "light": self.light.tolist(),
             "depth_noise": self.depth_noise,
             "depth_order": [list(p) for p in self.depth_order],
@@ -346,7 +347,13 @@ def load_rgbd_scene(folder: Any) -> RGBDScene:
         depth_order=tuple((int(a), int(b)) for a, b in truth["depth_order"]),
         light=_frozen(truth["light"], np.float64),
         depth_noise=float(truth["depth_noise"]),
-        table_extent=_frozen(truth["table_extent"], np.float64),
+        table_extent=_frozen(
+            [
+                (-1) ** (k + 1) * np.inf if v is None else v
+                for k, v in enumerate(truth["table_extent"])
+            ],
+            np.float64,
+        ),
     )
 
 

@@ -5,7 +5,8 @@ view: a cell belongs to a face when its centre lies inside the face's projected 
 its depth is where the cell's ray meets the face's plane; the nearest face wins. The same
 z-buffer, seen from the light along parallel rays, is the shadow map of the shading, and seen
 from the IR projector (the camera moved by the baseline) it tells which points the sensor
-cannot triangulate. The table, floor and wall are planes intersected analytically per pixel."""
+cannot triangulate. The table, floor and wall are planes intersected analytically per pixel.
+"""
 
 from __future__ import annotations
 

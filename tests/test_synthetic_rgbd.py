@@ -151,6 +151,20 @@ def test_stacks_in_random_scenes_rest_on_their_support():
         assert _inside(o.footprint.mean(axis=0)[None], s.footprint)[0]
 
 
+def test_footprints_keep_the_gap_and_never_overlap():
+    from shapegrasp._rgbd_render import _overlaps
+
+    for gap in (0.0, 0.02):
+        scene = make_rgbd_scene(n_objects=12, rng=19, gap=gap, stack_probability=0.0)
+        fps = [o.footprint for o in scene.objects]
+        for i in range(len(fps)):
+            for j in range(i + 1, len(fps)):
+                assert not _overlaps(fps[i], fps[j])
+                if gap:  # vertex-to-vertex distance bounds the clearance from above
+                    d = np.linalg.norm(fps[i][:, None] - fps[j][None], axis=2).min()
+                    assert d >= 0.5 * gap
+
+
 def test_reproducible_from_a_seed():
     a = make_rgbd_scene(n_objects=5, rng=11, size=(240, 320))
     b = make_rgbd_scene(n_objects=5, rng=np.random.default_rng(11), size=(240, 320))
@@ -291,6 +305,7 @@ def test_fifteen_objects_render_quickly():
         ({"object_height": -0.1}, InvalidInputError, "object_height"),
         ({"stack_probability": 2.0}, InvalidInputError, "stack_probability"),
         ({"depth_noise": -0.001}, InvalidInputError, "depth_noise"),
+        ({"gap": -0.01}, InvalidInputError, "gap"),
         ({"room": "yes"}, InputTypeError, "room"),
         ({"silhouettes": ["box"]}, InputTypeError, "silhouettes"),
         ({"silhouettes": [np.zeros((5, 3))]}, InvalidInputError, "silhouettes"),

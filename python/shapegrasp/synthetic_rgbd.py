@@ -539,6 +539,7 @@ def make_rgbd_scene(
     object_size: Any = (0.05, 0.20),
     object_height: Any = (0.03, 0.15),
     stack_probability: float = 0.25,
+    gap: float = 0.003,
     depth_noise: float | None = None,
     room: bool = True,
 ) -> RGBDScene:
@@ -574,6 +575,9 @@ def make_rgbd_scene(
         Range of each object's largest extent and of its height, metres.
     stack_probability : float
         Chance that an object is put on another one.
+    gap : float
+        Least clearance (metres) kept between footprints side by side; 0 lets objects touch
+        (the hard case of a depth segmenter: no depth jump between them).
     depth_noise : float, optional
         k of σ_z = k z² (metres⁻¹), default drawn from :data:`NOISE_COEFFICIENT`.
     room : bool
@@ -611,6 +615,7 @@ def make_rgbd_scene(
     size_range = _check_range(object_size, "object_size", 0.005, 1.0)
     height_range = _check_range(object_height, "object_height", 0.001, 0.5)
     p_stack = check_real(stack_probability, "stack_probability", minimum=0.0, maximum=1.0)
+    gap = check_real(gap, "gap", minimum=0.0, maximum=0.5)
     noise = (
         None
         if depth_noise is None
@@ -668,7 +673,7 @@ def make_rgbd_scene(
             if not in_view(fp, top):
                 continue
             others = [p.footprint for j, p in enumerate(placed) if j != support]
-            if any(_overlaps(_grow(fp, 0.003), q) for q in others):
+            if any(_overlaps(_grow(fp, gap) if gap else fp, q) for q in others):
                 continue
             if support is not None:
                 probe = gen.uniform(fp.min(axis=0), fp.max(axis=0), size=(300, 2))

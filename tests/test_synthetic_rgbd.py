@@ -87,6 +87,23 @@ def test_table_depth_matches_the_plane_within_the_noise_model(tilt):
         assert np.nanstd(err[:60]) > 1.3 * np.nanstd(err[-60:])
 
 
+def test_table_mask_shows_the_table_plane_and_the_room_beyond_it():
+    scene = make_rgbd_scene(n_objects=5, rng=20, tilt_degrees=40.0, depth_noise=0.0)
+    table = scene.table_mask
+    assert not np.any(table & (scene.labels > 0))
+    ok = np.isfinite(scene.depth)
+    np.testing.assert_allclose(scene.depth[table & ok], plane_depth(scene)[table & ok], atol=6e-4)
+    beyond = ~table & (scene.labels == 0) & ok
+    assert beyond.sum() > 1000  # at 40 degrees the far edge of the table is in view
+    # what lies beyond is the floor (0.72-0.78 m below the top) or the wall behind the table
+    r, c = np.nonzero(beyond)
+    pts = scene.camera.backproject_points(np.column_stack([c, r]), scene.depth[beyond])
+    x, y, z = scene.table.to_table(pts).T
+    floor = (z < -0.7) & (z > -0.8)
+    wall = y > scene.table_extent[3]
+    assert np.all(floor | wall) and floor.any() and wall.any()
+
+
 def test_depth_is_millimetre_quantised_and_nan_for_no_measurement():
     scene = make_rgbd_scene(n_objects=4, rng=3)
     d = scene.depth[np.isfinite(scene.depth)].astype(np.float64)

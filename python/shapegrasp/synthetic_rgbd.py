@@ -222,6 +222,17 @@ class RGBDScene:
         return out
 
     @property
+    def table_mask(self) -> NDArray[np.bool_]:
+        """(H, W) pixels that show the table top (inside its extent, no object in front)."""
+        h, w = self.depth.shape
+        rays = self.camera.backproject(np.ones((h, w))).reshape(-1, 3)
+        n, o = self.table.normal, self.table.origin
+        xy = self.table.to_table(rays * ((o @ n) / (rays @ n))[:, None])[:, :2]
+        x0, x1, y0, y1 = self.table_extent
+        on = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+        return on.reshape(h, w) & (self.labels == 0)
+
+    @property
     def tilt_degrees(self) -> float:
         """Degrees between the optical axis and the table's downward normal."""
         return self.table.tilt_degrees

@@ -18,8 +18,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 
+from ._validate import as_contour
 from .camera import Camera, TableFrame
-from .contour import resample
+from .contour import contour_from_mask, resample
 
 #: Focal length (pixels) of the Kinect v1 colour camera at 640 x 480 (scaled with the width).
 KINECT_FOCAL = 525.0
@@ -366,6 +367,21 @@ def _environment(
         "floor": floor,
         "wall": wall,
     }
+
+
+def _unit_shape(item: Any, k: int) -> NDArray[np.float64]:
+    """A silhouette (mask or contour, image frame) as a centred outline of extent 1, y up."""
+    name = f"silhouettes[{k}]"
+    arr = np.asarray(item) if isinstance(item, np.ndarray) else None
+    if arr is not None and arr.ndim == 2 and arr.dtype == bool:
+        pts = resample(contour_from_mask(arr), 96)
+    else:
+        pts = as_contour(item, name=name)
+        if len(pts) > 120:
+            pts = resample(pts, 96)
+    pts = pts * np.array([1.0, -1.0])  # image y down -> table y up, seen unmirrored from above
+    pts = as_contour(pts - pts.mean(axis=0), name=name)
+    return pts / float(np.ptp(pts, axis=0).max())
 
 
 def _rays(camera: Camera, table: TableFrame, shape: tuple[int, int]) -> tuple[Any, Any]:

@@ -60,6 +60,7 @@ from ._rgbd_render import (
     _kinect,
     _on_plane,
     _overlaps,
+    _unit_shape,
     render,
 )
 from ._validate import (
@@ -72,7 +73,6 @@ from ._validate import (
     check_rng,
 )
 from .camera import Camera, TableFrame, as_camera
-from .contour import contour_from_mask, resample
 from .errors import InputTypeError, InvalidInputError, MissingFileError
 
 __all__ = [
@@ -520,21 +520,6 @@ def render_rgbd_scene(
     )
     env = _environment(cam, table, gen, noise, check_bool(room, "room"))
     return _scene(items, cam, table, gen, env)
-
-
-def _unit_shape(item: Any, k: int) -> NDArray[np.float64]:
-    """A silhouette (mask or contour, image frame) as a centred outline of extent 1, y up."""
-    name = f"silhouettes[{k}]"
-    arr = np.asarray(item) if isinstance(item, np.ndarray) else None
-    if arr is not None and arr.ndim == 2 and arr.dtype == bool:
-        pts = resample(contour_from_mask(arr), 96)
-    else:
-        pts = as_contour(item, name=name)
-        if len(pts) > 120:
-            pts = resample(pts, 96)
-    pts = pts * np.array([1.0, -1.0])  # image y down -> table y up, seen unmirrored from above
-    pts = as_contour(pts - pts.mean(axis=0), name=name)
-    return pts / float(np.ptp(pts, axis=0).max())
 
 
 def make_rgbd_scene(

@@ -33,7 +33,6 @@ PROJECTOR_BASELINE = 0.075
 _GRAZING = 0.12  # |cos| between ray and surface normal below which no depth is measured
 _TABLE, _FLOOR, _WALL, _FIRST = 0, 1, 2, 3  # surface codes; object k is _FIRST + k
 _MAX_VERTICES = 120
-_CHUNK = 6000
 
 
 # --------------------------------------------------------------------------------------

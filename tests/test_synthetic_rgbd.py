@@ -13,7 +13,7 @@ from scipy.spatial import ConvexHull
 from shapegrasp.camera import Camera
 from shapegrasp.contour import polygon_mask
 from shapegrasp.errors import InputTypeError, InvalidInputError, MissingFileError
-from shapegrasp.synthetic_rgbd import (
+from shapegrasp.synthetic.rgbd import (
     Prism,
     load_rgbd_scene,
     make_rgbd_scene,
@@ -160,7 +160,7 @@ def test_stacks_in_random_scenes_rest_on_their_support():
     scene = make_rgbd_scene(n_objects=12, rng=8, stack_probability=0.6)
     stacked = [o for o in scene.objects if o.support is not None]
     assert stacked
-    from shapegrasp._rgbd_render import _inside
+    from shapegrasp.synthetic._rgbd_render import _inside
 
     for o in stacked:
         s = scene.objects[o.support]
@@ -169,7 +169,7 @@ def test_stacks_in_random_scenes_rest_on_their_support():
 
 
 def test_footprints_keep_the_gap_and_never_overlap():
-    from shapegrasp._rgbd_render import _overlaps
+    from shapegrasp.synthetic._rgbd_render import _overlaps
 
     for gap in (0.0, 0.02):
         scene = make_rgbd_scene(n_objects=12, rng=19, gap=gap, stack_probability=0.0)
@@ -266,7 +266,7 @@ def test_round_trip_of_an_endless_table_writes_standard_json(tmp_path):
 def test_bundled_demo_frame_is_the_tools_output():
     import importlib.util
 
-    from shapegrasp.synthetic_rgbd import KINECT_FOCAL
+    from shapegrasp.synthetic.rgbd import KINECT_FOCAL
 
     root = Path(__file__).resolve().parents[1]
     folder = root / "python" / "shapegrasp" / "data" / "demo_rgbd"

@@ -7,7 +7,7 @@ Usage (from anywhere; paths are found from this file's location)::
 
 Writes ``rgb.png``, ``depth.png`` (16-bit millimetres, 0 = no measurement), ``camera.json``
 (fx, fy, cx, cy, width, height), ``truth.json`` and ``masks.npz`` (visible and amodal masks)
-with :func:`shapegrasp.synthetic_rgbd.make_rgbd_scene` from the fixed seed :data:`SEED`: toy
+with :func:`shapegrasp.synthetic.rgbd.make_rgbd_scene` from the fixed seed :data:`SEED`: toy
 objects on a table seen from 0.8 m at 30 degrees, one resting on another and some hiding
 parts of others. ``--check`` compares the arrays and the truth, not the bytes (a zip archive
 stores the time it was written).
@@ -40,14 +40,14 @@ SETTINGS = {
 def render():
     """The demo scene (an RGBDScene)."""
     sys.path.insert(0, str(ROOT / "python"))
-    from shapegrasp.synthetic_rgbd import make_rgbd_scene
+    from shapegrasp.synthetic.rgbd import make_rgbd_scene
 
     return make_rgbd_scene(rng=SEED, **SETTINGS)
 
 
 def same(folder: Path, scene) -> list[str]:
     """Names of what differs between the scene saved in `folder` and `scene`."""
-    from shapegrasp.synthetic_rgbd import load_rgbd_scene
+    from shapegrasp.synthetic.rgbd import load_rgbd_scene
 
     try:
         old = load_rgbd_scene(folder)

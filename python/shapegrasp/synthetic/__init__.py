@@ -10,7 +10,11 @@ contours and masks only (they import the geometry and base layers, nothing above
   :func:`load_scene`), the occlusion benchmark and the library's partial calibration;
 * piles of several overlapping objects (:class:`Pile`): random piles of toys with the
   desired class buried (:func:`make_pile`, the robot-retrieval study) and piles placed from
-  given contours (:func:`pile_from_contours`, the scene stage's tests, benchmark and demo).
+  given contours (:func:`pile_from_contours`, the scene stage's tests, benchmark and demo);
+* RGB-D frames of a tabletop seen by a tilted Kinect-class camera (:func:`make_rgbd_scene`,
+  :class:`RGBDScene`, :func:`load_rgbd_scene`): textured prisms extruded from silhouettes,
+  some resting on others, with sensor noise, quantisation and dropouts, and their visible
+  and amodal masks, occlusion order and metric footprints (:mod:`~shapegrasp.synthetic.rgbd`).
 
 One renderer (:func:`render_labels`, :mod:`~shapegrasp.synthetic.render`) paints every
 label image in flat colours of one palette module (:mod:`~shapegrasp.synthetic.palette`)
@@ -42,6 +46,7 @@ from .palette import BACKGROUND, CONTOUR_PILE_COLOURS, PALETTE, PLAIN_BACKGROUND
 from .pile import Pile, true_contour
 from .piles import make_pile, pile_from_contours, place
 from .render import TABLES, fill_polygon, render_labels, table_image
+from .rgbd import Prism, RGBDObject, RGBDScene, load_rgbd_scene, make_rgbd_scene, render_rgbd_scene
 from .scenes import (
     MAX_HIDDEN_FRACTION,
     MIN_VISIBLE_AREA,
@@ -95,4 +100,10 @@ __all__ = [
     "CONTOUR_PILE_COLOURS",
     "BACKGROUND",
     "PLAIN_BACKGROUND",
+    "Prism",
+    "RGBDObject",
+    "RGBDScene",
+    "make_rgbd_scene",
+    "render_rgbd_scene",
+    "load_rgbd_scene",
 ]

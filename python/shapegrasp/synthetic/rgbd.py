@@ -47,7 +47,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from PIL import Image
 
-from ._files import atomic_write
+from .._files import atomic_write
+from .._validate import (
+    as_contour,
+    as_path,
+    as_sequence,
+    check_bool,
+    check_positive_int,
+    check_real,
+    check_rng,
+)
+from ..camera import Camera, TableFrame, as_camera
+from ..errors import InputTypeError, InvalidInputError, MissingFileError
 from ._rgbd_render import (
     KINECT_FOCAL,
     MAX_RANGE,
@@ -63,17 +74,6 @@ from ._rgbd_render import (
     _unit_shape,
     render,
 )
-from ._validate import (
-    as_contour,
-    as_path,
-    as_sequence,
-    check_bool,
-    check_positive_int,
-    check_real,
-    check_rng,
-)
-from .camera import Camera, TableFrame, as_camera
-from .errors import InputTypeError, InvalidInputError, MissingFileError
 
 __all__ = [
     "Prism",
@@ -551,7 +551,7 @@ def make_rgbd_scene(
     silhouettes : sequence, optional
         Top-down outlines: (N, 2) contours or (H, W) boolean masks in the image convention
         (x right, y down; any scale: each is resized). Object k uses ``silhouettes[k % len]``.
-        Default: toy silhouettes of random classes (``shapegrasp._toys``).
+        Default: toy silhouettes of random classes (``shapegrasp.synthetic.toys``).
     n_objects : int, optional
         How many objects to place (default ``len(silhouettes)``, or 8); fewer when the table
         has no room left after repeated tries (each try shrinks the object a little).
@@ -585,7 +585,7 @@ def make_rgbd_scene(
 
     Examples
     --------
-    >>> from shapegrasp.synthetic_rgbd import make_rgbd_scene
+    >>> from shapegrasp.synthetic.rgbd import make_rgbd_scene
     >>> scene = make_rgbd_scene(n_objects=3, rng=1, size=(120, 160))
     >>> scene.rgb.shape, scene.depth.dtype, len(scene.objects)
     ((120, 160, 3), dtype('float32'), 3)
@@ -636,7 +636,7 @@ def make_rgbd_scene(
     placed: list[Prism] = []
     for k in range(n):
         if silhouettes is None:
-            from ._toys import TOY_CLASSES, toy_mask
+            from .toys import TOY_CLASSES, toy_mask
 
             cls = str(TOY_CLASSES[int(gen.integers(len(TOY_CLASSES)))])
             shape = _unit_shape(toy_mask(cls, gen), k)

@@ -1,4 +1,4 @@
-"""The renderer behind :mod:`shapegrasp.synthetic_rgbd` (private): z-buffer, shadows, textures.
+"""The renderer behind :mod:`shapegrasp.synthetic.rgbd` (private): z-buffer, shadows, textures.
 
 A prism's faces (its top and the side walls facing the viewpoint) are scan-converted in the
 view: a cell belongs to a face when its centre lies inside the face's projected polygon, and
@@ -18,9 +18,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 
-from ._validate import as_contour
-from .camera import Camera, TableFrame
-from .contour import contour_from_mask, resample
+from .._validate import as_contour
+from ..camera import Camera, TableFrame
+from ..contour import contour_from_mask, resample
 
 #: Focal length (pixels) of the Kinect v1 colour camera at 640 x 480 (scaled with the width).
 KINECT_FOCAL = 525.0

@@ -10,6 +10,13 @@ of the modes). Loading checks the version, that every
 named array is present with the shape and dtype the header implies, and that values are
 finite; anything else is a :class:`~shapegrasp.errors.ModelFileError`.
 
+A model file is data a user may download from a stranger, so nothing is decompressed on
+trust: before any array data is read, every member's declared dtype and shape is taken from
+its ``.npy`` header alone (a few hundred bytes of the member's stream) and the total declared
+size is bounded by :data:`MAX_ARRAY_BYTES`; each array named by the JSON header is then checked
+against the dtype and shape the header implies, again from its declaration, before it is read.
+A member declaring gigabytes of compressed zeros is refused at once.
+
 Files are written atomically: to a temporary file in the same folder, then renamed, so an
 interrupted write never leaves a half-written library behind.
 """
@@ -32,7 +39,7 @@ from ..correspond import copap_options
 from ..errors import MissingFileError, ModelFileError
 from ..model import Mode, ShapeModel
 
-__all__ = ["save_library", "load_library", "FORMAT", "VERSION"]
+__all__ = ["save_library", "load_library", "FORMAT", "VERSION", "MAX_ARRAY_BYTES"]
 
 FORMAT = "shapegrasp-library"
 VERSION = 1
@@ -40,6 +47,27 @@ VERSION = 1
 #: What zipfile raises for damaged members besides BadZipFile: corrupt deflate data, and
 #: header flags (compression method, encryption) flipped to values it does not support.
 _CORRUPT_ZIP = (zlib.error, NotImplementedError)
+
+#: Largest total size (bytes) of the arrays a model file may declare, and of the file itself.
+#: A library stores a mean (n, 2), directions (q, 2n) and variances (q,) of float64 per mode:
+#: 70 classes of 100-point contours with a mode per exemplar of 1400 shapes take about 5 MB.
+#: 256 MiB is fifty times that, and small enough to allocate on any machine.
+MAX_ARRAY_BYTES = 256 * 2**20
+
+#: Largest number of members of a model file (three arrays per mode; far beyond any library).
+_MAX_MEMBERS = 100_000
+
+#: What reading a damaged archive's member headers can raise (an encrypted-flag bit flipped
+#: makes zipfile ask for a password with a RuntimeError).
+_UNREADABLE = (
+    ValueError,
+    OSError,
+    EOFError,
+    KeyError,
+    RuntimeError,
+    zipfile.BadZipFile,
+    *_CORRUPT_ZIP,
+)
 
 
 def _complex_to_xy(z: np.ndarray) -> np.ndarray:
@@ -118,16 +146,22 @@ def _put_mode(
 
 
 def _read_mode(
-    arrays: Any, m: Any, n: int, p: Path, label: str, cache: dict[str, tuple[Any, Any]]
+    arrays: Any,
+    m: Any,
+    n: int,
+    p: Path,
+    label: str,
+    cache: dict[str, tuple[Any, Any]],
+    declared: dict[str, tuple[np.dtype[Any], tuple[int, ...]]],
 ) -> Any:
     """One mode of a header's class entry (shared directions and variances read once)."""
     key = str(m["arrays"])
-    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p)
+    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p, declared)
     src = str(m.get("shared", key))
     if src not in cache:
-        var = _get(arrays, f"{src}_variances", None, p)
-        q = var.shape[0] if var.ndim == 1 else -1
-        cache[src] = (_get(arrays, f"{src}_components", (q, 2 * n), p), var)
+        var = _get(arrays, f"{src}_variances", None, p, declared)
+        q = var.shape[0]
+        cache[src] = (_get(arrays, f"{src}_components", (q, 2 * n), p, declared), var)
     comps, var = cache[src]
     residual, weight = float(m["residual"]), float(m["weight"])
     if not (residual > 0 and 0 < weight <= 1 and np.all(var > 0)):
@@ -180,9 +214,79 @@ def _jsonable(obj: Any) -> Any:
     raise TypeError(f"cannot store {type(obj).__name__} in a model file header")
 
 
-def _get(arrays: Any, name: str, shape: tuple[int, ...] | None, path: Path) -> np.ndarray:
-    if name not in arrays.files:
+def _declared(data: bytes, path: Path) -> dict[str, tuple[np.dtype[Any], tuple[int, ...]]]:
+    """Every member's declared dtype and shape, from its ``.npy`` header alone.
+
+    Reads only the first bytes of each member's (decompressed) stream, never its data;
+    refuses object dtypes (they need pickle), ``.npy`` versions we never write, and a total
+    declared size above :data:`MAX_ARRAY_BYTES`. Keys are the names :func:`numpy.load` gives
+    the members (``.npy`` stripped).
+    """
+    fmt = np.lib.format
+    out: dict[str, tuple[np.dtype[Any], tuple[int, ...]]] = {}
+    total = 0
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+            infos = zf.infolist()
+            if len(infos) > _MAX_MEMBERS:
+                raise ModelFileError(f"{path}: {len(infos)} members; not a shapegrasp model file")
+            for info in infos:
+                name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+                with zf.open(info) as fh:
+                    if fh.read(6) != fmt.MAGIC_PREFIX:
+                        # numpy.load returns such a member's raw bytes: bound its size
+                        total += max(int(info.file_size), 0)
+                        out[name] = (np.dtype(np.void), (int(info.file_size),))
+                        continue
+                    version = tuple(fh.read(2))
+                    if version == (1, 0):
+                        shape, _, dtype = fmt.read_array_header_1_0(fh)
+                    elif version == (2, 0):
+                        shape, _, dtype = fmt.read_array_header_2_0(fh)
+                    else:
+                        raise ModelFileError(
+                            f"{path}: array {name!r} has .npy format version {version}, "
+                            "which shapegrasp never writes"
+                        )
+                if dtype.hasobject:
+                    raise ModelFileError(
+                        f"{path}: array {name!r} is not a plain array (its dtype {dtype} "
+                        "holds Python objects, which would need pickle)"
+                    )
+                size = dtype.itemsize
+                for d in shape:
+                    size *= int(d)
+                total += size
+                out[name] = (dtype, tuple(int(d) for d in shape))
+                if total > MAX_ARRAY_BYTES:
+                    raise ModelFileError(
+                        f"{path}: its arrays declare more than {MAX_ARRAY_BYTES // 2**20} MiB "
+                        f"(array {name!r}: {dtype} {tuple(shape)}); refused before reading "
+                        "them: not a shapegrasp model file"
+                    )
+    except ModelFileError:
+        raise
+    except _UNREADABLE as exc:
+        raise ModelFileError(f"{path}: not a readable .npz model file ({exc})") from None
+    return out
+
+
+def _get(
+    arrays: Any,
+    name: str,
+    shape: tuple[int, ...] | None,
+    path: Path,
+    declared: dict[str, tuple[np.dtype[Any], tuple[int, ...]]],
+) -> np.ndarray:
+    """Array `name`, float64 of `shape` (None: any 1-D), checked on its declaration first."""
+    if name not in arrays.files or name not in declared:
         raise ModelFileError(f"{path}: array {name!r} named by the header is missing")
+    dtype, dshape = declared[name]
+    if dtype != np.float64 or (dshape != shape if shape is not None else len(dshape) != 1):
+        raise ModelFileError(
+            f"{path}: array {name!r} has dtype {dtype} and shape {dshape}, "
+            f"expected float64 {shape if shape is not None else '(q,)'}"
+        )
     try:
         a = arrays[name]
     except ValueError as exc:  # object arrays need pickle: refused
@@ -213,9 +317,18 @@ def load_library(path: Any, library_cls: Any) -> Any:
     p = as_path(path, "path")
     if not p.is_file():
         raise MissingFileError(f"no model file at {p}")
+    if p.stat().st_size > MAX_ARRAY_BYTES:
+        raise ModelFileError(
+            f"{p}: {p.stat().st_size} bytes is more than a model file may hold "
+            f"({MAX_ARRAY_BYTES // 2**20} MiB); not a shapegrasp model file"
+        )
+    # model files are small: read them whole, so a corrupt one leaves no open handle
+    data = p.read_bytes()
+    if data[:4] not in (b"PK\x03\x04", b"PK\x05\x06"):  # what numpy.load reads as a zip
+        raise ModelFileError(f"{p}: not an .npz archive (not a zip file)")
+    declared = _declared(data, p)
     try:
-        # model files are small: read them whole, so a corrupt one leaves no open handle
-        arrays = np.load(io.BytesIO(p.read_bytes()), allow_pickle=False)
+        arrays = np.load(io.BytesIO(data), allow_pickle=False)
     except (ValueError, OSError, EOFError, zipfile.BadZipFile, *_CORRUPT_ZIP) as exc:
         raise ModelFileError(f"{p}: not a readable .npz model file ({exc})") from None
     if not isinstance(arrays, np.lib.npyio.NpzFile):
@@ -255,8 +368,10 @@ def load_library(path: Any, library_cls: Any) -> Any:
                 cache: dict[str, tuple[Any, Any]] = {}
                 main = None
                 if "class_mode" in entry:
-                    main = _read_mode(arrays, entry["class_mode"], n, p, label, cache)
-                modes = [_read_mode(arrays, m, n, p, label, cache) for m in entry["modes"]]
+                    main = _read_mode(arrays, entry["class_mode"], n, p, label, cache, declared)
+                modes = [
+                    _read_mode(arrays, m, n, p, label, cache, declared) for m in entry["modes"]
+                ]
                 if not modes:
                     raise ModelFileError(f"{p}: class {label!r} has no mode")
                 model.modes_ = modes

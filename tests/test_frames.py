@@ -119,6 +119,8 @@ def test_uoais_depth_visualisations_are_refused():
         (lambda p: _npy(p / "h.npy", np.array([{"x": 1}] * 4, dtype=object)), "pickle"),
         (lambda p: p / "missing.png", "depth: no file"),
         (lambda p: _text(p / "i.png", "not an image"), "not a readable image"),
+        (lambda p: _truncated(p / "j.png"), "not a readable image"),
+        (lambda p: _npy(p / "k.npy", np.ones((H, W), bool)), r"\(H, W\) array"),
     ],
 )
 def test_bad_depth(tmp_path, make, match):
@@ -141,6 +143,12 @@ def test_depth_of_another_size_names_both(tmp_path):
 
 def _npy(path, array):
     np.save(path, array, allow_pickle=True)
+    return path
+
+
+def _truncated(path):
+    png(path, np.random.default_rng(0).integers(1, 2000, (H, W)).astype(np.uint16))
+    path.write_bytes(path.read_bytes()[:-200])
     return path
 
 

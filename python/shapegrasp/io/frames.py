@@ -105,11 +105,14 @@ def _open_image(p: Path, name: str) -> Any:
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             warnings.simplefilter("error", UserWarning)
             im = Image.open(p)
-            w, h = im.size
-            if w * h > MAX_PIXELS:
-                im.close()
-                raise InvalidImageError(f"{name} {p}: {w}x{h} pixels is more than {MAX_PIXELS}")
-            im.load()
+            try:
+                w, h = im.size
+                if w * h > MAX_PIXELS:
+                    raise InvalidImageError(f"{name} {p}: {w}x{h} pixels is more than {MAX_PIXELS}")
+                im.load()
+            except BaseException:
+                im.close()  # no handle left open on a truncated or refused file
+                raise
             return im
     except InvalidImageError:
         raise
@@ -197,7 +200,7 @@ def read_depth(path: Any, *, scale: float = 0.001, shape: Any = None) -> NDArray
     if p.suffix.lower() == ".npy":
 
         def check(sh: tuple[int, ...], dt: np.dtype[Any]) -> None:
-            if len(sh) != 2 or dt.kind not in "fiub":
+            if len(sh) != 2 or dt.kind not in "fiu":
                 raise InvalidImageError(
                     f"depth {p}: expected an (H, W) array of float metres, got {dt} {sh}"
                 )
@@ -497,6 +500,10 @@ def looks_like_labels(image: Any) -> bool:
     4. with three or more values, at most 90 % of the neighbouring pairs that differ differ
        by one level: a smooth gradient quantised into bands wider than 3 px passes 2 and 3
        but steps by single levels, while labels 0..K meet in arbitrary pairs.
+
+    Images smaller than 3 × 3 have no neighbourhoods and are judged by rule 1 alone. On the
+    shared tabletop frames (grey versions of the photos) at most 1 % of the pixels are flat;
+    the project's demo label image has 96 % flat pixels and 0.1 % ramps.
 
     Parameters
     ----------

@@ -152,10 +152,10 @@ def test_object_members_are_refused_from_their_header(members, tmp_path):
     files, _ = members
     entries = {k: (_deflate(v), zlib.crc32(v), len(v)) for k, v in files.items()}
     bad = _npy_header((3,), "|O") + b"\x80\x04N."  # a pickle follows an object header
-    entries["extra.npy"] = (_deflate(bad), zlib.crc32(bad), len(bad))
+    entries["c0_m0_mean.npy"] = (_deflate(bad), zlib.crc32(bad), len(bad))
     path = tmp_path / "obj.npz"
     _write_zip(path, entries)
-    with pytest.raises(errors.ModelFileError, match="not a plain array"):
+    with pytest.raises(errors.ModelFileError, match="c0_m0_mean.*not a plain array"):
         load_library(path)
 
 

@@ -218,9 +218,9 @@ def _declared(data: bytes, path: Path) -> dict[str, tuple[np.dtype[Any], tuple[i
     """Every member's declared dtype and shape, from its ``.npy`` header alone.
 
     Reads only the first bytes of each member's (decompressed) stream, never its data;
-    refuses object dtypes (they need pickle), ``.npy`` versions we never write, and a total
-    declared size above :data:`MAX_ARRAY_BYTES`. Keys are the names :func:`numpy.load` gives
-    the members (``.npy`` stripped).
+    refuses ``.npy`` versions we never write and a total declared size above
+    :data:`MAX_ARRAY_BYTES` (object dtypes are recorded: :func:`_get` refuses them by name).
+    Keys are the names :func:`numpy.load` gives the members (``.npy`` stripped).
     """
     fmt = np.lib.format
     out: dict[str, tuple[np.dtype[Any], tuple[int, ...]]] = {}
@@ -248,11 +248,7 @@ def _declared(data: bytes, path: Path) -> dict[str, tuple[np.dtype[Any], tuple[i
                             f"{path}: array {name!r} has .npy format version {version}, "
                             "which shapegrasp never writes"
                         )
-                if dtype.hasobject:
-                    raise ModelFileError(
-                        f"{path}: array {name!r} is not a plain array (its dtype {dtype} "
-                        "holds Python objects, which would need pickle)"
-                    )
+                # an object member is never read (its pickle never run): refused if named
                 size = dtype.itemsize
                 for d in shape:
                     size *= int(d)
@@ -282,6 +278,11 @@ def _get(
     if name not in arrays.files or name not in declared:
         raise ModelFileError(f"{path}: array {name!r} named by the header is missing")
     dtype, dshape = declared[name]
+    if dtype.hasobject:
+        raise ModelFileError(
+            f"{path}: array {name!r} is not a plain array (its dtype {dtype} holds Python "
+            "objects, which would need pickle)"
+        )
     if dtype != np.float64 or (dshape != shape if shape is not None else len(dshape) != 1):
         raise ModelFileError(
             f"{path}: array {name!r} has dtype {dtype} and shape {dshape}, "

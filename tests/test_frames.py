@@ -23,7 +23,7 @@ from shapegrasp.io.frames import (
     read_scene_image,
     write_labels,
 )
-from shapegrasp.scene_masks import labels_from_masks, mask_order
+from shapegrasp.scene.masks import labels_from_masks, mask_order
 
 H, W = 48, 64
 

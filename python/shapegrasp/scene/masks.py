@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InvalidImageError, InvalidInputError
+from ..errors import InvalidImageError, InvalidInputError
 
 __all__ = ["labels_from_masks", "mask_order"]
 

@@ -172,4 +172,4 @@ def test_a_saved_library_still_loads(members, tmp_path):
     entries = {k: (_deflate(v), zlib.crc32(v), len(v)) for k, v in files.items()}
     path = tmp_path / "same.npz"
     _write_zip(path, entries)  # the builder's archive of the untouched members
-    assert load_library(path).classes_ == ["a", "b"]
+    assert load_library(path).classes_.tolist() == ["a", "b"]

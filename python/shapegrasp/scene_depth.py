@@ -1,0 +1,490 @@
+"""Objects from a metric depth image: what stands on the support plane.
+
+Scene layer (the integrator files this as ``scene/depth.py``). :func:`segment_depth` keeps
+the measured points standing on the support plane (:mod:`shapegrasp.scene_plane`) inside
+the table's image region, cuts them at depth discontinuities and concave surface creases
+(LCCP's convexity criterion), regrows, cleans with a minimum size taken from the geometry
+and, optionally, splits along strong colour edges. The occlusion order from depth is
+:func:`shapegrasp.scene_occlusion.depth_occlusion`.
+
+Every constant comes from the sensor (:class:`shapegrasp.scene_plane.DepthNoise`) or the
+geometry, never from sample frames; each says where it comes from.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+
+from ._validate import as_array, check_rng
+from .camera import Camera, as_camera
+from .errors import InputTypeError, InvalidImageError
+from .scene_plane import (
+    _K_INLIER,
+    _MIN_SIDE,
+    KINECT_V1,
+    DepthNoise,
+    SupportPlane,
+    _as_depth,
+    _check_noise,
+    _fit_plane,
+)
+
+__all__ = ["DepthSegmentation", "segment_depth"]
+
+#: Height above the plane that counts as an object: 4 σ (a false positive per ~30 000 table
+#: pixels, one 640 x 480 frame holds ~100 000 of them, and the size cleanup removes those).
+_K_HEIGHT = 4.0
+#: Steepest surface (to the viewing ray) whose neighbouring pixels are still one surface:
+#: structured-light sensors lose the pattern beyond ~75° (Khoshelham & Elberink 2012, sec. 5),
+#: so a larger step between neighbours is a discontinuity.
+_MAX_SLANT = math.radians(75.0)
+#: LCCP's concavity tolerance (Stein et al., CVPR 2014, β_thresh = 10°).
+_CREASE_ANGLE = math.radians(10.0)
+#: A graspable tabletop object is below this height (a reach bound, not a frame property).
+_MAX_HEIGHT = 0.6
+
+
+@dataclass(frozen=True)
+class DepthSegmentation:
+    """Objects standing on the support plane.
+
+    Attributes
+    ----------
+    labels : (H, W) ndarray of int32
+        0 = no object, objects 1..K.
+    plane : SupportPlane or None
+        None when no support plane was found (then `labels` is all 0 and `message` says so).
+    heights : dict of int to float
+        Per object, its height above the plane (95th percentile of its points), metres.
+    message : str
+        Empty on success; otherwise why nothing was segmented.
+    steps : dict
+        Diagnostics: pixel counts of the foreground, the jump and crease cuts, regions kept.
+    """
+
+    labels: NDArray[np.int32]
+    plane: SupportPlane | None
+    heights: dict[int, float] = field(default_factory=dict)
+    message: str = ""
+    steps: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def found_plane(self) -> bool:
+        """Whether a support plane was found."""
+        return self.plane is not None
+
+    @property
+    def n_objects(self) -> int:
+        """Number of objects K."""
+        return int(self.labels.max(initial=0))
+
+
+# ------------------------------------------------------------------------------------------
+# objects standing on the plane
+# ------------------------------------------------------------------------------------------
+
+
+def _jumps(d: NDArray[np.float64], cam: Camera, noise: DepthNoise) -> NDArray[np.bool_]:
+    """Pixels on either side of a depth discontinuity (4-neighbours).
+
+    Neighbours are one surface when their depths differ by at most what a surface at the
+    steepest measurable slant (75° to the ray) gives over one pixel, z · tan 75° / f, plus
+    3 σ of the difference of two readings (√2 σ(z)).
+    """
+    cut = np.zeros(d.shape, bool)
+    for axis, f in ((1, cam.fx), (0, cam.fy)):
+        a = d[:, :-1] if axis == 1 else d[:-1]
+        b = d[:, 1:] if axis == 1 else d[1:]
+        with np.errstate(invalid="ignore"):
+            z = np.fmin(a, b)
+            allowed = z * math.tan(_MAX_SLANT) / f + _K_INLIER * math.sqrt(2) * noise.sigma(z)
+            jump = np.abs(a - b) > allowed
+        if axis == 1:
+            cut[:, :-1] |= jump
+            cut[:, 1:] |= jump
+        else:
+            cut[:-1] |= jump
+            cut[1:] |= jump
+    return cut
+
+
+def _normals(
+    p: NDArray[np.float64], mask: NDArray[np.bool_], r: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Smoothed points and unit normals (towards the camera) of the points under `mask`.
+
+    Points are averaged over a (2r + 1)² window of `mask` pixels only (normalised
+    convolution, so one surface does not bend another's normals); tangents are central
+    differences over ±r pixels. NaN where undefined.
+    """
+    size = 2 * r + 1
+    wgt = ndi.uniform_filter(mask.astype(np.float64), size, mode="constant")
+    q = np.where(mask[..., None], p, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ps = (
+            np.stack(
+                [ndi.uniform_filter(q[..., i], size, mode="constant") for i in range(3)], axis=-1
+            )
+            / wgt[..., None]
+        )
+    ps[~mask] = np.nan
+    tx = np.full_like(ps, np.nan)
+    ty = np.full_like(ps, np.nan)
+    tx[:, r:-r] = ps[:, 2 * r :] - ps[:, : -2 * r]
+    ty[r:-r] = ps[2 * r :] - ps[: -2 * r]
+    n = np.cross(tx, ty)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        flip = np.einsum("...i,...i->...", n, ps) > 0
+    n[flip] *= -1
+    return ps, n
+
+
+def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
+    """Pixels r of the normals' support at depth `z`, from the noise model.
+
+    The depth quantisation makes terraces one step high (correlated over many pixels, so
+    averaging does not remove them): a tangent over 2r pixels tilts by up to
+    step / (2r · z / f). For a β = 10° crease to stand out at 3 σ that tilt must stay
+    under β / 3, hence 2r >= step · f / (z · tan(β / 3)) (10 px, 1.5 cm at 0.8 m on a
+    Kinect v1); at least the random error's own bound, 2 px.
+    """
+    step = noise.step(z)
+    r = step * cam.fx / (2.0 * z * math.tan(_CREASE_ANGLE / 3.0))
+    return max(2, int(math.ceil(r)))
+
+
+def _creases(ps: NDArray[np.float64], n: NDArray[np.float64], r: int) -> NDArray[np.bool_]:
+    """Concave creases: pixels midway between points 2r apart whose normals converge.
+
+    LCCP (Stein et al., CVPR 2014): two surface patches with centres x1, x2 and normals
+    n1, n2 meet convexly when (n1 - n2) · (x1 - x2) > 0; a concave meeting sharper than
+    β = 10° separates two objects (a box standing against another, a cup on a bowl).
+    """
+    out = np.zeros(n.shape[:2], bool)
+    s = 2 * r
+    cos_b = math.cos(_CREASE_ANGLE)
+    for axis in (0, 1):
+        sl_a = (slice(None), slice(None, -s)) if axis == 1 else (slice(None, -s), slice(None))
+        sl_b = (slice(None), slice(s, None)) if axis == 1 else (slice(s, None), slice(None))
+        n1, n2 = n[sl_a], n[sl_b]
+        with np.errstate(invalid="ignore"):
+            concave = np.einsum("...i,...i->...", n1 - n2, ps[sl_a] - ps[sl_b]) < 0
+            sharp = np.einsum("...i,...i->...", n1, n2) < cos_b
+        hit = concave & sharp
+        if axis == 1:
+            out[:, r : r + hit.shape[1]] |= hit
+        else:
+            out[r : r + hit.shape[0]] |= hit
+    return out
+
+
+def _table_drift(
+    height: NDArray[np.float64], inliers: NDArray[np.bool_], cam: Camera, z: float
+) -> NDArray[np.float64]:
+    """The table's measured height above the fitted plane, smoothed over 5 cm cells.
+
+    Kinect-class sensors bend a plane by a few millimetres over a metre (a low-frequency
+    systematic depth distortion: Herrera, Kannala & Heikkilä, "Joint depth and color camera
+    calibration with distortion correction", PAMI 2012; Smisek et al., ICCV-W 2011), more
+    than the random noise at range: measuring heights against the table's own local level
+    removes it. Cells are 5 cm on the table at its median depth `z` (the distortion varies
+    over tens of centimetres); cells under objects take their neighbours' level.
+    """
+    c = max(4, int(round(0.05 * cam.fx / z)))
+    h, w = height.shape
+    gh, gw = -(-h // c), -(-w // c)
+    pad = np.full((gh * c, gw * c), np.nan)
+    pad[:h, :w] = np.where(inliers, height, np.nan)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            grid = np.nanmedian(
+                pad.reshape(gh, c, gw, c).transpose(0, 2, 1, 3).reshape(gh, gw, -1), axis=2
+            )
+    known = np.isfinite(grid)
+    if not known.any():
+        return np.zeros_like(height)
+    for _ in range(max(gh, gw)):  # fill unknown cells with the mean of known neighbours
+        if known.all():
+            break
+        g0 = np.where(known, grid, 0.0)
+        num = ndi.uniform_filter(g0, 3, mode="nearest")
+        den = ndi.uniform_filter(known.astype(np.float64), 3, mode="nearest")
+        new = ~known & (den > 0)
+        grid[new] = num[new] / den[new]
+        known = known | new
+    return np.asarray(ndi.zoom(grid, (h / gh, w / gw), order=1, mode="nearest"))[:h, :w]
+
+
+def _min_area(cam: Camera, z: float) -> float:
+    """Pixel area of a fronto-parallel 2 cm x 2 cm patch at depth `z` metres."""
+    return (_MIN_SIDE * cam.fx / z) * (_MIN_SIDE * cam.fy / z)
+
+
+def _regrow_invalid(labels: NDArray[np.int32], invalid: NDArray[np.bool_]) -> None:
+    """Give each hole in the measurement to the object owning most of its rim (in place).
+
+    A dropout inside or at the edge of an object (dark or shiny material) is bordered
+    mostly by that object; the sensor's shadow beside an object is bordered mostly by the
+    table, so it stays 0.
+    """
+    comp, k = ndi.label(invalid)
+    if k == 0:
+        return
+    rim_of = ndi.grey_dilation(comp, size=3) * (comp == 0)
+    on = rim_of > 0
+    nlab = int(labels.max()) + 1
+    hist = np.bincount(rim_of[on] * nlab + labels[on], minlength=(k + 1) * nlab)
+    hist = hist.reshape(k + 1, nlab)
+    total = hist.sum(axis=1)
+    owner = np.argmax(hist, axis=1)
+    share = hist[np.arange(k + 1), owner] / np.maximum(total, 1)
+    give = np.where((owner > 0) & (share > 0.5), owner, 0).astype(np.int32)
+    give[0] = 0
+    fill = give[comp]
+    sel = (fill > 0) & (labels == 0)
+    labels[sel] = fill[sel]
+
+
+def _fill_holes(labels: NDArray[np.int32]) -> None:
+    """Fill each object's holes with its label where nothing else is (in place)."""
+    for i, sl in enumerate(ndi.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        m = labels[sl] == i
+        holes = ndi.binary_fill_holes(m) & (labels[sl] == 0)
+        labels[sl][holes] = i
+
+
+def _relabel(labels: NDArray[np.int32]) -> NDArray[np.int32]:
+    """Consecutive labels 1..K in raster order of each object's first pixel."""
+    flat = labels.ravel()
+    values, first = np.unique(flat, return_index=True)
+    keep = values > 0
+    values, first = values[keep], first[keep]
+    lut = np.zeros(int(labels.max(initial=0)) + 1, np.int32)
+    lut[values[np.argsort(first)]] = np.arange(1, len(values) + 1, dtype=np.int32)
+    return lut[labels]
+
+
+def _lab(rgb: NDArray[Any]) -> NDArray[np.float64]:
+    from skimage.color import rgb2lab
+
+    a = np.asarray(rgb)
+    f = a.astype(np.float64) / (
+        255.0 if a.dtype == np.uint8 else 65535.0 if a.dtype == np.uint16 else 1.0
+    )
+    return np.asarray(rgb2lab(np.clip(f[..., :3], 0.0, 1.0)), dtype=np.float64)
+
+
+#: A colour edge is "strong" at ΔE*ab >= 10 between pixels two apart: well past the
+#: just-noticeable 2.3 (Sharma & Bala, Digital Color Imaging Handbook, 2003), the difference
+#: of two distinct colours rather than shading or the sensor's noise.
+_STRONG_EDGE = 10.0
+#: A colour split is kept only when each side holds at least this share of the region.
+_MIN_SHARE = 0.25
+
+
+def _colour_split(
+    labels: NDArray[np.int32], lab: NDArray[np.float64], min_area: NDArray[np.float64]
+) -> NDArray[np.int32]:
+    """Split depth regions along strong colour edges when both sides are large."""
+    from skimage.segmentation import watershed
+
+    sm = np.stack([ndi.gaussian_filter(lab[..., i], 1.0) for i in range(3)], axis=-1)
+    edge = np.zeros(labels.shape, bool)
+    edge[:, 1:-1] |= np.linalg.norm(sm[:, 2:] - sm[:, :-2], axis=-1) >= _STRONG_EDGE
+    edge[1:-1] |= np.linalg.norm(sm[2:] - sm[:-2], axis=-1) >= _STRONG_EDGE
+    out = labels.copy()
+    nxt = int(labels.max()) + 1
+    for i, sl in enumerate(ndi.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        m = labels[sl] == i
+        area = int(m.sum())
+        parts, k = ndi.label(m & ~edge[sl])
+        if k < 2:
+            continue
+        sizes = np.bincount(parts.ravel(), minlength=k + 1)[1:]
+        big = np.nonzero(sizes >= max(min_area[i], _MIN_SHARE * area))[0] + 1
+        if len(big) < 2:
+            continue
+        markers = np.where(np.isin(parts, big), parts, 0)
+        grown = watershed(np.zeros(m.shape), markers, mask=m)
+        sub = out[sl]
+        for j, b in enumerate(big[1:]):
+            sub[grown == b] = nxt + j
+        nxt += len(big) - 1
+    return out
+
+
+def segment_depth(
+    depth: Any,
+    camera: Any,
+    *,
+    rgb: Any = None,
+    plane: SupportPlane | None = None,
+    rng: Any = 0,
+    noise: DepthNoise = KINECT_V1,
+    creases: bool = True,
+    colour_split: bool = False,
+) -> DepthSegmentation:
+    """Objects standing on the support plane, from a metric depth image.
+
+    1. The support plane (:func:`fit_support_plane`, unless `plane` is given). None found:
+       the result says so (``plane is None``, `message`), all labels 0.
+    2. Foreground: measured points inside the table's image region more than 4 σ of the
+       noise model above the plane (and below 0.6 m, a tabletop object's reach).
+    3. Cuts: depth discontinuities between neighbouring pixels (more than a 75°-slanted
+       surface plus 3 σ allows at that depth) and, with `creases`, concave surface creases
+       sharper than 10° (LCCP's convexity criterion on normals from the back-projected
+       points, estimated over 1.5 cm).
+    4. Regions: 4-connected pieces of the cut foreground with at least the pixel area of a
+       2 cm x 2 cm patch at their depth, regrown (watershed on the depth gradient) over the
+       cut and smaller pieces; holes filled; pixels without measurement given to the object
+       that owns most of their rim.
+    5. With `colour_split` and `rgb`: a region is split along strong colour edges (ΔE*ab >= 10)
+       when each side holds at least a quarter of it and a 2 cm patch.
+
+    Parameters
+    ----------
+    depth : (H, W) array_like of float
+        Metres along the optical axis; NaN or 0 = no measurement.
+    camera : Camera or mapping
+        Pinhole intrinsics (:func:`shapegrasp.camera.as_camera`).
+    rgb : (H, W, 3) array_like, optional
+        The registered colour image (uint8, uint16 or float in [0, 1]); only used by
+        `colour_split`.
+    plane : SupportPlane, optional
+        A support plane found before (skips the fit).
+    rng : int, Generator or None
+        Seed of the plane's RANSAC.
+    noise : DepthNoise
+        The sensor's noise model (default Kinect v1).
+    creases : bool
+        Cut at concave creases (default True).
+    colour_split : bool
+        Split regions along strong colour edges (default False; see the benchmark).
+
+    Returns
+    -------
+    DepthSegmentation
+
+    Raises
+    ------
+    InvalidImageError
+        `depth` not (H, W), negative or without measurement; `rgb` of another size.
+    InvalidInputError
+        Bad intrinsics, or `depth` of another size than the camera's.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.scene_depth import segment_depth
+    >>> depth = np.full((120, 160), 0.8); depth[40:80, 60:100] = 0.7
+    >>> seg = segment_depth(depth, {"fx": 525, "fy": 525, "cx": 79.5, "cy": 59.5})
+    >>> seg.n_objects, round(seg.heights[1], 3)
+    (1, 0.1)
+    """
+    from skimage.segmentation import watershed
+
+    d = _as_depth(depth)
+    cam = as_camera(camera)
+    cam.check_image(d.shape, "depth")
+    noise = _check_noise(noise)
+    lab = None
+    if rgb is not None:
+        img = as_array(rgb, "rgb")
+        if img.ndim != 3 or img.shape[2] not in (3, 4):
+            raise InvalidImageError(f"rgb must be an (H, W, 3) colour image, got {img.shape}")
+        if img.shape[:2] != d.shape:
+            raise InvalidImageError(
+                f"rgb is {img.shape[1]}x{img.shape[0]} but depth is {d.shape[1]}x{d.shape[0]}"
+            )
+        if colour_split:
+            lab = _lab(img)
+    h, w = d.shape
+    empty = np.zeros((h, w), np.int32)
+    if plane is None:
+        plane = _fit_plane(d, cam, np.random.default_rng(check_rng(rng)), noise, 0.1, 3, 1000)
+        if plane is None:
+            return DepthSegmentation(
+                empty,
+                None,
+                message="no support plane found: no near-horizontal plane "
+                "facing the camera covers 10 % of the measured pixels; nothing segmented",
+            )
+    elif not isinstance(plane, SupportPlane):
+        raise InputTypeError(f"plane must be a SupportPlane, got {type(plane).__name__}")
+    elif plane.inliers.shape != d.shape:
+        raise InvalidImageError(
+            f"plane was found on a {plane.inliers.shape} image, depth is {d.shape}"
+        )
+    fr = plane.frame
+    off = float(-fr.origin @ fr.normal)  # camera-to-plane distance, metres
+    valid = np.isfinite(d)
+    p = cam.backproject(d)
+    with np.errstate(invalid="ignore"):
+        height = (p - fr.origin) @ fr.normal
+        height -= _table_drift(height, plane.inliers, cam, float(np.nanmedian(d[plane.inliers])))
+        sig_h = noise.sigma(d) * off / d  # depth noise carried onto the normal
+        fg = valid & plane.region & (height > _K_HEIGHT * sig_h) & (height < _MAX_HEIGHT)
+    z_ref = float(np.median(d[plane.inliers])) if plane.inliers.any() else float(np.nanmedian(d))
+    cut = _jumps(d, cam, noise) & fg
+    n_crease = 0
+    if creases:
+        r = _normal_radius(cam, noise, z_ref)
+        ps, nrm = _normals(p, fg & ~cut, r)
+        crease = _creases(ps, nrm, r) & fg
+        n_crease = int(crease.sum())
+        cut = cut | crease
+    free = fg & ~cut
+    pieces, k = ndi.label(free)
+    labels = empty.copy()
+    kept = 0
+    if k:
+        idx = np.arange(1, k + 1)
+        sizes = np.bincount(pieces.ravel(), minlength=k + 1)[1:]
+        zsum = np.bincount(pieces.ravel(), weights=np.where(valid, d, 0.0).ravel(), minlength=k + 1)
+        zmean = zsum[1:] / np.maximum(sizes, 1)
+        big = sizes >= _min_area(cam, 1.0) / np.maximum(zmean, 1e-6) ** 2
+        lut = np.zeros(k + 1, np.int32)
+        lut[idx[big]] = np.arange(1, int(big.sum()) + 1, dtype=np.int32)
+        markers = lut[pieces]
+        kept = int(big.sum())
+        if kept:
+            grad = np.nan_to_num(np.hypot(*np.gradient(np.where(valid, d, 0.0))), nan=1.0)
+            labels = watershed(grad, markers, mask=fg).astype(np.int32)
+    if labels.any():
+        _fill_holes(labels)
+        _regrow_invalid(labels, ~valid & plane.region)
+        _fill_holes(labels)
+        if lab is not None:
+            idx = np.arange(1, int(labels.max()) + 1)
+            zmed = ndi.median(np.where(valid, d, 0.0), labels, idx)
+            mins = np.concatenate([[0.0], _min_area(cam, 1.0) / np.maximum(zmed, 1e-6) ** 2])
+            labels = _colour_split(labels, lab, mins)
+        labels = _relabel(labels)
+    heights: dict[int, float] = {}
+    for i, sl in enumerate(ndi.find_objects(labels), start=1):
+        if sl is not None:
+            hv = height[sl][(labels[sl] == i) & valid[sl]]
+            heights[i] = float(np.percentile(hv, 95)) if len(hv) else float("nan")
+    steps = {
+        "foreground": int(fg.sum()),
+        "cut_pixels": int(cut.sum()),
+        "crease_pixels": n_crease,
+        "pieces": int(k),
+        "regions_kept": kept,
+    }
+    labels.setflags(write=False)
+    return DepthSegmentation(labels, plane, heights, "", steps)

@@ -1,0 +1,196 @@
+"""Occlusion order from measured depth: at a shared boundary the nearer side occludes.
+
+Scene layer (the integrator files this beside the depth segmentation, e.g.
+``scene/occlusion.py``). :func:`depth_occlusion` reads the depth on each side of every
+boundary between labelled objects (and between an object and the table, the background or
+the image border) and splits each object's outline into observed pieces and hidden gaps,
+the input of the completion stage. Without depth, the T-junction and model rule of the
+colour pipeline stays.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+
+from ._validate import as_array
+from .contour import contours_from_labels, cyclic_runs
+from .errors import InvalidImageError, InvalidInputError
+from .scene_plane import _K_INLIER, KINECT_V1, DepthNoise, _as_depth, _check_noise
+
+__all__ = ["depth_occlusion"]
+
+
+def _boundary_evidence(
+    labels: NDArray[np.int32], d: NDArray[np.float64], inset: int
+) -> dict[tuple[int, int], list[float]]:
+    """Depth differences z_b - z_a across each 4-neighbour boundary between labels a < b.
+
+    Each side's depth is read `inset` pixels in from the boundary on its own label (the
+    boundary pixels themselves are often mixed "flying" pixels), where measured.
+    """
+    out: dict[tuple[int, int], list[float]] = {}
+    for axis in (0, 1):
+        n = labels.shape[axis]
+        idx = np.arange(n - 1)
+        ia, ib = np.clip(idx - inset, 0, n - 1), np.clip(idx + 1 + inset, 0, n - 1)
+        lab_t, d_t = (labels, d) if axis == 0 else (labels.T, d.T)
+        la, lb, sa, sb = lab_t[idx], lab_t[idx + 1], lab_t[ia], lab_t[ib]
+        za, zb = d_t[ia], d_t[ib]
+        ok = (la != lb) & (sa == la) & (sb == lb) & np.isfinite(za) & np.isfinite(zb)
+        a, b, diff = la[ok], lb[ok], (zb - za)[ok]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        diff = np.where(a == lo, diff, -diff)  # z_hi - z_lo
+        order = np.lexsort((hi, lo))
+        lo, hi, diff = lo[order], hi[order], diff[order]
+        if len(lo) == 0:
+            continue
+        starts = np.nonzero(np.r_[True, (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])])[0]
+        for s, e in zip(starts, np.r_[starts[1:], len(lo)], strict=True):
+            out.setdefault((int(lo[s]), int(hi[s])), []).extend(diff[s:e].tolist())
+    return out
+
+
+def depth_occlusion(
+    labels: Any, depth: Any, *, noise: DepthNoise = KINECT_V1, inset: int = 2
+) -> dict[str, Any]:
+    """Who occludes whom, from the depth measured on each side of the shared boundaries.
+
+    At a boundary between two objects the nearer side occludes the farther: the median of
+    z(far side) - z(near side) over the boundary's pixel pairs must exceed what two readings'
+    noise allows (3 · √2 · σ(z) of :class:`DepthNoise`), else the two only touch. An
+    object's boundary is then split, point by point, into *observed* pieces (against the
+    table or background, a farther object, or a dropout) and *hidden* gaps (against a
+    nearer object or surface, or the image border), which the completion stage takes.
+
+    Parameters
+    ----------
+    labels : (H, W) array_like of int
+        0 = table / background, objects 1..K (e.g. :attr:`DepthSegmentation.labels`).
+    depth : (H, W) array_like of float
+        Metres; NaN or 0 = no measurement.
+    noise : DepthNoise
+        The sensor's noise model.
+    inset : int
+        Pixels in from the boundary at which each side's depth is read (>= 0).
+
+    Returns
+    -------
+    dict
+        ``"pairs"``: list of dicts ``occluder``, ``occluded``, ``depth_difference`` (median,
+        metres, > 0) and ``count`` (pixel pairs), strongest first; ``"touching"``: the same
+        for boundaries without a measurable step (``a``, ``b``, signed ``depth_difference``
+        = z_b - z_a); ``"objects"``: per label a dict with ``contour`` ((N, 2) pixels, from
+        :func:`shapegrasp.contour.contours_from_labels`), ``observed`` ((N,) bool),
+        ``segments`` (list of (k, 2) observed runs of at least 2 points, in order around
+        the object),
+        ``occluded_by`` (labels) and ``at_border`` (bool).
+
+    Raises
+    ------
+    InvalidImageError
+        `labels` or `depth` not (H, W), of different sizes, or `depth` without measurement.
+    InputTypeError
+        `labels` not integer.
+    """
+    d = _as_depth(depth)
+    lab = as_array(labels, "labels")
+    if lab.ndim != 2 or not np.issubdtype(lab.dtype, np.integer):
+        raise InvalidImageError(
+            f"labels must be an (H, W) integer image, got {lab.shape} {lab.dtype}"
+        )
+    if lab.shape != d.shape:
+        raise InvalidImageError(f"labels is {lab.shape[::-1]} but depth is {d.shape[::-1]} (W, H)")
+    if isinstance(inset, bool) or not isinstance(inset, (int, np.integer)) or inset < 0:
+        raise InvalidInputError(f"inset must be an integer >= 0, got {inset!r}")
+    noise = _check_noise(noise)
+    lab = np.asarray(lab, dtype=np.int32)
+    evidence = _boundary_evidence(lab, d, int(inset))
+    zlab = {}
+    for i, sl in enumerate(ndi.find_objects(np.maximum(lab, 0)), start=1):
+        if sl is not None:
+            zz = d[sl][(lab[sl] == i) & np.isfinite(d[sl])]
+            zlab[i] = float(np.median(zz)) if len(zz) else float("nan")
+    pairs, touching = [], []
+    nearer: dict[int, list[int]] = {}
+    for (a, b), diffs in evidence.items():
+        if a <= 0:
+            continue
+        med = float(np.median(diffs))
+        z = np.nanmin([zlab.get(a, np.nan), zlab.get(b, np.nan)])
+        thr = _K_INLIER * math.sqrt(2.0) * float(noise.sigma(z))
+        if abs(med) <= thr:
+            touching.append({"a": a, "b": b, "depth_difference": med, "count": len(diffs)})
+            continue
+        occ, hid = (a, b) if med > 0 else (b, a)
+        pairs.append(
+            {"occluder": occ, "occluded": hid, "depth_difference": abs(med), "count": len(diffs)}
+        )
+        nearer.setdefault(hid, []).append(occ)
+    pairs.sort(key=lambda p: -p["depth_difference"] * p["count"])
+    objects: dict[int, dict[str, Any]] = {}
+    if lab.max() > 0:
+        for i, c in contours_from_labels(np.maximum(lab, 0)).items():
+            obs, border = _observed(c, lab, d, i, set(nearer.get(i, [])), noise, int(inset))
+            objects[i] = {
+                "contour": c,
+                "observed": obs,
+                "segments": [c[r] for r in cyclic_runs(obs) if len(r) >= 2],
+                "occluded_by": sorted(nearer.get(i, [])),
+                "at_border": border,
+            }
+    return {"pairs": pairs, "touching": touching, "objects": objects}
+
+
+def _observed(
+    contour: NDArray[np.float64],
+    lab: NDArray[np.int32],
+    d: NDArray[np.float64],
+    own: int,
+    nearer: set[int],
+    noise: DepthNoise,
+    inset: int,
+) -> tuple[NDArray[np.bool_], bool]:
+    """Per contour point: True where the outline is seen (see :func:`depth_occlusion`)."""
+    h, w = lab.shape
+    t = np.roll(contour, -1, axis=0) - np.roll(contour, 1, axis=0)
+    nrm = np.column_stack([t[:, 1], -t[:, 0]])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+
+    def at(
+        pts: NDArray[np.float64],
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+        x, y = np.rint(pts[:, 0]).astype(np.intp), np.rint(pts[:, 1]).astype(np.intp)
+        inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        return np.clip(x, 0, w - 1), np.clip(y, 0, h - 1), inside
+
+    x, y, _ = at(contour + 1.5 * nrm)
+    if np.mean(lab[y, x] == own) > 0.5:  # the normals point inwards for this orientation
+        nrm = -nrm
+    xi, yi, _ = at(contour - (inset + 1) * nrm)
+    z_in = np.where(lab[yi, xi] == own, d[yi, xi], np.nan)
+    hidden = np.zeros(len(contour), bool)
+    decided = np.zeros(len(contour), bool)
+    border = False
+    for s in range(1, inset + 3):  # the first pixel outside that is not this object's
+        xo, yo, inside = at(contour + s * nrm)
+        out_border = ~inside & ~decided
+        hidden |= out_border
+        border = border or bool(out_border.any())
+        decided |= out_border
+        other = lab[yo, xo]
+        new = inside & ~decided & (other != own)
+        if not new.any():
+            continue
+        zo = d[yo, xo]
+        with np.errstate(invalid="ignore"):
+            thr = _K_INLIER * math.sqrt(2.0) * noise.sigma(z_in)
+            nearer_surface = (other <= 0) & np.isfinite(zo) & (z_in - zo > thr)
+        by_object = np.isin(other, list(nearer)) if nearer else np.zeros_like(new)
+        hidden |= new & (by_object | nearer_surface)
+        decided |= new
+    return ~hidden, border

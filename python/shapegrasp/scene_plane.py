@@ -1,0 +1,393 @@
+"""The support plane of a depth image, and the depth sensor's noise model.
+
+Scene layer (the integrator files this as ``scene/plane.py``, beside ``scene/depth.py``).
+:func:`fit_support_plane` finds the table by RANSAC on back-projected points, refined by
+least squares, with the inlier distance taken from the sensor's noise model
+(:class:`DepthNoise`) at each point's depth; it returns the table's frame
+(:class:`shapegrasp.camera.TableFrame`), its inliers and its image region, or None.
+
+Depth is float metres along the optical axis, NaN (or 0) where nothing was measured; points
+are in the camera frame of :mod:`shapegrasp.camera` (x right, y down, z forward). The noise
+defaults are a Kinect-class structured-light camera:
+
+* random error σ ≈ 1.6 mm · z² (z in metres): Khoshelham & Elberink, "Accuracy and Resolution
+  of Kinect Depth Data for Indoor Mapping Applications", Sensors 12 (2012) 1437, who measure
+  the random error growing quadratically to about 4 cm at 5 m (4 cm / 25 = 1.6 mm);
+* disparity quantisation: 1/8 pixel of disparity with an IR focal length of about 580 px and
+  a 7.5 cm baseline (the same paper, eq. 8), i.e. a depth step of z² / (8 · 580 · 0.075);
+* storage quantisation: depth stored as whole millimetres (16-bit PNG), a 1 mm step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+
+from ._validate import as_array, check_real, check_rng
+from .camera import Camera, TableFrame, as_camera
+from .contour import polygon_mask
+from .errors import InputTypeError, InvalidImageError, InvalidInputError
+
+__all__ = ["KINECT_V1", "DepthNoise", "SupportPlane", "fit_support_plane"]
+
+#: Smallest object side, metres: a 2 cm x 2 cm patch (the smallest graspable item). Specks
+#: of other surfaces smaller than this that happen to lie on the plane are not the table.
+_MIN_SIDE = 0.02
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """A depth sensor's noise model: standard deviation of a depth reading at depth z.
+
+    ``sigma(z) = sqrt((random · z²)² + (step(z)² + storage²) / 12)`` with the disparity step
+    ``step(z) = z² / (subpixel · focal_ir · baseline)`` (uniform quantisation has variance
+    step² / 12).
+
+    Parameters
+    ----------
+    random : float
+        Random error coefficient, metres per m² (σ = random · z²). Default 1.6e-3:
+        Khoshelham & Elberink 2012 (about 4 cm at 5 m).
+    focal_ir : float
+        Focal length of the depth (IR) camera, pixels. Default 580 (Kinect v1).
+    baseline : float
+        Projector-camera baseline, metres. Default 0.075 (Kinect v1).
+    subpixel : float
+        Disparity resolution, steps per pixel. Default 8 (Kinect v1, 1/8 px). 0 or inf: none.
+    storage : float
+        Step of the stored depth values, metres. Default 0.001 (millimetre PNGs).
+    """
+
+    random: float = 1.6e-3
+    focal_ir: float = 580.0
+    baseline: float = 0.075
+    subpixel: float = 8.0
+    storage: float = 1e-3
+
+    def step(self, z: float) -> float:
+        """Largest quantisation step (metres) of a reading at depth `z` metres."""
+        disp = 0.0
+        if self.subpixel > 0 and math.isfinite(self.subpixel):
+            disp = z * z / (self.subpixel * self.focal_ir * self.baseline)
+        return max(disp, self.storage)
+
+    def sigma(self, z: Any) -> NDArray[np.float64]:
+        """Depth standard deviation (metres) at depth `z` (metres, any shape)."""
+        z2 = np.square(np.asarray(z, dtype=np.float64))
+        var = (self.random * z2) ** 2 + self.storage**2 / 12.0
+        if self.subpixel > 0 and math.isfinite(self.subpixel):
+            var = var + (z2 / (self.subpixel * self.focal_ir * self.baseline)) ** 2 / 12.0
+        return np.sqrt(var)
+
+
+KINECT_V1 = DepthNoise()
+
+#: Gaussian quantile for "consistent with noise": 3 σ keeps 99.7 % of a plane's points.
+_K_INLIER = 3.0
+#: Camera roll / pitch tolerance when telling the table from walls: a side wall's normal is
+#: mostly along the image x axis; a plane facing the image's top (n_y > sin 15°) is a ceiling
+#: or an underside.
+_MAX_SIDE = math.cos(math.radians(45.0))
+_MAX_DOWN = math.sin(math.radians(15.0))
+
+
+@dataclass(frozen=True)
+class SupportPlane:
+    """The table found in a depth image.
+
+    Attributes
+    ----------
+    frame : TableFrame
+        The plane's frame (metres, camera coordinates; normal pointing up towards the camera).
+    inliers : (H, W) ndarray of bool
+        Pixels whose points lie on the plane within the noise model (3 σ).
+    region : (H, W) ndarray of bool
+        The table's image region: the filled convex hull of its main inlier components.
+    residual : float
+        Robust RMS distance of the inliers from the plane (1.4826 · MAD), metres.
+    candidates : tuple of dict
+        Every plane RANSAC found (``normal``, ``offset`` in metres, ``support`` in sampled
+        points, ``accepted`` and, when rejected, ``why``), best first.
+    """
+
+    frame: TableFrame
+    inliers: NDArray[np.bool_]
+    region: NDArray[np.bool_]
+    residual: float
+    candidates: tuple[dict[str, Any], ...] = ()
+
+
+# ------------------------------------------------------------------------------------------
+# validation
+# ------------------------------------------------------------------------------------------
+
+
+def _as_depth(depth: Any, name: str = "depth") -> NDArray[np.float64]:
+    """Depth as float64 metres with NaN where missing, or a clear error naming `name`."""
+    if depth is None or isinstance(depth, (str, bytes)):
+        raise InputTypeError(f"{name} must be an (H, W) float array of metres")
+    d = as_array(depth, name)
+    if d.ndim == 3 and d.shape[2] == 1:
+        d = d[..., 0]
+    if d.ndim != 2 or min(d.shape) < 3:
+        raise InvalidImageError(f"{name} must be an (H, W) image, got shape {d.shape}")
+    if not np.issubdtype(d.dtype, np.floating):
+        raise InputTypeError(
+            f"{name} must be float metres (NaN = none), got dtype {d.dtype}; convert "
+            f"millimetres with depth * 0.001"
+        )
+    d = np.array(d, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        if np.any(d < 0):
+            raise InvalidImageError(f"{name} has negative values; depth is metres >= 0")
+        d[~np.isfinite(d) | (d <= 0)] = np.nan
+    if np.isnan(d).all():
+        raise InvalidImageError(f"{name} has no measurement (all zero or NaN)")
+    return d
+
+
+def _check_noise(noise: Any) -> DepthNoise:
+    if not isinstance(noise, DepthNoise):
+        raise InputTypeError(f"noise must be a DepthNoise, got {type(noise).__name__}")
+    return noise
+
+
+# ------------------------------------------------------------------------------------------
+# the support plane
+# ------------------------------------------------------------------------------------------
+
+
+def _ransac(
+    pts: NDArray[np.float64],
+    tol_per_d: NDArray[np.float64],
+    rng: np.random.Generator,
+    max_iter: int,
+) -> tuple[NDArray[np.float64], float, NDArray[np.bool_]] | None:
+    """Best plane (n, d) with n·p + d = 0 by RANSAC; inlier when |n·p + d| <= tol_per_d · |d|.
+
+    The depth error δz moves a point along its viewing ray, which changes its distance to
+    the plane by δz · |n·p| / z = δz · |d| / z on the plane: hence a tolerance per unit |d|.
+    """
+    n_pts = len(pts)
+    if n_pts < 3:
+        return None
+    best: tuple[int, NDArray[np.float64], float] | None = None
+    needed, done, chunk = max_iter, 0, 64
+    # hypotheses are scored on 2000 points (support fraction known to ~1 %), refined on all
+    pick = rng.choice(n_pts, size=min(n_pts, 2000), replace=False)
+    score_pts, score_tol = pts[pick], tol_per_d[pick]
+    while done < needed:
+        idx = rng.integers(0, n_pts, size=(chunk, 3))
+        a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
+        nrm = np.cross(b - a, c - a)
+        length = np.linalg.norm(nrm, axis=1)
+        ok = length > 1e-12
+        nrm = nrm[ok] / length[ok, None]
+        d = -np.einsum("ij,ij->i", nrm, a[ok])
+        if len(d):
+            dist = np.abs(score_pts @ nrm.T + d)
+            counts = (dist <= score_tol[:, None] * np.abs(d)).sum(axis=0)
+            j = int(np.argmax(counts))
+            if best is None or counts[j] > best[0]:
+                best = (int(counts[j]), nrm[j], float(d[j]))
+                w = best[0] / len(pick)  # adaptive count for 99.9 % confidence (Fischler-Bolles)
+                if 0 < w < 1:
+                    needed = min(max_iter, int(math.log(1e-3) / math.log(1 - w**3)) + 1)
+        done += chunk
+    if best is None:
+        return None
+    n, d = best[1], best[2]
+    inl = np.zeros(n_pts, bool)
+    for _ in range(3):  # least squares on the inliers, re-selected with the refined plane
+        inl = np.abs(pts @ n + d) <= tol_per_d * abs(d)
+        if inl.sum() < 3:
+            return None
+        q = pts[inl]
+        centre = q.mean(axis=0)
+        n = np.linalg.svd(q - centre, full_matrices=False)[2][2]
+        d = -float(n @ centre)
+    if d < 0:  # orient the normal towards the camera (the origin): n·0 + d > 0
+        n, d = -n, -d
+    inl = np.abs(pts @ n + d) <= tol_per_d * abs(d)
+    return n, d, inl
+
+
+def _hull_region(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Filled convex hull (pixels) of a mask's foreground."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    edge = mask & ~ndi.binary_erosion(mask)
+    ys, xs = np.nonzero(edge)
+    if len(xs) < 3:
+        return mask.copy()
+    pts = np.column_stack([xs, ys]).astype(np.float64)
+    try:
+        hull = ConvexHull(pts)
+    except QhullError:
+        return mask.copy()
+    poly = pts[hull.vertices]
+    # pixel centres on the hull's edge count as inside: widen by half a pixel
+    centre = poly.mean(axis=0)
+    poly = poly + 0.5 * np.sign(poly - centre)
+    return polygon_mask(poly, mask.shape) | mask
+
+
+def fit_support_plane(
+    depth: Any,
+    camera: Any,
+    *,
+    rng: Any = 0,
+    noise: DepthNoise = KINECT_V1,
+    min_support: float = 0.1,
+    max_planes: int = 3,
+    max_iterations: int = 1000,
+) -> SupportPlane | None:
+    """Find the table: the near-horizontal plane facing the camera with the most support.
+
+    RANSAC (Fischler & Bolles) on back-projected points of a regular subsample of the
+    measured pixels (about 20 000), refined by least squares on the inliers. A point is an
+    inlier when its distance to the plane is within 3 σ of the sensor's depth noise at its
+    depth (:class:`DepthNoise`), carried along the viewing ray onto the plane's normal. Up to
+    `max_planes` planes are found one after the other (each one's inliers removed). Walls
+    and the floor are told apart from the table by orientation and support: planes whose
+    normal points mostly sideways in the image (a side wall, |n_x| > cos 45°) or towards the
+    image's top (a ceiling or an underside, n_y > sin 15°) are rejected; of the rest, the
+    plane with most support is the table (the floor and a back wall are seen farther, so
+    cover fewer pixels of a camera looking at a table). A frontal wall seen by a camera
+    looking straight at it cannot be told from a table seen top-down without gravity.
+
+    Parameters
+    ----------
+    depth : (H, W) array_like of float
+        Metres along the optical axis; NaN or 0 = no measurement.
+    camera : Camera or mapping
+        Pinhole intrinsics (see :func:`shapegrasp.camera.as_camera`).
+    rng : int, Generator or None
+        Seed of the RANSAC samples.
+    noise : DepthNoise
+        The sensor's noise model (default: Kinect v1).
+    min_support : float
+        Smallest fraction (0-1] of the measured pixels a table must cover.
+    max_planes : int
+        Planes to try, one after the other (>= 1).
+    max_iterations : int
+        Most RANSAC hypotheses per plane (the count adapts to the support found).
+
+    Returns
+    -------
+    SupportPlane or None
+        None when no plane passes (too little support, or only walls and ceilings).
+
+    Raises
+    ------
+    InvalidImageError
+        `depth` is not (H, W), is negative, or has no measurement.
+    InvalidInputError
+        Bad intrinsics or options, or `depth` of another size than the camera's.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.camera import Camera
+    >>> from shapegrasp.scene_plane import fit_support_plane
+    >>> cam = Camera(525.0, 525.0, 79.5, 59.5)
+    >>> plane = fit_support_plane(np.full((120, 160), 0.8), cam)
+    >>> n, o = plane.frame.normal, plane.frame.origin
+    >>> np.round(n, 3).tolist(), round(float(-o @ n), 3)
+    ([0.0, 0.0, -1.0], 0.8)
+    """
+    d = _as_depth(depth)
+    cam = as_camera(camera)
+    cam.check_image(d.shape, "depth")
+    gen = np.random.default_rng(check_rng(rng))
+    noise = _check_noise(noise)
+    min_support = check_real(min_support, "min_support", minimum=0.0, maximum=1.0, strict_min=True)
+    if isinstance(max_planes, bool) or not isinstance(max_planes, (int, np.integer)):
+        raise InputTypeError("max_planes must be an integer")
+    if max_planes < 1 or max_iterations < 1:
+        raise InvalidInputError("max_planes and max_iterations must be >= 1")
+    return _fit_plane(d, cam, gen, noise, min_support, int(max_planes), int(max_iterations))
+
+
+def _fit_plane(
+    d: NDArray[np.float64],
+    cam: Camera,
+    gen: np.random.Generator,
+    noise: DepthNoise,
+    min_support: float,
+    max_planes: int,
+    max_iterations: int,
+) -> SupportPlane | None:
+    h, w = d.shape
+    valid = np.isfinite(d)
+    stride = max(1, int(round(math.sqrt(valid.sum() / 20000.0))))
+    sub = np.zeros_like(valid)
+    sub[::stride, ::stride] = True
+    ys, xs = np.nonzero(valid & sub)
+    z = d[ys, xs]
+    pts = cam.backproject_points(np.column_stack([xs, ys]), z)
+    tol = _K_INLIER * noise.sigma(z) / z
+    remaining = np.ones(len(pts), bool)
+    candidates: list[dict[str, Any]] = []
+    planes: list[tuple[NDArray[np.float64], float]] = []
+    for _ in range(max_planes):
+        if remaining.sum() < max(3, min_support * len(pts)):
+            break
+        idx = np.nonzero(remaining)[0]
+        found = _ransac(pts[idx], tol[idx], gen, max_iterations)
+        if found is None:
+            break
+        n, off, inl = found
+        support = int(inl.sum())
+        if support < min_support * len(pts):
+            break
+        cand: dict[str, Any] = {"normal": n.tolist(), "offset": off, "support": support}
+        if abs(n[0]) > _MAX_SIDE:
+            cand["why"] = "side wall: normal along the image x axis"
+        elif n[1] > _MAX_DOWN:
+            cand["why"] = "faces the image's top (ceiling or underside)"
+        candidates.append(cand)
+        planes.append((n, off))
+        remaining[idx[inl]] = False
+    ok = [i for i, c in enumerate(candidates) if "why" not in c]
+    pick = max(ok, key=lambda i: candidates[i]["support"]) if ok else None
+    for i, c in enumerate(candidates):
+        c["accepted"] = i == pick
+    best = None if pick is None else planes[pick]
+    if best is None:
+        return None
+    n, off = best
+    p = cam.backproject(d)
+    with np.errstate(invalid="ignore"):
+        dist = np.abs(p @ n + off)
+        inliers = valid & (dist <= _K_INLIER * noise.sigma(d) / d * off)
+    resid = dist[inliers]
+    mad = float(np.median(np.abs(resid - np.median(resid)))) if len(resid) else 0.0
+    region = _table_region(inliers, cam, off)
+    frame = TableFrame.from_plane(-off * n, n)
+    inliers.setflags(write=False)
+    region.setflags(write=False)
+    return SupportPlane(frame, inliers, region, 1.4826 * mad, tuple(candidates))
+
+
+def _table_region(inliers: NDArray[np.bool_], cam: Camera, dist: float) -> NDArray[np.bool_]:
+    """Filled convex hull of the plane's large inlier components.
+
+    Specks of other surfaces that happen to lie on the plane, smaller than a 2 cm patch at
+    the plane's distance, are left out.
+    """
+    lab, n = ndi.label(inliers)
+    if n == 0:
+        return inliers.copy()
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    sizes[0] = 0
+    min_px = (_MIN_SIDE * cam.fx / dist) * (_MIN_SIDE * cam.fy / dist)
+    # a component of the table: at least a 2 cm patch and 1 % of the largest piece
+    keep = sizes >= max(min_px, 0.01 * sizes.max())
+    keep[0] = False
+    return _hull_region(keep[lab])

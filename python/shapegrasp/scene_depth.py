@@ -166,22 +166,24 @@ def _creases(ps: NDArray[np.float64], n: NDArray[np.float64], r: int) -> NDArray
     LCCP (Stein et al., CVPR 2014): two surface patches with centres x1, x2 and normals
     n1, n2 meet convexly when (n1 - n2) · (x1 - x2) > 0; a concave meeting sharper than
     β = 10° separates two objects (a box standing against another, a cup on a bowl).
+    Pairs are taken along the rows, the columns and both diagonals, so a crease closes
+    with the depth jumps it meets at any angle.
     """
-    out = np.zeros(n.shape[:2], bool)
-    s = 2 * r
+    h, w = n.shape[:2]
+    out = np.zeros((h, w), bool)
     cos_b = math.cos(_CREASE_ANGLE)
-    for axis in (0, 1):
-        sl_a = (slice(None), slice(None, -s)) if axis == 1 else (slice(None, -s), slice(None))
-        sl_b = (slice(None), slice(s, None)) if axis == 1 else (slice(s, None), slice(None))
-        n1, n2 = n[sl_a], n[sl_b]
+    q = max(1, int(round(r / math.sqrt(2.0))))
+    for dy, dx in ((0, r), (r, 0), (q, q), (q, -q)):
+        # p = pixel - (dy, dx), p' = pixel + (dy, dx), for every pixel where both exist
+        ya, yb = slice(0, h - 2 * dy), slice(2 * dy, h)
+        xa = slice(max(0, -2 * dx), w - max(0, 2 * dx))
+        xb = slice(max(0, 2 * dx), w - max(0, -2 * dx))
+        n1, n2 = n[ya, xa], n[yb, xb]
         with np.errstate(invalid="ignore"):
-            concave = np.einsum("...i,...i->...", n1 - n2, ps[sl_a] - ps[sl_b]) < 0
+            concave = np.einsum("...i,...i->...", n1 - n2, ps[ya, xa] - ps[yb, xb]) < 0
             sharp = np.einsum("...i,...i->...", n1, n2) < cos_b
-        hit = concave & sharp
-        if axis == 1:
-            out[:, r : r + hit.shape[1]] |= hit
-        else:
-            out[r : r + hit.shape[0]] |= hit
+        xm = slice(max(0, -2 * dx) + dx, w - max(0, 2 * dx) + dx)
+        out[dy : h - dy, xm] |= concave & sharp
     return out
 
 

@@ -298,8 +298,8 @@ def fit_support_plane(
     >>> cam = Camera(525.0, 525.0, 79.5, 59.5)
     >>> plane = fit_support_plane(np.full((120, 160), 0.8), cam)
     >>> n, o = plane.frame.normal, plane.frame.origin
-    >>> np.round(n, 3).tolist(), round(float(-o @ n), 3)
-    ([0.0, 0.0, -1.0], 0.8)
+    >>> round(float(n[2]), 3), round(float(-o @ n), 3)
+    (-1.0, 0.8)
     """
     d = _as_depth(depth)
     cam = as_camera(camera)

@@ -1,0 +1,329 @@
+"""The depth stage against known answers: synthetic depth of boxes and cylinders on a table.
+
+The renderer below ray-casts a pinhole camera, tilted from top-down, above a table (z = 0 in
+the world, metres) with axis-aligned boxes and upright cylinders on it, then adds the
+Kinect noise model's random error and rounds to millimetres, as a 16-bit depth PNG would.
+The truth (which object each pixel sees, the plane in the camera frame) comes from the
+geometry, not from the code under test.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shapegrasp.camera import Camera
+from shapegrasp.errors import InputTypeError, InvalidImageError, InvalidInputError
+from shapegrasp.scene_depth import DepthSegmentation, segment_depth
+from shapegrasp.scene_occlusion import depth_occlusion
+from shapegrasp.scene_plane import KINECT_V1, DepthNoise, fit_support_plane
+
+W, H, F = 320, 240, 450.0
+CAM = Camera(F, F, (W - 1) / 2, (H - 1) / 2, width=W, height=H)
+
+
+def _axes(tilt_deg: float) -> np.ndarray:
+    """Rows: the camera's x, y, z axes in world coordinates (tilt 0 = looking down)."""
+    a = math.radians(tilt_deg)
+    return np.array([[1.0, 0, 0], [0, -math.cos(a), -math.sin(a)], [0, math.sin(a), -math.cos(a)]])
+
+
+def render(objects, *, tilt=40.0, height=0.8, rng=None, noise=KINECT_V1, walls=()):
+    """Depth (H, W) metres and truth labels (0 table, i + 1 = objects[i], -1 nothing).
+
+    objects: ("box", x0, x1, y0, y1, z0, z1) or ("cyl", xc, yc, r, z0, z1), world metres,
+    around the point the optical axis meets the table. walls: (normal, offset) planes
+    n·p = offset (world) that replace the table when given.
+    """
+    rot = _axes(tilt)
+    centre = np.array([0.0, 0.0, height])
+    look = height * math.tan(math.radians(tilt))  # optical axis meets the table here (y)
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    dc = np.stack([(u - CAM.cx) / F, (v - CAM.cy) / F, np.ones_like(u)], axis=-1)
+    dw = dc @ rot  # unnormalised: t along it is the camera-frame depth
+    best = np.full((H, W), np.inf)
+    lab = np.full((H, W), -1, np.int32)
+
+    def hit(t, ok, value):
+        t = np.where(ok & (t > 1e-6), t, np.inf)
+        closer = t < best
+        best[closer] = t[closer]
+        lab[closer] = value
+
+    if walls:
+        for n, off in walls:
+            n = np.asarray(n, float)
+            denom = dw @ n
+            with np.errstate(divide="ignore", invalid="ignore"):
+                hit((off - centre @ n) / denom, np.abs(denom) > 1e-9, 0)
+    else:
+        with np.errstate(divide="ignore"):
+            hit(-centre[2] / dw[..., 2], dw[..., 2] < 0, 0)
+    for i, ob in enumerate(objects, start=1):
+        if ob[0] == "box":
+            lo = np.array([ob[1], ob[3] + look, ob[5]])
+            hi = np.array([ob[2], ob[4] + look, ob[6]])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1 = (lo - centre) / dw
+                t2 = (hi - centre) / dw
+            tmin = np.nanmax(np.minimum(t1, t2), axis=-1)
+            tmax = np.nanmin(np.maximum(t1, t2), axis=-1)
+            hit(tmin, tmax >= tmin, i)
+        else:
+            _, xc, yc, r, z0, z1 = ob
+            ox, oy = centre[0] - xc, centre[1] - (yc + look)
+            a = dw[..., 0] ** 2 + dw[..., 1] ** 2
+            b = 2 * (ox * dw[..., 0] + oy * dw[..., 1])
+            c = ox**2 + oy**2 - r**2
+            disc = b * b - 4 * a * c
+            with np.errstate(invalid="ignore"):
+                t = (-b - np.sqrt(disc)) / (2 * a)
+            z = centre[2] + t * dw[..., 2]
+            hit(t, (disc >= 0) & (z >= z0) & (z <= z1), i)
+            with np.errstate(divide="ignore"):
+                tc = (z1 - centre[2]) / dw[..., 2]
+            px, py = centre[0] + tc * dw[..., 0], centre[1] + tc * dw[..., 1]
+            hit(tc, (px - xc) ** 2 + (py - yc - look) ** 2 <= r * r, i)
+    depth = np.where(np.isfinite(best), best, np.nan)
+    if rng is not None:
+        depth = depth + rng.standard_normal(depth.shape) * noise.random * depth**2
+        depth = np.round(depth * 1000) / 1000  # millimetre storage
+    return depth, lab
+
+
+def true_normal(tilt: float) -> np.ndarray:
+    """World up in the camera frame."""
+    return _axes(tilt) @ np.array([0.0, 0.0, 1.0])
+
+
+def match(labels: np.ndarray, truth: np.ndarray, i: int) -> tuple[int, float]:
+    """The label covering most of object i's pixels and its IoU with them."""
+    m = truth == i
+    vals, counts = np.unique(labels[m], return_counts=True)
+    best = int(vals[np.argmax(counts)])
+    if best == 0:
+        return 0, 0.0
+    got = labels == best
+    return best, float((got & m).sum() / (got | m).sum())
+
+
+# ------------------------------------------------------------------------------------------
+# the noise model and the plane
+# ------------------------------------------------------------------------------------------
+
+
+def test_noise_model_values():
+    # Khoshelham & Elberink's random error plus the quantisations, at 1 m and 2 m
+    step1 = 1.0 / (8 * 580 * 0.075)
+    want = math.sqrt(1.6e-3**2 + (step1**2 + 1e-6) / 12)
+    assert float(KINECT_V1.sigma(1.0)) == pytest.approx(want)
+    assert float(KINECT_V1.sigma(2.0)) > 3.9 * float(KINECT_V1.sigma(1.0)) * 0.9
+    assert KINECT_V1.step(1.0) == pytest.approx(step1)
+    assert DepthNoise(subpixel=0).step(0.5) == pytest.approx(1e-3)
+
+
+@pytest.mark.parametrize("tilt", [0.0, 25.0, 45.0])
+def test_plane_normal_and_offset_recovered(tilt, rng):
+    objs = [("box", -0.05, 0.05, -0.04, 0.04, 0.0, 0.08)]
+    depth, _ = render(objs, tilt=tilt, height=0.8, rng=rng)
+    plane = fit_support_plane(depth, CAM, rng=1)
+    assert plane is not None
+    n = plane.frame.normal
+    angle = math.degrees(math.acos(min(1.0, float(n @ true_normal(tilt)))))
+    assert angle < 0.5
+    # the camera is 0.8 m above the table: the plane's offset, within 2 mm
+    assert float(-plane.frame.origin @ n) == pytest.approx(0.8, abs=2e-3)
+    assert plane.frame.tilt_degrees == pytest.approx(tilt, abs=0.5)
+    assert plane.inliers.mean() > 0.8
+    # the residual is the model's noise at the table's depth, not a fixed constant
+    zt = float(np.nanmedian(depth[plane.inliers]))
+    assert plane.residual < 2 * float(KINECT_V1.sigma(zt))
+
+
+def test_no_plane_for_a_side_wall_and_an_underside():
+    # a wall whose normal points along the image x axis (a side wall)
+    side = [((1.0, 0.0, 0.2), -0.3)]
+    depth, lab = render([], tilt=40.0, walls=side)
+    assert np.isfinite(depth).mean() > 0.3
+    assert fit_support_plane(depth, CAM) is None
+    seg = segment_depth(depth, CAM)
+    assert seg.plane is None and not seg.found_plane
+    assert "no support plane" in seg.message and not seg.labels.any()
+    # a plane seen from below (a ceiling): faces the image's top
+    ceiling = [((0.0, 0.0, 1.0), 1.6)]
+    depth, _ = render([], tilt=120.0, walls=ceiling)  # looking 30° above the horizon
+    assert np.isfinite(depth).any()
+    assert fit_support_plane(depth, CAM) is None
+    # the same camera over a table finds it: the refusal is about orientation
+    depth, _ = render([], tilt=40.0)
+    assert fit_support_plane(depth, CAM) is not None
+
+
+def test_table_preferred_over_a_back_wall(rng):
+    # a table seen at 50°, and a wall standing 0.9 m beyond the look-at point behind it
+    look = 0.8 * math.tan(math.radians(50.0))
+    depth_t, _ = render([], tilt=50.0, rng=rng)
+    depth_w, _ = render([], tilt=50.0, walls=[((0.0, -1.0, 0.0), -(look + 0.3))])
+    depth = np.fmin(depth_t, depth_w)
+    plane = fit_support_plane(depth, CAM)
+    assert plane is not None
+    assert math.degrees(math.acos(float(plane.frame.normal @ true_normal(50.0)))) < 1.0
+
+
+# ------------------------------------------------------------------------------------------
+# objects
+# ------------------------------------------------------------------------------------------
+
+
+def test_each_box_and_cylinder_one_label(rng):
+    objs = [
+        ("box", -0.15, -0.07, -0.05, 0.05, 0.0, 0.10),
+        ("box", 0.02, 0.10, -0.12, -0.04, 0.0, 0.05),
+        ("cyl", 0.09, 0.10, 0.035, 0.0, 0.12),
+    ]
+    depth, truth = render(objs, tilt=40.0, rng=rng)
+    seg = segment_depth(depth, CAM)
+    assert isinstance(seg, DepthSegmentation) and seg.labels.dtype == np.int32
+    assert seg.n_objects == 3
+    got = [match(seg.labels, truth, i) for i in (1, 2, 3)]
+    assert len({g[0] for g in got}) == 3
+    assert all(iou > 0.85 for _, iou in got)
+    for (lab, _), h in zip(got, (0.10, 0.05, 0.12), strict=True):
+        assert seg.heights[lab] == pytest.approx(h, abs=0.006)
+
+
+def test_touching_boxes_of_different_heights_split(rng):
+    # touching along x, the tall one set 3 cm back: its front face rises from the low one's
+    # top at a concave crease, with no depth jump along it
+    objs = [
+        ("box", -0.10, 0.0, -0.05, 0.05, 0.0, 0.06),
+        ("box", -0.02, 0.08, -0.02, 0.08, 0.0, 0.14),
+    ]
+    depth, truth = render(objs, tilt=35.0, rng=rng)
+    seg = segment_depth(depth, CAM)
+    (a, iou_a), (b, iou_b) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
+    assert a != b and min(iou_a, iou_b) > 0.8
+    assert seg.n_objects == 2
+    # without the crease cue they merge: the crease is what splits them
+    merged = segment_depth(depth, CAM, creases=False)
+    assert merged.n_objects == 1
+
+
+def test_box_on_a_box_ordered(rng):
+    objs = [
+        ("box", -0.10, 0.10, -0.08, 0.08, 0.0, 0.08),
+        ("box", -0.03, 0.03, -0.03, 0.03, 0.08, 0.14),
+    ]
+    depth, truth = render(objs, tilt=40.0, rng=rng)
+    seg = segment_depth(depth, CAM)
+    (low, iou_l), (top, iou_t) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
+    assert low != top and min(iou_l, iou_t) > 0.8
+    assert seg.heights[top] == pytest.approx(0.14, abs=0.006)
+    occ = depth_occlusion(seg.labels, depth)
+    assert {(p["occluder"], p["occluded"]) for p in occ["pairs"]} == {(top, low)}
+    assert occ["objects"][low]["occluded_by"] == [top]
+    assert occ["objects"][top]["occluded_by"] == []
+    assert occ["objects"][top]["observed"].all()
+
+
+def test_occlusion_box_in_front_of_box_and_border(rng):
+    # a tall box behind a short one (seen over it), and a third cut by the image's left edge
+    objs = [
+        ("box", -0.06, 0.06, 0.06, 0.12, 0.0, 0.20),
+        ("box", -0.05, 0.05, -0.04, 0.04, 0.0, 0.08),
+        ("box", -0.60, -0.30, -0.05, 0.05, 0.0, 0.06),
+    ]
+    depth, truth = render(objs, tilt=45.0, rng=rng)
+    seg = segment_depth(depth, CAM)
+    back, front, edge = (match(seg.labels, truth, i)[0] for i in (1, 2, 3))
+    assert len({back, front, edge}) == 3 and 0 not in (back, front, edge)
+    occ = depth_occlusion(seg.labels, depth)
+    pairs = {(p["occluder"], p["occluded"]): p for p in occ["pairs"]}
+    assert set(pairs) == {(front, back)}
+    assert pairs[(front, back)]["depth_difference"] > 0.02
+    ob = occ["objects"][back]
+    # the back box is hidden where the front box covers it, seen elsewhere
+    c = ob["contour"]
+    xi = np.clip(np.rint(c[:, 0]).astype(int), 0, W - 1)
+    yi = np.clip(np.rint(c[:, 1] + 2).astype(int), 0, H - 1)  # just below its outline
+    below_front = truth[yi, xi] == 2
+    assert below_front.any()
+    assert (~ob["observed"][below_front]).mean() > 0.7
+    assert ob["observed"][~below_front].mean() > 0.7
+    for seg_pts in ob["segments"]:
+        assert seg_pts.ndim == 2 and seg_pts.shape[1] == 2 and len(seg_pts) >= 2
+    # cut by the image border: hidden there
+    oe = occ["objects"][edge]
+    assert oe["at_border"]
+    at_left = oe["contour"][:, 0] < 1.0
+    assert at_left.any() and oe["observed"][at_left].mean() < 0.2
+    assert occ["objects"][front]["observed"].mean() > 0.9
+
+
+def test_holes_without_depth_are_regrown(rng):
+    objs = [("box", -0.06, 0.06, -0.05, 0.05, 0.0, 0.10)]
+    depth, truth = render(objs, tilt=30.0, rng=rng)
+    hole = (truth == 1) & np.roll(truth == 1, 6, axis=0) & np.roll(truth == 1, -6, axis=1)
+    ys, xs = np.nonzero(hole)
+    cy, cx = int(ys.mean()), int(xs.mean())
+    depth[cy - 3 : cy + 3, cx - 3 : cx + 3] = np.nan  # a dark spot on the box
+    seg = segment_depth(depth, CAM)
+    lab, iou = match(seg.labels, truth, 1)
+    assert lab > 0 and iou > 0.85
+    assert (seg.labels[cy - 3 : cy + 3, cx - 3 : cx + 3] == lab).all()
+
+
+def test_colour_split_only_on_large_sides(rng):
+    # two boxes touching side by side, same height: no jump, no crease; a colour edge
+    objs = [
+        ("box", -0.08, 0.0, -0.05, 0.05, 0.0, 0.08),
+        ("box", 0.0, 0.08, -0.05, 0.05, 0.0, 0.08),
+    ]
+    depth, truth = render(objs, tilt=30.0, rng=rng)
+    rgb = np.full((H, W, 3), 180, np.uint8)
+    rgb[truth == 1] = (200, 30, 30)
+    rgb[truth == 2] = (30, 30, 200)
+    assert segment_depth(depth, CAM, rgb=rgb).n_objects == 1
+    split = segment_depth(depth, CAM, rgb=rgb, colour_split=True)
+    assert split.n_objects == 2
+    assert match(split.labels, truth, 1)[0] != match(split.labels, truth, 2)[0]
+    # a small printed label on one box does not split it
+    rgb2 = np.full((H, W, 3), 180, np.uint8)
+    rgb2[(truth == 1) | (truth == 2)] = (200, 30, 30)
+    ys, xs = np.nonzero(truth == 1)
+    rgb2[ys.min() + 3 : ys.min() + 7, xs.min() + 3 : xs.min() + 8] = (20, 200, 20)
+    assert segment_depth(depth, CAM, rgb=rgb2, colour_split=True).n_objects == 1
+
+
+# ------------------------------------------------------------------------------------------
+# bad input: one clear error naming the argument
+# ------------------------------------------------------------------------------------------
+
+
+def test_bad_input():
+    depth, _ = render([("box", -0.05, 0.05, -0.05, 0.05, 0.0, 0.1)])
+    with pytest.raises(InvalidImageError, match="rgb"):
+        segment_depth(depth, CAM, rgb=np.zeros((H + 1, W, 3), np.uint8))
+    with pytest.raises(InvalidInputError, match="depth is 320x239"):
+        segment_depth(depth[:-1], CAM)  # the camera says 320 x 240
+    for bad in (np.full((H, W), np.nan), np.zeros((H, W))):
+        with pytest.raises(InvalidImageError, match="depth has no measurement"):
+            segment_depth(bad, CAM)
+        with pytest.raises(InvalidImageError, match="depth"):
+            fit_support_plane(bad, CAM)
+    with pytest.raises(InvalidImageError, match="depth has negative"):
+        segment_depth(-depth, CAM)
+    with pytest.raises(InputTypeError, match="depth must be float metres"):
+        segment_depth((depth * 1000).astype(np.uint16), CAM)
+    with pytest.raises(InvalidInputError, match="fx"):
+        segment_depth(depth, {"fx": -300, "fy": 300, "cx": 160, "cy": 120})
+    with pytest.raises(InvalidInputError, match="camera needs the keys"):
+        fit_support_plane(depth, {"f": 300})
+    with pytest.raises(InvalidImageError, match="labels"):
+        depth_occlusion(np.zeros((H, W - 1), np.int32), depth)
+    with pytest.raises(InvalidImageError, match="labels"):
+        depth_occlusion(np.zeros((H, W)), depth)
+    with pytest.raises(InputTypeError, match="noise"):
+        fit_support_plane(depth, CAM, noise=0.002)

@@ -13,13 +13,13 @@ Scored with ``objects.csv`` (one point inside each physical object): an object i
 no annotated point is *spurious*. Seconds per frame: median of `--repeats` runs, one thread.
 
 Pipelines:
-  colour       shapegrasp.scene.segment_image(rgb), as it is
-  depth        segment_depth(depth, camera, rgb=rgb) with its defaults
-  and the ablations of the depth stage (for the table of what each idea buys):
-  jumps        depth jumps only (no creases, no colour)
-  creases      jumps + concave creases (LCCP)            = the default
-  colour       jumps + creases + colour split
-  jumps+colour jumps + colour split
+  colour                  shapegrasp.scene.segment_image(rgb), as it is
+  depth: jumps+creases    segment_depth(depth, camera, rgb=rgb) with its defaults: cuts at
+                          depth jumps and concave creases (LCCP)
+  and the ablations of the depth stage (the table of what each idea buys):
+  depth: jumps            depth jumps only
+  ...+split               + colour split (strong colour edges, both sides large)
+  ...+merge               + colour merge (crease-only neighbours of one colour joined)
 
 Run:  python benchmarks/bench_tabletop.py [--data DIR] [--repeats 3] [--pictures /tmp]
       [--json benchmarks/results/tabletop.json] [--no-colour]
@@ -57,12 +57,14 @@ OUT = Path(__file__).resolve().parent / "results" / "tabletop.json"
 #: Kinect v1 published default intrinsics (OpenNI / ROS openni_camera defaults), not fitted.
 KINECT_V1 = Camera(525.0, 525.0, 319.5, 239.5, width=640, height=480)
 VARIANTS: dict[str, dict[str, bool]] = {
-    "depth: jumps": {"creases": False, "colour_split": False},
-    "depth: jumps+creases": {"creases": True, "colour_split": False},
-    "depth: jumps+colour": {"creases": False, "colour_split": True},
-    "depth: jumps+creases+colour": {"creases": True, "colour_split": True},
+    "depth: jumps": {"creases": False},
+    "depth: jumps+split": {"creases": False, "colour_split": True},
+    "depth: jumps+creases (default)": {},
+    "depth: jumps+creases+split": {"colour_split": True},
+    "depth: jumps+creases+merge": {"colour_merge": True},
+    "depth: jumps+creases+merge+split": {"colour_merge": True, "colour_split": True},
 }
-DEFAULT = "depth: jumps+creases"
+DEFAULT = "depth: jumps+creases (default)"
 
 
 def load_frames(data: Path) -> list[dict[str, Any]]:
@@ -109,13 +111,16 @@ def score(labels: np.ndarray, points: list[tuple[int, int, int]]) -> dict[str, i
     }
 
 
-def timed(func: Any, repeats: int) -> tuple[Any, float]:
-    times, out = [], None
+def timed(func: Any, repeats: int) -> tuple[Any, float, float]:
+    """Result, median wall seconds and median CPU seconds of this thread (the CPU time is
+    the one-thread cost when other processes share the cores)."""
+    wall, cpu, out = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         out = func()
-        times.append(time.perf_counter() - t0)
-    return out, statistics.median(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    return out, statistics.median(wall), statistics.median(cpu)
 
 
 def overlay(rgb: np.ndarray, labels: np.ndarray, points: list[tuple[int, int, int]]) -> np.ndarray:
@@ -158,13 +163,13 @@ def main() -> int:
             rec: dict[str, Any] = {"frame": fr["stem"]}
             rgb, depth = fr["rgb"], fr["depth"]
             if name == "colour":
-                labels, sec = timed(lambda rgb=rgb: segment_image(rgb), 1)
+                labels, sec, cpu = timed(lambda rgb=rgb: segment_image(rgb), 1)
             elif fr["depth"] is None:
-                labels, sec = np.zeros(fr["rgb"].shape[:2], np.int32), float("nan")
+                labels, sec, cpu = np.zeros(rgb.shape[:2], np.int32), float("nan"), float("nan")
                 rec["note"] = "depth refused: 8-bit visualisation without a metric scale"
             else:
                 opts = VARIANTS[name]
-                seg, sec = timed(
+                seg, sec, cpu = timed(
                     lambda rgb=rgb, depth=depth, opts=opts: segment_depth(
                         depth, KINECT_V1, rgb=rgb, **opts
                     ),
@@ -177,6 +182,7 @@ def main() -> int:
                     rec["table_tilt_deg"] = round(seg.plane.frame.tilt_degrees, 1)
             rec.update(score(labels, fr["points"]))
             rec["seconds"] = sec
+            rec["cpu_seconds"] = cpu
             per[name].append(rec)
             if args.pictures and name in ("colour", DEFAULT):
                 tag = "colour" if name == "colour" else "depth"
@@ -191,6 +197,7 @@ def main() -> int:
         ):
             n_obj = sum(r["objects"] for r in sel)
             secs = [r["seconds"] for r in sel if r["seconds"] == r["seconds"]]
+            cpus = [r["cpu_seconds"] for r in sel if r["cpu_seconds"] == r["cpu_seconds"]]
             summary.setdefault(name, {})[subset] = {
                 "frames": len(sel),
                 "objects": n_obj,
@@ -198,14 +205,19 @@ def main() -> int:
                 "isolated_fraction": round(sum(r["isolated"] for r in sel) / max(n_obj, 1), 3),
                 "spurious_per_frame": round(sum(r["spurious"] for r in sel) / max(len(sel), 1), 2),
                 "median_seconds": round(statistics.median(secs), 3) if secs else None,
+                "median_cpu_seconds": round(statistics.median(cpus), 3) if cpus else None,
             }
-    print(f"{'pipeline':30s} {'frames':>6s} {'isolated':>12s} {'spurious/fr':>11s} {'s/frame':>8s}")
+    print(
+        f"{'pipeline':40s} {'frames':>6s} {'isolated':>12s} {'spurious/fr':>11s} "
+        f"{'s/frame':>8s} {'cpu s':>6s}"
+    )
     for name, sub in summary.items():
         for subset, s in sub.items():
             print(
-                f"{name + ' (' + subset + ')':30s} {s['frames']:6d} "
+                f"{name + ' (' + subset + ')':40s} {s['frames']:6d} "
                 f"{s['isolated']:4d}/{s['objects']:<3d} {100 * s['isolated_fraction']:4.0f}% "
-                f"{s['spurious_per_frame']:11.2f} {s['median_seconds'] or float('nan'):8.3f}"
+                f"{s['spurious_per_frame']:11.2f} {s['median_seconds'] or float('nan'):8.3f} "
+                f"{s['median_cpu_seconds'] or float('nan'):6.3f}"
             )
     print("\nper frame (isolated/objects, spurious):")
     for i, fr in enumerate(frames):
@@ -219,6 +231,7 @@ def main() -> int:
             "command": "python benchmarks/bench_tabletop.py",
             "camera": KINECT_V1.to_dict(),
             "default": DEFAULT,
+            "load_average": os.getloadavg(),
             "machine": {
                 "python": platform.python_version(),
                 "cpu": platform.processor(),

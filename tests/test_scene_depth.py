@@ -297,6 +297,33 @@ def test_colour_split_only_on_large_sides(rng):
     assert segment_depth(depth, CAM, rgb=rgb2, colour_split=True).n_objects == 1
 
 
+def test_colour_merge_joins_a_crease_of_one_colour(rng):
+    # a stepped block: a low box in front of a tall one of the same width, met along a
+    # concave crease only; painted one colour (one object with a step, like a mug and its
+    # handle) the two are joined, painted two colours they stay apart
+    objs = [
+        ("box", -0.06, 0.04, -0.05, 0.0, 0.0, 0.06),
+        ("box", -0.06, 0.04, 0.0, 0.05, 0.0, 0.14),
+    ]
+    depth, truth = render(objs, tilt=35.0, rng=rng)
+    one = np.full((H, W, 3), 180, np.uint8)
+    one[truth > 0] = (40, 160, 40)
+    assert segment_depth(depth, CAM, rgb=one, colour_merge=True).n_objects == 1
+    assert segment_depth(depth, CAM, rgb=one).n_objects == 2
+    two = one.copy()
+    two[truth == 2] = (200, 40, 40)
+    assert segment_depth(depth, CAM, rgb=two, colour_merge=True).n_objects == 2
+    # a box in front of a box of the same colour: a depth jump, never merged
+    objs = [
+        ("box", -0.06, 0.06, 0.06, 0.12, 0.0, 0.20),
+        ("box", -0.05, 0.05, -0.04, 0.04, 0.0, 0.08),
+    ]
+    depth, truth = render(objs, tilt=45.0, rng=rng)
+    one = np.full((H, W, 3), 180, np.uint8)
+    one[truth > 0] = (40, 160, 40)
+    assert segment_depth(depth, CAM, rgb=one, colour_merge=True).n_objects == 2
+
+
 # ------------------------------------------------------------------------------------------
 # bad input: one clear error naming the argument
 # ------------------------------------------------------------------------------------------

@@ -121,7 +121,7 @@ def _normals(
 
     Points are averaged over a (2r + 1)² window of `mask` pixels only (normalised
     convolution, so one surface does not bend another's normals); tangents are central
-    differences over ±r pixels. NaN where undefined.
+    differences over ±r pixels (one-sided at the mask's edge). NaN where undefined.
     """
     size = 2 * r + 1
     wgt = ndi.uniform_filter(mask.astype(np.float64), size, mode="constant")
@@ -134,16 +134,36 @@ def _normals(
             / wgt[..., None]
         )
     ps[~mask] = np.nan
-    tx = np.full_like(ps, np.nan)
-    ty = np.full_like(ps, np.nan)
-    tx[:, r:-r] = ps[:, 2 * r :] - ps[:, : -2 * r]
-    ty[r:-r] = ps[2 * r :] - ps[: -2 * r]
+    tx, ty = _tangent(ps, r, 1), _tangent(ps, r, 0)
     n = np.cross(tx, ty)
     with np.errstate(invalid="ignore", divide="ignore"):
         n /= np.linalg.norm(n, axis=-1, keepdims=True)
         flip = np.einsum("...i,...i->...", n, ps) > 0
     n[flip] *= -1
     return ps, n
+
+
+def _tangent(ps: NDArray[np.float64], r: int, axis: int) -> NDArray[np.float64]:
+    """Difference of points ±r pixels along `axis`, one-sided (0 to ±r) where one is missing.
+
+    One-sided differences near a cut or the foreground's edge let a crease reach them, so
+    it closes with the cut instead of stopping r pixels short.
+    """
+    n = ps.shape[axis]
+
+    def sh(k: int) -> NDArray[np.float64]:  # ps shifted by k along axis, NaN outside
+        out = np.full_like(ps, np.nan)
+        src = [slice(None)] * 3
+        dst = [slice(None)] * 3
+        src[axis] = slice(max(0, k), n + min(0, k))
+        dst[axis] = slice(max(0, -k), n - max(0, k))
+        out[tuple(dst)] = ps[tuple(src)]
+        return out
+
+    fwd, bwd = sh(r), sh(-r)
+    t = fwd - bwd
+    t = np.where(np.isnan(t), fwd - ps, t)
+    return np.where(np.isnan(t), ps - bwd, t)
 
 
 def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
@@ -329,6 +349,60 @@ def _colour_split(
     return out
 
 
+def _colour_merge(
+    labels: NDArray[np.int32], lab: NDArray[np.float64], jump: NDArray[np.bool_]
+) -> NDArray[np.int32]:
+    """Merge neighbours split by a crease alone (no depth jump) when their colours agree.
+
+    A concave crease also runs inside one object (a mug's handle, a lid's rim, a bowl's
+    inside); two regions meeting along a boundary that is mostly not a depth jump, whose
+    mean colours differ by less than a strong edge (ΔE*ab < 10), are one object.
+    """
+    k = int(labels.max())
+    if k < 2:
+        return labels
+    near_jump = ndi.binary_dilation(jump)
+    keys, flags = [], []
+    for a, b, ja, jb in (
+        (labels[:, :-1], labels[:, 1:], near_jump[:, :-1], near_jump[:, 1:]),
+        (labels[:-1], labels[1:], near_jump[:-1], near_jump[1:]),
+    ):
+        m = (a != b) & (a > 0) & (b > 0)
+        lo, hi = np.minimum(a[m], b[m]), np.maximum(a[m], b[m])
+        keys.append(lo.astype(np.int64) * (k + 1) + hi)
+        flags.append(ja[m] | jb[m])
+    key, flag = np.concatenate(keys), np.concatenate(flags)
+    if not len(key):
+        return labels
+    total = np.bincount(key, minlength=(k + 1) ** 2)
+    jumped = np.bincount(key, weights=flag, minlength=(k + 1) ** 2)
+    cnt = np.bincount(labels.ravel(), minlength=k + 1).astype(np.float64)
+    mean = (
+        np.stack(
+            [
+                np.bincount(labels.ravel(), weights=lab[..., i].ravel(), minlength=k + 1)
+                for i in range(3)
+            ],
+            axis=-1,
+        )
+        / np.maximum(cnt, 1)[:, None]
+    )
+    parent = np.arange(k + 1)
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = int(parent[i])
+        return i
+
+    for kk in np.nonzero(total)[0]:
+        i, j = divmod(int(kk), k + 1)
+        if jumped[kk] < 0.5 * total[kk] and np.linalg.norm(mean[i] - mean[j]) < _STRONG_EDGE:
+            parent[root(i)] = root(j)
+    lut = np.array([root(i) for i in range(k + 1)], dtype=np.int32)
+    return lut[labels]
+
+
 def segment_depth(
     depth: Any,
     camera: Any,
@@ -339,6 +413,7 @@ def segment_depth(
     noise: DepthNoise = KINECT_V1,
     creases: bool = True,
     colour_split: bool = False,
+    colour_merge: bool = False,
 ) -> DepthSegmentation:
     """Objects standing on the support plane, from a metric depth image.
 
@@ -354,8 +429,14 @@ def segment_depth(
        2 cm x 2 cm patch at their depth, regrown (watershed on the depth gradient) over the
        cut and smaller pieces; holes filled; pixels without measurement given to the object
        that owns most of their rim.
-    5. With `colour_split` and `rgb`: a region is split along strong colour edges (ΔE*ab >= 10)
-       when each side holds at least a quarter of it and a 2 cm patch.
+    5. Colour, only with `rgb` and only inside depth regions: `colour_merge` joins two
+       regions split by a crease alone (no depth jump) whose mean colours differ by less than
+       a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then splits a
+       region along strong colour edges when each side holds a quarter of it and a 2 cm
+       patch. Both are off by default: measured on the 5 OSD frames
+       (``benchmarks/bench_tabletop.py``), creases buy +17 of 44 objects isolated, while
+       the colour split adds spurious objects and isolates none more, and the merge removes
+       0.2 spurious objects per frame but merges one more pair.
 
     Parameters
     ----------
@@ -364,8 +445,8 @@ def segment_depth(
     camera : Camera or mapping
         Pinhole intrinsics (:func:`shapegrasp.camera.as_camera`).
     rgb : (H, W, 3) array_like, optional
-        The registered colour image (uint8, uint16 or float in [0, 1]); only used by
-        `colour_split`.
+        The colour image registered to the depth (uint8, uint16 or float in [0, 1]); only
+        used by `colour_merge` and `colour_split`.
     plane : SupportPlane, optional
         A support plane found before (skips the fit).
     rng : int, Generator or None
@@ -375,7 +456,9 @@ def segment_depth(
     creases : bool
         Cut at concave creases (default True).
     colour_split : bool
-        Split regions along strong colour edges (default False; see the benchmark).
+        Split regions along strong colour edges (with `rgb`; default False).
+    colour_merge : bool
+        Join crease-split regions of one colour (with `rgb`; default False).
 
     Returns
     -------
@@ -403,7 +486,7 @@ def segment_depth(
     cam = as_camera(camera)
     cam.check_image(d.shape, "depth")
     noise = _check_noise(noise)
-    lab = None
+    lab, want_colour = None, False
     if rgb is not None:
         img = as_array(rgb, "rgb")
         if img.ndim != 3 or img.shape[2] not in (3, 4):
@@ -412,8 +495,7 @@ def segment_depth(
             raise InvalidImageError(
                 f"rgb is {img.shape[1]}x{img.shape[0]} but depth is {d.shape[1]}x{d.shape[0]}"
             )
-        if colour_split:
-            lab = _lab(img)
+        want_colour = colour_split or colour_merge
     h, w = d.shape
     empty = np.zeros((h, w), np.int32)
     if plane is None:
@@ -441,7 +523,13 @@ def segment_depth(
         sig_h = noise.sigma(d) * off / d  # depth noise carried onto the normal
         fg = valid & plane.region & (height > _K_HEIGHT * sig_h) & (height < _MAX_HEIGHT)
     z_ref = float(np.median(d[plane.inliers])) if plane.inliers.any() else float(np.nanmedian(d))
-    cut = _jumps(d, cam, noise) & fg
+    if want_colour and fg.any():  # CIELAB of the foreground's bounding box only (speed)
+        ys, xs = np.nonzero(fg)
+        box = (slice(max(0, ys.min() - 4), ys.max() + 5), slice(max(0, xs.min() - 4), xs.max() + 5))
+        lab = np.zeros((h, w, 3))
+        lab[box] = _lab(np.asarray(img)[box])
+    jump = _jumps(d, cam, noise) & fg
+    cut = jump
     n_crease = 0
     if creases:
         r = _normal_radius(cam, noise, z_ref)
@@ -470,7 +558,9 @@ def segment_depth(
         _fill_holes(labels)
         _regrow_invalid(labels, ~valid & plane.region)
         _fill_holes(labels)
-        if lab is not None:
+        if lab is not None and colour_merge:
+            labels = _colour_merge(labels, lab, jump)
+        if lab is not None and colour_split:
             idx = np.arange(1, int(labels.max()) + 1)
             zmed = ndi.median(np.where(valid, d, 0.0), labels, idx)
             mins = np.concatenate([[0.0], _min_area(cam, 1.0) / np.maximum(zmed, 1e-6) ** 2])

@@ -30,7 +30,6 @@ from scipy import ndimage as ndi
 
 from ._validate import as_array, check_real, check_rng
 from .camera import Camera, TableFrame, as_camera
-from .contour import polygon_mask
 from .errors import InputTypeError, InvalidImageError, InvalidInputError
 
 __all__ = ["KINECT_V1", "DepthNoise", "SupportPlane", "fit_support_plane"]
@@ -230,11 +229,21 @@ def _hull_region(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
         hull = ConvexHull(pts)
     except QhullError:
         return mask.copy()
-    poly = pts[hull.vertices]
-    # pixel centres on the hull's edge count as inside: widen by half a pixel
-    centre = poly.mean(axis=0)
-    poly = poly + 0.5 * np.sign(poly - centre)
-    return polygon_mask(poly, mask.shape) | mask
+    # per row, the x interval inside every edge's half-plane a x + b y + c <= 1/2 (pixel
+    # centres within half a pixel of an edge count as inside)
+    h, w = mask.shape
+    y = np.arange(h, dtype=np.float64)
+    lo, hi = np.zeros(h), np.full(h, w - 1.0)
+    for a, b, c in hull.equations:
+        rhs = 0.5 - b * y - c
+        if a > 1e-12:
+            hi = np.minimum(hi, rhs / a)
+        elif a < -1e-12:
+            lo = np.maximum(lo, rhs / a)
+        else:
+            lo[rhs < 0] = w  # the whole row is outside
+    x = np.arange(w, dtype=np.float64)
+    return ((x[None, :] >= lo[:, None]) & (x[None, :] <= hi[:, None])) | mask
 
 
 def fit_support_plane(

@@ -4,8 +4,9 @@ Frames: ``/work/shared/data/tabletop-photos`` (PROVENANCE.md there). The 5 OSD f
 registered Kinect v1 depth in millimetres (0 = none), read with the sensor's published
 default intrinsics fx = fy = 525, cx = 319.5, cy = 239.5 (not fitted). The 6 UOAIS frames'
 "depth" is an 8-bit visualisation without a documented scale, misaligned with the colour:
-the depth pipeline refuses it as non-metric, so those frames count as found nothing (0
-isolated, 0 spurious) in the all-frame totals; the OSD totals are reported apart.
+it is passed as it is (an 8-bit array) and segment_depth refuses it (depth must be float
+metres), so those frames count as found nothing (0 isolated, 0 spurious) in the all-frame
+totals; the OSD totals are reported apart.
 
 Scored with ``objects.csv`` (one point inside each physical object): an object is
 *isolated* when its point lies in a reported object that holds no other annotated point
@@ -20,6 +21,9 @@ Pipelines:
   depth: jumps            depth jumps only
   ...+split               + colour split (strong colour edges, both sides large)
   ...+merge               + colour merge (crease-only neighbours of one colour joined)
+
+Timed: segment_depth plus depth_occlusion (the occlusion order), one thread; both wall
+seconds and the thread's CPU seconds (the machine may be shared).
 
 Run:  python benchmarks/bench_tabletop.py [--data DIR] [--repeats 3] [--pictures /tmp]
       [--json benchmarks/results/tabletop.json] [--no-colour]
@@ -45,8 +49,10 @@ import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from shapegrasp.camera import Camera  # noqa: E402
+from shapegrasp.errors import InputTypeError, InvalidInputError  # noqa: E402
 from shapegrasp.scene import segment_image  # noqa: E402
 from shapegrasp.scene_depth import segment_depth  # noqa: E402
+from shapegrasp.scene_occlusion import depth_occlusion  # noqa: E402
 
 # the checkout's sibling ../shared (as in tests/conftest.py), else the machine's shared folder
 _CANDIDATES = [
@@ -87,7 +93,9 @@ def load_frames(data: Path) -> list[dict[str, Any]]:
             metric = True
         colour = np.asarray(Image.open(rgb).convert("RGB"))
         raw = np.asarray(Image.open(dep))
-        depth = raw.astype(np.float64) * 1e-3 if metric and raw.dtype == np.uint16 else None
+        # OSD: 16-bit millimetres -> metres, 0 = none; UOAIS: the 8-bit grey visualisation
+        # is passed as it is, and segment_depth refuses it (integers, not float metres)
+        depth = raw.astype(np.float64) * 1e-3 if metric else raw[..., 0]
         frames.append(
             {"stem": stem, "rgb": colour, "depth": depth, "points": pts[stem], "metric": metric}
         )
@@ -109,6 +117,12 @@ def score(labels: np.ndarray, points: list[tuple[int, int, int]]) -> dict[str, i
         "reported": len(reported),
         "spurious": len(reported - set(holders)),
     }
+
+
+def depth_stage(depth: np.ndarray, rgb: np.ndarray, opts: dict[str, bool]) -> tuple[Any, Any]:
+    """Segmentation and the occlusion order from depth (both are timed)."""
+    seg = segment_depth(depth, KINECT_V1, rgb=rgb, **opts)
+    return seg, depth_occlusion(seg.labels, depth)
 
 
 def timed(func: Any, repeats: int) -> tuple[Any, float, float]:
@@ -161,21 +175,24 @@ def main() -> int:
     for fr in frames:
         for name in pipelines:
             rec: dict[str, Any] = {"frame": fr["stem"]}
+            seg = None
             rgb, depth = fr["rgb"], fr["depth"]
             if name == "colour":
                 labels, sec, cpu = timed(lambda rgb=rgb: segment_image(rgb), 1)
-            elif fr["depth"] is None:
-                labels, sec, cpu = np.zeros(rgb.shape[:2], np.int32), float("nan"), float("nan")
-                rec["note"] = "depth refused: 8-bit visualisation without a metric scale"
             else:
                 opts = VARIANTS[name]
-                seg, sec, cpu = timed(
-                    lambda rgb=rgb, depth=depth, opts=opts: segment_depth(
-                        depth, KINECT_V1, rgb=rgb, **opts
-                    ),
-                    args.repeats,
-                )
+                try:
+                    (seg, order), sec, cpu = timed(
+                        lambda rgb=rgb, depth=depth, opts=opts: depth_stage(depth, rgb, opts),
+                        args.repeats,
+                    )
+                except (InputTypeError, InvalidInputError) as exc:
+                    labels, sec, cpu = np.zeros(rgb.shape[:2], np.int32), float("nan"), float("nan")
+                    rec["note"] = f"refused: {exc}"
+                    seg = None
+            if seg is not None:
                 labels = np.asarray(seg.labels)
+                rec["occlusion_pairs"] = [(p["occluder"], p["occluded"]) for p in order["pairs"]]
                 if seg.plane is None:
                     rec["note"] = seg.message
                 else:

@@ -225,7 +225,9 @@ def test_box_on_a_box_ordered(rng):
     assert {(p["occluder"], p["occluded"]) for p in occ["pairs"]} == {(top, low)}
     assert occ["objects"][low]["occluded_by"] == [top]
     assert occ["objects"][top]["occluded_by"] == []
-    assert occ["objects"][top]["observed"].all()
+    # nothing hides the top box (its front contact with the low box is seen)
+    assert occ["objects"][top]["observed"].mean() > 0.95
+    assert [(t["a"], t["b"]) for t in occ["touching"]] == []
 
 
 def test_occlusion_box_in_front_of_box_and_border(rng):
@@ -354,3 +356,25 @@ def test_bad_input():
         depth_occlusion(np.zeros((H, W)), depth)
     with pytest.raises(InputTypeError, match="noise"):
         fit_support_plane(depth, CAM, noise=0.002)
+
+
+def test_contact_is_touching_not_occlusion(rng):
+    # the stepped block's two boxes, labelled by the truth: they meet along a contact
+    objs = [
+        ("box", -0.06, 0.04, -0.05, 0.0, 0.0, 0.06),
+        ("box", -0.06, 0.04, 0.0, 0.05, 0.0, 0.14),
+    ]
+    depth, truth = render(objs, tilt=35.0, rng=rng)
+    occ = depth_occlusion(np.maximum(truth, 0), depth)
+    assert occ["pairs"] == []
+    assert [(t["a"], t["b"]) for t in occ["touching"]] == [(1, 2)]
+    assert abs(occ["touching"][0]["depth_difference"]) < 0.005
+    # and a box in front of another, by the truth labels: one pair, the front one first
+    objs = [
+        ("box", -0.06, 0.06, 0.06, 0.12, 0.0, 0.20),
+        ("box", -0.05, 0.05, -0.04, 0.04, 0.0, 0.08),
+    ]
+    depth, truth = render(objs, tilt=45.0, rng=rng)
+    occ = depth_occlusion(np.maximum(truth, 0), depth)
+    assert [(p["occluder"], p["occluded"]) for p in occ["pairs"]] == [(2, 1)]
+    assert occ["objects"][1]["occluded_by"] == [2]

@@ -31,17 +31,29 @@ def _boundary_evidence(
     """Depth differences z_b - z_a across each 4-neighbour boundary between labels a < b.
 
     Each side's depth is read `inset` pixels in from the boundary on its own label (the
-    boundary pixels themselves are often mixed "flying" pixels), where measured.
+    boundary pixels themselves are often mixed "flying" pixels) and extrapolated to the
+    boundary along the surface's slope, read again 2 · inset + 1 pixels in (so two
+    surfaces meeting at a contact differ by noise only, however slanted they are seen);
+    without the second reading, the first is used as it is.
     """
     out: dict[tuple[int, int], list[float]] = {}
+    k2 = 2 * inset + 1
+    gain = (inset + 0.5) / (k2 - inset)
     for axis in (0, 1):
         n = labels.shape[axis]
         idx = np.arange(n - 1)
         ia, ib = np.clip(idx - inset, 0, n - 1), np.clip(idx + 1 + inset, 0, n - 1)
+        ja, jb = np.clip(idx - k2, 0, n - 1), np.clip(idx + 1 + k2, 0, n - 1)
         lab_t, d_t = (labels, d) if axis == 0 else (labels.T, d.T)
         la, lb, sa, sb = lab_t[idx], lab_t[idx + 1], lab_t[ia], lab_t[ib]
         za, zb = d_t[ia], d_t[ib]
         ok = (la != lb) & (sa == la) & (sb == lb) & np.isfinite(za) & np.isfinite(zb)
+        with np.errstate(invalid="ignore"):
+            fa, fb = (ja == idx - k2)[:, None], (jb == idx + 1 + k2)[:, None]  # not clipped
+            za2 = np.where((lab_t[ja] == la) & fa, d_t[ja], np.nan)
+            zb2 = np.where((lab_t[jb] == lb) & fb, d_t[jb], np.nan)
+            za = np.where(np.isfinite(za2), za + (za - za2) * gain, za)
+            zb = np.where(np.isfinite(zb2), zb + (zb - zb2) * gain, zb)
         a, b, diff = la[ok], lb[ok], (zb - za)[ok]
         lo, hi = np.minimum(a, b), np.maximum(a, b)
         diff = np.where(a == lo, diff, -diff)  # z_hi - z_lo
@@ -61,11 +73,16 @@ def depth_occlusion(
     """Who occludes whom, from the depth measured on each side of the shared boundaries.
 
     At a boundary between two objects the nearer side occludes the farther: the median of
-    z(far side) - z(near side) over the boundary's pixel pairs must exceed what two readings'
-    noise allows (3 · √2 · σ(z) of :class:`DepthNoise`), else the two only touch. An
+    z(far side) - z(near side) over the boundary's pixel pairs, each side's depth
+    extrapolated to the boundary along its surface, must exceed what the readings' noise
+    allows (3 σ of the extrapolated difference, from :class:`DepthNoise`), else the two only
+    touch (a contact: a box standing on another, two boxes side by side). An
     object's boundary is then split, point by point, into *observed* pieces (against the
     table or background, a farther object, or a dropout) and *hidden* gaps (against a
-    nearer object or surface, or the image border), which the completion stage takes.
+    nearer object or surface, or the image border), which the completion stage takes; each
+    point is judged by the depth on its two sides, extrapolated to it (so the far side of a
+    book under a box is hidden, its front contact observed), and by the pair's verdict
+    where depth is missing.
 
     Parameters
     ----------
@@ -122,7 +139,9 @@ def depth_occlusion(
             continue
         med = float(np.median(diffs))
         z = np.nanmin([zlab.get(a, np.nan), zlab.get(b, np.nan)])
-        thr = _K_INLIER * math.sqrt(2.0) * float(noise.sigma(z))
+        # two extrapolated readings: each (1 + g) z1 - g z2, variance (1 + g)² + g² per σ²
+        g = (inset + 0.5) / (inset + 1)
+        thr = _K_INLIER * math.sqrt(2.0 * ((1 + g) ** 2 + g**2)) * float(noise.sigma(z))
         if abs(med) <= thr:
             touching.append({"a": a, "b": b, "depth_difference": med, "count": len(diffs)})
             continue
@@ -171,8 +190,23 @@ def _observed(
     x, y, _ = at(contour + 1.5 * nrm)
     if np.mean(lab[y, x] == own) > 0.5:  # the normals point inwards for this orientation
         nrm = -nrm
-    xi, yi, _ = at(contour - (inset + 1) * nrm)
-    z_in = np.where(lab[yi, xi] == own, d[yi, xi], np.nan)
+    k1, k2 = inset + 1, 2 * inset + 2
+    gain = k1 / (k2 - k1)
+
+    def extrapolated(sign: float, first: float, mine: Any) -> NDArray[np.float64]:
+        """Depth `first` px along sign * normal, extrapolated back to the contour.
+
+        The slope comes from a second reading k2 - k1 px further; the first reading is
+        used alone where that one is missing.
+        """
+        xa, ya, _ = at(contour + sign * first * nrm)
+        xb, yb, _ = at(contour + sign * (first + k2 - k1) * nrm)
+        za = np.where(mine(lab[ya, xa]), d[ya, xa], np.nan)
+        zb = np.where(lab[yb, xb] == lab[ya, xa], d[yb, xb], np.nan)
+        g = first / (k2 - k1)
+        return np.where(np.isfinite(zb), za + (za - zb) * g, za)
+
+    z_in = extrapolated(-1.0, k1, lambda v: v == own)
     hidden = np.zeros(len(contour), bool)
     decided = np.zeros(len(contour), bool)
     border = False
@@ -186,11 +220,15 @@ def _observed(
         new = inside & ~decided & (other != own)
         if not new.any():
             continue
-        zo = d[yo, xo]
         with np.errstate(invalid="ignore"):
-            thr = _K_INLIER * math.sqrt(2.0) * noise.sigma(z_in)
-            nearer_surface = (other <= 0) & np.isfinite(zo) & (z_in - zo > thr)
+            # what lies outside hides the outline where, both sides extrapolated to the
+            # contour along their slopes, it is nearer by more than the readings' noise;
+            # where it has no depth, the verdict of the whole shared boundary stands
+            zo = extrapolated(1.0, float(s), lambda v, o=other: v == o)
+            thr = _K_INLIER * math.sqrt(2.0 * ((1 + gain) ** 2 + gain**2)) * noise.sigma(z_in)
+            here = np.isfinite(zo) & np.isfinite(z_in)
+            nearer_here = here & (z_in - zo > thr)
         by_object = np.isin(other, list(nearer)) if nearer else np.zeros_like(new)
-        hidden |= new & (by_object | nearer_surface)
+        hidden |= new & (nearer_here | (by_object & ~here))
         decided |= new
     return ~hidden, border

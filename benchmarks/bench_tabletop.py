@@ -51,8 +51,8 @@ from PIL import Image  # noqa: E402
 from shapegrasp.camera import Camera  # noqa: E402
 from shapegrasp.errors import InputTypeError, InvalidInputError  # noqa: E402
 from shapegrasp.scene import segment_image  # noqa: E402
-from shapegrasp.scene_depth import segment_depth  # noqa: E402
-from shapegrasp.scene_occlusion import depth_occlusion  # noqa: E402
+from shapegrasp.scene.depth import segment_depth  # noqa: E402
+from shapegrasp.scene.occlusion import depth_occlusion  # noqa: E402
 
 # the checkout's sibling ../shared (as in tests/conftest.py), else the machine's shared folder
 _CANDIDATES = [

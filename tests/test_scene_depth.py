@@ -16,9 +16,9 @@ import pytest
 
 from shapegrasp.camera import Camera
 from shapegrasp.errors import InputTypeError, InvalidImageError, InvalidInputError
-from shapegrasp.scene_depth import DepthSegmentation, segment_depth
-from shapegrasp.scene_occlusion import depth_occlusion
-from shapegrasp.scene_plane import KINECT_V1, DepthNoise, fit_support_plane
+from shapegrasp.scene.depth import DepthSegmentation, segment_depth
+from shapegrasp.scene.occlusion import depth_occlusion
+from shapegrasp.scene.plane import KINECT_V1, DepthNoise, fit_support_plane
 
 W, H, F = 320, 240, 450.0
 CAM = Camera(F, F, (W - 1) / 2, (H - 1) / 2, width=W, height=H)

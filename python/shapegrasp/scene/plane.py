@@ -28,9 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
-from ._validate import as_array, check_real, check_rng
-from .camera import Camera, TableFrame, as_camera
-from .errors import InputTypeError, InvalidImageError, InvalidInputError
+from .._validate import as_array, check_real, check_rng
+from ..camera import Camera, TableFrame, as_camera
+from ..errors import InputTypeError, InvalidImageError, InvalidInputError
 
 __all__ = ["KINECT_V1", "DepthNoise", "SupportPlane", "fit_support_plane"]
 
@@ -303,7 +303,7 @@ def fit_support_plane(
     --------
     >>> import numpy as np
     >>> from shapegrasp.camera import Camera
-    >>> from shapegrasp.scene_plane import fit_support_plane
+    >>> from shapegrasp.scene.plane import fit_support_plane
     >>> cam = Camera(525.0, 525.0, 79.5, 59.5)
     >>> plane = fit_support_plane(np.full((120, 160), 0.8), cam)
     >>> n, o = plane.frame.normal, plane.frame.origin

@@ -1,13 +1,13 @@
 """Objects from a metric depth image: what stands on the support plane.
 
 Scene layer (the integrator files this as ``scene/depth.py``). :func:`segment_depth` keeps
-the measured points standing on the support plane (:mod:`shapegrasp.scene_plane`) inside
+the measured points standing on the support plane (:mod:`shapegrasp.scene.plane`) inside
 the table's image region, cuts them at depth discontinuities and concave surface creases
 (LCCP's convexity criterion), regrows, cleans with a minimum size taken from the geometry
 and, optionally, splits along strong colour edges. The occlusion order from depth is
-:func:`shapegrasp.scene_occlusion.depth_occlusion`.
+:func:`shapegrasp.scene.occlusion.depth_occlusion`.
 
-Every constant comes from the sensor (:class:`shapegrasp.scene_plane.DepthNoise`) or the
+Every constant comes from the sensor (:class:`shapegrasp.scene.plane.DepthNoise`) or the
 geometry, never from sample frames; each says where it comes from.
 """
 
@@ -21,10 +21,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
-from ._validate import as_array, check_rng
-from .camera import Camera, as_camera
-from .errors import InputTypeError, InvalidImageError
-from .scene_plane import (
+from .._validate import as_array, check_rng
+from ..camera import Camera, as_camera
+from ..errors import InputTypeError, InvalidImageError
+from .plane import (
     _K_INLIER,
     _MIN_SIDE,
     KINECT_V1,
@@ -474,7 +474,7 @@ def segment_depth(
     Examples
     --------
     >>> import numpy as np
-    >>> from shapegrasp.scene_depth import segment_depth
+    >>> from shapegrasp.scene.depth import segment_depth
     >>> depth = np.full((120, 160), 0.8); depth[40:80, 60:100] = 0.7
     >>> seg = segment_depth(depth, {"fx": 525, "fy": 525, "cx": 79.5, "cy": 59.5})
     >>> seg.n_objects, round(seg.heights[1], 3)

@@ -17,10 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
-from ._validate import as_array
-from .contour import contours_from_labels, cyclic_runs
-from .errors import InvalidImageError, InvalidInputError
-from .scene_plane import _K_INLIER, KINECT_V1, DepthNoise, _as_depth, _check_noise
+from .._validate import as_array
+from ..contour import contours_from_labels, cyclic_runs
+from ..errors import InvalidImageError, InvalidInputError
+from .plane import _K_INLIER, KINECT_V1, DepthNoise, _as_depth, _check_noise
 
 __all__ = ["depth_occlusion"]
 

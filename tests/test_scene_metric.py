@@ -72,3 +72,16 @@ def test_object_mask_fills_holes():
     labels[4, 4] = 0
     m = object_mask(labels, (3,))
     assert m.sum() == 25
+
+
+def test_table_outline_is_the_footprint_whatever_the_view():
+    from shapegrasp.contour import signed_area
+    from shapegrasp.scene.metric import table_outline
+
+    for tilt in (0.0, 35.0):
+        depth, mask, table = _box_scene(tilt_deg=tilt)
+        out = table_outline(mask, depth, CAM, table)
+        assert out is not None
+        w, h = out.max(axis=0) - out.min(axis=0)
+        assert w == pytest.approx(0.10, abs=0.006) and h == pytest.approx(0.06, abs=0.006)
+        assert abs(signed_area(out)) == pytest.approx(0.006, rel=0.12)

@@ -62,6 +62,7 @@ class SceneAnalysis:
     image: NDArray[Any] | None = field(default=None, repr=False)
     timings: dict[str, float] = field(default_factory=dict)
     occlusions: list[tuple[int, int, str]] = field(default_factory=list)
+    rgbd: dict[str, Any] | None = field(default=None, repr=False)
 
     def __repr__(self) -> str:
         """A summary a person reads: the objects, the plan, the size and the time."""
@@ -85,16 +86,34 @@ class SceneAnalysis:
         plan = dict(self.plan)
         g = plan.get("grasp")
         plan["grasp"] = g.to_dict() if g is not None else None
-        return {
+        objects = []
+        metric = (self.rgbd or {}).get("objects", {})
+        for o in self.objects:
+            d = o.to_dict()
+            d["known"] = True  # until the library answers "unknown" (#21)
+            d["occluded_by"] = [int(v) for v in o.occluded_by]
+            extra = metric.get(o.id)
+            if extra is not None:
+                d["contour_table"] = extra["contour_table"]
+                d["height"] = extra["height"]
+                for gd, m in zip(d["grasps"], extra["grasps"], strict=False):
+                    gd.update(m if m is not None else {"contacts_3d": None})
+            objects.append(d)
+        out = {
             "target": self.target,
             "size": list(self.labels.shape),
-            "objects": [o.to_dict() for o in self.objects],
+            "objects": objects,
             "plan": plan,
             "occlusions": [
                 {"front": int(a), "behind": int(b), "cue": c} for a, b, c in self.occlusions
             ],
             "timings": dict(self.timings),
         }
+        if self.rgbd is not None:
+            out["support_plane"] = self.rgbd.get("support_plane")
+            if self.rgbd.get("message"):
+                out["message"] = self.rgbd["message"]
+        return out
 
 
 def analyze_scene(
@@ -110,6 +129,10 @@ def analyze_scene(
     top_classes: int = 3,
     prefilter: int | None = 5,
     group: bool = True,
+    depth: Any = None,
+    camera: Any = None,
+    masks: Any = None,
+    mask_scores: Any = None,
 ) -> SceneAnalysis:
     """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
 
@@ -147,6 +170,25 @@ def analyze_scene(
         from label images, 28-29 % from rendered ones); 5 keeps a scene under 1 s.
     group : bool
         Merge pieces of one object cut apart by an occluder (see below).
+    depth : (H, W) array_like of float, optional
+        Depth in metres aligned with the image, NaN where nothing was measured (an RGB-D
+        camera's frame; :func:`shapegrasp.io.frames.read_depth` reads PNG and ``.npy``
+        files). With `camera`, objects are segmented from depth
+        (:func:`~shapegrasp.scene.depth.segment_depth`: what stands on the support plane, cut
+        at depth jumps and creases), who occludes whom is read from the measured depth at
+        shared boundaries (:func:`~shapegrasp.scene.occlusion.depth_occlusion`; the junction
+        and model rule below only where depth says nothing), and every grasp gets its
+        contacts in metres (``contacts_3d``, camera frame; ``opening``, ``approach_height``)
+        and every object its top-down outline on the table (``contour_table``). No support
+        plane found: the analysis has no object and says so (never a fall-back to colour).
+    camera : Camera or dict, optional
+        Pinhole intrinsics (:func:`~shapegrasp.camera.as_camera`); needed with `depth`.
+    masks : (N, H, W) array_like of bool, optional
+        Ready-made masks from a segmenter (SAM, Mask R-CNN, ...) used instead of segmenting;
+        overlaps are resolved by :func:`~shapegrasp.scene.masks.labels_from_masks` (nearer
+        depth wins when `depth` is given, else the higher of `mask_scores`).
+    mask_scores : (N,) array_like of float, optional
+        Confidence of each mask.
 
     Returns
     -------
@@ -231,12 +273,47 @@ def analyze_scene(
         prefilter = check_positive_int(prefilter, "prefilter")
     options = dict(segment_options or {})
     timings: dict[str, float] = {}
+    depth_m, cam = _rgbd_inputs(image_or_labels, depth, camera)
+    rgbd: dict[str, Any] | None = None
 
-    # 1. segmentation (or the given label image)
+    # 1. segmentation (or the given label image, masks, or depth)
     t0 = time.perf_counter()
     arr = np.asarray(image_or_labels) if not isinstance(image_or_labels, (str, bytes)) else None
     picture: NDArray[Any] | None = None
-    if (
+    seg = None
+    if depth_m is not None and cam is not None:
+        from .depth import segment_depth
+
+        colour = arr if arr is not None and arr.ndim == 3 else None
+        seg = segment_depth(depth_m, cam, rgb=colour)
+        rgbd = {"support_plane": _plane_dict(seg.plane), "message": seg.message}
+    if masks is not None:
+        from .masks import labels_from_masks
+
+        picture = None if arr is None or arr.ndim == 2 else arr
+        labels_in, _ = labels_from_masks(masks, scores=mask_scores, depth=depth_m)
+        labels = _as_labels(labels_in, max_pixels=options.get("max_pixels", MAX_PIXELS))
+    elif seg is not None:
+        picture = arr
+        if seg.plane is None:
+            plan = {
+                "action": "none",
+                "object": None,
+                "grasp": None,
+                "reason": f"no support plane found in the depth image: {seg.message}",
+            }
+            timings["segmentation"] = timings["total"] = time.perf_counter() - t_start
+            return SceneAnalysis(
+                labels=seg.labels,
+                objects=[],
+                plan=plan,
+                target=target,
+                image=picture,
+                timings=timings,
+                rgbd=rgbd,
+            )
+        labels = _as_labels(seg.labels, max_pixels=options.get("max_pixels", MAX_PIXELS))
+    elif (
         arr is not None
         and arr.ndim == 2
         and (np.issubdtype(arr.dtype, np.integer) or arr.dtype == np.bool_)
@@ -258,7 +335,10 @@ def analyze_scene(
     # 3. depth order between adjacent segments; each one's observed boundary
     t0 = time.perf_counter()
     order = _DepthOrder(explainer, segments.by_label, segments.neighbours, visibility)
-    occlusions = _occlusion_order(segments, order.decide)
+    decide = order.decide
+    if depth_m is not None and seg is not None:
+        decide = _measured_order(labels, depth_m, order.decide)
+    occlusions = _occlusion_order(segments, decide)
     observed, front_of = occlusions.observed, occlusions.front_of
     timings["depth"] = time.perf_counter() - t0
 
@@ -310,6 +390,8 @@ def analyze_scene(
             )
         )
     timings["grasps"] = time.perf_counter() - t0
+    if rgbd is not None and seg is not None and seg.plane is not None and depth_m is not None:
+        rgbd["objects"] = _metric_objects(objects, labels, depth_m, cam, seg.plane.frame)
 
     # 6. the decision
     plan = _plan(objects, target, p_threshold, min_quality)
@@ -323,4 +405,81 @@ def analyze_scene(
         image=picture,
         timings=timings,
         occlusions=occlusions.pairs,
+        rgbd=rgbd,
     )
+
+
+def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
+    """Depth (metres, NaN = none) and camera, checked against the image and each other."""
+    if depth is None and camera is None:
+        return None, None
+    from ..camera import as_camera
+
+    if depth is None:
+        raise InvalidInputError("camera was given without depth; pass depth= as well")
+    if camera is None:
+        raise InvalidInputError(
+            "depth needs the camera's intrinsics: camera={'fx', 'fy', 'cx', 'cy'} (or 'K')"
+        )
+    cam = as_camera(camera)
+    d = np.asarray(depth, dtype=np.float64)
+    shape = np.shape(image)
+    if d.ndim != 2 or d.shape != tuple(shape[:2]):
+        raise InvalidInputError(
+            f"depth is {d.shape[1::-1] if d.ndim == 2 else d.shape} but the image is "
+            f"{tuple(shape[1::-1][-2:]) if len(shape) >= 2 else shape} (width, height)"
+        )
+    cam.check_image(d.shape, "depth")
+    return d, cam
+
+
+def _plane_dict(plane: Any) -> dict[str, Any] | None:
+    if plane is None:
+        return None
+    f = plane.frame
+    return {
+        "normal": f.normal.tolist(),
+        "origin": f.origin.tolist(),
+        "tilt_degrees": f.tilt_degrees,
+        "residual": float(plane.residual),
+    }
+
+
+def _measured_order(labels: Any, depth: Any, fallback: Any) -> Any:
+    """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`."""
+    from .occlusion import depth_occlusion
+
+    occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth)
+    front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
+
+    def in_front(u: int, v: int) -> tuple[bool, str]:
+        if (u, v) in front:
+            return True, "depth"
+        if (v, u) in front:
+            return False, "depth"
+        return fallback(u, v)
+
+    return in_front
+
+
+def _metric_objects(
+    objects: list[SceneObject], labels: Any, depth: Any, cam: Any, frame: Any
+) -> dict[int, dict[str, Any]]:
+    """Per object: its table-frame outline, height and every grasp in metres."""
+    from .metric import metric_grasp, object_mask, object_points, table_outline
+
+    out: dict[int, dict[str, Any]] = {}
+    for o in objects:
+        mask = object_mask(labels, o.segments)
+        outline = table_outline(mask, depth, cam, frame)
+        pts, _, _ = object_points(mask, depth, cam, frame)
+        grasps = []
+        for g in o.grasps:
+            m = metric_grasp(np.asarray(g.contacts), mask, depth, cam, frame)
+            grasps.append(None if m is None else m.to_dict())
+        out[o.id] = {
+            "contour_table": None if outline is None else outline.tolist(),
+            "height": float(np.quantile(pts[:, 2], 0.95)) if len(pts) else None,
+            "grasps": grasps,
+        }
+    return out

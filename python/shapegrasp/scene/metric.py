@@ -146,3 +146,52 @@ def object_mask(labels: NDArray[Any], segments: tuple[int, ...]) -> NDArray[np.b
     """The pixels of an object made of label values `segments`, holes filled."""
     m = np.isin(labels, np.asarray(segments))
     return np.asarray(ndi.binary_fill_holes(m), dtype=bool)
+
+
+def table_outline(
+    mask: NDArray[np.bool_],
+    depth: NDArray[np.float64],
+    camera: Camera,
+    table: TableFrame,
+    *,
+    cell: float = 0.002,
+) -> NDArray[np.float64] | None:
+    """The object's top-down outline on the support plane (metres, table frame).
+
+    The object's measured points are projected onto the plane, rasterised on a grid of
+    `cell` metres (a pixel at 0.8 m spans about 1.5 mm on a Kinect-class camera, so 2 mm
+    cells are filled without gaps after one closing), and the outline of the largest
+    component is traced. It does not depend on the view; what the camera could not see of
+    the object is missing from it (the completion's job).
+
+    Parameters
+    ----------
+    mask, depth, camera, table
+        As for :func:`metric_grasp`.
+    cell : float
+        Grid step in metres.
+
+    Returns
+    -------
+    outline : (N, 2) ndarray of float64 or None
+        Closed outline (x, y) in table coordinates, metres; None with fewer than 3 points.
+    """
+    from ..contour import contour_from_mask
+
+    pts, _, _ = object_points(mask, depth, camera, table)
+    if len(pts) < 3:
+        return None
+    lo = pts[:, :2].min(axis=0) - 2 * cell
+    ij = np.floor((pts[:, :2] - lo) / cell).astype(np.intp)
+    shape = tuple(int(v) for v in ij.max(axis=0) + 3)
+    grid = np.zeros(shape[::-1], dtype=bool)  # rows = table y, columns = table x
+    grid[ij[:, 1], ij[:, 0]] = True
+    grid = ndi.binary_closing(grid, structure=np.ones((3, 3), bool), border_value=0)
+    grid = ndi.binary_fill_holes(grid)
+    if grid.sum() < 3:
+        return None
+    try:
+        outline = contour_from_mask(grid)
+    except ValueError:
+        return None
+    return np.asarray(outline * cell + lo + 0.5 * cell, dtype=np.float64)

@@ -1,0 +1,124 @@
+"""analyze_scene on RGB-D frames: objects from depth, order from depth, grasps in metres."""
+
+import numpy as np
+import pytest
+
+from shapegrasp.errors import InvalidInputError
+from shapegrasp.library import ShapeLibrary
+from shapegrasp.scene import analyze_scene
+from shapegrasp.synthetic import Prism, render_rgbd_scene
+
+
+def _rect(cx, cy, w, h):
+    return np.array(
+        [
+            [cx - w / 2, cy - h / 2],
+            [cx + w / 2, cy - h / 2],
+            [cx + w / 2, cy + h / 2],
+            [cx - w / 2, cy + h / 2],
+        ]
+    )
+
+
+def _ellipse(cx, cy, a, b, n=60):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.column_stack([cx + a * np.cos(t), cy + b * np.sin(t)])
+
+
+@pytest.fixture(scope="module")
+def lib():
+    """Boxes and discs, in pixels of a top-down view (the class models are 2-D)."""
+    rng = np.random.default_rng(0)
+    shapes, labels = [], []
+    for _ in range(6):
+        s = rng.uniform(0.9, 1.1)
+        shapes.append(_rect(0, 0, 80 * s, 50 * s) + rng.normal(0, 0.3, (4, 2)))
+        labels.append("box")
+        shapes.append(_ellipse(0, 0, 30 * s, 30 * s) + rng.normal(0, 0.3, (60, 2)))
+        labels.append("disc")
+    return ShapeLibrary(temperature=1.0, partial_temperature=1.0).fit(shapes, labels)
+
+
+@pytest.fixture(scope="module")
+def frame():
+    prisms = [
+        Prism(_rect(-0.08, 0.0, 0.10, 0.06), 0.05, name="box"),
+        Prism(_ellipse(0.09, 0.02, 0.035, 0.035), 0.08, name="disc"),
+    ]
+    return render_rgbd_scene(prisms, tilt_degrees=0.0, rng=1, depth_noise=0.0)
+
+
+def test_objects_come_from_depth_and_grasps_are_metric(lib, frame):
+    a = analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera)
+    d = a.to_dict()
+    assert d["support_plane"] is not None
+    assert d["support_plane"]["tilt_degrees"] == pytest.approx(0.0, abs=1.0)
+    assert len(d["objects"]) == 2
+    heights = sorted(o["height"] for o in d["objects"])
+    np.testing.assert_allclose(heights, [0.05, 0.08], atol=0.005)
+    for o in d["objects"]:
+        assert o["known"] is True
+        w = np.ptp(np.asarray(o["contour_table"]), axis=0)
+        expect = [0.10, 0.06] if o["height"] < 0.065 else [0.07, 0.07]
+        np.testing.assert_allclose(sorted(w), sorted(expect), atol=0.008)
+        assert o["grasps"], o["label"]
+        for g in o["grasps"]:
+            assert g["opening"] <= max(expect) + 0.01
+            assert g["approach_height"] == pytest.approx(o["height"])
+            assert len(g["contacts_3d"]) == 2 and all(len(p) == 3 for p in g["contacts_3d"])
+
+
+def test_a_nearer_object_occludes_by_measured_depth(lib):
+    # a tall box in front of (nearer the camera than) a low one that it hides in part
+    prisms = [
+        Prism(_rect(0.0, 0.07, 0.16, 0.08), 0.04, name="box"),
+        Prism(_rect(0.0, -0.03, 0.08, 0.05), 0.14, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=40.0, rng=2, depth_noise=0.0)
+    assert f.depth_order == ((1, 0),)
+    a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
+    d = a.to_dict()
+    assert len(a.objects) == 2
+    tall = max(a.objects, key=lambda o: d["objects"][o.id]["height"])
+    low = next(o for o in a.objects if o.id != tall.id)
+    assert tall.id in low.occluded_by and not tall.occluded_by
+    assert any(c == "depth" for _, _, c in a.occlusions)
+
+
+def test_a_box_resting_on_another_lies_on_it(lib):
+    prisms = [
+        Prism(_rect(0.0, 0.0, 0.16, 0.10), 0.04, name="box"),
+        Prism(_rect(0.0, 0.0, 0.08, 0.05), 0.04, on=0, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=20.0, rng=2, depth_noise=0.0)
+    a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
+    d = a.to_dict()
+    assert len(a.objects) == 2
+    top = max(a.objects, key=lambda o: d["objects"][o.id]["height"])
+    bottom = next(o for o in a.objects if o.id != top.id)
+    assert top.id in bottom.occluded_by and not top.occluded_by
+
+
+def test_no_support_plane_is_said_not_papered_over(lib, frame):
+    # depth with no plane in it: every pixel at a random range
+    clutter = np.random.default_rng(3).uniform(0.5, 1.5, frame.depth.shape)
+    a = analyze_scene(frame.rgb, lib, depth=clutter, camera=frame.camera)
+    d = a.to_dict()
+    assert d["objects"] == [] and d["support_plane"] is None
+    assert d["plan"]["action"] == "none" and "no support plane" in d["plan"]["reason"]
+
+
+def test_bad_rgbd_input_names_the_argument(lib, frame):
+    with pytest.raises(InvalidInputError, match="camera"):
+        analyze_scene(frame.rgb, lib, depth=frame.depth)
+    with pytest.raises(InvalidInputError, match="depth"):
+        analyze_scene(frame.rgb, lib, camera=frame.camera)
+    with pytest.raises(InvalidInputError, match="depth is"):
+        analyze_scene(frame.rgb, lib, depth=frame.depth[:100], camera=frame.camera)
+
+
+def test_ready_made_masks_are_used_as_objects(lib, frame):
+    masks = np.stack([o.visible for o in frame.objects])
+    a = analyze_scene(frame.rgb, lib, masks=masks)
+    assert len(a.objects) == 2
+    assert {o.label for o in a.objects} == {"box", "disc"}

@@ -122,3 +122,43 @@ def test_ready_made_masks_are_used_as_objects(lib, frame):
     a = analyze_scene(frame.rgb, lib, masks=masks)
     assert len(a.objects) == 2
     assert {o.label for o in a.objects} == {"box", "disc"}
+
+
+def test_cli_scene_on_the_bundled_rgbd_frame(lib, tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from PIL import Image
+
+    import shapegrasp
+    from shapegrasp.cli import main
+
+    lib_path = tmp_path / "lib.npz"
+    lib.save(lib_path)
+    d = Path(shapegrasp.__file__).parent / "data" / "demo_rgbd"
+    out = tmp_path / "labels.png"
+    argv = [
+        "scene",
+        str(d / "rgb.png"),
+        "--depth",
+        str(d / "depth.png"),
+        "--camera",
+        str(d / "camera.json"),
+        "--library",
+        str(lib_path),
+        "--labels-out",
+        str(out),
+        "--json",
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["support_plane"]["tilt_degrees"] == pytest.approx(30.0, abs=1.0)
+    ids = np.asarray(Image.open(out))
+    assert ids.dtype == np.uint16
+    assert set(np.unique(ids)) == {0} | {o["id"] + 1 for o in payload["objects"]}
+    grasped = [g for o in payload["objects"] for g in o["grasps"] if g.get("contacts_3d")]
+    assert grasped and all(0 < g["opening"] < 0.3 for g in grasped)
+    # --depth without --camera is one clear error
+    assert main(argv[:4] + argv[6:]) == 2
+    assert "--camera" in capsys.readouterr().err

@@ -196,8 +196,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="picture of the contour and the best grasp")
     _common_options(p)
 
-    p = sub.add_parser("scene", help="Algorithm 1 on a photograph or label image: grasp or remove")
+    p = sub.add_parser(
+        "scene", help="Algorithm 1 on a photograph, RGB-D frame or label image: grasp or remove"
+    )
     p.add_argument("image", help="colour or grey picture of the scene (PNG, JPEG, ...)")
+    p.add_argument(
+        "--input",
+        choices=("auto", "image", "labels"),
+        default="auto",
+        help="read IMAGE as a picture or as a label image (default: decided by its content, "
+        "and said on stderr)",
+    )
+    g = p.add_argument_group("RGB-D frames and ready-made masks")
+    g.add_argument(
+        "--depth",
+        help="depth image aligned with IMAGE: 16-bit PNG in sensor units (0 = none) or .npy "
+        "float metres (NaN = none); needs --camera",
+    )
+    g.add_argument(
+        "--depth-scale",
+        type=float,
+        default=0.001,
+        help="metres per unit of a PNG depth image (default 0.001: millimetres)",
+    )
+    g.add_argument(
+        "--camera", help='intrinsics JSON: {"fx", "fy", "cx", "cy"} or a CameraInfo-style "K"'
+    )
+    g.add_argument(
+        "--masks",
+        help="masks of a segmenter used instead of segmenting: .npz/.npy (N, H, W) boolean "
+        "stack (optional scores) or COCO JSON (RLE or polygons)",
+    )
+    g.add_argument(
+        "--labels-out",
+        help="write the segmentation as a 16-bit PNG (pixel value = object id + 1, 0 = none)",
+    )
     p.add_argument("--library", required=True, help="library file (.npz)")
     p.add_argument("--target", help="class to retrieve (default: the best unoccluded object)")
     p.add_argument(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -146,7 +147,6 @@ def cmd_grasp(args: argparse.Namespace) -> int:
 
 def cmd_scene(args: argparse.Namespace) -> int:
     """``shapegrasp scene``: Algorithm 1 on one frame; grasp or remove."""
-    from ..datasets import read_image
     from ..errors import InvalidInputError
     from ..plot import plot_scene_panels, save
     from ..scene import analyze_scene
@@ -157,7 +157,27 @@ def cmd_scene(args: argparse.Namespace) -> int:
             f"--target {args.target!r} is not a class of {args.library}; classes: "
             + ", ".join(lib.classes_)
         )
-    picture = read_image(args.image)
+    from ..io.frames import read_camera, read_depth, read_masks, read_scene_image
+
+    picture, kind = read_scene_image(args.image, kind=args.input)
+    if args.input == "auto" and not args.quiet:
+        reading = "a label image" if kind == "labels" else "a picture"
+        print(
+            f"shapegrasp scene: read {args.image} as {reading} (--input to choose)", file=sys.stderr
+        )
+    if kind == "image" and picture.ndim == 2 and np.issubdtype(picture.dtype, np.integer):
+        # a grey photograph: segmented as one, not taken for integer labels
+        picture = picture.astype(np.float64) / float(np.iinfo(picture.dtype).max)
+    rgbd: dict[str, Any] = {}
+    if args.depth:
+        if not args.camera:
+            raise InvalidInputError("--depth needs --camera (the intrinsics JSON)")
+        rgbd["depth"] = read_depth(args.depth, scale=args.depth_scale, shape=picture.shape[:2])
+        rgbd["camera"] = read_camera(args.camera)
+    elif args.camera:
+        raise InvalidInputError("--camera goes with --depth")
+    if args.masks:
+        rgbd["masks"], rgbd["mask_scores"] = read_masks(args.masks, picture.shape[:2])
     options = {} if args.scale is None else {"scale": args.scale}
     plan_options = {
         "target": args.target,
@@ -174,8 +194,17 @@ def cmd_scene(args: argparse.Namespace) -> int:
                 f"is {picture.shape[1]} x {picture.shape[0]}"
             )
         result = replace(analyze_scene(labels, lib, **plan_options), image=picture)
+    elif kind == "labels" and not rgbd:
+        result = analyze_scene(picture.astype(np.int32), lib, **plan_options)
     else:
-        result = analyze_scene(picture, lib, segment_options=options, **plan_options)
+        result = analyze_scene(picture, lib, segment_options=options, **plan_options, **rgbd)
+    if args.labels_out:
+        from ..io.frames import write_labels
+
+        ids = np.zeros(result.labels.shape, dtype=np.int32)
+        for o in result.objects:  # pixel value = object id + 1 (DESIGN.md, Conventions)
+            ids[np.isin(result.labels, o.segments)] = o.id + 1
+        write_labels(args.labels_out, ids, overwrite=True)
     if args.plot:
         save(plot_scene_panels(result), args.plot)
     payload = result.to_dict()
@@ -185,6 +214,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
         + (f", under {', '.join(map(str, o.occluded_by))}" if o.occluded_by else "")
         for o in result.objects
     ]
+    if result.rgbd is not None and result.rgbd.get("support_plane") is None:
+        lines.append("no support plane found in the depth image")
     lines.append(f"plan: {plan['action']} object {plan['object']}: {plan['reason']}")
     _emit(args, payload, "\n".join(lines))
     return 0

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run_demo", "demo_scene_path", "DEMO_TARGET"]
+__all__ = ["run_demo", "demo_scene_path", "demo_rgbd_path", "DEMO_TARGET"]
 
 #: The class the demo retrieves from the bundled scene.
 DEMO_TARGET = "mug"
@@ -28,6 +28,15 @@ def demo_scene_path(labels: bool = False) -> Path:
     """The bundled demo scene picture (or, with `labels`, its ground-truth label image)."""
     name = "demo_scene_labels.png" if labels else "demo_scene.png"
     return Path(__file__).resolve().parent / "data" / name
+
+
+def demo_rgbd_path() -> Path:
+    """The bundled synthetic RGB-D frame (a folder).
+
+    It holds rgb.png, depth.png (16-bit millimetres), camera.json and the ground truth
+    (truth.json, masks.npz), made by ``tools/make_demo_rgbd.py``.
+    """
+    return Path(__file__).resolve().parent / "data" / "demo_rgbd"
 
 
 def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
@@ -78,6 +87,7 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
     save(fig, pred_png)
 
     scene = _run_scene(lib, out)
+    rgbd = _run_rgbd(lib, out)
 
     result = {
         "classes": names,
@@ -90,7 +100,14 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
             for t, p in zip(test_l, proba, strict=True)
         ],
         "scene": scene,
-        "files": [str(out / "library.npz"), str(models_png), str(pred_png), *scene["files"]],
+        "rgbd": rgbd,
+        "files": [
+            str(out / "library.npz"),
+            str(models_png),
+            str(pred_png),
+            *scene["files"],
+            *rgbd["files"],
+        ],
     }
     summary_path = out / "summary.json"
     result["files"].append(str(summary_path))
@@ -135,4 +152,38 @@ def _run_scene(lib: Any, out: Path) -> dict[str, Any]:
         "reason": plan["reason"],
         "seconds": analysis.timings.get("total"),
         "files": [str(scene_png), str(scene_json)],
+    }
+
+
+def _run_rgbd(lib: Any, out: Path) -> dict[str, Any]:
+    """Algorithm 1 on the bundled RGB-D frame (objects from depth, grasps in metres)."""
+    from ._files import atomic_write
+    from .datasets import read_image
+    from .io.frames import read_camera, read_depth
+    from .plot import plot_scene_panels, save
+    from .scene import analyze_scene
+
+    folder = demo_rgbd_path()
+    picture = read_image(folder / "rgb.png")
+    depth = read_depth(folder / "depth.png", shape=picture.shape[:2])
+    camera = read_camera(folder / "camera.json")
+    analysis = analyze_scene(picture, lib, depth=depth, camera=camera)
+    png, js = out / "rgbd_scene.png", out / "rgbd_scene.json"
+    save(plot_scene_panels(analysis), png)
+    payload = analysis.to_dict()
+    atomic_write(
+        js, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1)), overwrite=True
+    )
+    openings = [
+        g["opening"] for o in payload["objects"] for g in o["grasps"][:1] if g.get("opening")
+    ]
+    return {
+        "objects": len(analysis.objects),
+        "support_plane": payload.get("support_plane"),
+        "openings_m": openings,
+        "action": analysis.plan["action"],
+        "object": analysis.plan["object"],
+        "reason": analysis.plan["reason"],
+        "seconds": analysis.timings.get("total"),
+        "files": [str(png), str(js)],
     }

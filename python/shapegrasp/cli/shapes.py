@@ -274,7 +274,7 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """``shapegrasp demo``: the bundled toys and demo scene."""
+    """``shapegrasp demo``: the bundled toys, demo scene and RGB-D frame."""
     from ..demo import run_demo
 
     summary = run_demo(Path(args.out))
@@ -285,6 +285,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
         + [
             f"scene: {len(scene['objects'])} objects; target {scene['target']}: "
             f"{scene['action']} object {scene['object']} ({scene['label']}): {scene['reason']}"
+        ]
+        + [
+            f"RGB-D frame: {summary['rgbd']['objects']} objects from depth, table seen at "
+            f"{(summary['rgbd']['support_plane'] or {}).get('tilt_degrees', float('nan')):.0f}"
+            f" degrees; best grasps open "
+            + ", ".join(f"{1000 * w:.0f}" for w in summary["rgbd"]["openings_m"])
+            + " mm"
         ]
     )
     _emit(args, summary, text)

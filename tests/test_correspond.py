@@ -208,3 +208,23 @@ def test_align_many_to_several_references_equals_one_at_a_time(method, options):
     assert cost[0, 0] == pytest.approx(0, abs=1e-6) and cost[1, 5] == pytest.approx(0, abs=1e-6)
     with pytest.raises(errors.InvalidInputError, match="reference"):
         align_many(pts, np.ones((2, 2, 40), complex), method=method)
+
+
+def test_correspond_many_on_an_executor_equals_local():
+    """Blocks of pairs submitted to any executor come back in order, equal to the local run."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from shapegrasp.correspond import pairwise_distances
+
+    rng = np.random.default_rng(3)
+    shapes = [blob(rng, n=60) for _ in range(5)]
+    local = correspond_many(shapes, allow_reflection=True)
+    with ThreadPoolExecutor(2) as pool:
+        spread = correspond_many(shapes, allow_reflection=True, chunk=3, executor=pool)
+        dist = pairwise_distances(shapes, chunk=2, executor=pool)
+    np.testing.assert_array_equal(spread.assignment, local.assignment)
+    np.testing.assert_array_equal(spread.cost, local.cost)
+    np.testing.assert_array_equal(spread.reflected, local.reflected)
+    np.testing.assert_array_equal(dist, pairwise_distances(shapes))
+    with pytest.raises(errors.InvalidInputError, match="not both"):
+        correspond_many(shapes, client="tcp://127.0.0.1:9", executor=pool)

@@ -123,12 +123,6 @@ class Completion:
 
         return replace(self, label=label, posterior=float(posterior))
 
-    def plot(self, ax: Any = None, **style: Any) -> Any:
-        """Observed part solid, inferred part dashed (like the paper's Fig. 5); returns the Axes."""
-        from .plot import plot_completion
-
-        return plot_completion(self, ax=ax, **style)
-
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
         return {

@@ -39,14 +39,14 @@ from ._executor import (
     block_size,
     get_client,
     map_blocks,
-    native_ready,
 )
+from .correspond.batch import _solve_block as _solve_block
+from .correspond.batch import run_pairs
 from .errors import DaskUnavailableError, SchedulerConnectionError
 
 if TYPE_CHECKING:
     from distributed import Client
 
-    from .correspond import PLSDOptions
     from .model import ShapeModel
 
 __all__ = [
@@ -61,95 +61,6 @@ __all__ = [
     "MIN_BLOCK",
     "BLOCKS_PER_THREAD",
 ]
-
-
-def _solve_block(shared: tuple[Any, ...], bounds: tuple[int, int]) -> tuple[Any, ...]:
-    """Task: the native batch over pairs ``bounds[0]:bounds[1]`` of the scattered list."""
-    from .correspond import solve_pairs
-
-    desc, pairs, opt, skip_cost = shared
-    for part in ("re", "im"):
-        # in place, once per worker: the copies hold the same values, later tasks reuse them
-        arrays = desc[part]
-        for k, arr in enumerate(arrays):
-            arrays[k] = native_ready(arr)
-    a, b = bounds
-    return solve_pairs(desc, native_ready(pairs[a:b]), opt, skip_cost)
-
-
-def run_pairs(
-    client: Client | str,
-    desc: dict[str, Any],
-    pairs: NDArray[np.int64],
-    opt: PLSDOptions,
-    skip_cost: float,
-    chunk: int,
-    progress: bool = False,
-    *,
-    retries: int = DEFAULT_RETRIES,
-    stats: dict[str, Any] | None = None,
-) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
-    """The Dask counterpart of :func:`~shapegrasp.correspond.run_pair_chunks`.
-
-    The descriptors and the pair list are scattered once; the pair list is cut into
-    contiguous blocks (:func:`block_size`), each one task running
-    :func:`~shapegrasp.correspond.solve_pairs`; the results are concatenated in block
-    order, equal to the local ones.
-
-    Parameters
-    ----------
-    client : dask.distributed.Client or str
-        Client or scheduler address (see :func:`get_client`).
-    desc : dict
-        Descriptors from :func:`~shapegrasp.correspond.prepare_descriptors`.
-    pairs : (P, 2) ndarray of int64
-        Indices into the descriptors.
-    opt : PLSDOptions
-    skip_cost : float
-    chunk : int
-        Most pairs per task.
-    progress : bool
-        Progress bar (pairs) on stderr.
-    retries : int
-        Re-runs of a task that raised.
-    stats : dict, optional
-        Filled as in :func:`map_blocks`, plus ``block_size``, ``blocks`` and
-        ``worker_threads`` (Dask threads on the cluster at submission).
-
-    Returns
-    -------
-    assignment : (P, n) ndarray of intp
-    cost : (P,) ndarray of float64
-    reflected : (P,) ndarray of bool
-    """
-    from .correspond import _chunks, run_pair_chunks
-
-    pairs = np.ascontiguousarray(pairs, dtype=np.int64)
-    if len(pairs) == 0:
-        return run_pair_chunks(desc, pairs, opt, skip_cost, chunk)
-    with get_client(client) as c:
-        threads = sum(c.nthreads().values())
-        block = block_size(len(pairs), chunk, threads)
-        bounds = _chunks(len(pairs), block)
-        parts = map_blocks(
-            c,
-            _solve_block,
-            (desc, pairs, opt, float(skip_cost)),
-            bounds,
-            name="copap",
-            progress=progress,
-            weights=[b - a for a, b in bounds],
-            unit="pair",
-            retries=retries,
-            stats=stats,
-        )
-    if stats is not None:
-        stats.update(block_size=block, blocks=len(bounds), worker_threads=threads)
-    return (
-        np.concatenate([p[0] for p in parts]),
-        np.concatenate([p[1] for p in parts]),
-        np.concatenate([p[2] for p in parts]),
-    )
 
 
 def _fit_model(shared: tuple[Sequence[Any], dict[str, Any]], idx: NDArray[np.intp]) -> Any:

@@ -2,7 +2,8 @@
 
 ``shapegrasp.complete._fit_at`` (one layout of the observation: rigid offsets, PPCA fits,
 correspondence refinement, assembly, evidence) runs in Rust but for the FFT ranking of the
-offsets; ``_fit_at_numpy`` is the same computation in numpy (the code before the port).
+offsets; ``tests/oracles/completion.py`` (``fit_at``) is the same computation in numpy (the
+code before the port, kept as the oracle of the tests).
 Both are timed in the same run, interleaved, on:
 
 - a toy model (bundled silhouettes, ``ShapeLibrary`` defaults: n = 100, q = 3) and
@@ -33,6 +34,7 @@ for _var in ("RAYON_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MK
 
 import platform  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -41,6 +43,9 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 from shapegrasp import complete as C  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from oracles.completion import fit_at as numpy_fit_at  # noqa: E402
 from shapegrasp.contour import resample  # noqa: E402
 from shapegrasp.datasets import load_shapes, load_toys  # noqa: E402
 from shapegrasp.model import ShapeLibrary, ShapeModel  # noqa: E402
@@ -105,10 +110,10 @@ def cases(
     whole = lambda: C.complete(segs, model)  # noqa: E731
     return {
         f"{name}: _fit_at (h = 0.3)": (
-            lambda: C._fit_at_numpy(*fit_args),
+            lambda: numpy_fit_at(*fit_args),
             lambda: C._fit_at(*fit_args),
         ),
-        f"{name}: complete(), one class": (patched(whole, "_fit_at", C._fit_at_numpy), whole),
+        f"{name}: complete(), one class": (patched(whole, "_fit_at", numpy_fit_at), whole),
     }
 
 

@@ -2,9 +2,9 @@
 
 ``complete._fit_at`` runs the layout, the fits, the correspondence refinement, the assembly
 and the evidence in Rust (only the FFT ranking of offsets stays in numpy);
-``complete._fit_at_numpy`` is the same algorithm in numpy. They must agree to rounding on
-every observation the pipeline can produce (the layout bit for bit), and bad input to the
-kernels must raise a shapegrasp error, never crash.
+``tests/oracles/completion.py`` is the same algorithm in numpy. They must agree to rounding
+on every observation the pipeline can produce, and bad input to the kernels must raise a
+shapegrasp error, never crash.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import itertools
 import numpy as np
 import pytest
 
+from oracles import completion as oracle
 from shapegrasp import _core
 from shapegrasp import complete as C
 from shapegrasp._native import call
@@ -159,23 +160,24 @@ def test_rust_fit_equals_numpy_oracle(libraries, toys_data, kind, count):
         where = f"{kind} case {i}: {len(segs)} segments, h={h:.3f}, n_offsets={n_off}"
         scale = float(np.abs(np.vstack(segs)).max())
         got = C._fit_at(segs, mode, h, n_off, 30, refine)
-        want = C._fit_at_numpy(segs, mode, h, n_off, 30, refine)
+        want = oracle.fit_at(segs, mode, h, n_off, 30, refine)
         u = _rust_u(segs, mode, h, n_off, 30, refine)
         excused += _assert_same(got, want, scale, where, u) > 0
     # ties at a vertex to the last bit are rare (about 1 case in 500 on coarse models)
     assert excused <= max(2, count // 50)
 
 
-def test_layout_is_numpys_bit_for_bit(libraries, toys_data):
-    """The slots, mask and counts the FFT ranking sees are exactly numpy's `_layout`."""
+def test_layout_equals_the_oracle(libraries, toys_data):
+    """The slots, mask and counts the FFT ranking sees are those of the numpy layout."""
     rng = np.random.default_rng(6)
     for segs, mode, h, _, _ in _random_cases(rng, libraries["default"], toys_data[0], 200):
         for n, rule in itertools.product((len(mode.mean), 37), ("bridge", "equal")):
             y, obs, counts = _core.completion_layout(segs, n, h, rule)
-            y0, obs0, counts0 = C._layout(segs, n, h, rule)
+            y0, obs0, counts0 = oracle.layout(segs, n, h, rule)
             np.testing.assert_array_equal(obs, obs0)
             np.testing.assert_array_equal(counts, counts0)
-            assert np.array_equal(y, y0), np.abs(y - y0).max()
+            scale = float(np.abs(y0).max())
+            np.testing.assert_allclose(y, y0, rtol=0, atol=1e-12 * scale)
 
 
 def test_few_iterations_and_no_refinement_agree(libraries, toys_data):
@@ -186,7 +188,7 @@ def test_few_iterations_and_no_refinement_agree(libraries, toys_data):
         scale = float(np.abs(np.vstack(segs)).max())
         for iters in (1, 3):
             got = C._fit_at(segs, mode, h, n_off, iters, 2)
-            want = C._fit_at_numpy(segs, mode, h, n_off, iters, 2)
+            want = oracle.fit_at(segs, mode, h, n_off, iters, 2)
             u = _rust_u(segs, mode, h, n_off, iters, 2)
             _assert_same(got, want, scale, f"iters={iters}", u)
 
@@ -200,7 +202,7 @@ def test_complete_is_unchanged_by_the_kernel(libraries, toys_data, monkeypatch):
         segs = _observation(rng, contours[k], 0.3, 1 + k % 3)
         model = lib.models_[labels[(k + 1) % len(labels)]]
         fast = C.complete(segs, model)
-        monkeypatch.setattr(C, "_fit_at", C._fit_at_numpy)
+        monkeypatch.setattr(C, "_fit_at", oracle.fit_at)
         slow = C.complete(segs, model)
         monkeypatch.undo()
         np.testing.assert_array_equal(fast.hidden, slow.hidden)

@@ -1,0 +1,1 @@
+"""Reference implementations (numpy) of the native kernels, used only by the tests."""

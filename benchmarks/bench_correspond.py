@@ -271,11 +271,11 @@ def check_baseline(rng: np.random.Generator, real_costs: list[np.ndarray]) -> di
             assert np.isclose(got, want, rtol=1e-12, atol=1e-12), (fn.__name__, n, m, got, want)
         count += 1
     for c in real_costs:
-        want = _core.copap(c, SKIP, "fast")[1]
+        want = _core.copap(c, SKIP, "fast").cost
         for fn in (numpy_all_cuts_copap, numpy_all_cuts_batched_copap):
             got = fn(c, SKIP)[1]
             assert np.isclose(got, want, rtol=1e-12, atol=1e-12), (fn.__name__, got, want)
-        assert np.isclose(_core.copap(c, SKIP, "all_cuts")[1], want, rtol=1e-12, atol=1e-12)
+        assert np.isclose(_core.copap(c, SKIP, "all_cuts").cost, want, rtol=1e-12, atol=1e-12)
         count += 1
     return {"matrices": count, "result": "baselines agree with shapegrasp.correspond.copap"}
 
@@ -297,8 +297,8 @@ def bench_size(
     re = [desc[int(i)][0] for i in idx]
     im = [desc[int(i)][1] for i in idx]
     local = np.array([[order[int(a)], order[int(b)]] for a, b in pairs], dtype=np.int64)
-    _, batch_cost = _core.correspond_many(re, im, local, OPT.weights, True, SKIP)
-    single = np.array([_core.copap(c, SKIP, "fast")[1] for c in costs])
+    batch_cost = _core.correspond_many(re, im, local, OPT.weights, True, SKIP).cost
+    single = np.array([_core.copap(c, SKIP, "fast").cost for c in costs])
     assert np.allclose(batch_cost, single, rtol=1e-12, atol=1e-12)
 
     p = len(pairs)
@@ -346,6 +346,8 @@ def bench_size(
             budget,
         ),
     ]
+    if args.only:
+        methods = [m for m in methods if m.name in args.only]
     cv = peers.get("opencv", {})
     if "extractor" in cv and n in args.opencv_sizes:
         ext = cv["extractor"]
@@ -360,7 +362,7 @@ def bench_size(
             )
         )
     fd = peers.get("fdasrsf", {})
-    if "module" in fd and n in args.fdasrsf_sizes:
+    if "module" in fd and n in args.fdasrsf_sizes and not args.only:
         cf = fd["module"]
         fdp = {i: np.ascontiguousarray(q.T) for i, q in pts.items()}
 
@@ -593,6 +595,14 @@ def targets(results: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({"target": what, "value": value, "goal": f"{sign} {goal} {unit}", "met": ok})
 
     fast, both = ref.get(FAST, {}), ref.get("plsd+fast_native", {})
+    single = ref.get("correspond_public", {}).get("ms_per_pair")
+    batch = both.get("ms_per_pair")
+    add(
+        "one correspond() call ÷ native batch, per 100-point pair, CPU time",
+        single / batch if single and batch else None,
+        2.0,
+        "×",
+    )
     add("fast solver, ms per 100×100 pair, CPU time", fast.get("ms_per_pair"), 0.1, "ms")
     add("fast solver, ms per 100×100 pair, wall clock", fast.get("wall_ms_per_pair"), 0.1, "ms")
     add("PLSD + solver, ms per 100×100 pair, CPU time", both.get("ms_per_pair"), 0.5, "ms")
@@ -637,6 +647,36 @@ def cell(s: dict[str, Any], key: str = "ms_per_pair") -> str:
     return "skipped" if "skipped" in s else "—"
 
 
+def single_pair_section(ref: dict[str, Any]) -> list[str]:
+    """The public single-pair path against the native batch and OpenCV, at n = 100."""
+    single = ref.get("correspond_public", {}).get("ms_per_pair")
+    batch = ref.get("plsd+fast_native", {}).get("ms_per_pair")
+    cv = ref.get("opencv_shape_context", {}).get("ms_per_pair")
+    if not (single and batch):
+        return []
+    rows = [
+        f"| one `correspond()` call | {fmt(single)} | 1 |",
+        f"| native batch, per pair (`_core.correspond_many`) | {fmt(batch)} | "
+        f"{fmt(batch / single)} |",
+    ]
+    if cv:
+        rows.append(f"| OpenCV shape context, one call | {fmt(cv)} | {fmt(cv / single)} |")
+    return [
+        "",
+        f"## The single-pair path at n = {REF_N}",
+        "",
+        "One public `correspond(a, b)` call (resampling, PLSD descriptors, cost and COPAP, "
+        "the descriptors built in the Rust core) against the same work per pair inside one "
+        f"native batch (descriptors prepared beforehand): {fmt(single / batch)}× the batch's "
+        "per-pair time (goal ≤ 2×)."
+        + (f" OpenCV's shape context takes {fmt(cv / single)}× one call." if cv else ""),
+        "",
+        "| | ms/pair CPU | × one call |",
+        "| --- | ---: | ---: |",
+        *rows,
+    ]
+
+
 def markdown(results: dict[str, Any]) -> str:
     m, cfg = results["machine"], results["config"]
     load_end = m.get("loadavg_end", [float("nan")])[0]
@@ -678,6 +718,7 @@ def markdown(results: dict[str, Any]) -> str:
             f"{fmt(r['times_fast_solver'])} | {fmt(r['growth_exponent'])} ({sizes}) | "
             f"{cell(s, 'cpu_share')} |"
         )
+    lines += single_pair_section(ref)
     sizes = sorted(int(n) for n in results["per_size"])
     head = " | ".join(f"n={n}" for n in sizes)
     lines += ["", "## CPU ms/pair by n", "", f"| method | {head} |"]
@@ -804,6 +845,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--throughput-pairs", type=int, default=None)
     ap.add_argument("--throughput-rounds", type=int, default=None)
     ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        metavar="METHOD",
+        help="time only these methods (and the OpenCV peer), e.g. the single-pair check: "
+        "--sizes 100 --only correspond_public plsd+fast_native --no-throughput",
+    )
+    ap.add_argument("--no-throughput", action="store_true", help="skip the thread scaling")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--worker-repeats", type=int, default=3, help=argparse.SUPPRESS)
@@ -898,7 +948,7 @@ def main(argv: list[str] | None = None) -> int:
         for n in args.sizes:
             per_size[str(n)] = bench_size(n, raw, pairs, peers, args)
     print("throughput (subprocesses):", flush=True)
-    tp = bench_throughput(raw, rng, args)
+    tp = None if args.no_throughput else bench_throughput(raw, rng, args)
     machine["loadavg_end"] = list(os.getloadavg())
     results: dict[str, Any] = {
         "machine": machine,
@@ -914,6 +964,7 @@ def main(argv: list[str] | None = None) -> int:
             "throughput_rounds": args.throughput_rounds,
             "worker_repeats": args.worker_repeats,
             "seed": args.seed,
+            "only": args.only,
             "skip_cost": SKIP,
             "plsd_options": {
                 "scales": list(OPT.scales),

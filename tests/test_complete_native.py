@@ -17,9 +17,8 @@ import pytest
 from oracles import completion as oracle
 from shapegrasp import _core
 from shapegrasp import complete as C
-from shapegrasp._native import call
 from shapegrasp.contour import resample
-from shapegrasp.errors import InvalidInputError
+from shapegrasp.errors import CompletionError, InvalidInputError
 from shapegrasp.model import ShapeLibrary
 
 N_DENSE = 240
@@ -78,25 +77,25 @@ def _rust_u(segs, mode, h, n_offsets, iters, refine):
     """
     best = None
     for rule in C._fit_gaps(segs):
-        y_slots, obs, _ = _core.completion_layout(segs, len(mode.mean), h, rule)
-        scores = C._offset_scores(y_slots, obs.astype(np.float64), mode.mean)
+        lay = _core.completion_layout(segs, n=len(mode.mean), h=h, gaps=rule)
+        scores = C._offset_scores(lay.slots, lay.observed.astype(np.float64), mode.mean)
         out = _core.complete_at(
             segs,
-            h,
-            np.argsort(scores, kind="stable")[:n_offsets],
-            mode.mean,
-            C._cplx(mode.components),
-            np.maximum(mode.variances - mode.residual, 1e-12),
-            float(mode.residual),
-            float(mode.weight),
-            n_offsets,
-            iters,
-            refine,
-            rule,
+            h=h,
+            offsets=np.argsort(scores, kind="stable")[:n_offsets],
+            mean=mode.mean,
+            basis=C._cplx(mode.components),
+            prior=np.maximum(mode.variances - mode.residual, 1e-12),
+            residual=float(mode.residual),
+            weight=float(mode.weight),
+            n_offsets=n_offsets,
+            iters=iters,
+            refine=refine,
+            gaps=rule,
         )
-        key = out[7] / abs(out[2])
+        key = out.fit.rms / abs(out.fit.a)
         if best is None or key < best[0]:
-            best = (key, out[6])
+            best = (key, out.fit.u)
     return best[1]
 
 
@@ -172,7 +171,8 @@ def test_layout_equals_the_oracle(libraries, toys_data):
     rng = np.random.default_rng(6)
     for segs, mode, h, _, _ in _random_cases(rng, libraries["default"], toys_data[0], 200):
         for n, rule in itertools.product((len(mode.mean), 37), ("bridge", "equal")):
-            y, obs, counts = _core.completion_layout(segs, n, h, rule)
+            lay = _core.completion_layout(segs, n=n, h=h, gaps=rule)
+            y, obs, counts = lay.slots, lay.observed, lay.counts
             y0, obs0, counts0 = oracle.layout(segs, n, h, rule)
             np.testing.assert_array_equal(obs, obs0)
             np.testing.assert_array_equal(counts, counts0)
@@ -237,18 +237,18 @@ def _kernel_args(n=20, q=2, k=8):
 def _run(**changes):
     args = _kernel_args()
     args.update(changes)
-    return call(_core.complete_fit, *args.values())
+    return _core.complete_fit(**args)
 
 
 def test_kernel_runs_on_the_reference_arguments():
-    a, t, c, z, u, rms, cov = _run()
-    assert isinstance(a, complex) and isinstance(t, complex)
-    assert c.shape == (2,) and z.shape == (20,) and u.shape == (8,) and cov.shape == (2, 2)
-    assert z.dtype == np.complex128 and np.isfinite(rms)
-    assert abs(a) == pytest.approx(50, rel=1e-3)
+    fit = _run()
+    assert isinstance(fit.a, complex) and isinstance(fit.t, complex)
+    assert fit.c.shape == (2,) and fit.z.shape == (20,) and fit.u.shape == (8,)
+    assert fit.cov.shape == (2, 2) and fit.z.dtype == np.complex128 and np.isfinite(fit.rms)
+    assert abs(fit.a) == pytest.approx(50, rel=1e-3)
     # no coefficients at all
-    a, t, c, z, u, rms, cov = _run(basis=np.zeros((0, 20), np.complex128), prior=np.zeros(0))
-    assert c.shape == (0,) and cov.shape == (0, 0)
+    fit = _run(basis=np.zeros((0, 20), np.complex128), prior=np.zeros(0))
+    assert fit.c.shape == (0,) and fit.cov.shape == (0, 0)
 
 
 nan_y = _kernel_args()["y"].copy()
@@ -308,7 +308,7 @@ inf_mean[5] = np.inf + 0j
     ],
 )
 def test_kernel_bad_input_raises_a_clear_error(changes, match):
-    with pytest.raises(InvalidInputError, match=match):
+    with pytest.raises(CompletionError, match=match):
         _run(**changes)
 
 
@@ -334,16 +334,19 @@ def _segment_args():
 def _run_at(**changes):
     args = _segment_args()
     args.update(changes)
-    return call(_core.complete_at, *args.values())
+    return _core.complete_at(args.pop("segments"), **args)
+
+
+def _layout(segments, n, h, gaps="bridge"):
+    return _core.completion_layout(segments, n=n, h=h, gaps=gaps)
 
 
 def test_complete_at_runs_on_the_reference_arguments():
     out = _run_at()
-    contour, hidden = out[0], out[1]
-    assert contour.shape == (20,) and hidden.dtype == np.bool_ and hidden.any()
-    assert 0 < out[9] < 1 and np.isfinite(out[10])
-    y, obs, counts = call(_core.completion_layout, _segment_args()["segments"], 20, 0.25)
-    assert y.shape == obs.shape == (20,) and counts.tolist() == [15]
+    assert out.contour.shape == (20,) and out.hidden.dtype == np.bool_ and out.hidden.any()
+    assert 0 < out.inferred_fraction < 1 and np.isfinite(out.evidence)
+    lay = _layout(_segment_args()["segments"], 20, 0.25)
+    assert lay.slots.shape == lay.observed.shape == (20,) and lay.counts.tolist() == [15]
 
 
 seg0 = _segment_args()["segments"][0]
@@ -366,19 +369,19 @@ seg0 = _segment_args()["segments"][0]
     ],
 )
 def test_complete_at_bad_input_raises_a_clear_error(changes, match):
-    with pytest.raises(InvalidInputError, match=match):
+    with pytest.raises(CompletionError, match=match):
         _run_at(**changes)
     if set(changes) <= {"segments", "h"}:  # the layout alone checks the same
         args = _segment_args() | changes
-        with pytest.raises(InvalidInputError, match=match):
-            call(_core.completion_layout, args["segments"], 20, args["h"])
+        with pytest.raises(CompletionError, match=match):
+            _layout(args["segments"], 20, args["h"])
 
 
-def test_unknown_gap_rule_is_a_value_error():
-    with pytest.raises(ValueError, match="gaps must be 'bridge' or 'equal', got 'longest'"):
+def test_unknown_gap_rule_is_an_input_error():
+    with pytest.raises(InvalidInputError, match="gaps must be 'bridge' or 'equal', got 'longest'"):
         _run_at(gaps="longest")
-    with pytest.raises(ValueError, match="gaps must be"):
-        call(_core.completion_layout, _segment_args()["segments"], 20, 0.25, "longest")
+    with pytest.raises(InvalidInputError, match="gaps must be"):
+        _layout(_segment_args()["segments"], 20, 0.25, "longest")
 
 
 def test_equal_gap_rule_reaches_the_kernel():
@@ -386,20 +389,20 @@ def test_equal_gap_rule_reaches_the_kernel():
     seg = _segment_args()["segments"][0]
     two = [seg[:12], seg[16:]]
     bridge, equal = _run_at(segments=two), _run_at(segments=two, gaps="equal")
-    assert not np.array_equal(bridge[6], equal[6])  # the observed points' positions u
-    one = _run_at(gaps="equal")
-    assert np.array_equal(one[0], _run_at()[0]) and one[10] == _run_at()[10]
+    assert not np.array_equal(bridge.fit.u, equal.fit.u)  # the observed points' positions
+    one, ref = _run_at(gaps="equal"), _run_at()
+    assert np.array_equal(one.contour, ref.contour) and one.evidence == ref.evidence
 
 
 def test_huge_counts_mean_no_limit():
     """n_offsets, iters, refine beyond int64 are accepted as numpy's range() accepts them."""
     ref = _run()
     huge = _run(n_offsets=2**1100, iters=2**1100, refine=2**70)
-    assert huge[0] == ref[0] and np.array_equal(huge[4], ref[4])
-    with pytest.raises(InvalidInputError, match="iters is negative"):
+    assert huge.a == ref.a and np.array_equal(huge.u, ref.u)
+    with pytest.raises(CompletionError, match="iters is negative"):
         _run(iters=-(2**1100))
-    with pytest.raises(InvalidInputError, match="at most"):
-        call(_core.completion_layout, _segment_args()["segments"], 2**1100, 0.3)
+    with pytest.raises(CompletionError, match="at most"):
+        _layout(_segment_args()["segments"], 2**1100, 0.3)
 
 
 def test_kernel_wrong_types_raise_not_crash():

@@ -228,3 +228,103 @@ def test_correspond_many_on_an_executor_equals_local():
     np.testing.assert_array_equal(dist, pairwise_distances(shapes))
     with pytest.raises(errors.InvalidInputError, match="not both"):
         correspond_many(shapes, client="tcp://127.0.0.1:9", executor=pool)
+
+
+# -- the single pair in the core -----------------------------------------------------------
+def _numpy_descriptor_pair(src, tgt, opt, skip, reflection):
+    """The single-pair path before the core built descriptors: numpy descriptors, then the
+    core's PLSD cost and COPAP, for the target and (with `reflection`) its mirror image."""
+    from shapegrasp.correspond import mirror
+    from shapegrasp.correspond.costs import _local_cost
+
+    best = None
+    for k, cand in enumerate([tgt, mirror(tgt)] if reflection else [tgt]):
+        res = copap(_local_cost(src, cand, opt), skip_cost=skip)
+        if best is None or res.cost < best[0]:
+            a = res.assignment.copy()
+            if k == 1:
+                a[a >= 0] = len(tgt) - 1 - a[a >= 0]
+            best = (res.cost, a, k == 1)
+    return best
+
+
+@pytest.mark.parametrize(
+    "opt",
+    [
+        PLSDOptions(),
+        PLSDOptions(samples=21, global_weight=0.5),
+        PLSDOptions(scales=(0.3,), samples=5, distance="full"),
+        PLSDOptions(samples=71),  # more than 64 samples: the recursive pairwise mean
+    ],
+)
+def test_core_descriptors_and_single_pair_equal_the_numpy_path(opt):
+    from shapegrasp import _core
+    from shapegrasp.contour import resample
+
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for trial in range(12):
+        a, b = blob(rng, n=90 + trial), blob(rng, n=130)
+        src, tgt = resample(a, 100), resample(b, 80 + 3 * trial)
+        want = plsd_descriptors(src, opt)
+        re, im = _core.plsd_descriptors(src, scales=list(opt.all_scales), samples=opt.samples)
+        got = (re + 1j * im).reshape(want.shape)
+        worst = max(worst, float(np.abs(got - want).max()))
+        for reflection in (False, True):
+            c = correspond(src, tgt, allow_reflection=reflection, n_points=None, options=opt)
+            src_c, tgt_c = c.source, c.target
+            cost, assign, refl = _numpy_descriptor_pair(src_c, tgt_c, opt, 0.3, reflection)
+            assert c.cost == pytest.approx(cost, rel=1e-12, abs=1e-12)
+            np.testing.assert_array_equal(c.assignment, assign)
+            assert c.reflected == refl
+    # bit for bit where numpy's complex product uses FMA (x86-64-v3); rounding elsewhere
+    assert worst <= 1e-14
+
+
+def test_ctrl_c_stops_a_long_native_batch_within_a_second(tmp_path):
+    """SIGINT to a process inside one long native batch: KeyboardInterrupt, promptly."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import shapegrasp
+
+    script = tmp_path / "long_batch.py"
+    script.write_text(
+        "import sys\n"
+        "import numpy as np\n"
+        "from shapegrasp.correspond import correspond_many\n"
+        "t = np.linspace(0, 2 * np.pi, 300, endpoint=False)\n"
+        "shapes = [np.column_stack([(3 + np.sin(k * t)) * np.cos(t), 2 * np.sin(t)])\n"
+        "          for k in (2, 3)]\n"
+        "pairs = np.tile([[0, 1]], (200_000, 1))  # minutes of work in one native call\n"
+        "print('started', flush=True)\n"
+        "try:\n"
+        "    correspond_many(shapes, pairs=pairs, n_points=300, chunk=10**6)\n"
+        "except KeyboardInterrupt:\n"
+        "    sys.exit(3)\n"
+        "sys.exit(0)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(Path(shapegrasp.__file__).parents[1]))
+    proc = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, env=env, text=True
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "started"
+        time.sleep(1.5)  # descriptors done, well inside the native batch
+        assert proc.poll() is None, "the batch ended before the signal"
+        t0 = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=10)
+        elapsed = time.perf_counter() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        if proc.stdout is not None:
+            proc.stdout.close()
+    assert code == 3, "the batch did not end with KeyboardInterrupt"
+    assert elapsed < 2.0, f"stopped {elapsed:.2f} s after Ctrl-C"

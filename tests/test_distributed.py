@@ -46,7 +46,7 @@ def cluster():
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address=":0",  # any free port: 8787 may be taken on a shared machine
         env={"RAYON_NUM_THREADS": "1"},  # the documented set-up: 1 Dask thread, rayon sized
     ) as cl:
         yield cl

@@ -325,15 +325,15 @@ def test_unequal_lengths_and_bad_native_input():
     with pytest.raises(errors.InvalidInputError, match="equal length"):
         correspond(a, b, cost="height", n_points=None)
     assert correspond(a, b, cost="height").assignment.shape == (100,)  # resampled: fine
-    # the core rejects what the Python layer would never send, with its own error
-    with pytest.raises(_core.CoreError, match="weight"):
+    # the core rejects what the Python layer would never send, as a shapegrasp input error
+    with pytest.raises(errors.InvalidInputError, match="weight"):
         _core.height_cost(np.zeros((3, 2)), np.zeros((3, 2)), np.array([1.0, -1.0]))
-    with pytest.raises(_core.CoreError, match="not finite"):
+    with pytest.raises(errors.InvalidInputError, match="not finite"):
         _core.height_cost(np.full((3, 2), np.inf), np.zeros((3, 2)), np.ones(2))
-    with pytest.raises(ValueError, match="width"):
+    with pytest.raises(errors.InvalidInputError, match="width"):
         _core.height_cost(np.zeros((3, 2)), np.zeros((3, 3)), np.ones(2))
     pairs = np.array([[0, 5]], dtype=np.int64)
-    with pytest.raises(_core.CoreError, match="refers past"):
+    with pytest.raises(errors.InvalidInputError, match="refers past"):
         _core.height_correspond_many([np.zeros((3, 2))], pairs, np.ones(2), 0.1)
 
 
@@ -400,7 +400,7 @@ def test_height_cost_runs_on_dask():
             n_workers=1,
             threads_per_worker=1,
             processes=False,
-            dashboard_address=None,
+            dashboard_address=":0",  # any free port: 8787 may be taken on a shared machine
         ) as cluster,
         distributed.Client(cluster, set_as_default=False) as client,
     ):
@@ -412,7 +412,5 @@ def test_height_cost_runs_on_dask():
 
 
 def test_native_descriptor_errors_are_input_errors_naming_the_cost():
-    from shapegrasp._native import call
-
     with pytest.raises(errors.InvalidInputError, match="PLSD or height"):
-        call(_core.height_cost, np.full((3, 2), np.inf), np.zeros((3, 2)), np.ones(2))
+        _core.height_cost(np.full((3, 2), np.inf), np.zeros((3, 2)), np.ones(2))

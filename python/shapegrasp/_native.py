@@ -1,28 +1,18 @@
-"""The one place where errors of the Rust core (``shapegrasp._core``) become shapegrasp errors."""
+"""The Rust core (``shapegrasp._core``) as the rest of the package sees it.
+
+Nothing is translated here any more: the glue (``crates/shapegrasp-py``) raises the classes
+of :mod:`shapegrasp.errors` itself — one function there maps every kind of core error
+(:class:`~shapegrasp.errors.InvalidInputError`, :class:`~shapegrasp.errors.InvalidCostError`,
+:class:`~shapegrasp.errors.CompletionError`, ``KeyboardInterrupt`` for Ctrl-C) — and returns
+named result objects (``CopapSolution``, ``PairBatch``, ``LayoutCompletion``, …). Long
+batches poll for signals while they run, so Ctrl-C stops them within a fraction of a second.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any, TypeVar
-
 from . import _core
-from .errors import InvalidCostError, InvalidInputError
 
-__all__ = ["call"]
+__all__ = ["core"]
 
-T = TypeVar("T")
-
-
-def call(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
-    """Call a function of the Rust core, mapping its errors to the shapegrasp hierarchy."""
-    try:
-        return fn(*args, **kwargs)
-    except _core.CoreError as exc:
-        kind, message = exc.args if len(exc.args) == 2 else ("cost", str(exc))
-        if kind == "interrupted":
-            raise KeyboardInterrupt(message) from None
-        if kind == "descriptor":
-            raise InvalidInputError(f"invalid descriptor (PLSD or height): {message}") from None
-        if kind == "completion":
-            raise InvalidInputError(message) from None
-        raise InvalidCostError(message) from None
+#: The compiled core; ``from shapegrasp._native import core`` names the boundary explicitly.
+core = _core

@@ -43,7 +43,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._native import call
 from ._validate import as_polyline, check_positive_int, check_real
 from .contour import cumulative_arc_length, resample_polyline, signed_area
 from .errors import InputTypeError, InvalidContourError, InvalidInputError, NotFittedError
@@ -300,8 +299,8 @@ def _layout(
     of each segment. Computed by the Rust kernel (``shapegrasp_core::completion::layout``),
     the layout the fits of :func:`_fit_at` start from.
     """
-    y, obs, counts = call(_core.completion_layout, segs, n, hidden_fraction, gaps)
-    return y, obs, counts.astype(np.intp)
+    lay = _core.completion_layout(segs, n=n, h=hidden_fraction, gaps=gaps)
+    return lay.slots, lay.observed, lay.counts.astype(np.intp)
 
 
 def _perimeter(z: NDArray[np.complex128]) -> float:
@@ -348,13 +347,16 @@ def _fit_at(
     runs in the Rust core (``shapegrasp_core::completion``); ``tests/oracles/completion.py``
     is the same computation in numpy, which the tests compare it with.
     """
-    model = (
-        np.ascontiguousarray(mode.mean, dtype=np.complex128),
-        _cplx(mode.components),
-        np.maximum(mode.variances - mode.residual, 1e-12),
-        float(mode.residual),
-        float(mode.weight),
-    )
+    kernel: dict[str, Any] = {  # the class model and the iteration counts, the same for every start
+        "mean": np.ascontiguousarray(mode.mean, dtype=np.complex128),
+        "basis": _cplx(mode.components),
+        "prior": np.maximum(mode.variances - mode.residual, 1e-12),
+        "residual": float(mode.residual),
+        "weight": float(mode.weight),
+        "n_offsets": 1,
+        "iters": iters,
+        "refine": refine,
+    }
     best: tuple[float, Any] | None = None
     for rule in _fit_gaps(segs):
         y_slots, obs, _ = _layout(segs, len(mode.mean), h, rule)
@@ -362,13 +364,20 @@ def _fit_at(
         # every one of the best rigid placements is refined: refining only the best-fitting
         # one lost 4 points of top-1 accuracy at 30 % hidden on a development fold of MPEG-7
         for s in np.argsort(scores, kind="stable")[:n_offsets]:
-            out = call(_core.complete_at, segs, h, np.array([s]), *model, 1, iters, refine, rule)
-            key = out[7] / abs(out[2])  # rms / |a|: a fit may not win by shrinking the shape
+            out = _core.complete_at(segs, h=h, offsets=np.array([s]), gaps=rule, **kernel)
+            key = out.fit.rms / abs(out.fit.a)  # a fit may not win by shrinking the shape
             if best is None or key < best[0]:
                 best = (key, out)
     assert best is not None
-    contour, hidden, a, t, c, z, _, rms, cov, g, ev = best[1]
-    return contour, hidden, _Fit(a, t, c, z, rms, cov), g, ev
+    out = best[1]
+    f = out.fit
+    return (
+        out.contour,
+        out.hidden,
+        _Fit(f.a, f.t, f.c, f.z, f.rms, f.cov),
+        out.inferred_fraction,
+        out.evidence,
+    )
 
 
 def _complete_mode(

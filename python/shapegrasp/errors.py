@@ -4,7 +4,7 @@ Every error that shapegrasp raises on purpose derives from :class:`ShapeGraspErr
 Errors caused by bad input also derive from :class:`ValueError` (or :class:`TypeError`
 for arguments of the wrong kind), so ``except ValueError`` keeps working for callers
 who do not know this module. Errors from the Rust core are mapped to these classes in
-one place (:func:`shapegrasp._native.call`), never leaked as bare ``Exception``.
+one place (``raise`` in ``crates/shapegrasp-py``), never leaked as bare ``Exception``.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@
 //! `y_k ≈ a · z(c)(u_k) + t`, with `(·)(u)` linear interpolation of the cyclic sequence
 //! at fractional point positions `u`. See [`fit_completion`] for the steps.
 //!
-//! Every step mirrors the numpy implementation (`_fit_at_numpy`, its oracle) operation for
+//! Every step mirrors the numpy reference (`tests/oracles/completion.py`) operation for
 //! operation: the same iteration order, convergence test, acceptance rule and tie-breaking,
 //! and numpy's complex division, remainder, `linspace`, `interp`, `rint` and pairwise
 //! `sum`. The layout (whose point counts are discrete decisions) is numpy's bit for bit;
@@ -31,7 +31,7 @@
 //! projected onto a vertex), so there one ulp of `u` can move that model point between
 //! "observed" and "inferred", or between two observed neighbours.
 //!
-//! Errors: [`CoreError::InvalidDescriptor`] (the observation and the model are the
+//! Errors: [`CoreError::InvalidCompletion`] (the observation and the model are the
 //! completion's descriptors), its message starting with `completion:` and naming the
 //! argument: lengths that disagree, NaN/inf values, non-positive variances, slots or
 //! offsets outside `0..n`, fewer than 3 model points or 2 observed points,
@@ -291,7 +291,7 @@ pub struct CompletionFit {
 }
 
 fn bad(msg: String) -> CoreError {
-    CoreError::InvalidDescriptor(format!("completion: {msg}"))
+    CoreError::InvalidCompletion(format!("completion: {msg}"))
 }
 
 fn first_non_finite(v: &[Complex], name: &str) -> Result<(), CoreError> {
@@ -951,7 +951,7 @@ pub fn fit_completion(
 // -- the layout of the observation and the completed contour ---------------------------------
 
 /// `np.sum` of a contiguous `float64` array, bit for bit: `0.0` plus numpy's pairwise sum.
-fn pairwise_sum(a: &[f64]) -> f64 {
+pub(crate) fn pairwise_sum(a: &[f64]) -> f64 {
     0.0 + pairwise(a)
 }
 
@@ -1003,7 +1003,7 @@ fn linspace(stop: f64, num: usize) -> Vec<f64> {
 /// `np.interp(x, xp, fp)` at one point, `xp` non-decreasing (not empty), bit for bit: the
 /// end values outside, `fp[j]` at `x == xp[j]` (the last such `j`), else the line through
 /// `j` and `j + 1`, `xp[j] <= x < xp[j + 1]`.
-fn interp(x: f64, xp: &[f64], fp: &[f64]) -> f64 {
+pub(crate) fn interp(x: f64, xp: &[f64], fp: &[f64]) -> f64 {
     let len = xp.len();
     if x.is_nan() {
         return x;

@@ -9,6 +9,8 @@
 //!   [`CoreError::Overflow`], [`CoreError::InvalidCut`],
 //!   [`CoreError::InvalidAssignment`], [`CoreError::TooLargeForBruteForce`];
 //! * bad PLSD neighbourhood descriptors: [`CoreError::InvalidDescriptor`];
+//! * a completion that cannot be computed from its observation and model:
+//!   [`CoreError::InvalidCompletion`];
 //! * control flow: [`CoreError::Interrupted`];
 //! * [`CoreError::Internal`], which indicates a bug in this crate.
 
@@ -91,6 +93,11 @@ pub enum CoreError {
     /// weights) are malformed; the message says how.
     #[error("invalid neighbourhood descriptor: {0}")]
     InvalidDescriptor(String),
+
+    /// A shape completion cannot be computed: the observation, the model or the options
+    /// are malformed, or the fit degenerates; the message (starting "completion: ") says how.
+    #[error("{0}")]
+    InvalidCompletion(String),
 
     /// A batch was stopped by its `should_stop` callback before this item was processed.
     #[error("interrupted before this item was processed")]

@@ -26,6 +26,9 @@
 //! [`plsd_cost`] builds the cost matrix from multi-scale local shape descriptors
 //! (neighbourhood pre-shapes) with the Procrustes geodesic or full Procrustes distance.
 //!
+//! [`plsd_descriptor`] builds those descriptors from a contour's points, and
+//! [`correspond_pair`] runs one pair end to end (descriptors, cost, COPAP, mirror).
+//!
 //! ## Batches
 //!
 //! [`copap_many`] and [`correspond_many`] run many problems on rayon's thread pool
@@ -66,6 +69,7 @@ pub mod completion;
 pub mod copap;
 pub mod error;
 pub mod height;
+pub mod pair;
 pub mod plsd;
 mod simd;
 #[cfg(test)]
@@ -90,4 +94,5 @@ pub use height::{
     height_correspond_many, height_correspond_many_with_stop, height_cost, height_cost_descriptors,
     HeightDescriptor,
 };
+pub use pair::{correspond_pair, mirror, plsd_descriptor, PairOptions};
 pub use plsd::{plsd_cost, plsd_cost_descriptors, Descriptor, LocalDistance};

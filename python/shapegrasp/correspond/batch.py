@@ -22,7 +22,6 @@ from .._executor import (
     resolve,
     thread_count,
 )
-from .._native import call
 from .._validate import (
     as_contour,
     check_positive_int,
@@ -254,7 +253,8 @@ def solve_pairs(
         weights = opt.weights(_n_points(desc))
 
         def native(p: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-            return call(_core.height_correspond_many, heights, p, weights, skip_cost)
+            out = _core.height_correspond_many(heights, p, weights, skip_cost)
+            return out.assignment, out.cost
 
     else:
         re = [desc["re"][i] for i in used]
@@ -263,7 +263,8 @@ def solve_pairs(
         plsd_weights = opt.weights
 
         def native(p: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-            return call(_core.correspond_many, re, im, p, plsd_weights, geodesic, skip_cost)
+            out = _core.correspond_many(re, im, p, plsd_weights, geodesic, skip_cost)
+            return out.assignment, out.cost
 
     assign, cost = native(remap[pairs])
     assign = assign.astype(np.intp)

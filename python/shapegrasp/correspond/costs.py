@@ -13,7 +13,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _core
-from .._native import call
 from .._validate import (
     _as_points,
     as_contour,
@@ -168,7 +167,7 @@ def plsd_cost(
     tgt = as_contour(target, name="target", orient=False)
     a_re, a_im = _split(plsd_descriptors(src, opt))
     b_re, b_im = _split(plsd_descriptors(tgt, opt))
-    return call(_core.plsd_cost, a_re, a_im, b_re, b_im, opt.weights, opt.distance == "geodesic")
+    return _core.plsd_cost(a_re, a_im, b_re, b_im, opt.weights, opt.distance == "geodesic")
 
 
 # -- height functions ----------------------------------------------------------------------
@@ -417,7 +416,7 @@ def height_cost(
         )
     a = height_descriptors(src, opt)
     b = height_descriptors(tgt, opt)
-    return call(_core.height_cost, a, b, opt.weights(len(src)))
+    return _core.height_cost(a, b, opt.weights(len(src)))
 
 
 def _local_cost(
@@ -430,11 +429,11 @@ def _local_cost(
                 "the height cost needs contours of equal length: pass n_points (or resample)"
             )
         a, b = height_descriptors(src, opt), height_descriptors(tgt, opt)
-        return call(_core.height_cost, a, b, opt.weights(len(src)))
+        return _core.height_cost(a, b, opt.weights(len(src)))
     a_re, a_im = _split(plsd_descriptors(src, opt))
     b_re, b_im = _split(plsd_descriptors(tgt, opt))
     geodesic = opt.distance == "geodesic"
-    return call(_core.plsd_cost, a_re, a_im, b_re, b_im, opt.weights, geodesic)
+    return _core.plsd_cost(a_re, a_im, b_re, b_im, opt.weights, geodesic)
 
 
 #: Default COPAP skip cost λ (radians of PLSD per unmatched point).

@@ -9,7 +9,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _core
-from .._native import call
 from .._validate import (
     as_array,
     as_contour,
@@ -191,8 +190,8 @@ def copap(cost: Any, *, skip_cost: float, solver: str = "fast") -> CopapResult:
     lam = check_real(skip_cost, "skip_cost", minimum=0)
     if not isinstance(solver, str) or solver not in _SOLVERS:
         raise InvalidInputError(f"solver must be one of {_SOLVERS}, got {solver!r}")
-    a, total, cut = call(_core.copap, c, lam, solver)
-    return CopapResult(np.asarray(a, dtype=np.intp), float(total), int(cut))
+    res = _core.copap(c, lam, solver)
+    return CopapResult(np.asarray(res.assignment, dtype=np.intp), float(res.cost), int(res.cut))
 
 
 # -- correspondences -----------------------------------------------------------------------
@@ -290,6 +289,27 @@ def correspond_copap(
     if n_points is not None:
         n = check_positive_int(n_points, "n_points", minimum=3)
         src, tgt = resample(src, n), resample(tgt, n)
+    if isinstance(opt, PLSDOptions):
+        # one native call: descriptors, cost matrix and COPAP, for the mirror image too
+        pair = _core.correspond_pair(
+            src,
+            tgt,
+            scales=list(opt.all_scales),
+            samples=opt.samples,
+            weights=opt.weights.tolist(),
+            geodesic=opt.distance == "geodesic",
+            skip=lam,
+            reflection=allow_reflection,
+        )
+        return Correspondence(
+            source=src,
+            target=tgt,
+            assignment=np.asarray(pair.assignment, dtype=np.intp),
+            cost=float(pair.cost),
+            reflected=bool(pair.reflected),
+            method="copap",
+            skip_cost=lam,
+        )
     cands = [tgt, mirror(tgt)] if allow_reflection else [tgt]
     best: tuple[float, NDArray[np.intp], bool] | None = None
     for k, cand in enumerate(cands):

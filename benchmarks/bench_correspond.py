@@ -77,6 +77,15 @@ N_SHAPES_MPEG7 = 1400
 BASELINE = "numpy_all_cuts"
 FAST = "fast"
 REF_N = 100
+#: the options of `_core.correspond_pair` that `correspond()` passes for the default PLSD
+PAIR_OPTIONS = {
+    "scales": list(OPT.all_scales),
+    "samples": OPT.samples,
+    "weights": OPT.weights.tolist(),
+    "geodesic": OPT.distance == "geodesic",
+    "skip": SKIP,
+    "reflection": False,
+}
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -345,6 +354,22 @@ def bench_size(
             p,
             budget,
         ),
+        # where one call's time goes: without resampling, and the native call alone
+        Method(
+            "correspond_resampled",
+            lambda k: [correspond(pts[int(a)], pts[int(b)], n_points=None) for a, b in pairs[:k]],
+            p,
+            budget,
+        ),
+        Method(
+            "correspond_pair_native",
+            lambda k: [
+                _core.correspond_pair(pts[int(a)], pts[int(b)], **PAIR_OPTIONS)
+                for a, b in pairs[:k]
+            ],
+            p,
+            budget,
+        ),
     ]
     if args.only:
         methods = [m for m in methods if m.name in args.only]
@@ -538,6 +563,8 @@ LABELS = {
     "plsd_cost_public": "`plsd_cost()` (descriptors + native)",
     "plsd+fast_native": "PLSD + fast (`_core.correspond_many`, 1 thread)",
     "correspond_public": "`correspond()` (resample + PLSD + COPAP)",
+    "correspond_resampled": "`correspond(n_points=None)` on 100-point contours",
+    "correspond_pair_native": "`_core.correspond_pair` (descriptors + PLSD + COPAP)",
     "opencv_shape_context": "OpenCV ShapeContextDistanceExtractor",
     "fdasrsf_elastic": "fdasrsf closed-curve elastic distance",
 }
@@ -655,12 +682,16 @@ def single_pair_section(ref: dict[str, Any]) -> list[str]:
     if not (single and batch):
         return []
     rows = [
-        f"| one `correspond()` call | {fmt(single)} | 1 |",
-        f"| native batch, per pair (`_core.correspond_many`) | {fmt(batch)} | "
-        f"{fmt(batch / single)} |",
+        f"| {label} | {fmt(t)} | {fmt(t / batch)} | {fmt(t / single)} |"
+        for key, label in (
+            ("correspond_public", "one `correspond()` call (raw MPEG-7 contours)"),
+            ("correspond_resampled", "one `correspond(n_points=None)` call, 100-point input"),
+            ("correspond_pair_native", "`_core.correspond_pair` alone (100-point input)"),
+            ("plsd+fast_native", "native batch, per pair (descriptors prepared)"),
+            ("opencv_shape_context", "OpenCV shape context, one call"),
+        )
+        if (t := ref.get(key, {}).get("ms_per_pair"))
     ]
-    if cv:
-        rows.append(f"| OpenCV shape context, one call | {fmt(cv)} | {fmt(cv / single)} |")
     return [
         "",
         f"## The single-pair path at n = {REF_N}",
@@ -671,8 +702,8 @@ def single_pair_section(ref: dict[str, Any]) -> list[str]:
         "per-pair time (goal ≤ 2×)."
         + (f" OpenCV's shape context takes {fmt(cv / single)}× one call." if cv else ""),
         "",
-        "| | ms/pair CPU | × one call |",
-        "| --- | ---: | ---: |",
+        "| | ms/pair CPU | × batch | × one call |",
+        "| --- | ---: | ---: | ---: |",
         *rows,
     ]
 

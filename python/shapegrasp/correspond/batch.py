@@ -95,8 +95,8 @@ def correspond_many(
     explicit `pairs` of indices into ``sources + targets`` (the concatenation; with no
     targets, into the sources). Work runs in chunks of `chunk` pairs on rayon's thread pool
     (``RAYON_NUM_THREADS`` sets its size; batches above
-    ``shapegrasp._core.PARALLEL_THRESHOLD`` pairs are split over threads); Ctrl-C stops
-    between chunks.
+    ``shapegrasp._core.PARALLEL_THRESHOLD`` pairs are split over threads). Ctrl-C stops a
+    native call within a fraction of a second (``KeyboardInterrupt``).
 
     Parameters
     ----------
@@ -114,7 +114,7 @@ def correspond_many(
     options : PLSDOptions or HeightOptions, optional
         Options of `cost`.
     chunk : int
-        Pairs per native call (progress and interruption granularity).
+        Pairs per native call (per task on a client or executor; progress granularity).
     progress : bool
         Progress bar on stderr.
     client : dask.distributed.Client or str, optional

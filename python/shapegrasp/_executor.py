@@ -127,7 +127,7 @@ def _timed(
     item: Any, *, task: Callable[[Any, Any], Any], data: Any
 ) -> tuple[Any, float, float, int]:
     """Run ``task(data, item)`` on a worker; also return its wall and CPU seconds, rayon threads."""
-    from ._native import _core
+    from ._native import core as _core
 
     t0, c0 = time.perf_counter(), time.process_time()
     out = task(data, item)

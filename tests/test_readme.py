@@ -28,6 +28,7 @@ PUBLIC_MODULES = {
     "shapegrasp.datasets",
     "shapegrasp.demo",
     "shapegrasp.grasp",
+    "shapegrasp.io.frames",
     "shapegrasp.plot",
     "shapegrasp.scene",
 }

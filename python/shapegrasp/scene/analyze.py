@@ -133,6 +133,7 @@ def analyze_scene(
     camera: Any = None,
     masks: Any = None,
     mask_scores: Any = None,
+    table_frame: bool = True,
 ) -> SceneAnalysis:
     """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
 
@@ -189,6 +190,12 @@ def analyze_scene(
         depth wins when `depth` is given, else the higher of `mask_scores`).
     mask_scores : (N,) array_like of float, optional
         Confidence of each mask.
+    table_frame : bool
+        With depth: classify each object by its top-down outline on the support plane
+        (``contour_table``, which does not change with the camera's tilt), its hidden stretches
+        completed there, instead of by its outline in the oblique image. The class models
+        are 2-D, learnt from top-down silhouettes; the image-frame completion is still
+        what the grasps are planned on.
 
     Returns
     -------
@@ -392,6 +399,8 @@ def analyze_scene(
     timings["grasps"] = time.perf_counter() - t0
     if rgbd is not None and seg is not None and seg.plane is not None and depth_m is not None:
         rgbd["objects"] = _metric_objects(objects, labels, depth_m, cam, seg.plane.frame)
+        if table_frame:
+            objects = _classify_on_table(objects, rgbd["objects"], library, cam, seg.plane.frame)
 
     # 6. the decision
     plan = _plan(objects, target, p_threshold, min_quality)
@@ -482,4 +491,60 @@ def _metric_objects(
             "height": float(np.quantile(pts[:, 2], 0.95)) if len(pts) else None,
             "grasps": grasps,
         }
+    return out
+
+
+#: table-frame outlines are classified in millimetres, so that the completion's limits in
+#: "pixels" (shortest visible run, probe spacing) mean about what they mean in an image
+_TABLE_UNIT = 1000.0
+
+
+def _classify_on_table(
+    objects: list[SceneObject],
+    metric: dict[int, dict[str, Any]],
+    library: Any,
+    cam: Any,
+    frame: Any,
+) -> list[SceneObject]:
+    """Objects relabelled by their top-down outline on the table (see ``table_frame``).
+
+    Each outline point is observed when the image point it falls on (projected at the
+    object's top height) is observed in the image-frame completion; the observed runs are
+    completed as each class (or the whole outline classified when nothing is hidden).
+    """
+    from dataclasses import replace
+
+    from ..contour import cyclic_runs
+
+    out = []
+    for o in objects:
+        info = metric.get(o.id) or {}
+        outline = info.get("contour_table")
+        height = info.get("height")
+        if outline is None or height is None or len(outline) < 8:
+            out.append(o)
+            continue
+        xy = np.asarray(outline, dtype=np.float64)
+        pix = cam.project(frame.to_camera(np.column_stack([xy, np.full(len(xy), height)])))
+        img = np.asarray(o.completion.contour)
+        d2 = ((pix[:, None, :] - img[None, :, :]) ** 2).sum(axis=2)
+        observed = ~np.asarray(o.completion.hidden)[np.argmin(d2, axis=1)]
+        mm = xy * _TABLE_UNIT
+        try:
+            if observed.all():
+                proba = library.predict_proba([mm])[0]
+                k = int(np.argmax(proba))
+                label, post = str(library.classes_[k]), float(proba[k])
+            else:
+                runs = [mm[r] for r in cyclic_runs(observed) if len(r) >= 3]
+                if not runs:
+                    out.append(o)
+                    continue
+                best = library.complete(runs, top=1)[0]
+                label, post = best.label, float(best.posterior)
+        except ShapeGraspError:
+            out.append(o)
+            continue
+        info["label_image"], info["posterior_image"] = o.label, o.posterior
+        out.append(replace(o, label=label, posterior=post))
     return out

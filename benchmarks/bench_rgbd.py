@@ -1,0 +1,177 @@
+"""The RGB-D pipeline on synthetic tabletop frames with ground truth (issue 20, "Measure").
+
+Each frame comes from :func:`shapegrasp.synthetic.make_rgbd_scene` (a Kinect-class camera
+0.7-0.9 m above a table, tilted 0-45 degrees, 2-8 toy-shaped prisms, some resting on others,
+textured, shaded, with depth noise, quantisation and dropouts) and is analysed with
+``analyze_scene(rgb, library, depth=, camera=)`` against a library trained on the bundled
+top-down toy silhouettes. Figures, per frame and in total:
+
+* **found**: true objects (at least a third visible) for which a reported object's completed
+  contour, filled, has IoU >= 0.75 with the true amodal mask (each reported object counted
+  once);
+* **isolated**: true objects whose visible mask is mostly (> 50 %) covered by one reported
+  object that covers no other true object for more than half of it;
+* **order**: for pairs of found objects that the truth says overlap in the image, whether
+  the analysis puts the right one in front;
+* **class**: top class of found objects against the true class;
+* **contact error**: for every metric grasp contact of a found object, the distance (mm)
+  in the table plane to the true footprint's outline (the side the finger should touch);
+* **seconds** per frame (wall, the whole analysis).
+
+Usage::
+
+    python benchmarks/bench_rgbd.py --scenes 50 --out benchmarks/results/rgbd.json
+    python benchmarks/bench_rgbd.py --scenes 50 --image-frame --out rgbd_image.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shapegrasp import ShapeLibrary, load_toys
+from shapegrasp.contour import polygon_mask
+from shapegrasp.scene import analyze_scene
+from shapegrasp.synthetic import make_rgbd_scene
+
+
+def _segment_distance(p: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from point p (2,) to the closed polygon's outline (N, 2)."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-18), 0, 1)
+    q = a + t[:, None] * ab
+    return float(np.min(np.linalg.norm(q - p, axis=1)))
+
+
+def run(scenes: int, seed: int, table_frame: bool = True) -> dict:
+    contours, labels = load_toys()
+    lib = ShapeLibrary().fit(contours, labels)
+    gen = np.random.default_rng(seed)
+    tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
+    errors: list[float] = []
+    seconds: list[float] = []
+    spurious = 0
+    frames = []
+    for k in range(scenes):
+        sc = make_rgbd_scene(n_objects=int(gen.integers(2, 9)), rng=int(gen.integers(2**31)))
+        t0 = time.perf_counter()
+        a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, table_frame=table_frame)
+        seconds.append(time.perf_counter() - t0)
+        d = a.to_dict()
+        shape = sc.depth.shape
+        filled = [polygon_mask(np.asarray(o.completion.contour), shape) for o in a.objects]
+        seg_masks = [np.isin(a.labels, o.segments) for o in a.objects]
+        truth = [o for o in sc.objects if o.visible.sum() >= o.amodal.sum() / 3]
+        match: dict[int, int] = {}  # true id -> reported id
+        used: set[int] = set()
+        for t in truth:
+            ious = [
+                (np.logical_and(f, t.amodal).sum() / max(np.logical_or(f, t.amodal).sum(), 1), j)
+                for j, f in enumerate(filled)
+                if j not in used
+            ]
+            if ious:
+                iou, j = max(ious)
+                if iou >= 0.75:
+                    match[t.id] = j
+                    used.add(j)
+        iso = 0
+        for t in truth:
+            cover = [np.logical_and(m, t.visible).sum() for m in seg_masks]
+            if not cover or max(cover) <= 0.5 * t.visible.sum():
+                continue
+            j = int(np.argmax(cover))
+            others = [
+                u
+                for u in sc.objects
+                if u.id != t.id
+                and np.logical_and(seg_masks[j], u.visible).sum() > 0.5 * u.visible.sum()
+            ]
+            iso += not others
+        covered = {
+            j
+            for j, m in enumerate(seg_masks)
+            if any(np.logical_and(m, u.visible).sum() > 0.5 * m.sum() for u in sc.objects)
+        }
+        spurious += len(seg_masks) - len(covered)
+        order_ok = pairs = 0
+        for front, back in sc.depth_order:
+            if front in match and back in match:
+                pairs += 1
+                f_obj, b_obj = a.objects[match[front]], a.objects[match[back]]
+                order_ok += int(f_obj.id in b_obj.occluded_by and b_obj.id not in f_obj.occluded_by)
+        class_ok = sum(a.objects[j].label == sc.objects[t].name for t, j in match.items())
+        for t, j in match.items():
+            fp = sc.objects[t].footprint
+            for g in d["objects"][j]["grasps"][:3]:
+                if g.get("contacts_3d"):
+                    # into the generator's own table frame, where the footprints are drawn
+                    for c in sc.table.to_table(np.asarray(g["contacts_3d"])):
+                        errors.append(1000 * _segment_distance(c[:2], fp))
+        tot["true"] += len(truth)
+        tot["found"] += len(match)
+        tot["isolated"] += iso
+        tot["pairs"] += pairs
+        tot["order_ok"] += order_ok
+        tot["class_ok"] += class_ok
+        frames.append(
+            {
+                "tilt": sc.tilt_degrees,
+                "true": len(truth),
+                "reported": len(a.objects),
+                "found": len(match),
+                "isolated": iso,
+                "seconds": seconds[-1],
+            }
+        )
+        print(
+            f"frame {k:2d}: tilt {sc.tilt_degrees:4.1f}, {len(truth)} objects, "
+            f"{len(a.objects)} reported, {len(match)} found, {iso} isolated, "
+            f"{seconds[-1]:.2f} s",
+            flush=True,
+        )
+    err = np.asarray(errors)
+    return {
+        "scenes": scenes,
+        "seed": seed,
+        "classified_in": "table frame" if table_frame else "image frame",
+        "objects": tot["true"],
+        "found": tot["found"] / max(tot["true"], 1),
+        "isolated": tot["isolated"] / max(tot["true"], 1),
+        "spurious_per_frame": spurious / scenes,
+        "order_accuracy": tot["order_ok"] / max(tot["pairs"], 1),
+        "order_pairs": tot["pairs"],
+        "class_accuracy_of_found": tot["class_ok"] / max(tot["found"], 1),
+        "contact_error_mm_median": float(np.median(err)) if len(err) else None,
+        "contact_error_mm_p90": float(np.quantile(err, 0.9)) if len(err) else None,
+        "contacts": int(len(err)),
+        "seconds_median": float(np.median(seconds)),
+        "frames": frames,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path)
+    ap.add_argument(
+        "--image-frame",
+        action="store_true",
+        help="classify by the outline in the image instead of the table-frame outline",
+    )
+    args = ap.parse_args()
+    res = run(args.scenes, args.seed, table_frame=not args.image_frame)
+    summary = {k: v for k, v in res.items() if k != "frames"}
+    print(json.dumps(summary, indent=1))
+    if args.out:
+        args.out.write_text(json.dumps(res, indent=1))
+
+
+if __name__ == "__main__":
+    main()

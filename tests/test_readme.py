@@ -129,7 +129,9 @@ def test_readme_example_runs(tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     out = run.stdout.splitlines()
     assert out[0].startswith("['mug']"), out  # the held-out mug is recognised
-    assert out[-1].startswith(("grasp", "remove")), out  # the scene's decision
+    assert out[-2].startswith(("grasp", "remove")), out  # the scene's decision
+    tilt, opening = (float(v) for v in out[-1].split()[:2])  # the RGB-D frame
+    assert 25 < tilt < 35 and 0 < opening < 0.3, out
     assert (tmp_path / "using-it.png").stat().st_size > 0
 
 

@@ -1,0 +1,140 @@
+"""Robustness of planned grasps to shape uncertainty: force closure over alternative contours."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_contour, check_positive_int, check_real
+from ..errors import InputTypeError, InvalidInputError
+from .normals import _default_window, _normals
+from .quality import _fc
+from .result import Grasp
+
+__all__ = ["grasp_robustness", "rank_by_robustness"]
+
+
+def _grasp_list(grasps: Any) -> list[Grasp]:
+    if isinstance(grasps, Grasp):
+        raise InputTypeError("grasps must be a sequence of Grasp, got a single Grasp")
+    try:
+        out = list(grasps)
+    except TypeError:
+        raise InputTypeError(
+            f"grasps must be a sequence of Grasp, got {type(grasps).__name__}"
+        ) from None
+    for k, g in enumerate(out):
+        if not isinstance(g, Grasp):
+            raise InputTypeError(f"grasps[{k}] must be a Grasp, got {type(g).__name__}")
+    return out
+
+
+def grasp_robustness(
+    grasps: Sequence[Grasp],
+    contours: Sequence[ArrayLike] | NDArray[np.float64],
+    *,
+    friction: float | None = None,
+    normal_window: int | None = None,
+) -> NDArray[np.float64]:
+    """Fraction of alternative plausible contours on which each grasp stays force-closed.
+
+    For each alternative contour (e.g. a sample of the shape model's posterior, in the same
+    frame as the contour the grasps were planned on), each recommended contact is snapped to
+    the nearest point of that contour, the contour's inward normal there is used, and
+    :func:`is_force_closure` is applied.
+
+    Parameters
+    ----------
+    grasps : sequence of Grasp
+        Grasps planned on one contour (typically by :func:`plan_grasps`).
+    contours : sequence of (N_s, 2) array_like, or (S, N, 2) array_like
+        S >= 1 alternative closed contours (either orientation), same frame and units.
+    friction : float, optional
+        Friction coefficient for the test; default: each grasp's own ``friction``.
+    normal_window : int, optional
+        Normal estimation window for the alternative contours, as in :func:`plan_grasps`.
+
+    Returns
+    -------
+    (len(grasps),) ndarray of float64
+        Robustness of each grasp, in [0, 1].
+
+    Raises
+    ------
+    InvalidContourError
+        A malformed alternative contour.
+    InvalidInputError
+        No alternative contours, or a bad `friction` / `normal_window`.
+    InputTypeError
+        `grasps` is not a sequence of :class:`Grasp`.
+    """
+    glist = _grasp_list(grasps)
+    bad_type = InputTypeError(
+        f"contours must be a sequence of contours, got {type(contours).__name__}"
+    )
+    if isinstance(contours, (str, bytes)) or contours is None:
+        raise bad_type
+    try:
+        clist: list[Any] = list(contours)
+    except TypeError:
+        raise bad_type from None
+    if len(clist) == 0:
+        raise InvalidInputError("contours must contain at least one contour")
+    if friction is None:
+        mus = np.array([g.friction for g in glist], dtype=np.float64)
+    else:
+        mus = np.full(len(glist), check_real(friction, "friction", minimum=0.0))
+    if normal_window is not None:
+        normal_window = check_positive_int(normal_window, "normal_window")
+    sample_pts = [as_contour(c, name=f"contours[{k}]") for k, c in enumerate(clist)]
+    if not glist:
+        return np.zeros(0, dtype=np.float64)
+    contacts = np.array([g.contacts for g in glist])  # (M, 2, 2)
+    alpha = np.arctan(mus)
+    hits = np.zeros(len(glist))
+    for pts in sample_pts:
+        m = len(pts)
+        w = (
+            _default_window(m)
+            if normal_window is None
+            else min(normal_window, max(1, (m - 1) // 2))
+        )
+        nrm, _ = _normals(pts, w)
+        c = contacts.reshape(-1, 2)
+        d2 = np.sum((c[:, None, :] - pts[None, :, :]) ** 2, axis=2)
+        near = np.argmin(d2, axis=1)
+        p = pts[near].reshape(-1, 2, 2)
+        nn = nrm[near].reshape(-1, 2, 2)
+        hits += _fc(p, nn, alpha)
+    return hits / len(sample_pts)
+
+
+def rank_by_robustness(
+    grasps: Sequence[Grasp],
+    contours: Sequence[ArrayLike] | NDArray[np.float64],
+    *,
+    friction: float | None = None,
+) -> list[Grasp]:
+    """Re-sort grasps by decreasing :func:`grasp_robustness` (stable: ties keep their order).
+
+    Parameters
+    ----------
+    grasps : sequence of Grasp
+        Grasps planned on one contour, e.g. best first by :func:`plan_grasps`.
+    contours : sequence of (N_s, 2) array_like, or (S, N, 2) array_like
+        Alternative plausible contours of the object, same frame.
+    friction : float, optional
+        Friction coefficient for the test; default: each grasp's own.
+
+    Returns
+    -------
+    list of Grasp
+        The same grasps, most robust first.
+    """
+    glist = _grasp_list(grasps)
+    r = grasp_robustness(glist, contours, friction=friction)
+    order = np.argsort(-r, kind="stable")
+    return [glist[k] for k in order]

@@ -640,8 +640,13 @@ def test_grasp_object_is_frozen_and_serialisable():
         "epsilon",
         "friction",
         "width",
+        "nominal_indices",
+        "robust_indices",
+        "margin",
+        "robust",
     }
     np.testing.assert_allclose(back["contacts"], g.contacts)
+    assert back["nominal_indices"] == back["indices"] and back["robust"] is False
     assert back["indices"][0] == g.indices[0].tolist()
     assert back["quality"] == g.quality
     assert "contour" not in repr(g)

@@ -17,13 +17,17 @@ Lengths are in contour units (pixels for image contours). Normals are *inward* u
 
 Modules: :mod:`~shapegrasp.grasp.planner` (:func:`plan_grasps`), :mod:`~shapegrasp.grasp.regions`
 (the rectangle search behind Nguyen's regions), :mod:`~shapegrasp.grasp.normals` (boundary
-normals and their uncertainty), :mod:`~shapegrasp.grasp.quality` (force closure, Ferrari-Canny ε),
+normals and their uncertainty), :mod:`~shapegrasp.grasp.boundary` (robust regions: normals of
+the dense observed boundary, margin, corners), :mod:`~shapegrasp.grasp.gripper` (parallel
+gripper, finger collisions), :mod:`~shapegrasp.grasp.quality` (force closure, Ferrari-Canny ε),
 :mod:`~shapegrasp.grasp.robustness` (force closure over alternative contours) and
 :mod:`~shapegrasp.grasp.result` (:class:`Grasp`).
 """
 
 from __future__ import annotations
 
+from .boundary import default_margin
+from .gripper import ParallelGripper, finger_collides, obstacle_mask, swept_areas
 from .normals import _default_window as _default_window
 from .normals import _normals as _normals
 from .planner import plan_grasps
@@ -31,4 +35,15 @@ from .quality import is_force_closure
 from .result import Grasp
 from .robustness import grasp_robustness, rank_by_robustness
 
-__all__ = ["Grasp", "plan_grasps", "is_force_closure", "grasp_robustness", "rank_by_robustness"]
+__all__ = [
+    "Grasp",
+    "plan_grasps",
+    "is_force_closure",
+    "grasp_robustness",
+    "rank_by_robustness",
+    "ParallelGripper",
+    "finger_collides",
+    "obstacle_mask",
+    "swept_areas",
+    "default_margin",
+]

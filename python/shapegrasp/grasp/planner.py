@@ -12,9 +12,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array, as_contour, check_positive_int, check_real
 from ..errors import InputTypeError, InvalidContourError, InvalidInputError
+from .boundary import cell_normals, default_margin, upsample
+from .gripper import ParallelGripper, _as_gripper, _collides, obstacle_mask
 from .normals import _default_window, _normals
-from .quality import _ANGLE_TOL, _centroid_and_radius
-from .regions import _QUALITY_DECIMALS, _best_rectangle, _Candidate, _make_candidate, _select
+from .quality import _ANGLE_TOL
+from .regions import _Candidate, _rectangle_at, _search
 from .result import Grasp
 
 __all__ = ["plan_grasps"]
@@ -79,6 +81,13 @@ def plan_grasps(
     finger_width: float = 0.0,
     top: int = 5,
     normal_window: int | None = None,
+    robust: bool = False,
+    boundary: ArrayLike | None = None,
+    margin: float | None = None,
+    noise: float = 0.5,
+    gripper: ParallelGripper | None = None,
+    obstacles: ArrayLike | None = None,
+    exclude: Any = None,
 ) -> list[Grasp]:
     """Plan two-finger grasps with maximal independent contact regions (best first).
 
@@ -101,11 +110,12 @@ def plan_grasps(
     waist; pass `max_width` to exclude openings the gripper cannot make.
 
     Assumptions: the fingers are frictional point contacts that squeeze along the segment
-    between them; only the friction-cone condition and the gripper opening are checked. The
-    segment may cross the outside of a non-convex object (a pinch works from outside), and
-    reachability/collision of the fingers with the rest of the object or the scene is not
-    tested. Contacts are contour points, so the contour should be densely and roughly
-    uniformly sampled (e.g. 100-400 points; resample a coarse polygon first). Time and memory
+    between them; the friction-cone condition, the gripper opening and (with `obstacles`) the
+    fingers' swept areas against the rest of the scene are checked. The segment may cross the
+    outside of a non-convex object (a pinch works from outside); collisions of the fingers with
+    the object itself are not tested. Contacts are contour points, so the contour should be
+    densely and roughly uniformly sampled (e.g. 100-400 points; resample a coarse polygon
+    first). Time and memory
     grow as O(N^2): resample long pixel contours to a few hundred points.
 
     Parameters
@@ -130,6 +140,30 @@ def plan_grasps(
         Half-width, in contour points, of the chord sum used to estimate normals; larger is
         more robust to pixel noise but excludes more of the boundary near corners.
         Default ``max(1, round(N / 100))``.
+    robust : bool, default False
+        Return the robust regions (:mod:`shapegrasp.grasp.boundary`) instead of the nominal
+        ones: normals measured on the dense `boundary`, friction cones shrunk by the noise
+        angle plus each point's cell turning, corners (cells turning by more than `margin`)
+        cut. Both are reported on every grasp (``nominal_indices``, ``robust_indices``).
+    boundary : (M, 2) array_like, optional
+        The dense observed boundary the contour was resampled from (e.g. the traced mask
+        contour), same frame; default the contour itself, upsampled 8 times.
+    margin : float, optional
+        Margin angle, radians (>= 0); default :func:`~shapegrasp.grasp.boundary.default_margin`
+        of the mean spacing, `noise` and N.
+    noise : float, default 0.5
+        Standard deviation of the boundary's position noise, contour units (pixels), >= 0.
+    gripper : ParallelGripper, optional
+        A parallel-jaw gripper: the grasp width is limited to ``gripper.max_grasp_width()``
+        and the regions are shrunk for ``gripper.finger_width`` (the larger of it and
+        `finger_width`).
+    obstacles : (H, W) array_like of bool or int, optional
+        Obstacle mask or label image (non-zero = obstacle), pixel frame of the contour: every
+        other object of the scene, unknown ones included, but not this object. Needs
+        `gripper`; grasps whose fingers collide (:func:`~shapegrasp.grasp.finger_collides` at
+        the recommended contacts, the image border included) are dropped.
+    exclude : int or sequence of int, optional
+        Labels of the `obstacles` label image that are not obstacles (this object's own).
 
     Returns
     -------
@@ -176,21 +210,113 @@ def plan_grasps(
         else check_positive_int(normal_window, "normal_window")
     )
     window = min(window, max(1, (n - 1) // 2))
+    if not isinstance(robust, (bool, np.bool_)):
+        raise InputTypeError(f"robust must be a bool, got {type(robust).__name__}")
+    sigma = check_real(noise, "noise", minimum=0.0)
+    if margin is not None:
+        margin = check_real(margin, "margin", minimum=0.0)
+    dense = None if boundary is None else as_contour(boundary, name="boundary")
+    mask = None
+    if gripper is not None:
+        gripper = _as_gripper(gripper)
+        fw = max(fw, gripper.finger_width)
+        reach = gripper.max_grasp_width()
+        if reach <= 0:
+            raise InvalidInputError(
+                "gripper.max_opening must exceed twice gripper.clearance (no grasp fits)"
+            )
+        width_limit = reach if width_limit is None else min(width_limit, reach)
+    if obstacles is not None:
+        if gripper is None:
+            raise InvalidInputError("obstacles need a gripper (the fingers' size)")
+        mask = obstacle_mask(obstacles, exclude)
+    elif exclude is not None:
+        raise InvalidInputError("exclude needs obstacles")
 
     nrm, delta = _normals(pts, window)
     alpha = float(np.arctan(mu))
     beta = alpha - delta  # effective half-angle of each point's (shrunk) friction cone
     usable = obs & (beta >= -_ANGLE_TOL)
-    if np.count_nonzero(usable) < 2:
-        return []
 
     # Arc length of every unwrapped index k in [-n, 2n): S[k + n].
     edge = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
     perimeter = float(edge.sum())
     s = np.concatenate([[0.0], np.cumsum(edge)[:-1]])
     S = np.concatenate([s - perimeter, s, s + perimeter])
+    tol = 1e-9 * perimeter
 
-    # Force-closure matrix F[a, b] (symmetric).
+    F_nom = _pair_matrix(pts, nrm, beta, usable, width_limit)
+
+    # the robust pair matrix (boundary.py): dense normals, cells, margin, corners cut
+    rob_nrm, turn = cell_normals(pts, upsample(pts) if dense is None else dense)
+    auto_margin, noise_angle = default_margin(perimeter / n, sigma, n)
+    theta = auto_margin if margin is None else margin
+    noise_angle = min(noise_angle, theta)
+    beta_r = alpha - noise_angle - turn
+    usable_r = obs & (turn <= theta + _ANGLE_TOL) & (beta_r >= -_ANGLE_TOL)
+    F_rob = _pair_matrix(pts, rob_nrm, beta_r, usable_r, width_limit)
+
+    F, use_nrm = (F_rob, rob_nrm) if robust else (F_nom, nrm)
+    if np.count_nonzero(usable_r if robust else usable) < 2 or not F.any():
+        return []
+
+    accept = None
+    if mask is not None and gripper is not None:
+        g, m = gripper, mask
+
+        def accept(cand: _Candidate) -> bool:
+            return not _collides(pts[list(cand.centre)], g, m)
+
+    cands, chosen = _search(F, pts, use_nrm, S, perimeter, mu, 0.5 * fw, top, accept)
+    if not cands:
+        return []
+
+    def to_user(r: NDArray[np.intp]) -> NDArray[np.intp]:
+        u = mapping[r % n]
+        return u[::-1] if flipped else u  # list in the caller's (increasing, cyclic) order
+
+    grasps = []
+    for k in chosen:
+        cand = cands[k]
+        centre = list(cand.centre)
+        own = (cand.region(0), cand.region(1))
+        if robust:
+            other = _rectangle_at(F_nom, cand.centre, S, tol)
+        else:
+            other = _rectangle_at(F_rob, cand.centre, S, tol, (own[0] % n, own[1] % n))
+        user = [to_user(own[0]), to_user(own[1])]
+        second = [to_user(other[0]), to_user(other[1])]
+        if user[1][0] < user[0][0]:
+            user = user[::-1]
+            centre = centre[::-1]
+            second = second[::-1]
+        grasps.append(
+            Grasp(
+                contacts=pts[centre],
+                normals=use_nrm[centre],
+                regions=(raw[user[0]], raw[user[1]]),
+                indices=(user[0], user[1]),
+                quality=cand.quality,
+                epsilon=float(cand.epsilon),
+                friction=mu,
+                contour=raw,
+                nominal_indices=(second[0], second[1]) if robust else None,
+                robust_indices=None if robust else (second[0], second[1]),
+                margin=theta,
+                robust=bool(robust),
+            )
+        )
+    return grasps
+
+
+def _pair_matrix(
+    pts: NDArray[np.float64],
+    nrm: NDArray[np.float64],
+    beta: NDArray[np.float64],
+    usable: NDArray[np.bool_],
+    width_limit: float | None,
+) -> NDArray[np.bool_]:
+    """Force-closure matrix F[a, b] (symmetric); ``beta`` = each point's shrunk cone half-angle."""
     d = pts[None, :, :] - pts[:, None, :]  # d[a, b] = p_b - p_a
     with np.errstate(invalid="ignore"):
         ang = np.arctan2(
@@ -204,96 +330,4 @@ def plan_grasps(
     if width_limit is not None:
         F &= dist <= width_limit * (1.0 + 1e-12)
     np.fill_diagonal(F, False)
-    if not F.any():
-        return []
-
-    # Run extents: L[a, b] / R[a, b] = number of consecutive True cells of row a before / after b.
-    ar = np.arange(n)
-    idx = (ar[:, None] + ar[None, :]) % n  # rotated rows: G[a, t] = F[a, a + t], G[:, 0] False
-    G = F[ar[:, None], idx]
-    last_false = np.maximum.accumulate(np.where(~G, ar[None, :], 0), axis=1)
-    next_false = np.minimum.accumulate(np.where(~G, ar[None, :], n)[:, ::-1], axis=1)[:, ::-1]
-    Lrot = ar[None, :] - last_false - 1
-    Rrot = next_false - ar[None, :] - 1
-    L = np.empty((n, n), dtype=np.intp)
-    R = np.empty((n, n), dtype=np.intp)
-    L[ar[:, None], idx] = Lrot
-    R[ar[:, None], idx] = Rrot
-
-    # Seeds: the middle cell of every run of every row, by decreasing upper bound on the
-    # shorter region (a region is inside its row's run), then by the torque arm of the seed
-    # pair about the centroid (central grasps first).
-    starts = G & ~np.roll(G, 1, axis=1)
-    sa, st = np.nonzero(starts)
-    si = sa
-    sj = (sa + st + Rrot[sa, st] // 2) % n
-    row_run = S[sj + R[si, sj] + n] - S[sj - L[si, sj] + n]
-    col_run = S[si + R[sj, si] + n] - S[si - L[sj, si] + n]
-    ub = np.minimum(row_run, col_run) / perimeter
-    centroid, lam = _centroid_and_radius(pts)
-    chord = pts[sj] - pts[si]
-    rel = centroid - pts[si]
-    arm = np.abs(chord[:, 0] * rel[:, 1] - chord[:, 1] * rel[:, 0]) / np.maximum(
-        np.hypot(chord[:, 0], chord[:, 1]), 1e-300
-    )
-    order = np.lexsort((np.round(arm / lam, 9), -np.round(ub, _QUALITY_DECIMALS)))
-
-    tol = 1e-9 * perimeter
-    half = 0.5 * fw
-    covered = np.zeros((n, n), dtype=bool)
-    cands: list[_Candidate] = []
-    chosen: list[int] = []
-    threshold = -np.inf
-    n_ranked = 0
-    for k in order:
-        if ub[k] < threshold - 2e-9:  # (below the rounding used for ranking)
-            break  # no remaining seed can beat the current top selection
-        i, j = int(si[k]), int(sj[k])
-        if covered[i, j]:
-            continue
-        lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
-        # Seeds well inside this rectangle would find it again: skip them (the middle half
-        # only, so that shifted, possibly distinct, rectangles are still found).
-        c1 = np.arange(lo1 + (hi1 - lo1 + 2) // 4, hi1 - (hi1 - lo1 + 2) // 4 + 1) % n
-        c2 = np.arange(lo2 + (hi2 - lo2 + 2) // 4, hi2 - (hi2 - lo2 + 2) // 4 + 1) % n
-        covered[np.ix_(c1, c2)] = True
-        covered[np.ix_(c2, c1)] = True
-        covered[i, j] = covered[j, i] = True
-        cand = _make_candidate((lo1, hi1), (lo2, hi2), S, n, half, tol, perimeter)
-        if cand is not None:
-            cands.append(cand)
-        if len(cands) - n_ranked >= 8:
-            n_ranked = len(cands)
-            chosen = _select(cands, pts, nrm, mu, centroid, lam, top)
-            if len(chosen) == top:
-                threshold = min(cands[m].quality for m in chosen)
-    if not cands:
-        return []
-    chosen = _select(cands, pts, nrm, mu, centroid, lam, top)
-
-    grasps = []
-    for k in chosen:
-        cand = cands[k]
-        user = []
-        for r in (cand.region(0), cand.region(1)):
-            u = mapping[r % n]
-            if flipped:
-                u = u[::-1]  # list in the caller's (increasing, cyclic) order
-            user.append(u)
-        centre = list(cand.centre)
-        if user[1][0] < user[0][0]:
-            user = user[::-1]
-            centre = centre[::-1]
-        grasps.append(
-            Grasp(
-                contacts=pts[centre],
-                normals=nrm[centre],
-                regions=(raw[user[0]], raw[user[1]]),
-                indices=(user[0], user[1]),
-                quality=cand.quality,
-                epsilon=float(cand.epsilon),
-                friction=mu,
-                contour=raw,
-            )
-        )
-    return grasps
+    return F

@@ -7,12 +7,13 @@ rectangles of the boolean pair matrix F, then ranked and de-duplicated.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .quality import _epsilon
+from .quality import _centroid_and_radius, _epsilon
 
 #: Two grasps whose regions overlap by more than this fraction are near-duplicates.
 _NMS_OVERLAP = 1.0 / 3.0
@@ -75,8 +76,13 @@ def _select(
     centroid: NDArray[np.float64],
     lam: float,
     top: int,
+    accept: Callable[[int], bool] | None = None,
 ) -> list[int]:
-    """Rank candidates (quality, total length, epsilon) and suppress near-duplicates."""
+    """Rank candidates (quality, total length, epsilon) and suppress near-duplicates.
+
+    Candidates rejected by `accept` (e.g. a finger collides) are skipped without suppressing
+    their near-duplicates.
+    """
     n = len(pts)
     todo = [k for k, c in enumerate(cands) if np.isnan(c.epsilon)]
     if todo:
@@ -94,6 +100,8 @@ def _select(
     chosen: list[int] = []
     for k in rank:
         if not alive[k]:
+            continue
+        if accept is not None and not accept(int(k)):
             continue
         chosen.append(int(k))
         if len(chosen) == top:
@@ -169,3 +177,140 @@ def _best_rectangle(
     )
     a, b = np.unravel_index(int(np.argmax(ter)), ter.shape)
     return (i - int(a), i + int(b), j - int(jl[a, b]), j + int(jr[a, b]))
+
+
+def _extents(
+    F: NDArray[np.bool_],
+) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """Run extents of the rows of F: (G, L, R, Rrot).
+
+    ``L[a, b]`` / ``R[a, b]`` = number of consecutive True cells of row a before / after b;
+    ``G[a, t] = F[a, a + t]`` (rows rotated so that the diagonal comes first) and ``Rrot`` is R
+    in that rotated layout.
+    """
+    n = len(F)
+    ar = np.arange(n)
+    idx = (ar[:, None] + ar[None, :]) % n  # rotated rows: G[a, t] = F[a, a + t], G[:, 0] False
+    G = F[ar[:, None], idx]
+    last_false = np.maximum.accumulate(np.where(~G, ar[None, :], 0), axis=1)
+    next_false = np.minimum.accumulate(np.where(~G, ar[None, :], n)[:, ::-1], axis=1)[:, ::-1]
+    Lrot = ar[None, :] - last_false - 1
+    Rrot = next_false - ar[None, :] - 1
+    L = np.empty((n, n), dtype=np.intp)
+    R = np.empty((n, n), dtype=np.intp)
+    L[ar[:, None], idx] = Lrot
+    R[ar[:, None], idx] = Rrot
+    return G, L, R, Rrot
+
+
+def _search(
+    F: NDArray[np.bool_],
+    pts: NDArray[np.float64],
+    nrm: NDArray[np.float64],
+    S: NDArray[np.float64],
+    perimeter: float,
+    mu: float,
+    half: float,
+    top: int,
+    accept: Callable[[_Candidate], bool] | None = None,
+) -> tuple[list[_Candidate], list[int]]:
+    """Independent contact regions of the pair matrix F: candidates and the chosen indices.
+
+    Seeds: the middle cell of every run of every row, by decreasing upper bound on the shorter
+    region (a region is inside its row's run), then by the torque arm of the seed pair about
+    the centroid (central grasps first); each seed's best rectangle (:func:`_best_rectangle`),
+    shrunk by `half` at both ends, is a candidate; a branch-and-bound stop ends the search once
+    no seed can enter the top list. `accept` rejects candidates (cached per candidate).
+    """
+    n = len(pts)
+    G, L, R, Rrot = _extents(F)
+    starts = G & ~np.roll(G, 1, axis=1)
+    sa, st = np.nonzero(starts)
+    si = sa
+    sj = (sa + st + Rrot[sa, st] // 2) % n
+    row_run = S[sj + R[si, sj] + n] - S[sj - L[si, sj] + n]
+    col_run = S[si + R[sj, si] + n] - S[si - L[sj, si] + n]
+    ub = np.minimum(row_run, col_run) / perimeter
+    centroid, lam = _centroid_and_radius(pts)
+    chord = pts[sj] - pts[si]
+    rel = centroid - pts[si]
+    arm = np.abs(chord[:, 0] * rel[:, 1] - chord[:, 1] * rel[:, 0]) / np.maximum(
+        np.hypot(chord[:, 0], chord[:, 1]), 1e-300
+    )
+    order = np.lexsort((np.round(arm / lam, 9), -np.round(ub, _QUALITY_DECIMALS)))
+
+    tol = 1e-9 * perimeter
+    covered = np.zeros((n, n), dtype=bool)
+    cands: list[_Candidate] = []
+    verdict: dict[int, bool] = {}
+
+    def ok(k: int) -> bool:
+        if accept is None:
+            return True
+        if k not in verdict:
+            verdict[k] = bool(accept(cands[k]))
+        return verdict[k]
+
+    check = None if accept is None else ok
+    chosen: list[int] = []
+    threshold = -np.inf
+    n_ranked = 0
+    for k in order:
+        if ub[k] < threshold - 2e-9:  # (below the rounding used for ranking)
+            break  # no remaining seed can beat the current top selection
+        i, j = int(si[k]), int(sj[k])
+        if covered[i, j]:
+            continue
+        lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
+        # Seeds well inside this rectangle would find it again: skip them (the middle half
+        # only, so that shifted, possibly distinct, rectangles are still found).
+        c1 = np.arange(lo1 + (hi1 - lo1 + 2) // 4, hi1 - (hi1 - lo1 + 2) // 4 + 1) % n
+        c2 = np.arange(lo2 + (hi2 - lo2 + 2) // 4, hi2 - (hi2 - lo2 + 2) // 4 + 1) % n
+        covered[np.ix_(c1, c2)] = True
+        covered[np.ix_(c2, c1)] = True
+        covered[i, j] = covered[j, i] = True
+        cand = _make_candidate((lo1, hi1), (lo2, hi2), S, n, half, tol, perimeter)
+        if cand is not None:
+            cands.append(cand)
+        if len(cands) - n_ranked >= 8:
+            n_ranked = len(cands)
+            chosen = _select(cands, pts, nrm, mu, centroid, lam, top, check)
+            if len(chosen) == top:
+                threshold = min(cands[m].quality for m in chosen)
+    if cands:
+        chosen = _select(cands, pts, nrm, mu, centroid, lam, top, check)
+    return cands, chosen
+
+
+def _rectangle_at(
+    F: NDArray[np.bool_],
+    centre: tuple[int, int],
+    S: NDArray[np.float64],
+    tol: float,
+    within: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Best all-True rectangle of F (restricted to rows x cols `within`) nearest `centre`.
+
+    Returns the two runs as canonical indices, the first containing (or nearest to) centre[0];
+    two empty arrays if the (restricted) matrix has no True cell.
+    """
+    n = len(F)
+    if within is not None:
+        M = np.zeros_like(F)
+        a, b = within
+        M[np.ix_(a, b)] = F[np.ix_(a, b)]
+        M[np.ix_(b, a)] = F[np.ix_(b, a)]
+        F = M
+    empty = (np.zeros(0, np.intp), np.zeros(0, np.intp))
+    if not F.any():
+        return empty
+    i, j = centre
+    if not F[i, j]:
+        rows, cols = np.nonzero(F)
+        di = np.minimum(np.abs(rows - i), n - np.abs(rows - i))
+        dj = np.minimum(np.abs(cols - j), n - np.abs(cols - j))
+        k = int(np.argmin(di + dj))
+        i, j = int(rows[k]), int(cols[k])
+    _, L, R, _ = _extents(F)
+    lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
+    return np.arange(lo1, hi1 + 1) % n, np.arange(lo2, hi2 + 1) % n

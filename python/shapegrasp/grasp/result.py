@@ -50,6 +50,19 @@ class Grasp:
         Coulomb friction coefficient the grasp was planned for.
     contour : (N, 2) ndarray of float64
         The contour the grasp was planned on (as passed in, as float64), for plotting.
+    nominal_indices : tuple of two (k_i,) ndarrays of intp
+        Nguyen's regions with the planning polygon's own normals (``robust=False`` in
+        :func:`plan_grasps`): the largest such rectangle around the grasp. Same convention as
+        `indices`; equal to it for a nominal grasp.
+    robust_indices : tuple of two (k_i,) ndarrays of intp
+        The robust regions (``robust=True``): force-closed for every placement between the
+        planning points and every normal within the margin of the dense boundary's, corners
+        cut (:mod:`shapegrasp.grasp.boundary`). Equal to `indices` for a robust grasp; for a
+        nominal grasp, the largest robust rectangle inside its regions (possibly empty).
+    margin : float
+        Margin angle (radians) of the robust regions; 0 if they were not computed.
+    robust : bool
+        Whether `regions` are the robust regions (else the nominal ones).
     """
 
     contacts: NDArray[np.float64]
@@ -60,6 +73,14 @@ class Grasp:
     epsilon: float
     friction: float
     contour: NDArray[np.float64] = field(repr=False)
+    nominal_indices: tuple[NDArray[np.intp], NDArray[np.intp]] | None = field(
+        default=None, repr=False
+    )
+    robust_indices: tuple[NDArray[np.intp], NDArray[np.intp]] | None = field(
+        default=None, repr=False
+    )
+    margin: float = 0.0
+    robust: bool = False
 
     def __post_init__(self) -> None:
         contacts = _frozen(self.contacts, np.float64)
@@ -81,6 +102,31 @@ class Grasp:
         object.__setattr__(self, "epsilon", float(self.epsilon))
         object.__setattr__(self, "friction", float(self.friction))
         object.__setattr__(self, "contour", _frozen(self.contour, np.float64).reshape(-1, 2))
+        object.__setattr__(self, "margin", float(self.margin))
+        object.__setattr__(self, "robust", bool(self.robust))
+        empty = (np.zeros(0, np.intp), np.zeros(0, np.intp))
+        for name, default in (
+            ("nominal_indices", empty if self.robust else indices),
+            ("robust_indices", indices if self.robust else empty),
+        ):
+            value = getattr(self, name)
+            if value is None:
+                value = default
+            if len(value) != 2:
+                raise InvalidInputError(f"Grasp {name} must be a pair")
+            object.__setattr__(self, name, tuple(_frozen(i, np.intp).reshape(-1) for i in value))
+
+    @property
+    def nominal_regions(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Contour points of `nominal_indices`, (k_i, 2) each."""
+        assert self.nominal_indices is not None  # set by __post_init__
+        return (self.contour[self.nominal_indices[0]], self.contour[self.nominal_indices[1]])
+
+    @property
+    def robust_regions(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Contour points of `robust_indices`, (k_i, 2) each (empty if there are none)."""
+        assert self.robust_indices is not None  # set by __post_init__
+        return (self.contour[self.robust_indices[0]], self.contour[self.robust_indices[1]])
 
     @property
     def width(self) -> float:
@@ -95,7 +141,8 @@ class Grasp:
         dict
             Keys ``contacts`` and ``normals`` (2 x 2 nested lists), ``regions`` (two lists of
             [x, y]), ``indices`` (two lists of int), ``quality``, ``epsilon``, ``friction`` and
-            ``width`` (floats). The contour is not included.
+            ``width`` (floats), ``nominal_indices`` and ``robust_indices`` (two lists of int
+            each), ``margin`` (float) and ``robust`` (bool). The contour is not included.
         """
         return {
             "contacts": self.contacts.tolist(),
@@ -106,6 +153,10 @@ class Grasp:
             "epsilon": self.epsilon,
             "friction": self.friction,
             "width": self.width,
+            "nominal_indices": [[int(k) for k in i] for i in self.nominal_indices or ()],
+            "robust_indices": [[int(k) for k in i] for i in self.robust_indices or ()],
+            "margin": self.margin,
+            "robust": self.robust,
         }
 
     def plot(self, ax: Any = None) -> Any:

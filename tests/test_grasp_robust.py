@@ -47,14 +47,18 @@ DENSE = along(0.25 * np.arange(int(PER / 0.25)))
 
 
 def test_default_margin_derivation():
-    # 2 sqrt(2) sigma / spacing + 2 pi / n, written out for spacing 5, sigma 0.5, n = 100
-    margin, noise_angle = default_margin(5.0, 0.5, 100)
-    assert noise_angle == pytest.approx(2 * np.sqrt(2) * 0.5 / 5.0)
-    assert margin == pytest.approx(2 * np.sqrt(2) * 0.5 / 5.0 + 2 * np.pi / 100)
+    # sqrt(2) sigma / h + 2 pi / n with h = max(spacing / 2, 8 sigma), written out for a
+    # coarse polygon (spacing 10, sigma 0.5: h = 5) and a dense one (spacing 1: h = 4)
+    margin, noise_angle = default_margin(10.0, 0.5, 100)
+    assert noise_angle == pytest.approx(np.sqrt(2) * 0.5 / 5.0)
+    assert margin == pytest.approx(np.sqrt(2) * 0.5 / 5.0 + 2 * np.pi / 100)
+    margin, noise_angle = default_margin(1.0, 0.5, 1000)
+    assert noise_angle == pytest.approx(np.sqrt(2) * 0.5 / 4.0)
+    assert margin == pytest.approx(np.sqrt(2) * 0.5 / 4.0 + 2 * np.pi / 1000)
 
 
 def test_cell_turning_is_zero_on_straight_sides_and_large_at_corners():
-    nrm, turn = cell_normals(PTS, DENSE)
+    nrm, turn = cell_normals(PTS, DENSE, 2.5)
     for p, n, t in zip(PTS, nrm, turn, strict=True):
         d = distance_to_corner(p)
         if d >= SPACING:  # cell (+-2.5) and chord (+-2.5) stay on one side
@@ -67,7 +71,8 @@ def test_cell_turning_is_zero_on_straight_sides_and_large_at_corners():
 def test_rectangle_regions_stop_short_of_the_corners():
     # across the short sides (40 long, 210 apart) every pair is force-closed for mu = 0.5, so
     # only the corners limit the regions; the corner zone is the cell's half (2.5) plus the
-    # normal chord's half (2.5): the vertices 2.5 from a corner are cut, those 7.5 away kept
+    # normal chord's half (4 = 8 sigma): the vertices 2.5 from a corner are cut, those 7.5
+    # away kept
     best = plan_grasps(PTS, boundary=DENSE, robust=True, friction=0.5, top=1)[0]
     assert best.robust
     for region in best.regions:

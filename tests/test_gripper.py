@@ -75,7 +75,8 @@ def test_the_planner_moves_the_fingers_past_a_partial_neighbour():
     for g in grasps:
         assert not (touched(g, GRIPPER) & neighbour).any()
         assert not finger_collides(g, GRIPPER, neighbour)
-        assert g.contacts[:, 0].min() >= 78 + 3.0 - 0.5  # beyond the block by half a finger
+        upper = g.contacts[np.argmin(g.contacts[:, 1])]  # the finger that sweeps upwards
+        assert upper[0] >= 78 + 3.0 - 0.5  # beyond the block by half a finger
 
 
 def test_label_image_with_the_object_excluded():

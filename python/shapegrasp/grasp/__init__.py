@@ -31,7 +31,7 @@ from .gripper import ParallelGripper, finger_collides, obstacle_mask, swept_area
 from .normals import _default_window as _default_window
 from .normals import _normals as _normals
 from .planner import plan_grasps
-from .quality import is_force_closure
+from .quality import ferrari_canny, is_force_closure
 from .result import Grasp
 from .robustness import grasp_robustness, rank_by_robustness
 
@@ -46,4 +46,5 @@ __all__ = [
     "obstacle_mask",
     "swept_areas",
     "default_margin",
+    "ferrari_canny",
 ]

@@ -31,8 +31,16 @@ from scipy.spatial import cKDTree
 
 #: Dense points per planning edge when the boundary is the planning polygon itself.
 _UPSAMPLE = 8
-#: Half-length of the dense normal's chord, as a fraction of the planning spacing.
+#: Half-length of the dense normal's chord, as a fraction of the planning spacing...
 CHORD = 0.5
+#: ...but at least this many noise standard deviations (a dense planning contour would
+#: otherwise measure its normals over a pixel or two, where the noise angle reaches radians).
+MIN_CHORD = 8.0
+
+
+def chord_half_length(spacing: float, noise: float) -> float:
+    """Chord half-length ``h`` of the dense normals: ``max(CHORD * spacing, MIN_CHORD * noise)``."""
+    return max(CHORD * spacing, MIN_CHORD * noise)
 
 
 def default_margin(spacing: float, noise: float, n: int) -> tuple[float, float]:
@@ -41,12 +49,13 @@ def default_margin(spacing: float, noise: float, n: int) -> tuple[float, float]:
     Derivation. A normal measured as the perpendicular of a chord of length ``2 h`` whose two
     end points each carry independent position noise of standard deviation `noise` across the
     chord is off by ``sqrt(2) * noise / (2 h)`` (one standard deviation, small angles). The
-    dense normals use ``h = CHORD * spacing`` (half a planning spacing), and two standard
-    deviations cover 95 % of the normals, so the noise angle is
-    ``2 sqrt(2) * noise / (2 h) = 2 sqrt(2) * noise / spacing``. The resampling to `n` points
+    dense normals use ``h = max(CHORD * spacing, MIN_CHORD * noise)`` (half a planning spacing,
+    at least 8 noise deviations), and two standard deviations cover 95 % of the normals, so the
+    noise angle is ``sqrt(2) * noise / h``: ``2 sqrt(2) * noise / spacing`` for a coarse
+    polygon, at most ``sqrt(2) / 8`` (0.18 rad) for a dense one. The resampling to `n` points
     hides the boundary's turning between two neighbouring points: ``2 pi / n`` on average around
     a simple closed curve (exactly that on a circle). The margin is the sum,
-    ``2 sqrt(2) * noise / spacing + 2 pi / n``: the largest cone shrink of a usable point and
+    ``sqrt(2) * noise / h + 2 pi / n``: the largest cone shrink of a usable point and
     the largest turning a cell may have before it counts as a corner. For a 100-point MPEG-7
     silhouette (spacing about 10 px) and pixel noise 0.5 px: 0.141 + 0.063 = 0.204 rad
     (11.7 degrees), against a friction cone of 26.6 degrees for mu = 0.5.
@@ -71,7 +80,7 @@ def default_margin(spacing: float, noise: float, n: int) -> tuple[float, float]:
     >>> round(m, 4), round(e, 4)
     (0.2043, 0.1414)
     """
-    noise_angle = float(np.sqrt(2.0) * noise / (CHORD * spacing))
+    noise_angle = float(np.sqrt(2.0) * noise / chord_half_length(spacing, noise))
     return noise_angle + 2.0 * np.pi / n, noise_angle
 
 
@@ -126,7 +135,8 @@ def cell_normals(
         The dense boundary, canonical orientation, same frame; each planning point should lie
         on or near it.
     h : float, optional
-        Half-length of the normal's chord; default ``CHORD`` times the mean planning spacing.
+        Half-length of the normal's chord; default ``CHORD`` times the mean planning spacing
+        (the planner passes :func:`chord_half_length`).
 
     Returns
     -------

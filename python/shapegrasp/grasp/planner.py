@@ -12,11 +12,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array, as_contour, check_positive_int, check_real
 from ..errors import InputTypeError, InvalidContourError, InvalidInputError
-from .boundary import cell_normals, default_margin, upsample
+from .boundary import cell_normals, chord_half_length, default_margin, upsample
 from .gripper import ParallelGripper, _as_gripper, _collides, obstacle_mask
 from .normals import _default_window, _normals
 from .quality import _ANGLE_TOL
-from .regions import _Candidate, _rectangle_at, _search
+from .regions import _Candidate, _extents, _rectangle_at, _rectangle_within, _search
 from .result import Grasp
 
 __all__ = ["plan_grasps"]
@@ -154,9 +154,10 @@ def plan_grasps(
     noise : float, default 0.5
         Standard deviation of the boundary's position noise, contour units (pixels), >= 0.
     gripper : ParallelGripper, optional
-        A parallel-jaw gripper: the grasp width is limited to ``gripper.max_grasp_width()``
-        and the regions are shrunk for ``gripper.finger_width`` (the larger of it and
-        `finger_width`).
+        A parallel-jaw gripper: the grasp width is limited to ``gripper.max_grasp_width()``;
+        its finger size enters the collision test (`obstacles`). The regions are shrunk only
+        by `finger_width` (pass ``finger_width=gripper.finger_width`` for a finger whose whole
+        face must rest on the region).
     obstacles : (H, W) array_like of bool or int, optional
         Obstacle mask or label image (non-zero = obstacle), pixel frame of the contour: every
         other object of the scene, unknown ones included, but not this object. Needs
@@ -219,7 +220,6 @@ def plan_grasps(
     mask = None
     if gripper is not None:
         gripper = _as_gripper(gripper)
-        fw = max(fw, gripper.finger_width)
         reach = gripper.max_grasp_width()
         if reach <= 0:
             raise InvalidInputError(
@@ -248,7 +248,8 @@ def plan_grasps(
     F_nom = _pair_matrix(pts, nrm, beta, usable, width_limit)
 
     # the robust pair matrix (boundary.py): dense normals, cells, margin, corners cut
-    rob_nrm, turn = cell_normals(pts, upsample(pts) if dense is None else dense)
+    h = chord_half_length(perimeter / n, sigma)
+    rob_nrm, turn = cell_normals(pts, upsample(pts) if dense is None else dense, h)
     auto_margin, noise_angle = default_margin(perimeter / n, sigma, n)
     theta = auto_margin if margin is None else margin
     noise_angle = min(noise_angle, theta)
@@ -265,7 +266,12 @@ def plan_grasps(
         g, m = gripper, mask
 
         def accept(cand: _Candidate) -> bool:
-            return not _collides(pts[list(cand.centre)], g, m)
+            # the middle placement first, then others of the regions nearest to it
+            for c0, c1 in _placements(cand, n, _PLACEMENTS):
+                if not _collides(pts[[c0, c1]], g, m):
+                    cand.centre = (c0, c1)
+                    return True
+            return False
 
     cands, chosen = _search(F, pts, use_nrm, S, perimeter, mu, 0.5 * fw, top, accept)
     if not cands:
@@ -276,14 +282,18 @@ def plan_grasps(
         return u[::-1] if flipped else u  # list in the caller's (increasing, cyclic) order
 
     grasps = []
+    nominal_extents: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None
     for k in chosen:
         cand = cands[k]
         centre = list(cand.centre)
         own = (cand.region(0), cand.region(1))
         if robust:
-            other = _rectangle_at(F_nom, cand.centre, S, tol)
+            if nominal_extents is None:
+                _, Ln, Rn, _ = _extents(F_nom)
+                nominal_extents = (Ln, Rn)
+            other = _rectangle_at(F_nom, cand.centre, S, tol, nominal_extents)
         else:
-            other = _rectangle_at(F_rob, cand.centre, S, tol, (own[0] % n, own[1] % n))
+            other = _rectangle_within(F_rob, own, cand.centre, S, tol)
         user = [to_user(own[0]), to_user(own[1])]
         second = [to_user(other[0]), to_user(other[1])]
         if user[1][0] < user[0][0]:
@@ -307,6 +317,27 @@ def plan_grasps(
             )
         )
     return grasps
+
+
+#: Placements per region tried when the middle one collides (evenly spaced in the region).
+_PLACEMENTS = 5
+
+
+def _placements(cand: _Candidate, n: int, k: int) -> list[tuple[int, int]]:
+    """Placement pairs of a candidate: its centre, then k x k spread ones, nearest first."""
+    options = []
+    for r in range(2):
+        idx = cand.region(r)
+        pick = idx[np.unique(np.round(np.linspace(0, len(idx) - 1, k)).astype(np.intp))] % n
+        options.append(pick)
+    ranked = sorted(
+        ((int(a), int(b)) for a in options[0] for b in options[1]),
+        key=lambda ab: (
+            min(abs(ab[0] - cand.centre[0]), n - abs(ab[0] - cand.centre[0]))
+            + min(abs(ab[1] - cand.centre[1]), n - abs(ab[1] - cand.centre[1]))
+        ),
+    )
+    return [cand.centre, *[ab for ab in ranked if ab != cand.centre]]
 
 
 def _pair_matrix(

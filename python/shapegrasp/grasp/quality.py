@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import check_real
 from ..errors import InputTypeError, InvalidInputError
 
-__all__ = ["is_force_closure"]
+__all__ = ["is_force_closure", "ferrari_canny"]
 
 #: Angular tolerance (radians) of every friction-cone test.
 _ANGLE_TOL = 1e-9
@@ -181,3 +181,68 @@ def is_force_closure(p: ArrayLike, n: ArrayLike, friction: float) -> bool | NDAr
     if pa.ndim == 2 and na.ndim == 2:
         return bool(out)
     return np.asarray(out, dtype=bool)
+
+
+def ferrari_canny(
+    p: ArrayLike,
+    n: ArrayLike,
+    friction: float,
+    *,
+    centre: ArrayLike = (0.0, 0.0),
+    radius: float = 1.0,
+) -> float | NDArray[np.float64]:
+    """Ferrari-Canny ε of two frictional point contacts in the plane.
+
+    The wrench space is (f_x, f_y, τ / radius): each contact's friction cone is linearised by
+    its two unit edge forces ``cos(a) n ± sin(a) t`` (``a = atan(friction)``, t the normal
+    turned by +90 degrees), torques are taken about `centre`, and ε is the radius of the largest
+    origin-centred ball inside the convex hull of the four unit wrenches: the smallest
+    disturbance wrench, per unit of total contact force, that the grasp cannot resist. Dividing
+    torque by `radius` makes ε dimensionless and independent of the object's scale;
+    :class:`Grasp` uses the contour's area centroid and the RMS distance of its boundary from it
+    (arc-length weighted).
+
+    Parameters
+    ----------
+    p : (2, 2) or (M, 2, 2) array_like
+        Contacts (x, y), one per row; any length unit.
+    n : array_like, same shape as `p`
+        Inward normals (normalised here).
+    friction : float
+        Coulomb friction coefficient, >= 0.
+    centre : (2,) array_like, default (0, 0)
+        Point the torques are taken about (same unit as `p`).
+    radius : float, default 1.0
+        Torque normalisation length (> 0, same unit as `p`).
+
+    Returns
+    -------
+    float or (M,) ndarray of float64
+        ε in [0, 1]; 0 when the contacts are not force-closed.
+
+    Examples
+    --------
+    Two antipodal contacts on the unit circle with mu = 0.5: ε = 2 sqrt(5) / 15.
+
+    >>> eps = ferrari_canny([[-1, 0], [1, 0]], [[1, 0], [-1, 0]], 0.5)
+    >>> round(eps, 6), round(2 * 5**0.5 / 15, 6)
+    (0.298142, 0.298142)
+    """
+    pa = _as_pairs(p, "p")
+    na = _as_pairs(n, "n")
+    if pa.shape != na.shape or pa.ndim > 3:
+        raise InvalidInputError(
+            f"p and n must both have shape (2, 2) or (M, 2, 2), got {pa.shape} and {na.shape}"
+        )
+    mu = check_real(friction, "friction", minimum=0.0)
+    lam = check_real(radius, "radius", minimum=0.0, strict_min=True)
+    c = np.asarray(centre, dtype=np.float64)
+    if c.shape != (2,) or not np.all(np.isfinite(c)):
+        raise InvalidInputError(f"centre must be a finite (x, y) pair, got {centre!r}")
+    norm = np.hypot(na[..., 0], na[..., 1])
+    if np.any(norm == 0):
+        raise InvalidInputError("n contains a zero normal vector")
+    na = na / norm[..., None]
+    single = pa.ndim == 2
+    eps = _epsilon(pa.reshape(-1, 2, 2), na.reshape(-1, 2, 2), mu, c, lam)
+    return float(eps[0]) if single else eps

@@ -287,20 +287,14 @@ def _rectangle_at(
     centre: tuple[int, int],
     S: NDArray[np.float64],
     tol: float,
-    within: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+    extents: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Best all-True rectangle of F (restricted to rows x cols `within`) nearest `centre`.
+    """Best all-True rectangle of F containing `centre`, or nearest to it.
 
-    Returns the two runs as canonical indices, the first containing (or nearest to) centre[0];
-    two empty arrays if the (restricted) matrix has no True cell.
+    `extents` = (L, R) of F if already computed. Returns the two runs as canonical indices, the
+    first containing (or nearest to) centre[0]; two empty arrays if F has no True cell.
     """
     n = len(F)
-    if within is not None:
-        M = np.zeros_like(F)
-        a, b = within
-        M[np.ix_(a, b)] = F[np.ix_(a, b)]
-        M[np.ix_(b, a)] = F[np.ix_(b, a)]
-        F = M
     empty = (np.zeros(0, np.intp), np.zeros(0, np.intp))
     if not F.any():
         return empty
@@ -311,6 +305,48 @@ def _rectangle_at(
         dj = np.minimum(np.abs(cols - j), n - np.abs(cols - j))
         k = int(np.argmin(di + dj))
         i, j = int(rows[k]), int(cols[k])
-    _, L, R, _ = _extents(F)
+    if extents is None:
+        _, L, R, _ = _extents(F)
+    else:
+        L, R = extents
     lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
     return np.arange(lo1, hi1 + 1) % n, np.arange(lo2, hi2 + 1) % n
+
+
+def _rectangle_within(
+    F: NDArray[np.bool_],
+    runs: tuple[NDArray[np.intp], NDArray[np.intp]],
+    centre: tuple[int, int],
+    S: NDArray[np.float64],
+    tol: float,
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Best all-True rectangle of F inside rows x cols `runs` (two unwrapped index runs).
+
+    Solved on a compact cyclic matrix of the two runs' points with an all-False separator after
+    each run (so that no run of the compact matrix crosses from one run into the other), which
+    is as small as the regions instead of the whole contour.
+    """
+    n = len(F)
+    a, b = (np.asarray(r) for r in runs)
+    k = len(a) + len(b) + 2
+    nodes = np.concatenate([a % n, [-1], b % n, [-1]])
+    real = nodes >= 0
+    Fc = np.zeros((k, k), dtype=bool)
+    ix = np.flatnonzero(real)
+    Fc[np.ix_(ix, ix)] = F[np.ix_(nodes[ix], nodes[ix])]
+    # arc positions increasing along the compact cycle; a separator adds no length to a run
+    sa = S[a + n]
+    sb = S[b + n]
+    sb = sb + np.ceil((sa[-1] - sb[0]) / (S[2 * n] - S[n]) + 1e-12) * (S[2 * n] - S[n])
+    s = np.concatenate([sa, [sa[-1]], sb, [sb[-1]]])
+    s = s - s[0]
+    total = s[-1] + 1.0
+    Sc = np.concatenate([s - total, s, s + total])
+    ci = int(np.argmax(a % n == centre[0])) if np.any(a % n == centre[0]) else 0
+    cj = len(a) + 1 + (int(np.argmax(b % n == centre[1])) if np.any(b % n == centre[1]) else 0)
+    r0, r1 = _rectangle_at(Fc, (ci, cj), Sc, tol)
+    if len(r0) == 0:
+        return r0, r1
+    if r0[0] > len(a):  # the rectangle's first run lies in b: keep the caller's order
+        r0, r1 = r1, r0
+    return nodes[r0], nodes[r1]

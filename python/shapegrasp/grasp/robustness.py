@@ -32,19 +32,44 @@ def _grasp_list(grasps: Any) -> list[Grasp]:
     return out
 
 
+def _region_points(region: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+    """K points evenly spaced by arc length along a region's polyline (first to last point)."""
+    if len(region) == 1:
+        return np.repeat(region, k, axis=0)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(region, axis=0).T))])
+    t = np.linspace(0.0, s[-1], k)
+    return np.stack([np.interp(t, s, region[:, 0]), np.interp(t, s, region[:, 1])], axis=1)
+
+
+def _placements(grasp: Grasp, k: int) -> NDArray[np.float64]:
+    """All k x k placement pairs of a grasp's regions, (k * k, 2, 2)."""
+    a = _region_points(grasp.regions[0], k)
+    b = _region_points(grasp.regions[1], k)
+    pa = np.repeat(a, k, axis=0)
+    pb = np.tile(b, (k, 1))
+    return np.stack([pa, pb], axis=1)
+
+
 def grasp_robustness(
     grasps: Sequence[Grasp],
     contours: Sequence[ArrayLike] | NDArray[np.float64],
     *,
     friction: float | None = None,
     normal_window: int | None = None,
+    points: int = 1,
 ) -> NDArray[np.float64]:
     """Fraction of alternative plausible contours on which each grasp stays force-closed.
 
     For each alternative contour (e.g. a sample of the shape model's posterior, in the same
     frame as the contour the grasps were planned on), each recommended contact is snapped to
     the nearest point of that contour, the contour's inward normal there is used, and
-    :func:`is_force_closure` is applied.
+    :func:`is_force_closure` is applied. With ``points = k > 1``, k placements are taken in
+    each region instead (evenly by arc length from its first to its last point) and a contour
+    counts only if all k x k pairs are force-closed on it: the probability that the whole
+    region pair holds. Over samples of the class model's posterior given the visible boundary
+    (:func:`shapegrasp.complete.sample_completions`) this estimates the probability that the
+    grasp is force-closed under shape uncertainty; compare it with
+    :data:`MIN_FORCE_CLOSURE_PROBABILITY` to decide.
 
     Parameters
     ----------
@@ -56,6 +81,8 @@ def grasp_robustness(
         Friction coefficient for the test; default: each grasp's own ``friction``.
     normal_window : int, optional
         Normal estimation window for the alternative contours, as in :func:`plan_grasps`.
+    points : int, default 1
+        Placements per region (1: the recommended contacts only).
 
     Returns
     -------
@@ -92,9 +119,14 @@ def grasp_robustness(
     sample_pts = [as_contour(c, name=f"contours[{k}]") for k, c in enumerate(clist)]
     if not glist:
         return np.zeros(0, dtype=np.float64)
-    contacts = np.array([g.contacts for g in glist])  # (M, 2, 2)
-    alpha = np.arctan(mus)
+    k = check_positive_int(points, "points")
+    if k == 1:
+        contacts = np.array([g.contacts for g in glist])[:, None]  # (M, 1, 2, 2)
+    else:
+        contacts = np.array([_placements(g, k) for g in glist])  # (M, k*k, 2, 2)
+    alpha = np.arctan(mus)[:, None]
     hits = np.zeros(len(glist))
+    shape = contacts.shape
     for pts in sample_pts:
         m = len(pts)
         w = (
@@ -106,9 +138,9 @@ def grasp_robustness(
         c = contacts.reshape(-1, 2)
         d2 = np.sum((c[:, None, :] - pts[None, :, :]) ** 2, axis=2)
         near = np.argmin(d2, axis=1)
-        p = pts[near].reshape(-1, 2, 2)
-        nn = nrm[near].reshape(-1, 2, 2)
-        hits += _fc(p, nn, alpha)
+        p = pts[near].reshape(shape)
+        nn = nrm[near].reshape(shape)
+        hits += np.all(_fc(p, nn, alpha), axis=1)
     return hits / len(sample_pts)
 
 

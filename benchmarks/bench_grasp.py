@@ -292,7 +292,7 @@ def run_piles(args) -> dict:
     gripper = ParallelGripper(**PILE_GRIPPER)
     rows = {"nominal": [0, 0, 0], "gripper": [0, 0, 0]}  # objects, with a grasp, colliding
     t_plan = {"nominal": [], "gripper": []}
-    for seed in range(args.piles):
+    for seed in range(args.n_piles):
         pile = make_pile(seed)
         labels = pile.labels()
         h, w = labels.shape
@@ -335,7 +335,7 @@ def run_piles(args) -> dict:
                     hit |= (not inside) or bool((polygon_mask(corners, (h, w)) & others).any())
                 rows[name][2] += hit
     out = {
-        "piles": args.piles,
+        "piles": args.n_piles,
         "gripper_px": PILE_GRIPPER,
         **{
             name: {
@@ -384,15 +384,19 @@ def run_calibrate(args) -> dict:
             truth = np.asarray(scene.target)
             segs = [np.asarray(s) for s in scene.segments]
             comp = lib.complete(segs, top=1)[0]
-            contour, observed = grasp_boundary(comp, segs)
+            if args.calibration_boundary == "dense":
+                contour, observed = grasp_boundary(comp, segs)
+            else:  # the completed 100-point contour: normals depend on inferred geometry
+                contour, observed = comp.contour, ~comp.hidden
             grasps = plan_grasps(
                 contour, observed=observed, friction=args.friction, top=1, robust=True
             )
             if not grasps:
                 continue
             samples = sample_completions(comp, lib.models_[comp.label], 20, rng=rng)
-            probs.append(float(grasp_robustness(grasps, samples)[0]))
-            success.append(bool(grasp_robustness(grasps, [truth])[0] == 1.0))
+            k = args.calibration_points
+            probs.append(float(grasp_robustness(grasps, samples, points=k)[0]))
+            success.append(bool(grasp_robustness(grasps, [truth], points=k)[0] == 1.0))
             quality.append(grasps[0].quality)
     p = np.array(probs)
     ok = np.array(success)
@@ -417,6 +421,8 @@ def run_calibrate(args) -> dict:
     chosen_t = min(c["threshold"] for c in passing) if passing else None
     q_acc = q >= 0.02
     out = {
+        "boundary": args.calibration_boundary,
+        "points_per_region": args.calibration_points,
         "scenes_with_a_grasp": int(len(p)),
         "base_success": float(ok.mean()) if len(ok) else None,
         "target_success_when_accepted": target,
@@ -426,6 +432,8 @@ def run_calibrate(args) -> dict:
             "success_when_accepted": float(ok[q_acc].mean()) if q_acc.any() else None,
         },
         "curve": curve,
+        "probabilities": sorted(float(v) for v in p),
+        "failures_probability": sorted(float(v) for v in p[~ok]),
     }
     print(f"{len(p)} calibration scenes with a grasp, base success {out['base_success']:.1%}")
     print("| threshold | accepted | success if accepted | success if refused |")
@@ -450,10 +458,12 @@ def issue23() -> None:
     ap.add_argument("--shapes", type=int, default=100)
     ap.add_argument("--truth-spacing", type=float, nargs="+", default=[4.0, 2.0])
     ap.add_argument("--repeat", type=int, default=3, help="timing: best of this many runs")
-    ap.add_argument("--n-piles", dest="piles", type=int, default=20)
+    ap.add_argument("--n-piles", type=int, default=20)
     ap.add_argument("--per-class", type=int, default=4)
     ap.add_argument("--fractions", type=float, nargs="+", default=[0.1, 0.3, 0.45])
     ap.add_argument("--target-success", type=float, default=0.95)
+    ap.add_argument("--calibration-boundary", choices=("completion", "dense"), default="completion")
+    ap.add_argument("--calibration-points", type=int, default=5)
     ap.add_argument("--friction", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write the results as JSON here")

@@ -33,7 +33,12 @@ from .normals import _normals as _normals
 from .planner import plan_grasps
 from .quality import ferrari_canny, is_force_closure
 from .result import Grasp
-from .robustness import grasp_robustness, rank_by_robustness
+from .robustness import (
+    MIN_FORCE_CLOSURE_PROBABILITY,
+    force_closure_probability,
+    grasp_robustness,
+    rank_by_robustness,
+)
 
 __all__ = [
     "Grasp",
@@ -47,4 +52,6 @@ __all__ = [
     "swept_areas",
     "default_margin",
     "ferrari_canny",
+    "force_closure_probability",
+    "MIN_FORCE_CLOSURE_PROBABILITY",
 ]

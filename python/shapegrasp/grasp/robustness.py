@@ -14,7 +14,23 @@ from .normals import _default_window, _normals
 from .quality import _fc
 from .result import Grasp
 
-__all__ = ["grasp_robustness", "rank_by_robustness"]
+__all__ = [
+    "grasp_robustness",
+    "rank_by_robustness",
+    "force_closure_probability",
+    "MIN_FORCE_CLOSURE_PROBABILITY",
+]
+
+#: Default decision threshold on :func:`force_closure_probability`: grasp now if the best
+#: grasp's probability reaches it. Measured on training-type scenes (``python
+#: benchmarks/bench_grasp.py --calibrate``: toys of the training half, 24 shapes x 3 hidden
+#: fractions, robust grasps on the completed contour, 5 x 5 placements, 20 posterior samples):
+#: the probability is bimodal (one scene below 0.05, the one failure bar one, all others at
+#: 1.0), so every threshold in [0.05, 1] accepts 98.6 % of the grasps with 98.6 % success;
+#: 0.5 is the middle of that interval ("more likely force-closed than not"). The former rule,
+#: ``quality >= 0.02``, accepted 27.8 % on the same scenes and refused grasps that held in
+#: 96 % of the cases.
+MIN_FORCE_CLOSURE_PROBABILITY = 0.5
 
 
 def _grasp_list(grasps: Any) -> list[Grasp]:
@@ -170,3 +186,47 @@ def rank_by_robustness(
     r = grasp_robustness(glist, contours, friction=friction)
     order = np.argsort(-r, kind="stable")
     return [glist[k] for k in order]
+
+
+def force_closure_probability(
+    grasps: Sequence[Grasp],
+    samples: Sequence[ArrayLike] | NDArray[np.float64],
+    *,
+    points: int = 5,
+    friction: float | None = None,
+) -> NDArray[np.float64]:
+    """Probability that each grasp's whole region pair is force-closed under shape uncertainty.
+
+    The share of `samples` (plausible complete shapes, e.g.
+    ``shapegrasp.complete.sample_completions(completion, model, 20, rng=rng)``) on which all
+    ``points x points`` placements of the two regions are force-closed
+    (:func:`grasp_robustness` with `points`). Decide with
+    ``probability >= MIN_FORCE_CLOSURE_PROBABILITY``.
+
+    Parameters
+    ----------
+    grasps : sequence of Grasp
+        Grasps planned on one contour.
+    samples : sequence of (N_s, 2) array_like, or (S, N, 2) array_like
+        Alternative contours in the same frame.
+    points : int, default 5
+        Placements per region.
+    friction : float, optional
+        Default: each grasp's own.
+
+    Returns
+    -------
+    (len(grasps),) ndarray of float64
+        In [0, 1].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapegrasp.grasp import plan_grasps
+    >>> t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    >>> disc = np.c_[np.cos(t), np.sin(t)] * 40 + 50
+    >>> grasps = plan_grasps(disc, top=1)
+    >>> float(force_closure_probability(grasps, [disc, disc * 1.05])[0])
+    1.0
+    """
+    return grasp_robustness(grasps, samples, friction=friction, points=points)

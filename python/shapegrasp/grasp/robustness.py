@@ -25,8 +25,9 @@ __all__ = [
 #: grasp's probability reaches it. Measured on training-type scenes (``python
 #: benchmarks/bench_grasp.py --calibrate``: toys of the training half, 24 shapes x 3 hidden
 #: fractions, robust grasps on the completed contour, 5 x 5 placements, 20 posterior samples):
-#: the probability is bimodal (one scene below 0.05, the one failure bar one, all others at
-#: 1.0), so every threshold in [0.05, 1] accepts 98.6 % of the grasps with 98.6 % success;
+#: the probability is bimodal (71 of 72 scenes at 1.0, one at 0.0; of the two grasps that
+#: failed on the true shape, one is that scene), so every threshold in (0, 1] accepts 98.6 %
+#: of the grasps with 98.6 % success;
 #: 0.5 is the middle of that interval ("more likely force-closed than not"). The former rule,
 #: ``quality >= 0.02``, accepted 27.8 % on the same scenes and refused grasps that held in
 #: 96 % of the cases.

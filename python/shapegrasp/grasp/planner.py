@@ -196,6 +196,23 @@ def plan_grasps(
     [[2.0, 0.0], [2.0, 1.0]]
     >>> round(best.quality, 3)  # regions of length 0.5 on a perimeter of 10
     0.05
+
+    The robust regions of a 200 x 50 px box sampled with 100 points (the default margin for
+    0.5 px noise), and a gripper whose fingers must miss a neighbour lying above the box:
+
+    >>> from shapegrasp.grasp import ParallelGripper
+    >>> box = np.c_[x, y] * 50.0
+    >>> robust = plan_grasps(box[::2], robust=True, boundary=box, max_width=60.0)[0]
+    >>> robust.robust, round(robust.margin, 3), robust.width
+    (True, 0.24, 50.0)
+    >>> box += 10.0  # x in [10, 210], y in [10, 60]
+    >>> neighbour = np.zeros((80, 230), bool)
+    >>> neighbour[62:66, :] = True  # 2 px below the box's lower side
+    >>> gripper = ParallelGripper(finger_width=6.0, finger_depth=4.0, max_opening=60.0)
+    >>> len(plan_grasps(box, gripper=gripper, obstacles=np.zeros_like(neighbour))) > 0
+    True
+    >>> plan_grasps(box, gripper=gripper, obstacles=neighbour)
+    []
     """
     pts, raw, mapping, obs, flipped = _read_contour(contour, observed)
     mu = check_real(friction, "friction", minimum=0.0)

@@ -164,15 +164,22 @@ def cell_normals(
     # unwrapped normal angle along four copies of the boundary: the cell's turning relative
     # to n_i is the larger of (max - phi_i) and (phi_i - min) over the cell
     phi = np.unwrap(np.arctan2(nd[:, 1], nd[:, 0]))
-    wind = phi[0] + 2.0 * np.pi * np.round((phi[-1] - phi[0]) / (2.0 * np.pi)) - phi[0]
+    wind = 2.0 * np.pi * np.round((phi[-1] - phi[0]) / (2.0 * np.pi))
     phi_ext = np.concatenate([phi - wind, phi, phi + wind, phi + 2.0 * wind])
     sd_ext = np.concatenate([sd - perimeter, sd, sd + perimeter, sd + 2.0 * perimeter])
+    size = len(phi_ext)
     base = np.searchsorted(sd_ext, lo, side="left")
     stop = np.maximum(np.searchsorted(sd_ext, hi, side="right"), base + 1)
     copy = np.round((su - si) / perimeter).astype(np.intp) + 1
-    phi_i = phi_ext[near + copy * m]
+    # a polygon that doubles back over the boundary (self-overlapping input) can project
+    # beyond the four copies: its points get no trusted normal
+    valid = (copy >= 0) & (copy <= 3) & (base < size) & (stop <= size)
+    base = np.minimum(base, size - 1)
+    stop = np.clip(stop, base + 1, size)
+    phi_i = phi_ext[near + np.clip(copy, 0, 3) * m]
+    padded = np.concatenate([phi_ext, [0.0]])  # so that every bound is a valid index
     bounds = np.stack([base, stop], axis=1).reshape(-1)
-    top = np.maximum.reduceat(phi_ext, bounds[:-1] if bounds[-1] >= len(phi_ext) else bounds)
-    bot = np.minimum.reduceat(phi_ext, bounds[:-1] if bounds[-1] >= len(phi_ext) else bounds)
-    turn = np.maximum(top[0::2][:n] - phi_i, phi_i - bot[0::2][:n])
+    top = np.maximum.reduceat(padded, bounds)[0::2]
+    bot = np.minimum.reduceat(padded, bounds)[0::2]
+    turn = np.where(valid, np.maximum(top - phi_i, phi_i - bot), np.inf)
     return normals, turn

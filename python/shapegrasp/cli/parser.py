@@ -18,6 +18,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+# DESIGN.md, Conventions: one id per object everywhere; a label image stores id + 1
+_OBJECT_HELP = "object id K, as `scene` reports it"
+
+
+def _object_id(text: str) -> int:
+    """An argparse type: an object id, a whole number >= 0 (its pixels have value id + 1)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"object ids start at 0, got {value}")
+    return value
+
+
 def _common_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument(
@@ -99,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("library", help="library file (.npz)")
     p.add_argument("files", nargs="+", help="silhouette images (mask or binary image)")
     p.add_argument("--top", type=_count, default=3, help="classes to show per file (default 3)")
+    p.add_argument("--plot", help="picture of the posteriors of each file (bars)")
     _common_options(p)
     _cut_width_option(p)
 
@@ -143,6 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="save the distance matrix (a .npy file)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--scheduler", help="Dask scheduler address (run the pairs on a cluster)")
+    p.add_argument("--plot", help="picture of the precision and recall at rank")
     _common_options(p)
     _cut_width_option(p)
 
@@ -155,6 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="seed of the folds and the occlusion scenes (0)"
     )
     p.add_argument("--scheduler", help="Dask scheduler address (run the folds on a cluster)")
+    p.add_argument("--plot", help="picture of the confusion matrix and per-class accuracy")
     p.add_argument(
         "--occlusion",
         type=float,
@@ -181,7 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("complete", help="complete an occluded object of a label image (Fig. 5)")
     p.add_argument("library", help="library file (.npz)")
     p.add_argument("labels", help="label image (PNG of integer labels, 0 = background)")
-    p.add_argument("--object", type=int, required=True, help="label value of the object")
+    p.add_argument(
+        "--object", type=_object_id, required=True, help=_OBJECT_HELP + " (pixels of value K + 1)"
+    )
     p.add_argument("--top", type=_count, default=3, help="completions to report (default 3)")
     p.add_argument("--plot", help="picture of the partial contour completed as the top classes")
     _common_options(p)
@@ -189,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("grasp", help="plan two-finger grasps on a mask, contour or label image")
     p.add_argument("file", help="mask image, contour file (.npy/.csv/.txt of x y rows), or labels")
     p.add_argument("--library", help="with a label image and --object: plan on the completion")
-    p.add_argument("--object", type=int, help="label value of the object in a label image")
+    p.add_argument("--object", type=_object_id, help=_OBJECT_HELP + " in a label image")
     p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--top", type=_count, default=5, help="grasps to report (default 5)")
@@ -202,7 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target", help="class to retrieve (default: the best unoccluded object)")
     p.add_argument(
         "--labels",
-        help="label image (PNG of integer labels, 0 = background) used instead of segmenting IMAGE",
+        help="label image (PNG of integer labels, 0 = background) used instead of segmenting "
+        "IMAGE; the object of pixel value v is reported as id v - 1",
     )
     p.add_argument("--p-threshold", type=float, default=0.7, help="posterior to grasp (0.7)")
     p.add_argument("--min-quality", type=float, default=0.02, help="grasp quality (0.02)")

@@ -24,14 +24,22 @@ def _read_labels(path: str) -> Any:
     return np.asarray(lab).astype(np.int64)
 
 
-def _observation(labels: Any, k: int) -> tuple[Any, Any, list[Any]]:
-    """Contour of label k, which points border the background, and the visible runs."""
+def _observation(labels: Any, obj: int) -> tuple[Any, Any, list[Any]]:
+    """Contour of object `obj`, which points border the background, the visible runs.
+
+    The object's pixels have the value obj + 1 (DESIGN.md, Conventions).
+    """
     from ..contour import contour_from_mask, cyclic_runs
     from ..errors import InvalidInputError
     from ..scene import boundary_neighbours
 
+    k = obj + 1  # DESIGN.md, Conventions: a label image stores id + 1
     if not np.any(labels == k):
-        raise InvalidInputError(f"label {k} does not occur in the label image")
+        present = ", ".join(str(int(v) - 1) for v in np.unique(labels) if v > 0) or "none"
+        raise InvalidInputError(
+            f"object {obj} (pixels of value {k}) does not occur in the label image; "
+            f"objects present: {present}"
+        )
     contour = contour_from_mask(labels == k)
     observed = boundary_neighbours(contour, labels, k) == 0
     runs = [contour[r] for r in cyclic_runs(observed) if len(r) >= 2]
@@ -40,10 +48,7 @@ def _observation(labels: Any, k: int) -> tuple[Any, Any, list[Any]]:
 
 def cmd_complete(args: argparse.Namespace) -> int:
     """``shapegrasp complete``: complete an occluded object of a label image."""
-    from matplotlib.figure import Figure
-
     from ..errors import InvalidInputError
-    from ..plot import plot_completion, save
 
     lib = _load_library(args.library, "complete LIBRARY LABELS --object K")
     labels = _read_labels(args.labels)
@@ -52,22 +57,44 @@ def cmd_complete(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"object {args.object} has no boundary against the background")
     comps = lib.complete(runs, top=args.top)
     if args.plot:
-        fig = Figure(figsize=(3.2 * (len(comps) + 1), 3.4))
-        ax = fig.add_subplot(1, len(comps) + 1, 1)
-        for r in runs:
-            ax.plot(r[:, 0], r[:, 1], color="k", lw=2)
-        ax.set_title(f"object {args.object}: visible boundary", fontsize=9)
-        ax.set_aspect("equal")
-        ax.invert_yaxis()
-        for j, comp in enumerate(comps):
-            plot_completion(comp, ax=fig.add_subplot(1, len(comps) + 1, j + 2))
-        save(fig, args.plot)
+        _plot_completions(args.object, runs, comps, args.plot)
     payload = {"object": args.object, "completions": [c.to_dict() for c in comps]}
     text = "\n".join(
         f"{c.label}: posterior {c.posterior:.3f}, {c.hidden_fraction:.0%} inferred" for c in comps
     )
     _emit(args, payload, text)
     return 0
+
+
+def _plot_completions(obj: int, runs: list[Any], comps: list[Any], path: str) -> None:
+    """The visible boundary, then each completion (observed solid, inferred dashed)."""
+    from matplotlib.figure import Figure
+
+    from ..plot import OBSERVED_COLOUR, plot_completion, save
+
+    fig = Figure(figsize=(3.2 * (len(comps) + 1), 3.6), layout="compressed")
+    ax = fig.add_subplot(1, len(comps) + 1, 1)
+    for j, r in enumerate(runs):
+        ax.plot(
+            r[:, 0], r[:, 1], color=OBSERVED_COLOUR, lw=2.4, label="observed" if j == 0 else None
+        )
+    ax.set_title(f"object {obj}: what is visible", fontsize=9)
+    ax.legend(loc="best", fontsize=7)
+    ax.set_aspect("equal")
+    ax.invert_yaxis()
+    axes = [ax]
+    for j, comp in enumerate(comps):
+        axes.append(fig.add_subplot(1, len(comps) + 1, j + 2, sharex=ax, sharey=ax))
+        plot_completion(
+            comp,
+            ax=axes[-1],
+            title=f"{j + 1}. {comp.label}\n"
+            f"posterior {comp.posterior:.2f}, {comp.hidden_fraction:.0%} inferred",
+        )
+    for a in axes:
+        a.tick_params(labelsize=7)
+    fig.suptitle(f"object {obj} completed as the {len(comps)} most probable classes", fontsize=10)
+    save(fig, path)
 
 
 def _read_contour_file(path: str) -> Any:
@@ -113,21 +140,10 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         top=args.top,
     )
     if args.plot:
-        from ..plot import new_axes, plot_completion, plot_contour, save
+        from ..plot import plot_grasp, save
 
-        ax = new_axes(figsize=(5, 5))
-        if completion is not None:
-            plot_completion(completion, ax=ax, color="0.3")
-        else:
-            plot_contour(contour, ax=ax, color="0.3")
-        if grasps:
-            grasps[0].plot(ax=ax)
-        ax.set_title(
-            f"{len(grasps)} grasp(s); best quality {grasps[0].quality:.3f}"
-            if grasps
-            else "no force-closure grasp",
-            fontsize=9,
-        )
+        best = grasps[0] if grasps else None
+        ax = plot_grasp(best, contour=contour, completion=completion, max_width=args.max_width)
         save(ax, args.plot)
     payload = {
         "grasps": [g.to_dict() for g in grasps],

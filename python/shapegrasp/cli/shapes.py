@@ -102,6 +102,11 @@ def cmd_classify(args: argparse.Namespace) -> int:
         top = [{"label": lib.classes_[i], "posterior": float(row[i])} for i in order]
         results.append({"file": f, "label": top[0]["label"], "top": top})
         lines.append(f"{f}: " + ", ".join(f"{t['label']} {t['posterior']:.3f}" for t in top))
+    if args.plot:
+        from ..plot import plot_posteriors, save
+
+        names = [Path(f).name for f in args.files]
+        save(plot_posteriors(proba, lib.classes_, names=names, top=args.top), args.plot)
     _emit(args, {"results": results}, "\n".join(lines))
     return 0
 
@@ -121,6 +126,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         client=args.scheduler,
         **_library_params(args),
     )
+    if args.plot:
+        _plot_evaluation(res, args.plot)
     d = res.to_dict()
     payload = {
         k: d[k]
@@ -166,6 +173,22 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         text = "\n".join(lines)
     _emit(args, payload, text)
     return 0
+
+
+def _plot_evaluation(res: Any, path: str) -> None:
+    """The confusion matrix and the per-class accuracy side by side."""
+    from matplotlib.figure import Figure
+
+    from ..plot import plot_class_accuracy, plot_confusion_matrix, save
+
+    c = len(res.class_names)
+    side = min(3 + 0.35 * c, 16)
+    fig = Figure(figsize=(side + 5, max(side, 1.0 + 0.2 * c)))
+    grid = fig.add_gridspec(1, 2, width_ratios=(side, 5))
+    plot_confusion_matrix(res, ax=fig.add_subplot(grid[0, 0]))
+    plot_class_accuracy(res, ax=fig.add_subplot(grid[0, 1]))
+    fig.suptitle(f"{res.folds}-fold cross-validation on {res.n} shapes", fontsize=10)
+    save(fig, path)
 
 
 def _pct(v: float | None) -> str:
@@ -253,6 +276,17 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
     )
     seconds = time.perf_counter() - t0
     scores = retrieval_scores(d, labels)
+    if args.plot:
+        from ..plot import plot_retrieval_curve, save
+
+        ax = plot_retrieval_curve(d, labels)
+        ax.set_title(
+            ax.get_title()
+            + f"\nmethod {args.method}"
+            + (f"/{args.cost}" if args.method == "copap" else ""),
+            fontsize=9,
+        )
+        save(ax, args.plot)
     if args.out:
         atomic_write(args.out, lambda tmp: _save_npy(tmp, d), overwrite=args.force, parents=False)
     payload = scores | {"method": args.method}

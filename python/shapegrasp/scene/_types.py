@@ -74,7 +74,10 @@ class SceneObject:
     Attributes
     ----------
     id : int
-        Index of the object in :attr:`SceneAnalysis.objects`.
+        Index of the object in :attr:`SceneAnalysis.objects`, the number it has in every
+        output (JSON, pictures, the CLI's ``--object``). Objects are numbered in the order
+        of their smallest segment label, so from a label image whose values 1..n are one
+        object each, the object of pixel value v has id v - 1: a label image stores id + 1.
     segments : tuple of int
         Label values (of :attr:`SceneAnalysis.labels`) that make up the object.
     label : str

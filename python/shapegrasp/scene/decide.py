@@ -104,7 +104,8 @@ def _plan(
             "action": "remove",
             "object": occ,
             "grasp": objects[occ].best_grasp,
-            "reason": f"{target} (object {t}) uncertain: {why}; removing object {occ} on top of it",
+            "reason": f"{target} (object {t}) uncertain: {why}; removing "
+            + _on_top_text(objects, occ, t),
         }
     k = _top_of_pile(objects, exclude=frozenset({t}))
     if k is None:
@@ -116,6 +117,33 @@ def _plan(
         "reason": f"{target} candidate (object {t}) is not occluded but {why}; "
         "removing the top of the pile",
     }
+
+
+def _on_top_text(objects: list[SceneObject], k: int, t: int) -> str:
+    """Say which object k is: on the target t, or on the object that lies on t."""
+    if k in objects[t].occluded_by:
+        return f"object {k} ({objects[k].label}), which lies on it"
+    # breadth-first down from k to t: the objects k lies on, then what they lie on, ...
+    under = {o.id: [p.id for p in objects if o.id in p.occluded_by] for o in objects}
+    came: dict[int, int] = {k: k}
+    queue = [k]
+    while queue:
+        u = queue.pop(0)
+        for v in under[u]:
+            if v not in came:
+                came[v] = u
+                queue.append(v)
+    chain: list[int] = []
+    w = came.get(t)
+    while w is not None and w != k:
+        chain.append(w)
+        w = came[w]
+    if not chain:  # not above t after all (a cycle of ties): say only what is removed
+        return f"object {k} ({objects[k].label}), above it in the pile"
+    first = chain[0]  # the object directly on the target
+    via = f"object {first} ({objects[first].label})"
+    verb = "lies on" if len(chain) == 1 else "lies above"
+    return f"object {k} ({objects[k].label}), which {verb} {via}, which lies on it"
 
 
 def _occluders_to_remove(objects: list[SceneObject], t: int) -> int | None:

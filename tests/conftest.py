@@ -1,7 +1,13 @@
-"""Shared fixtures: a seeded rng, canonical analytic shapes, and the MPEG-7 location."""
+"""Shared fixtures: a seeded rng, analytic shapes, the data folders, one toys library, Dask.
+
+The expensive things are made once per session: the toys library every scene and CLI test
+uses (and its file), and the local Dask cluster of every Dask test.
+"""
 
 from __future__ import annotations
 
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -9,8 +15,23 @@ import pytest
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[1]
-MPEG7 = ROOT.parent / "shared" / "data" / "mpeg7"
-TABLETOP = ROOT.parent / "shared" / "data" / "tabletop-photos"
+
+
+def _shared_data() -> Path:
+    """The shared data folder: $SHAPEGRASP_DATA, else ``shared/data`` next to the checkout
+    or next to its parent (a git worktree lives one level deeper)."""
+    if os.environ.get("SHAPEGRASP_DATA"):
+        return Path(os.environ["SHAPEGRASP_DATA"])
+    for base in (ROOT.parent, ROOT.parent.parent):
+        if (base / "shared" / "data").is_dir():
+            return base / "shared" / "data"
+    return ROOT.parent / "shared" / "data"
+
+
+MPEG7 = _shared_data() / "mpeg7"
+TABLETOP = _shared_data() / "tabletop-photos"
+#: one photograph of the shared tabletop set (Object Segmentation Database subset)
+TABLETOP_PHOTO = TABLETOP / "osd-subset" / "image_color" / "learn6.png"
 
 
 def star(n: int = 100, arms: int = 5, depth: float = 0.4, radius: float = 50.0) -> np.ndarray:
@@ -71,3 +92,78 @@ def shapes_dir(tmp_path_factory):
         box[8 : 30 + k, 10:40] = 255
         Image.fromarray(box).save(folder / f"box-{k + 1}.png")
     return folder
+
+
+@pytest.fixture(scope="session")
+def tabletop_photo() -> Path:
+    if not TABLETOP_PHOTO.is_file():
+        pytest.skip(f"tabletop photo not found at {TABLETOP_PHOTO} (set SHAPEGRASP_DATA)")
+    return TABLETOP_PHOTO
+
+
+def toys_training_indices(labels) -> list[int]:
+    """Every toy but numbers 3, 6, 9, 12 of each class (held out: the scenes use them)."""
+    return [i for i in range(len(labels)) if i % 12 % 3 != 2]
+
+
+@pytest.fixture(scope="session")
+def toys_library(toys):
+    """A ShapeLibrary of the toys (allow_reflection, rng=0), fitted once per session.
+
+    The same library the demo fits. Treat it as read-only.
+    """
+    from shapegrasp.library import ShapeLibrary
+
+    contours, labels = toys
+    keep = toys_training_indices(labels)
+    return ShapeLibrary(allow_reflection=True, rng=0).fit(
+        [contours[i] for i in keep], [labels[i] for i in keep]
+    )
+
+
+@pytest.fixture(scope="session")
+def toys_library_file(toys_library, tmp_path_factory) -> Path:
+    """:func:`toys_library` saved once per session (the CLI's ``LIBRARY`` argument)."""
+    path = tmp_path_factory.mktemp("library") / "toys.npz"
+    toys_library.save(path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def toys_subset_dir(tmp_path_factory) -> Path:
+    """Three toy classes (banana, hammer, mug), all 12 of each: a folder for the CLI."""
+    from shapegrasp.datasets import toys_path
+
+    folder = tmp_path_factory.mktemp("toys3")
+    for name in ("banana", "hammer", "mug"):
+        for f in sorted(toys_path().glob(f"{name}-*.png")):
+            shutil.copy(f, folder / f.name)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def dask_cluster():
+    """One real two-process LocalCluster (loopback only) for every Dask test.
+
+    The dashboard takes a free port (":0"): the default 8787 may be taken on the machine.
+    """
+    distributed = pytest.importorskip(
+        "distributed", reason='dask.distributed is not installed (pip install "shapegrasp[dask]")'
+    )
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=":0",
+        env={"RAYON_NUM_THREADS": "1"},  # the documented set-up: 1 Dask thread, rayon sized
+    ) as cluster:
+        yield cluster
+
+
+@pytest.fixture(scope="session")
+def dask_client(dask_cluster):
+    distributed = pytest.importorskip("distributed")
+    # closed before the cluster (fixture teardown runs in reverse order)
+    with distributed.Client(dask_cluster, set_as_default=False) as client:
+        yield client

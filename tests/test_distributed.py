@@ -39,25 +39,13 @@ def _distributed():
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    distributed = _distributed()
-    with distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        env={"RAYON_NUM_THREADS": "1"},  # the documented set-up: 1 Dask thread, rayon sized
-    ) as cl:
-        yield cl
+def cluster(dask_cluster):
+    return dask_cluster  # one cluster for the session (conftest.py)
 
 
 @pytest.fixture(scope="module")
-def client(cluster):
-    distributed = _distributed()
-    # closed before the cluster (fixture teardown runs in reverse order)
-    with distributed.Client(cluster, set_as_default=False) as c:
-        yield c
+def client(dask_client):
+    return dask_client
 
 
 @pytest.fixture(scope="module")

@@ -390,21 +390,11 @@ def test_cli_retrieve_bad_height_options(shapes_dir, capsys, extra, match):
     assert match in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
-def test_height_cost_runs_on_dask():
-    distributed = pytest.importorskip("distributed")
+def test_height_cost_runs_on_dask(dask_client):
     rng = np.random.default_rng(8)
     shapes = [blob(rng, 120) for _ in range(5)]
     opts = {"cost": "height", "n_points": 32, "allow_reflection": True}
-    with (
-        distributed.LocalCluster(
-            n_workers=1,
-            threads_per_worker=1,
-            processes=False,
-            dashboard_address=None,
-        ) as cluster,
-        distributed.Client(cluster, set_as_default=False) as client,
-    ):
-        remote = correspond_many(shapes, client=client, **opts)
+    remote = correspond_many(shapes, client=dask_client, **opts)
     local = correspond_many(shapes, **opts)
     assert np.array_equal(remote.assignment, local.assignment)
     assert np.array_equal(remote.cost, local.cost)

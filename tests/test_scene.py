@@ -58,13 +58,9 @@ def truth_of(obj, pieces: np.ndarray, pile) -> int:
 
 
 @pytest.fixture(scope="module")
-def library() -> ShapeLibrary:
+def library(toys_library) -> ShapeLibrary:
     # every third toy of each class (numbers 3, 6, 9, 12) is held out: the scenes use them
-    contours, labels = load_toys()
-    keep = [i for i in range(len(labels)) if i % 12 % 3 != 2]
-    return ShapeLibrary(allow_reflection=True, rng=0).fit(
-        [contours[i] for i in keep], [labels[i] for i in keep]
-    )
+    return toys_library
 
 
 @pytest.fixture(scope="module")
@@ -373,9 +369,8 @@ def test_analyze_scene_rejects_bad_input(library):
 # -- command line --------------------------------------------------------------------------------
 
 
-def test_cli_scene_json_and_picture(library, tmp_path, capsys):
-    lib = tmp_path / "lib.npz"
-    library.save(lib)
+def test_cli_scene_json_and_picture(toys_library_file, tmp_path, capsys):
+    lib = toys_library_file
     out = tmp_path / "scene.png"
     argv = ["scene", str(demo_scene_path()), "--library", str(lib), "--target", DEMO_TARGET]
     argv += ["--labels", str(demo_scene_path(labels=True)), "--json", "--plot", str(out)]
@@ -390,10 +385,102 @@ def test_cli_scene_json_and_picture(library, tmp_path, capsys):
     "extra",
     [["--target", "unicorn"], ["--labels", "missing.png"], ["--library", "missing.npz"]],
 )
-def test_cli_scene_bad_input_is_one_line_exit_2(library, tmp_path, capsys, extra):
-    lib = tmp_path / "lib.npz"
-    library.save(lib)
+def test_cli_scene_bad_input_is_one_line_exit_2(toys_library_file, tmp_path, capsys, extra):
+    lib = toys_library_file
     argv = ["scene", str(demo_scene_path()), "--library", str(lib), *extra]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+# -- one numbering (DESIGN.md, Conventions) ------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def demo_cli_scene(toys_library_file, tmp_path_factory):
+    """``scene --labels`` on the demo, as JSON, and the label image it was given."""
+    import contextlib
+    import io
+
+    labels = demo_scene_path(labels=True)
+    argv = ["scene", str(demo_scene_path()), "--library", str(toys_library_file)]
+    argv += ["--labels", str(labels), "--target", "banana", "--p-threshold", "1.0", "--json"]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(argv) == 0
+    return json.loads(out.getvalue()), labels
+
+
+def test_scene_ids_are_the_ids_complete_and_grasp_take(demo_cli_scene, toys_library_file, capsys):
+    scene, labels = demo_cli_scene
+    ids = {o["label"]: o["id"] for o in scene["objects"]}
+    assert set(ids) == {"banana", "mug", "hammer", "teddy"}
+    truth = read_image(labels)
+    for k in ids.values():
+        # the label image stores id + 1: the object's segment has that value
+        (obj,) = [o for o in scene["objects"] if o["id"] == k]
+        assert obj["segments"] == [k + 1]
+    # and those pixels are the mug's in the picture (the blue one)
+    r, g, b = read_image(demo_scene_path())[truth == ids["mug"] + 1][:, :3].mean(axis=0)
+    assert b > r + 50 and b > g + 50  # uint8 channels
+    mug = str(ids["mug"])
+    argv = ["complete", str(toys_library_file), str(labels), "--object", mug, "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["object"] == ids["mug"] and out["completions"][0]["label"] == "mug"
+    argv = ["grasp", str(labels), "--library", str(toys_library_file), "--object", mug, "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completion"]["label"] == "mug" and out["grasps"]
+    # an id that no object has is refused with the ids there are
+    assert main(["complete", str(toys_library_file), str(labels), "--object", "9"]) == 2
+    err = capsys.readouterr().err
+    assert "objects present: 0, 1, 2, 3" in err and "Traceback" not in err
+    assert main(["grasp", str(labels), "--object", "-1"]) == 2
+    assert "start at 0" in capsys.readouterr().err
+
+
+def test_remove_reason_names_the_object_that_lies_on_the_target(demo_cli_scene):
+    scene, _ = demo_cli_scene
+    by_id = {o["id"]: o for o in scene["objects"]}
+    ids = {o["label"]: o["id"] for o in scene["objects"]}
+    # the demo: the hammer lies on the mug, the mug on the banana
+    assert by_id[ids["banana"]]["occluded_by"] == [ids["mug"]]
+    assert by_id[ids["mug"]]["occluded_by"] == [ids["hammer"]]
+    plan = scene["plan"]
+    assert plan["action"] == "remove" and plan["object"] == ids["hammer"]  # free to lift
+    reason = plan["reason"]
+    assert f"removing object {ids['hammer']} (hammer)" in reason
+    assert f"object {ids['mug']} (mug), which lies on it" in reason
+    assert f"(object {ids['banana']})" in reason
+
+
+def test_remove_reason_names_an_object_lying_on_the_target(buried):
+    _, _, res = buried
+    plan = res.plan
+    target = max(res.objects, key=lambda o: o.probability("mug"))
+    assert plan["action"] == "remove" and target.occluded_by
+    removed = res.objects[plan["object"]]
+    direct = [res.objects[k] for k in target.occluded_by]
+    named = [o for o in direct if f"object {o.id} ({o.label}), which lies on it" in plan["reason"]]
+    assert len(named) == 1  # exactly one object is named as lying on the target
+    assert removed.id == named[0].id or f"object {removed.id} ({removed.label})" in plan["reason"]
+
+
+# -- a real photograph -------------------------------------------------------------------------
+
+
+def test_scene_runs_on_a_tabletop_photo(tabletop_photo, toys_library_file, tmp_path, capsys):
+    """The whole pipeline on one photo of the shared set: it runs and says what to do.
+
+    Accuracy is not asserted: the toys library knows none of the objects in the photo.
+    """
+    out = tmp_path / "photo.png"
+    argv = ["scene", str(tabletop_photo), "--library", str(toys_library_file), "--json"]
+    assert main([*argv, "--plot", str(out)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["objects"] and d["plan"]["action"] in ("grasp", "remove")
+    assert d["plan"]["object"] in {o["id"] for o in d["objects"]}
+    assert d["size"] == list(read_image(tabletop_photo).shape[:2])
+    with Image.open(out) as im:
+        assert im.size[0] > 500

@@ -8,10 +8,37 @@ from shapegrasp.cli import main
 from shapegrasp.datasets import toys_path
 
 
-def test_demo_writes_picture_and_json(tmp_path, capsys):
+def test_demo_writes_picture_and_json(tmp_path, capsys, monkeypatch, toys, toys_library):
+    import copy
+
+    from conftest import toys_training_indices
+    from shapegrasp.library import ShapeLibrary
+
+    # the demo fits the session's toys library (same shapes, parameters and seed): reuse it,
+    # after checking that the demo asks for exactly that fit
+    contours, labels = toys
+    keep = toys_training_indices(labels)
+    real_fit = ShapeLibrary.fit
+    reused: list[bool] = []
+
+    def fit(self, x, y, **kwargs):
+        same = (
+            self.get_params() == toys_library.get_params()
+            and list(y) == [labels[i] for i in keep]
+            and len(x) == len(keep)
+            and all(np.array_equal(a, contours[i]) for a, i in zip(x, keep, strict=True))
+        )
+        if not same:
+            return real_fit(self, x, y, **kwargs)
+        self.__dict__.update(copy.deepcopy(toys_library.__dict__))
+        reused.append(True)
+        return self
+
+    monkeypatch.setattr(ShapeLibrary, "fit", fit)
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
+    assert reused == [True]
     assert summary["accuracy"] > 0.8
     for f in summary["files"]:
         assert (tmp_path / "demo" / f.split("/")[-1]).stat().st_size > 0
@@ -19,53 +46,95 @@ def test_demo_writes_picture_and_json(tmp_path, capsys):
         assert im.size[0] > 300
 
 
-def test_train_classify_evaluate_roundtrip(tmp_path, capsys):
+def test_train_writes_json_refuses_to_overwrite_and_plots(shapes_dir, tmp_path, capsys):
     lib = tmp_path / "lib.npz"
-    assert main(["train", str(toys_path()), "-o", str(lib), "--json"]) == 0
+    assert main(["train", str(shapes_dir), "-o", str(lib), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
-    assert len(info["classes"]) == 8
+    assert sorted(info["classes"]) == ["box", "disc"] and info["n"] == 6
     # refuses to overwrite without --force, keeps the file
     before = lib.read_bytes()
-    assert main(["train", str(toys_path()), "-o", str(lib)]) == 2
+    assert main(["train", str(shapes_dir), "-o", str(lib)]) == 2
     err = capsys.readouterr().err
     assert "--force" in err and "Traceback" not in err
     assert lib.read_bytes() == before
-    assert (
-        main(
-            [
-                "train",
-                str(toys_path()),
-                "-o",
-                str(lib),
-                "--force",
-                "--plot",
-                str(tmp_path / "m.png"),
-            ]
-        )
-        == 0
-    )
-    assert (tmp_path / "m.png").exists()
+    argv = ["train", str(shapes_dir), "-o", str(lib), "--force", "--plot", str(tmp_path / "m.png")]
+    assert main(argv) == 0
+    assert (tmp_path / "m.png").stat().st_size > 0
     capsys.readouterr()
-    img = sorted(toys_path().glob("mug-*.png"))[0]
-    assert main(["classify", str(lib), str(img), "--json"]) == 0
-    res = json.loads(capsys.readouterr().out)["results"][0]
-    assert res["label"] == "mug"
-    assert main(["evaluate", str(toys_path()), "--folds", "3", "--json"]) == 0
+    disc = shapes_dir / "disc-2.png"
+    assert main(["classify", str(lib), str(disc), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["label"] == "disc"
+
+
+def test_classify_json_and_posterior_bars(toys_library_file, tmp_path, capsys):
+    files = [sorted(toys_path().glob(f"{c}-*.png"))[0] for c in ("mug", "hammer")]
+    out = tmp_path / "posteriors.png"
+    argv = ["classify", str(toys_library_file), *map(str, files), "--json", "--top", "2"]
+    assert main([*argv, "--plot", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)["results"]
+    assert [r["label"] for r in res] == ["mug", "hammer"]
+    with Image.open(out) as im:
+        assert im.size[0] > 300
+
+
+def test_evaluate_json_and_confusion_picture(toys_subset_dir, tmp_path, capsys):
+    out = tmp_path / "cv.png"
+    argv = ["evaluate", str(toys_subset_dir), "--folds", "3", "--json", "--plot", str(out)]
+    assert main(argv) == 0
     ev = json.loads(capsys.readouterr().out)
     for key in ("folds", "n", "classes", "accuracy", "detect_5pct", "per_class", "seconds"):
         assert key in ev
-    assert ev["n"] == 96 and ev["accuracy"] > 0.8
+    assert ev["n"] == 36 and ev["classes"] == 3 and ev["accuracy"] > 0.8
+    assert sorted(ev["per_class"]) == ["banana", "hammer", "mug"]
+    with Image.open(out) as im:
+        assert im.size[0] > 500
+
+
+def test_retrieve_precision_picture(toys_subset_dir, tmp_path, capsys):
+    out = tmp_path / "retrieval.png"
+    argv = ["retrieve", str(toys_subset_dir), "--method", "shift", "--json", "--plot", str(out)]
+    assert main(argv) == 0
+    scores = json.loads(capsys.readouterr().out)
+    assert scores["nn1"] > 0.8
+    with Image.open(out) as im:
+        assert im.size[0] > 300
+
+
+def test_complete_and_grasp_pictures(toys_library_file, tmp_path, capsys):
+    from shapegrasp.demo import demo_scene_path
+
+    labels = str(demo_scene_path(labels=True))
+    out = tmp_path / "complete.png"
+    argv = ["complete", str(toys_library_file), labels, "--object", "1", "--plot", str(out)]
+    assert main(argv) == 0
+    assert "mug" in capsys.readouterr().out.splitlines()[0]
+    for extra in (["--library", str(toys_library_file)], []):
+        g = tmp_path / f"grasp{len(extra)}.png"
+        argv = ["grasp", labels, "--object", "1", "--max-width", "120", "--plot", str(g)]
+        assert main([*argv, *extra]) == 0
+        assert g.stat().st_size > 0
+    capsys.readouterr()
+    with Image.open(out) as im:
+        assert im.size[0] > 600
 
 
 def test_train_exemplar_library_on_the_height_cost(tmp_path, capsys):
+    import shutil
+
+    data = tmp_path / "toys"  # four of each of three classes: the command, not the accuracy
+    data.mkdir()
+    for name in ("banana", "hammer", "mug"):
+        for k in range(1, 5):
+            shutil.copy(toys_path() / f"{name}-{k}.png", data)
     lib = tmp_path / "kern.npz"
-    argv = ["train", str(toys_path()), "-o", str(lib), "--exemplars"]
+    argv = ["train", str(data), "-o", str(lib), "--exemplars"]
     argv += ["--correspondence", "copap", "--cost", "height", "--json"]
     assert main(argv) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["params"]["exemplars"] is True
     assert info["params"]["correspondence_options"] == {"cost": "height"}
-    img = sorted(toys_path().glob("hammer-*.png"))[0]
+    assert info["n"] == 12
+    img = toys_path() / "hammer-1.png"
     assert main(["classify", str(lib), str(img), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["results"][0]["label"] == "hammer"
 

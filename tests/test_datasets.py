@@ -92,7 +92,7 @@ def test_unreadable_and_truncated_images(tmp_path):
     with pytest.raises(errors.InvalidImageError):
         read_image(p)
     with pytest.raises(errors.InvalidInputError, match="no labelled"):
-        load_shapes(tmp_path / ".." / tmp_path.name / "missing" if False else _empty(tmp_path))
+        load_shapes(_empty(tmp_path))
     with pytest.raises(FileNotFoundError):
         load_shapes(tmp_path / "nope")
 

@@ -50,7 +50,7 @@ def test_mpeg7_subset_accuracy(mpeg7_dir):
 
     classes = [
         "apple",
-        "bone" if False else "Bone",
+        "Bone",
         "bottle",
         "fork",
         "hammer",

@@ -55,8 +55,6 @@ def test_pairwise_distances_symmetric_invariant_and_separating(method, rng):
 def test_mpeg7_retrieval_subset(mpeg7_dir):
     from shapegrasp.datasets import load_shapes
 
-    contours, labels = load_shapes(
-        mpeg7_dir, classes=["apple", "bell", "bone" if False else "Bone", "fork", "hammer"]
-    )
+    contours, labels = load_shapes(mpeg7_dir, classes=["apple", "bell", "Bone", "fork", "hammer"])
     s = retrieval_scores(pairwise_distances(contours), labels)
     assert s["bullseye"] > 0.85 and s["nn1"] > 0.9

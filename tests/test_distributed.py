@@ -126,7 +126,7 @@ def test_library_fit_equals_local(client, toys):
     contours, labels = toys
     local = ShapeLibrary(n_modes=2, rng=3).fit(contours, labels)
     remote = ShapeLibrary(n_modes=2, rng=3).fit(contours, labels, client=client)
-    assert remote.classes_ == local.classes_
+    np.testing.assert_array_equal(remote.classes_, local.classes_)
     for c in local.classes_:
         for m_local, m_remote in zip(
             local.models_[c].modes_, remote.models_[c].modes_, strict=True

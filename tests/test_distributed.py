@@ -39,25 +39,13 @@ def _distributed():
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    distributed = _distributed()
-    with distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=":0",  # any free port: 8787 may be taken on a shared machine
-        env={"RAYON_NUM_THREADS": "1"},  # the documented set-up: 1 Dask thread, rayon sized
-    ) as cl:
-        yield cl
+def cluster(dask_cluster):
+    return dask_cluster  # one cluster for the session (conftest.py)
 
 
 @pytest.fixture(scope="module")
-def client(cluster):
-    distributed = _distributed()
-    # closed before the cluster (fixture teardown runs in reverse order)
-    with distributed.Client(cluster, set_as_default=False) as c:
-        yield c
+def client(dask_client):
+    return dask_client
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +126,7 @@ def test_library_fit_equals_local(client, toys):
     contours, labels = toys
     local = ShapeLibrary(n_modes=2, rng=3).fit(contours, labels)
     remote = ShapeLibrary(n_modes=2, rng=3).fit(contours, labels, client=client)
-    assert remote.classes_ == local.classes_
+    np.testing.assert_array_equal(remote.classes_, local.classes_)
     for c in local.classes_:
         for m_local, m_remote in zip(
             local.models_[c].modes_, remote.models_[c].modes_, strict=True

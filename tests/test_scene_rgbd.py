@@ -162,3 +162,28 @@ def test_cli_scene_on_the_bundled_rgbd_frame(lib, tmp_path, capsys):
     # --depth without --camera is one clear error
     assert main(argv[:4] + argv[6:]) == 2
     assert "--camera" in capsys.readouterr().err
+
+
+def test_gripper_in_metres_keeps_grasps_within_its_opening(lib, frame):
+    from shapegrasp.grasp import ParallelGripper
+
+    wide = analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera).to_dict()
+    narrow = ParallelGripper(finger_width=0.01, finger_depth=0.01, max_opening=0.075)
+    a = analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera, gripper=narrow)
+    d = a.to_dict()
+    openings = [g["opening"] for o in d["objects"] for g in o["grasps"] if g.get("opening")]
+    assert openings and max(openings) <= 0.075 + 0.005  # the metric opening fits the jaws
+    # without the gripper the box (10 x 6 cm) is also grasped across its long side
+    assert max(g["opening"] for o in wide["objects"] for g in o["grasps"]) > 0.08
+
+
+def test_cli_gripper_flags_go_together(tmp_path, capsys):
+    from shapegrasp.cli import main
+    from shapegrasp.demo import demo_scene_path
+
+    labels = str(demo_scene_path(labels=True))
+    argv = ["grasp", labels, "--object", "1", "--quiet", "--json"]
+    grip = ["--max-opening", "80", "--finger-width", "8", "--finger-depth", "5"]
+    assert main(argv + grip) == 0
+    assert main(argv + grip[:2]) == 2
+    assert "--finger-width" in capsys.readouterr().err

@@ -97,3 +97,20 @@ def _json_default(obj: Any) -> Any:
 def _progress(args: argparse.Namespace) -> bool:
     """Report long steps unless --quiet: a bar on a terminal, a line per step otherwise."""
     return not getattr(args, "quiet", False)
+
+
+def _gripper(args: argparse.Namespace) -> Any:
+    """The ParallelGripper of --max-opening/--finger-width/--finger-depth, or None."""
+    from ..grasp import ParallelGripper
+
+    given = [args.max_opening, args.finger_width, args.finger_depth]
+    if all(v is None for v in given):
+        return None
+    if any(v is None for v in given):
+        raise UsageError("the gripper needs --max-opening, --finger-width and --finger-depth")
+    return ParallelGripper(
+        finger_width=args.finger_width,
+        finger_depth=args.finger_depth,
+        max_opening=args.max_opening,
+        clearance=args.clearance,
+    )

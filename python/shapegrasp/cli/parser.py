@@ -84,6 +84,26 @@ def _cut_width_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _gripper_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group(
+        "parallel gripper (metres with --camera, pixels otherwise; all of them, or none)"
+    )
+    g.add_argument("--max-opening", type=float, help="largest opening of the jaws")
+    g.add_argument("--finger-width", type=float, help="width of each finger across the closing")
+    g.add_argument("--finger-depth", type=float, help="thickness of each finger along the closing")
+    g.add_argument(
+        "--clearance",
+        type=float,
+        default=0.0,
+        help="gap between each finger and its contact before closing (default 0)",
+    )
+    g.add_argument(
+        "--nominal",
+        action="store_true",
+        help="plan the nominal finger regions instead of the ones robust to boundary noise",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``shapegrasp`` command."""
     parser = _Parser(
@@ -214,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--top", type=_count, default=5, help="grasps to report (default 5)")
     p.add_argument("--plot", help="picture of the contour and the best grasp")
+    _gripper_options(p)
     _common_options(p)
 
     p = sub.add_parser(
@@ -264,5 +285,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
     p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
+    _gripper_options(p)
     _common_options(p)
     return parser

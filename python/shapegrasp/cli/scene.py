@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ._common import _emit, _load_library
+from ._common import _emit, _gripper, _load_library
 
 __all__ = ["cmd_complete", "cmd_grasp", "cmd_scene"]
 
@@ -121,6 +121,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
 
     observed = None
     completion = None
+    labels = None
     contour = _read_contour_file(args.file)
     if contour is None and args.object is not None:
         labels = _read_labels(args.file)
@@ -133,12 +134,18 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         if args.library:
             raise InvalidInputError("--library needs a label image and --object K")
         contour = contour_from_mask(read_mask(args.file))
+    gripper = _gripper(args)
     grasps = plan_grasps(
         contour,
         observed=observed,
         friction=args.friction,
         max_width=args.max_width,
         top=args.top,
+        robust=not args.nominal,
+        gripper=gripper,
+        # in a label image the other objects are obstacles (the object is id + 1 there)
+        obstacles=labels if gripper is not None and labels is not None else None,
+        exclude=[args.object + 1] if gripper is not None and labels is not None else None,
     )
     if args.plot:
         from ..plot import plot_grasp, save
@@ -201,6 +208,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
         "min_quality": args.min_quality,
         "friction": args.friction,
         "max_width": args.max_width,
+        "gripper": _gripper(args),
+        "robust_grasps": not args.nominal,
     }
     if args.labels:
         labels = _read_labels(args.labels)

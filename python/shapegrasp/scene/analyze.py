@@ -134,6 +134,8 @@ def analyze_scene(
     masks: Any = None,
     mask_scores: Any = None,
     table_frame: bool = True,
+    gripper: Any = None,
+    robust_grasps: bool = True,
 ) -> SceneAnalysis:
     """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
 
@@ -190,6 +192,16 @@ def analyze_scene(
         depth wins when `depth` is given, else the higher of `mask_scores`).
     mask_scores : (N,) array_like of float, optional
         Confidence of each mask.
+    gripper : ParallelGripper, optional
+        Finger width and depth, maximum opening and clearance
+        (:class:`~shapegrasp.grasp.ParallelGripper`): a grasp is kept only when both
+        fingers' swept areas, from the pre-grasp opening to contact, miss every other object
+        and the image border. In pixels; in metres when `camera` is given (scaled at each
+        object's depth).
+    robust_grasps : bool
+        Finger regions robust to the sampling and pixel noise of the boundary (normals from
+        the dense boundary, a margin angle, regions cut at corners; see
+        :func:`~shapegrasp.grasp.plan_grasps`), rather than the nominal regions.
     table_frame : bool
         With depth: classify each object by its top-down outline on the support plane
         (``contour_table``, which does not change with the camera's tilt), its hidden stretches
@@ -381,7 +393,16 @@ def analyze_scene(
                     boundary, seen = grasp_boundary(best, runs)
             except ShapeGraspError:
                 pass
-        grasps = plan_grasps(boundary, observed=seen, friction=friction, max_width=max_width)
+        grasps = plan_grasps(
+            boundary,
+            observed=seen,
+            friction=friction,
+            max_width=max_width,
+            robust=robust_grasps,
+            gripper=_gripper_for(gripper, g, labels, depth_m, cam),
+            obstacles=labels if gripper is not None else None,
+            exclude=list(g) if gripper is not None else None,
+        )
         objects.append(
             SceneObject(
                 id=k,
@@ -416,6 +437,16 @@ def analyze_scene(
         occlusions=occlusions.pairs,
         rgbd=rgbd,
     )
+
+
+def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> Any:
+    """The gripper in pixels for an object: as given, or scaled from metres at its depth."""
+    if gripper is None or depth is None or cam is None:
+        return gripper
+    z = depth[np.isin(labels, list(segs)) & np.isfinite(depth)]
+    if len(z) == 0:
+        return gripper
+    return gripper.scaled(float(np.sqrt(cam.fx * cam.fy)) / float(np.median(z)))
 
 
 def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:

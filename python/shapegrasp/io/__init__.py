@@ -7,35 +7,13 @@ functions a script calls.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from .._files import atomic_write
 from ..library import ShapeLibrary
-from ..library.modelfile import FORMAT, VERSION
+from ..library.modelfile import FORMAT, VERSION, save_library
 
 __all__ = ["save_library", "load_library", "FORMAT", "VERSION", "atomic_write"]
-
-
-def save_library(library: ShapeLibrary, path: Any, *, overwrite: bool = False) -> Path:
-    """Write a fitted library to `path` (``.npz``; see :mod:`shapegrasp.library.modelfile`).
-
-    Parameters
-    ----------
-    library : ShapeLibrary
-        A fitted library.
-    path : str or os.PathLike
-        Destination file.
-    overwrite : bool
-        Replace an existing file (otherwise FileExistsError).
-
-    Returns
-    -------
-    path : pathlib.Path
-    """
-    from ..library.modelfile import save_library as _save
-
-    return _save(library, path, overwrite=overwrite)
 
 
 def load_library(path: Any) -> ShapeLibrary:

@@ -385,7 +385,7 @@ def test_cli_retrieve_with_height_cost(shapes_dir, capsys, tmp_path):
     ],
 )
 def test_cli_retrieve_bad_height_options(shapes_dir, capsys, extra, match):
-    assert main(["retrieve", str(shapes_dir), "--points", "16", *extra]) == 2
+    assert main(["retrieve", str(shapes_dir), "--points", "16", "--quiet", *extra]) == 2
     err = capsys.readouterr().err
     assert match in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 

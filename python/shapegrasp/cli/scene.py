@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -183,11 +182,6 @@ def cmd_scene(args: argparse.Namespace) -> int:
     from ..io.frames import read_camera, read_depth, read_masks, read_scene_image
 
     picture, kind = read_scene_image(args.image, kind=args.input)
-    if args.input == "auto" and not args.quiet:
-        reading = "a label image" if kind == "labels" else "a picture"
-        print(
-            f"shapegrasp scene: read {args.image} as {reading} (--input to choose)", file=sys.stderr
-        )
     if kind == "image" and picture.ndim == 2 and np.issubdtype(picture.dtype, np.integer):
         # a grey photograph: segmented as one, not taken for integer labels
         picture = picture.astype(np.float64) / float(np.iinfo(picture.dtype).max)
@@ -233,8 +227,14 @@ def cmd_scene(args: argparse.Namespace) -> int:
     if args.plot:
         save(plot_scene_panels(result), args.plot)
     payload = result.to_dict()
+    # which reading of IMAGE was used (decided by its content unless --input says)
+    payload["input"] = "labels" if kind == "labels" and not args.labels else "image"
     plan = result.plan
+    reading = "a label image" if payload["input"] == "labels" else "a picture"
     lines = [
+        f"read {args.image} as {reading}" + (" (--input to choose)" if args.input == "auto" else "")
+    ]
+    lines += [
         f"object {o.id}: {o.label} (p={o.posterior:.2f}), {o.visible_fraction:.0%} visible"
         + (f", under {', '.join(map(str, o.occluded_by))}" if o.occluded_by else "")
         for o in result.objects

@@ -87,7 +87,10 @@ def plot_scene_panels(analysis: SceneAnalysis) -> Any:
         axes[0].imshow(_scene_label_colours(analysis), interpolation="nearest")
     axes[0].set_title("(a) image", fontsize=9)
     axes[1].imshow(_scene_label_colours(analysis), interpolation="nearest")
-    axes[1].set_title(f"(b) segmentation ({int(analysis.labels.max())} segments)", fontsize=9)
+    source = "from depth, " if analysis.rgbd is not None else ""
+    axes[1].set_title(
+        f"(b) segmentation ({source}{int(analysis.labels.max())} segments)", fontsize=9
+    )
     axes[2].imshow(np.full((h, w, 3), 1.0))
     table = _scene_colour_table(int(analysis.labels.max()) + 1)
     for value, c in contours_from_labels(analysis.labels).items():
@@ -105,8 +108,28 @@ def plot_scene_panels(analysis: SceneAnalysis) -> Any:
     _scene_plan(analysis, axes[3], title=False)
     axes[3].set_title("(d) completions and plan", fontsize=9)
     _scene_legend(axes[3])
-    fig.suptitle(_wrap(plan_text(analysis.plan, analysis.objects), 110), fontsize=9)
+    fig.suptitle(
+        _wrap(plan_text(analysis.plan, analysis.objects) + _metric_text(analysis), 110), fontsize=9
+    )
     return fig
+
+
+def _metric_text(analysis: SceneAnalysis) -> str:
+    """The planned grasp's opening in millimetres (RGB-D frames), or why there is none."""
+    if analysis.rgbd is None:
+        return ""
+    if analysis.rgbd.get("support_plane") is None:
+        return "; no support plane found in the depth image"
+    k = analysis.plan.get("object")
+    info = (analysis.rgbd.get("objects") or {}).get(k) if k is not None else None
+    metric = (info or {}).get("grasps") or []
+    chosen = analysis.plan.get("grasp")
+    ranked = analysis.objects[k].grasps if k is not None else []
+    i = next((j for j, g in enumerate(ranked) if g is chosen), 0)
+    if i >= len(metric) or metric[i] is None:
+        return ""
+    opening, height = 1000 * metric[i]["opening"], 1000 * metric[i]["approach_height"]
+    return f"; gripper opening {opening:.0f} mm, approach from {height:.0f} mm above the table"
 
 
 def _wrap(text: str, width: int) -> str:

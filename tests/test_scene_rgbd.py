@@ -187,3 +187,14 @@ def test_cli_gripper_flags_go_together(tmp_path, capsys):
     assert main(argv + grip) == 0
     assert main(argv + grip[:2]) == 2
     assert "--finger-width" in capsys.readouterr().err
+
+
+def test_the_picture_gives_the_metric_opening(lib, frame):
+    from shapegrasp.plot import plot_scene_panels
+
+    a = analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera)
+    fig = plot_scene_panels(a)
+    title = fig._suptitle.get_text()
+    assert a.plan["action"] == "grasp"
+    assert "gripper opening" in title and "mm" in title
+    assert "from depth" in fig.axes[1].get_title()

@@ -215,6 +215,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="processes (one run each)")
     ap.add_argument("--no-write", action="store_true", help="do not write results/")
     ap.add_argument(
+        "--robust",
+        action="store_true",
+        help="plan the finger regions robust to boundary noise (analyze_scene robust_grasps=True)",
+    )
+    ap.add_argument(
         "--report-only", action="store_true", help="rebuild retrieval.md from retrieval.json"
     )
     args = ap.parse_args(argv)
@@ -247,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         names = ["naive"]
     else:
         names = list(RUNS)
-    analyze_options: dict[str, Any] = {}
+    analyze_options: dict[str, Any] = {"robust_grasps": True} if args.robust else {}
     t0 = time.perf_counter()
     if args.jobs > 1 and len(names) > 1:
         with ProcessPoolExecutor(max_workers=args.jobs) as ex:

@@ -98,9 +98,11 @@ def _gripper_options(p: argparse.ArgumentParser) -> None:
         help="gap between each finger and its contact before closing (default 0)",
     )
     g.add_argument(
-        "--nominal",
-        action="store_true",
-        help="plan the nominal finger regions instead of the ones robust to boundary noise",
+        "--regions",
+        choices=("robust", "nominal"),
+        default=None,
+        help="finger regions robust to boundary noise, or the nominal ones (default: robust "
+        "for grasp, nominal for scene; docs/results.md measures both)",
     )
 
 

@@ -140,7 +140,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         friction=args.friction,
         max_width=args.max_width,
         top=args.top,
-        robust=not args.nominal,
+        robust=args.regions != "nominal",
         gripper=gripper,
         # in a label image the other objects are obstacles (the object is id + 1 there)
         obstacles=labels if gripper is not None and labels is not None else None,
@@ -203,7 +203,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
         "friction": args.friction,
         "max_width": args.max_width,
         "gripper": _gripper(args),
-        "robust_grasps": not args.nominal,
+        "robust_grasps": args.regions == "robust",
     }
     if args.labels:
         labels = _read_labels(args.labels)

@@ -135,7 +135,7 @@ def analyze_scene(
     mask_scores: Any = None,
     table_frame: bool = True,
     gripper: Any = None,
-    robust_grasps: bool = True,
+    robust_grasps: bool = False,
 ) -> SceneAnalysis:
     """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
 
@@ -201,7 +201,11 @@ def analyze_scene(
     robust_grasps : bool
         Finger regions robust to the sampling and pixel noise of the boundary (normals from
         the dense boundary, a margin angle, regions cut at corners; see
-        :func:`~shapegrasp.grasp.plan_grasps`), rather than the nominal regions.
+        :func:`~shapegrasp.grasp.plan_grasps`), rather than the nominal regions. Off by
+        default: in the robot simulation (``benchmarks/bench_retrieval.py --robust``, 50
+        piles) every executed grasp held on true labels (110/110 against 117/119) with fewer
+        grasps (2.20 against 2.38), but from rendered images 92 % of the targets were
+        retrieved against 94 % (one pile more lost).
     table_frame : bool
         With depth: classify each object by its top-down outline on the support plane
         (``contour_table``, which does not change with the camera's tilt), its hidden stretches

@@ -61,3 +61,30 @@ def test_the_cli_prints_a_warning_as_one_line(tmp_path, capsys):
         "shapegrasp train: warning: a one-class library ('mug') gives every shape that class "
         "with posterior 1: there is nothing to compare it with"
     ]
+
+
+def test_train_refuses_a_missing_output_folder_before_training(tmp_path, capsys):
+    for i in range(1, 5):
+        _disc(tmp_path, f"mug-{i}.png", 10 + i)
+        _disc(tmp_path, f"cup-{i}.png", 14 + i)
+    out = tmp_path / "no" / "such" / "lib.npz"
+    assert main(["train", str(tmp_path), "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "fit" not in err
+    assert not (tmp_path / "no").exists()
+    assert (
+        main(
+            [
+                "train",
+                str(tmp_path),
+                "-o",
+                str(tmp_path / "l.npz"),
+                "--plot",
+                str(tmp_path),
+                "--force",
+                "--quiet",
+            ]
+        )
+        == 2
+    )
+    assert "is a folder" in capsys.readouterr().err

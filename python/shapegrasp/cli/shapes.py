@@ -22,16 +22,25 @@ from ._common import (
 __all__ = ["cmd_train", "cmd_classify", "cmd_evaluate", "cmd_retrieve", "cmd_demo"]
 
 
+def _check_output(path: Path, force: bool, flag: str) -> None:
+    """Refuse an output before the work, not after it: a folder, a missing folder, a file."""
+    if path.is_dir():
+        raise UsageError(f"{flag} {path} is a folder; give a file name")
+    if not path.parent.is_dir():
+        raise UsageError(f"{flag} {path}: the folder {path.parent} does not exist")
+    if path.exists() and not force:
+        raise UsageError(f"{path} exists; pass --force to overwrite it")
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     """``shapegrasp train``: learn a library from a folder of silhouettes."""
     from ..datasets import load_shapes
     from ..library import ShapeLibrary
 
     out = Path(args.output)
-    if out.exists() and not args.force:
-        raise UsageError(f"{out} exists; pass --force to overwrite it")
-    if args.plot and Path(args.plot).exists() and not args.force:
-        raise UsageError(f"{args.plot} exists; pass --force to overwrite it")
+    _check_output(out, args.force, "-o")
+    if args.plot:
+        _check_output(Path(args.plot), args.force, "--plot")
     t0 = time.perf_counter()
     contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
     lib = ShapeLibrary(**_library_params(args)).fit(

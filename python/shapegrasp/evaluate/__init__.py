@@ -8,6 +8,7 @@ and the confusion matrix.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -17,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._executor import map_blocks, resolve
+from .._progress import progress_bar
 from .._validate import check_positive_int
 from ..errors import InvalidInputError
 from ..library import stratified_folds
@@ -292,8 +294,6 @@ def occlusion_benchmark(
         ``rank`` (of the true class among the completions, 1 = predicted; None if the
         prefilter dropped it), ``completion_error`` (None when nothing is hidden).
     """
-    from tqdm.auto import tqdm
-
     from ..contour import signed_area
     from ..library import ShapeLibrary
     from ..synthetic import make_scene
@@ -315,7 +315,10 @@ def occlusion_benchmark(
     observations: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     total = int(chosen.sum()) * len(fracs)
-    bar = tqdm(total=total, desc="occlusion", unit="obs", disable=not progress, leave=False)
+    steps = contextlib.ExitStack()
+    bar = steps.enter_context(
+        progress_bar(progress, total=total, desc="occlusion benchmark", unit="observation")
+    )
     for f_idx in range(folds):
         train = np.flatnonzero(fold_of != f_idx).tolist()
         test = np.flatnonzero((fold_of == f_idx) & chosen).tolist()
@@ -376,7 +379,7 @@ def occlusion_benchmark(
                     }
                 )
                 bar.update(1)
-    bar.close()
+    steps.close()
     out_rows = []
     for frac in fracs:
         r = rows[frac]

@@ -18,15 +18,20 @@ class UsageError(ShapeGraspError, ValueError):
     """A command-line usage error (exit status 2)."""
 
 
-def _count(text: str) -> int:
-    """An argparse type: a whole number >= 1."""
+def _whole(text: str, minimum: int, why: str) -> int:
+    """`text` as a whole number >= `minimum`, or an argparse error saying `why`."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{why}, got {value}")
     return value
+
+
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    return _whole(text, 1, "must be at least 1")
 
 
 def _plural(n: int, word: str) -> str:

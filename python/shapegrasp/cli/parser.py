@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ._common import _count, _version
+from ._common import _count, _version, _whole
 
 __all__ = ["build_parser"]
 
@@ -24,13 +24,7 @@ _OBJECT_HELP = "object id K, as `scene` reports it"
 
 def _object_id(text: str) -> int:
     """An argparse type: an object id, a whole number >= 0 (its pixels have value id + 1)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"object ids start at 0, got {value}")
-    return value
+    return _whole(text, 0, "object ids start at 0")
 
 
 def _common_options(p: argparse.ArgumentParser) -> None:

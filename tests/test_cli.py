@@ -131,7 +131,7 @@ def test_train_exemplar_library_on_the_height_cost(tmp_path, capsys):
     argv += ["--correspondence", "copap", "--cost", "height", "--json"]
     assert main(argv) == 0
     info = json.loads(capsys.readouterr().out)
-    assert info["params"]["exemplars"] is True
+    assert info["params"]["model"] == "exemplars"
     assert info["params"]["correspondence_options"] == {"cost": "height"}
     assert info["n"] == 12
     img = toys_path() / "hammer-1.png"

@@ -19,7 +19,7 @@ def toy_library():
     from shapegrasp.datasets import load_toys
 
     contours, labels = load_toys()
-    return ShapeLibrary(rng=0).fit(contours, labels), contours, labels
+    return ShapeLibrary(model="paper", rng=0).fit(contours, labels), contours, labels
 
 
 def _hide(contour, start, frac, n=240):
@@ -152,7 +152,7 @@ def test_temperature_is_calibrated_and_saved(toy_library, tmp_path):
     np.testing.assert_allclose(
         lib.predict_proba(contours[:20]), softmax(ll / lib.temperature_, axis=1), atol=1e-12
     )
-    raw = ShapeLibrary(temperature=1.0).fit(contours, labels)
+    raw = ShapeLibrary(model="paper", temperature=1.0).fit(contours, labels)
     np.testing.assert_allclose(raw.predict_proba(contours[:20]), softmax(ll, axis=1), atol=1e-12)
 
 

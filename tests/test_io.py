@@ -18,7 +18,7 @@ def library(rng):
         for _ in range(6):
             contours.append(s * (1 + 0.02 * rng.standard_normal(s.shape)))
             labels.append(name)
-    lib = ShapeLibrary(n_modes=1).fit(contours, labels)
+    lib = ShapeLibrary(model="paper").fit(contours, labels)
     lib.extra_ = {"note": "test"}
     return lib, contours
 

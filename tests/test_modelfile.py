@@ -21,7 +21,7 @@ MB = 2**20
 @pytest.fixture(scope="module")
 def members(tmp_path_factory):
     """The members (name -> .npy bytes) of a real two-class library file, and its n_points."""
-    lib = ShapeLibrary(n_modes=1).fit(
+    lib = ShapeLibrary(model="paper").fit(
         [star(), star() * 1.1, ellipse(), ellipse() * 0.9], list("aabb")
     )
     path = tmp_path_factory.mktemp("lib") / "lib.npz"

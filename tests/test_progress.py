@@ -29,8 +29,15 @@ def test_library_fit_reports_its_slow_steps(capsys):
         for _ in range(4):
             r = 1 + 0.3 * np.cos((3 + 2 * k) * t) + 0.01 * rng.standard_normal(60)
             shapes.append(np.column_stack([r * np.cos(t), r * np.sin(t)]) * 50)
-    ShapeLibrary(partial_temperature=1.0).fit(shapes, ["a"] * 4 + ["b"] * 4, progress=True)
+    labels = ["a"] * 4 + ["b"] * 4
+    ShapeLibrary(model="paper", partial_temperature=1.0).fit(shapes, labels, progress=True)
     err = capsys.readouterr().err
     assert "shapegrasp: fit 2 classes ..." in err
     assert "shapegrasp: calibrate posteriors 2 inner folds ..." in err
+    assert err.count("done in") == 2
+    # the default kernel library has no full temperature to fit: it chooses its bandwidth
+    ShapeLibrary(partial_temperature=1.0).fit(shapes, labels, progress=True)
+    err = capsys.readouterr().err
+    assert "calibrate posteriors" not in err
+    assert "shapegrasp: choose the kernel bandwidth 4 held-out shapes ..." in err
     assert err.count("done in") == 2

@@ -914,14 +914,19 @@ def _edit(path: Path, mutate) -> None:
             lambda h, a: h["classes"][0]["modes"][0].update(weight=2.0), id="weight-above-1"
         ),
         pytest.param(
-            lambda h, a: a.update(c0_m0_components=np.zeros((3, 7))), id="components-shape"
+            lambda h, a: a.update(c0_class_components=np.zeros((3, 7))), id="components-shape"
         ),
         pytest.param(
             lambda h, a: a.update(c0_m0_mean=np.zeros((32, 2), np.float32)), id="mean-float32"
         ),
         pytest.param(
-            lambda h, a: a.update(c0_m0_variances=np.array([np.inf, 1.0, 1.0])), id="var-inf"
+            lambda h, a: a.update(c0_class_variances=np.array([np.inf, 1.0, 1.0])), id="var-inf"
         ),
+        pytest.param(
+            lambda h, a: h["classes"][0].update(bandwidth=0.0), id="kernel-bandwidth-zero"
+        ),
+        pytest.param(lambda h, a: h["classes"][0].pop("bandwidth"), id="kernel-bandwidth-missing"),
+        pytest.param(lambda h, a: h.update(model="svm"), id="model-unknown"),
         pytest.param(
             lambda h, a: a.update(__header__=np.array([{"format": 1}], dtype=object)),
             id="header-pickled",

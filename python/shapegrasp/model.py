@@ -12,9 +12,12 @@ current mean's point order, the mean is re-estimated, until it stops moving.
 
 With ``n_modes > 1`` a class is a mixture of such Gaussians, each in the tangent space of
 its own mean (for classes with several distinct poses or mirror images). With
-``exemplars=True`` it is a kernel mixture instead: the class Gaussian's covariance centred on
-every training shape, so that an observation is explained by the training shapes nearest to
-it (what makes nearest-neighbour classifiers strong) while keeping a proper density.
+``density="exemplars"`` it is a kernel mixture instead: the class Gaussian's covariance
+centred on every training shape, so that an observation is explained by the training shapes
+nearest to it while keeping a proper density. With ``density="kernel"`` the likelihood of a
+complete contour is an isotropic kernel density of bandwidth h over the training shapes on a
+shape distance (:mod:`shapegrasp.kernel`): as sharp as the nearest neighbour under that
+distance; sampling and completion use the exemplar Gaussians of ``"exemplars"``.
 
 The multi-class :class:`~shapegrasp.library.ShapeLibrary` that classifies with these models
 is one layer up, in :mod:`shapegrasp.library`.
@@ -43,6 +46,13 @@ from ._validate import (
 from .contour import resample, signed_area
 from .correspond import align_many
 from .errors import InputTypeError, InvalidInputError, NotFittedError
+from .kernel import (
+    DEFAULT_NEIGHBOURS,
+    KERNEL_DISTANCES,
+    ExemplarSet,
+    exemplar_distances,
+    kernel_log_density,
+)
 from .procrustes import (
     from_tangent,
     preshape,
@@ -53,9 +63,11 @@ from .procrustes import (
     to_tangent,
 )
 
-__all__ = ["ShapeModel", "Mode", "CORRESPONDENCE_METHODS"]
+__all__ = ["ShapeModel", "Mode", "CORRESPONDENCE_METHODS", "DENSITIES"]
 
 CORRESPONDENCE_METHODS = ("shift", "copap")
+#: The class densities of :class:`ShapeModel` (``density=``).
+DENSITIES = ("gaussian", "exemplars", "kernel")
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
 
@@ -160,10 +172,27 @@ class ShapeModel:
     rng : int or numpy.random.Generator, optional
         Seed for the mixture's clustering.
     exemplars : bool
-        Make the density a kernel mixture: one Gaussian per training shape, centred on it
+        The same as ``density="exemplars"`` (kept for older code and model files).
+    density : {"gaussian", "exemplars", "kernel"}
+        ``"gaussian"``: the paper's tangent-space Gaussian (a mixture with `n_modes`).
+        ``"exemplars"``: a kernel mixture, one Gaussian per training shape, centred on it
         (aligned to the class mean), with the class Gaussian's principal directions,
-        variances and residual, weight 1/K. Needs ``n_modes=1``. Partial observations are
+        variances and residual, weight 1/K; needs ``n_modes=1``. Partial observations are
         completed with the few exemplars that fit them best (:func:`shapegrasp.complete`).
+        ``"kernel"``: complete contours are scored by an isotropic kernel density of
+        bandwidth `bandwidth` on the distance `kernel_distance` to the training shapes
+        (:mod:`shapegrasp.kernel`); sampling and completion use the exemplar Gaussians.
+    bandwidth : float or "auto"
+        Kernel bandwidth h of ``density="kernel"``, in the units of `kernel_distance`.
+        ``"auto"``: the median distance of a training shape to its nearest other one
+        (a :class:`~shapegrasp.library.ShapeLibrary` replaces it by one bandwidth for all
+        classes, chosen on held-out training shapes).
+    kernel_distance : {"height", "procrustes"}
+        Distance of ``density="kernel"``: the retrieval distance (COPAP on height
+        functions) or sin of the rigid Procrustes distance (an exact tangent Gaussian).
+    neighbours : int
+        Training shapes per class scored by ``density="kernel"``: the nearest by the rigid
+        distance (:data:`shapegrasp.kernel.DEFAULT_NEIGHBOURS`).
 
     Attributes
     ----------
@@ -181,6 +210,9 @@ class ShapeModel:
         Number of training contours.
     n_iter_ : int
         Correspondence/mean iterations used for the first mode.
+    bandwidth_ : float
+        The kernel bandwidth in use (``density="kernel"``). NaN for other densities, and
+        with ``bandwidth="auto"`` until first needed (a library sets it at fit time).
     """
 
     def __init__(
@@ -197,6 +229,10 @@ class ShapeModel:
         tol: float = 1e-4,
         rng: Any = None,
         exemplars: bool = False,
+        density: str = "gaussian",
+        bandwidth: float | str = "auto",
+        kernel_distance: str = "height",
+        neighbours: int = DEFAULT_NEIGHBOURS,
     ) -> None:
         self.n_points = check_positive_int(n_points, "n_points", minimum=8, maximum=MAX_POINTS)
         # q principal directions of the (2n - 4)-dimensional tangent space leave at least one
@@ -229,11 +265,29 @@ class ShapeModel:
         self.tol = check_real(tol, "tol", minimum=0)
         self.rng = check_rng(rng)
         self.exemplars = check_bool(exemplars, "exemplars")
-        if self.exemplars and self.n_modes != 1:
+        if not isinstance(density, str) or density not in DENSITIES:
+            raise InvalidInputError(f"density must be one of {DENSITIES}, got {density!r}")
+        if self.exemplars and density == "gaussian":
+            density = "exemplars"
+        elif self.exemplars and density != "exemplars":
+            raise InvalidInputError(f"exemplars=True contradicts density={density!r}")
+        self.density = density
+        if self.density != "gaussian" and self.n_modes != 1:
             raise InvalidInputError(
-                f"exemplars=True centres the one class Gaussian on each training shape; "
+                f"density={density!r} centres the one class Gaussian on each training shape; "
                 f"n_modes must be 1, got {self.n_modes}"
             )
+        if bandwidth != "auto":
+            bandwidth = check_real(bandwidth, "bandwidth", minimum=0, strict_min=True)
+        self.bandwidth = bandwidth
+        if not isinstance(kernel_distance, str) or kernel_distance not in KERNEL_DISTANCES:
+            raise InvalidInputError(
+                f"kernel_distance must be one of {KERNEL_DISTANCES}, got {kernel_distance!r}"
+            )
+        self.kernel_distance = kernel_distance
+        self.neighbours = check_positive_int(neighbours, "neighbours")
+        self.bandwidth_ = float("nan")
+        self._exemplar_set: ExemplarSet | None = None
         self.modes_: list[Mode] = []
         self.class_mode_: Mode | None = None
         self.size_ = float("nan")
@@ -315,10 +369,15 @@ class ShapeModel:
         if self.n_modes > 1 and len(contours) >= 2 * self.n_modes:
             modes = self._fit_mixture(pts, x, mean, res)
         self.class_mode_ = max(modes, key=lambda m: m.weight)
-        if self.exemplars:
+        if self.density != "gaussian":
             # z: the training pre-shapes in the mean's point order (mirrored where matched so)
             modes = [Mode(zk, comps, var, res, 1.0 / len(z)) for zk in z]
         self.modes_ = modes
+        self._exemplar_set = None
+        # "auto" is worked out when first needed: a library sets one for all classes first
+        self.bandwidth_ = float("nan")
+        if self.density == "kernel" and self.bandwidth != "auto":
+            self.bandwidth_ = float(self.bandwidth)
         cz = pts[..., 0] + 1j * pts[..., 1]
         cz = cz - cz.mean(axis=-1, keepdims=True)
         self.size_ = float(np.mean(np.sqrt(np.mean(np.abs(cz) ** 2, axis=-1))))
@@ -375,7 +434,42 @@ class ShapeModel:
         contours = as_sequence(contours, "contours")
         return self._score_resampled(self._resampled(contours, "contours"))
 
+    def exemplar_set(self) -> ExemplarSet:
+        """The training shapes of a kernel model as an :class:`~shapegrasp.kernel.ExemplarSet`."""
+        self._check_fitted()
+        if self._exemplar_set is None:
+            self._exemplar_set = ExemplarSet.from_classes([np.stack([m.mean for m in self.modes_])])
+        return self._exemplar_set
+
+    def _kernel_distances(
+        self, pts: NDArray[np.float64], exemplars: ExemplarSet, exclude: Any = None
+    ) -> NDArray[np.float64]:
+        return exemplar_distances(
+            pts,
+            exemplars,
+            distance=self.kernel_distance,
+            allow_reflection=self.allow_reflection,
+            neighbours=self.neighbours,
+            exclude=exclude,
+        )
+
+    def _own_bandwidth(self) -> float:
+        """Median distance of each training shape to its nearest other one (a plug-in h)."""
+        ex = self.exemplar_set()
+        k = len(ex.preshapes)
+        d = self._kernel_distances(to_points(ex.preshapes), ex, np.eye(k, dtype=bool))
+        nearest = d.min(axis=(1, 2))
+        nearest = nearest[np.isfinite(nearest) & (nearest > 0)]
+        return float(np.median(nearest)) if len(nearest) else 1.0
+
     def _score_resampled(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.density == "kernel":
+            if not np.isfinite(self.bandwidth_):
+                self.bandwidth_ = self._own_bandwidth()
+            d = self._kernel_distances(pts, self.exemplar_set())
+            return kernel_log_density(
+                d, self.exemplar_set().counts, self.bandwidth_, self.n_points
+            )[:, 0]
         # one alignment for all modes: COPAP computes the contours' descriptors once
         zs = self._align(pts, np.stack([mode.mean for mode in self.modes_]))
         per_mode = [

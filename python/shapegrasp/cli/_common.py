@@ -39,15 +39,27 @@ def _plural(n: int, word: str) -> str:
 
 
 def _library_params(args: argparse.Namespace) -> dict[str, Any]:
-    return {
+    """The ShapeLibrary parameters of the shape-model options (only those given)."""
+    named = [m for m in (args.model, "paper" if args.paper else None) if m is not None]
+    if args.exemplars:
+        named.append("exemplars")
+    if len(set(named)) > 1:
+        raise UsageError(f"choose one model: {' and '.join(sorted(set(named)))} were both given")
+    model = named[0] if named else "kernel"
+    if args.modes not in (None, 1) and model != "paper":
+        raise UsageError(f"--modes {args.modes} is a mixture of Gaussians: add --model paper")
+    params: dict[str, Any] = {
+        "model": model,
         "n_points": args.points,
         "n_components": args.components,
+    }
+    optional = {
         "n_modes": args.modes,
         "correspondence": args.correspondence,
         "allow_reflection": args.reflection,
-        "exemplars": args.exemplars,
-        **_correspondence_options(args),
     }
+    params |= {k: v for k, v in optional.items() if v is not None}
+    return params | _correspondence_options(args)
 
 
 def _correspondence_options(args: argparse.Namespace) -> dict[str, Any]:

@@ -35,7 +35,19 @@ def _common_options(p: argparse.ArgumentParser) -> None:
 
 
 def _library_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("shape model")
+    g = p.add_argument_group(
+        "shape model (--model names one; the other options change it, docs/results.md "
+        "measures each)"
+    )
+    g.add_argument(
+        "--model",
+        choices=("kernel", "exemplars", "paper"),
+        default=None,
+        help="kernel: a kernel density over the training shapes on the retrieval distance "
+        "(the default, the most accurate); exemplars: the class Gaussian on every training "
+        "shape; paper: the paper's one Gaussian per class",
+    )
+    g.add_argument("--paper", action="store_true", help="the same as --model paper")
     g.add_argument("--points", type=_count, default=100, help="points per contour (default 100)")
     g.add_argument(
         "--components",
@@ -43,11 +55,13 @@ def _library_options(p: argparse.ArgumentParser) -> None:
         default=3,
         help="principal components per class (default 3; at most 2 x points - 5)",
     )
-    g.add_argument("--modes", type=_count, default=1, help="Gaussians per class (default 1)")
+    g.add_argument(
+        "--modes", type=_count, default=None, help="Gaussians per class (--model paper; default 1)"
+    )
     g.add_argument(
         "--correspondence",
         choices=("shift", "copap"),
-        default="shift",
+        default=None,
         help="how contours are put into the mean's point order (default shift)",
     )
     g.add_argument(
@@ -57,12 +71,15 @@ def _library_options(p: argparse.ArgumentParser) -> None:
         help="local cost of --correspondence copap (default plsd)",
     )
     g.add_argument(
-        "--reflection", action="store_true", help="let shapes match as their mirror image"
+        "--reflection",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="let shapes match as their mirror image (default: yes, except --model paper)",
     )
     g.add_argument(
         "--exemplars",
         action="store_true",
-        help="centre the class Gaussian on every training shape (a kernel mixture)",
+        help="the same as --model exemplars (the class Gaussian on every training shape)",
     )
 
 

@@ -54,7 +54,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "classes": lib.classes_,
         "n": len(labels),
         "seconds": time.perf_counter() - t0,
-        "params": lib.params,
+        "params": {"model": lib.model, **lib.params},
     }
     _emit(
         args,

@@ -15,6 +15,7 @@ from __future__ import annotations
 import inspect
 import warnings
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,8 @@ from numpy.typing import NDArray
 from scipy.special import logsumexp
 
 from .._executor import map_blocks, resolve
+from .._native import core as _core
+from .._progress import progress_bar
 from .._validate import as_contour, as_sequence, check_positive_int, check_real
 from ..complete import (
     Completion,
@@ -33,11 +36,25 @@ from ..complete import (
 )
 from ..contour import resample
 from ..errors import InputTypeError, InvalidInputError, NotFittedError
+from ..kernel import ExemplarSet, kernel_log_density, select_bandwidth
 from ..model import ShapeModel
 from .calibrate import calibrate_temperature, stratified_folds
 from .modelfile import load_library, save_library
 
 __all__ = ["ShapeLibrary", "complete_with_library"]
+
+#: The named class models of ``ShapeLibrary(model=...)``: ShapeModel parameters that the
+#: name stands for (parameters given explicitly take precedence). docs/results.md measures
+#: each; "kernel", the default, is the most accurate whose MPEG-7 5-fold CV takes <= 3 min.
+MODELS: dict[str, dict[str, Any]] = {
+    "kernel": {"density": "kernel", "allow_reflection": True, "kernel_distance": "height"},
+    "exemplars": {"density": "exemplars", "allow_reflection": True},
+    "paper": {"density": "gaussian", "allow_reflection": False, "correspondence": "shift"},
+}
+DEFAULT_MODEL = "kernel"
+
+#: held-out training shapes per class scored to choose the kernel bandwidth
+_BANDWIDTH_QUERIES = 2
 
 #: keyword arguments that a library passes on to each class's ShapeModel
 _MODEL_PARAMS = tuple(
@@ -124,7 +141,17 @@ def complete_with_library(
     if prefilter is not None and prefilter < len(names):
         names = _prefilter(segs, library, names, prefilter)
     opts = _check_options(**options)
-    comps = [_complete_segments(segs, library.models_[c], *opts) for c in names]
+
+    def one(name: str) -> Completion:
+        return _complete_segments(segs, library.models_[name], *opts)
+
+    # the fits run in Rust with the GIL released: one thread per core (RAYON_NUM_THREADS)
+    workers = min(len(names), _core.num_threads())
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            comps = list(pool.map(one, names))
+    else:
+        comps = [one(c) for c in names]
     partial = any(not np.isnan(c.evidence) for c in comps)
     temp = library.partial_temperature_ if partial else library.temperature_
     ll = np.array([_score(c) for c in comps]) / temp
@@ -174,13 +201,24 @@ class ShapeLibrary:
 
     Parameters
     ----------
+    model : {"kernel", "exemplars", "paper"}
+        The class model, by name (:data:`MODELS`; the other parameters override it).
+        ``"kernel"`` (default): a kernel density over each class's training shapes on the
+        retrieval distance (COPAP on height functions), mirror images allowed, one
+        bandwidth for all classes chosen on held-out training shapes
+        (:mod:`shapegrasp.kernel`); as accurate as the nearest neighbour of that distance,
+        and it still samples and completes with its exemplar Gaussians. ``"exemplars"``:
+        the class Gaussian centred on every training shape, mirror images allowed.
+        ``"paper"``: the paper's single tangent-space Gaussian per class with the rigid
+        correspondence (§III-A).
     temperature : float or "auto"
         Posteriors are ``softmax(log p(m | C_i) / T)``. The tangent-space density counts its
         2n - 4 coordinates as independent evidence, but neighbouring contour points are
         strongly correlated, so raw posteriors are far too sharp (the paper's >5% detection
         rate then equals the accuracy). ``"auto"`` fits T on the training data only: an
         inner 2-fold split, T maximising the held-out log posterior of the true class
-        (with the rigid correspondence, for speed). 1.0 gives the raw posteriors.
+        (with the rigid correspondence, for speed). 1.0 gives the raw posteriors. A kernel
+        model's bandwidth is chosen by that criterion already: "auto" is then 1.
     partial_temperature : float or "auto"
         The same for partial observations (:meth:`complete`), whose classes are compared
         by the evidence of the visible boundary; ``"auto"`` fits it on occluded held-out
@@ -221,6 +259,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
     def __init__(
         self,
         *,
+        model: str = DEFAULT_MODEL,
         temperature: float | str = "auto",
         partial_temperature: float | str = "auto",
         tune: dict[str, Any] | None = None,
@@ -233,7 +272,17 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 f"it takes temperature, partial_temperature, tune and the ShapeModel "
                 f"parameters {', '.join(_MODEL_PARAMS)}"
             )
-        ShapeModel(**params)  # validate now, not at fit time
+        if not isinstance(model, str) or model not in MODELS:
+            raise InvalidInputError(f"model must be one of {tuple(MODELS)}, got {model!r}")
+        self.model = model
+        self._explicit = dict(params)
+        if params.get("exemplars") and "density" not in params:
+            params = {**params, "density": "exemplars"}
+        params = {**MODELS[model], **params}
+        try:
+            ShapeModel(**params)  # validate now, not at fit time
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"{exc} (model={model!r} means {MODELS[model]})") from None
         self._tune_arg = tune
         if temperature != "auto":
             check_real(temperature, "temperature", minimum=0, strict_min=True)
@@ -279,10 +328,11 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         params : dict
         """
         return {
+            "model": self.model,
             "temperature": self.temperature,
             "partial_temperature": self.partial_temperature,
             "tune": self._tune_arg,
-            **self.params,
+            **self._explicit,
         }
 
     def set_params(self, **params: Any) -> ShapeLibrary:
@@ -295,11 +345,16 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         self.temperature = fresh.temperature
         self.partial_temperature = fresh.partial_temperature
         self._tune_arg, self.tune = fresh._tune_arg, fresh.tune
-        self.params = fresh.params
+        self.model, self._explicit, self.params = fresh.model, fresh._explicit, fresh.params
         return self
 
     def __repr__(self) -> str:
-        defaults = {"temperature": "auto", "partial_temperature": "auto", "tune": None}
+        defaults = {
+            "model": DEFAULT_MODEL,
+            "temperature": "auto",
+            "partial_temperature": "auto",
+            "tune": None,
+        }
         shown = [
             f"{k}={v!r}"
             for k, v in self.get_params().items()
@@ -364,7 +419,9 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 UserWarning,
                 stacklevel=2,
             )
-        if self.temperature == "auto" or self.partial_temperature == "auto":
+        # a kernel library's full temperature is its bandwidth (below): no inner fits for it
+        full_auto = self.temperature == "auto" and not self._kernel()
+        if full_auto or self.partial_temperature == "auto":
             full_t, partial_t = calibrate_temperature(
                 ShapeLibrary,
                 contours,
@@ -377,10 +434,69 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 self.temperature_ = full_t
             if self.partial_temperature == "auto":
                 self.partial_temperature_ = 1.0 if partial_t is None else partial_t
+        if self._kernel():
+            if self.params.get("bandwidth", "auto") == "auto":
+                h, table = self._select_bandwidth(contours, groups, progress)
+                for model in self.models_.values():
+                    model.bandwidth_ = h
+                extra["bandwidth_selection"] = table
+            extra["bandwidth"] = float(next(iter(self.models_.values())).bandwidth_)
+            if self.temperature == "auto":
+                # the bandwidth was chosen by the held-out log posterior of the true class,
+                # the criterion of the temperature: a second scale would only undo it
+                self.temperature_ = 1.0
         extra["temperature"] = self.temperature_
         extra["partial_temperature"] = self.partial_temperature_
         self.extra_ = extra
         return self
+
+    def _kernel(self) -> bool:
+        """Whether the class models score complete contours by a kernel density."""
+        return bool(self.models_) and all(m.density == "kernel" for m in self.models_.values())
+
+    def _exemplars(self) -> ExemplarSet:
+        """All classes' training shapes, in :attr:`classes_` order (cached)."""
+        cached = getattr(self, "_exemplar_cache", None)
+        if cached is None or cached[0] is not self.models_:
+            ex = ExemplarSet.from_classes(
+                [self.models_[c].exemplar_set().preshapes for c in self._classes]
+            )
+            cached = (self.models_, ex)
+            self._exemplar_cache = cached
+        return cached[1]
+
+    def _select_bandwidth(
+        self, contours: Sequence[Any], groups: list[NDArray[np.intp]], progress: bool = False
+    ) -> tuple[float, list[dict[str, float]]]:
+        """One kernel bandwidth for all classes, by leave-one-out on held-out training shapes.
+
+        Up to ``_BANDWIDTH_QUERIES`` shapes of each class are scored against every class's
+        exemplars without themselves; the bandwidth maximising their mean log posterior of
+        the true class is kept (:func:`shapegrasp.kernel.select_bandwidth`).
+        """
+        gen = np.random.default_rng(0)
+        ex = self._exemplars()
+        starts = np.concatenate([[0], np.cumsum(ex.counts)])
+        picks, truth, own = [], [], []
+        for c, idx in enumerate(groups):
+            if len(idx) < 3:  # one left out must leave two to compare
+                continue
+            for pos in gen.choice(len(idx), size=min(_BANDWIDTH_QUERIES, len(idx)), replace=False):
+                picks.append(int(idx[pos]))
+                truth.append(c)
+                own.append(int(starts[c] + pos))
+        model = next(iter(self.models_.values()))
+        if not picks:
+            return float(model.bandwidth_), []
+        pts = np.stack([resample(as_contour(contours[i]), self.n_points) for i in picks])
+        exclude = np.zeros((len(picks), len(ex.owner)), dtype=bool)
+        exclude[np.arange(len(picks)), own] = True
+        with progress_bar(
+            progress, total=len(picks), desc="choose the kernel bandwidth", unit="held-out shape"
+        ) as bar:
+            d = model._kernel_distances(pts, ex, exclude)
+            bar.update(len(picks))
+        return select_bandwidth(d, np.asarray(truth), ex.counts)
 
     def _select(
         self, contours: Sequence[Any], labels: list[str]
@@ -435,6 +551,12 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         pts = np.empty((len(contours), self.n_points, 2))
         for i, c in enumerate(contours):
             pts[i] = resample(as_contour(c, name=f"contours[{i}]"), self.n_points)
+        if self._kernel():
+            # every class at once: one rigid prefilter and one native batch of pairs
+            ex = self._exemplars()
+            model = self.models_[self._classes[0]]
+            d = model._kernel_distances(pts, ex)
+            return kernel_log_density(d, ex.counts, model.bandwidth_, self.n_points)
         return np.stack([self.models_[c]._score_resampled(pts) for c in self.classes_], axis=1)
 
     def predict_proba(self, observations: Sequence[Any]) -> NDArray[np.float64]:

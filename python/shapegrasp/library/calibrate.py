@@ -81,7 +81,11 @@ def calibrate_temperature(
     counts = {c: labels.count(c) for c in set(labels)}
     if min(counts.values()) < 4 or len(counts) < 2:
         return 1.0, None
-    fast = dict(params, correspondence="shift", correspondence_options={})
+    fast: dict[str, Any] = dict(params, correspondence="shift", correspondence_options={})
+    if fast.get("density") == "kernel":
+        # a kernel library's completion uses its exemplar Gaussians (what is calibrated
+        # here), and its full temperature is its bandwidth: score with the exemplars
+        fast["density"] = "exemplars"
     folds = stratified_folds(labels, 2, rng=0)
     rows, truth = [], []
     partial_rows: list[NDArray[np.float64]] = []

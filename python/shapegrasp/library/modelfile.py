@@ -42,7 +42,10 @@ from ..model import Mode, ShapeModel
 __all__ = ["save_library", "load_library", "FORMAT", "VERSION", "MAX_ARRAY_BYTES"]
 
 FORMAT = "shapegrasp-library"
-VERSION = 1
+#: Version 2 (issue 22) names the library's ``model`` and stores each kernel class's
+#: ``bandwidth``; version 1 files are read as ``model="paper"`` with their parameters.
+VERSION = 2
+_READABLE_VERSIONS = (1, 2)
 
 #: What zipfile raises for damaged members besides BadZipFile: corrupt deflate data, and
 #: header flags (compression method, encryption) flipped to values it does not support.
@@ -103,6 +106,10 @@ def save_library(library: Any, path: Any, *, overwrite: bool = False) -> Path:
             "area": model.area_,
             "n_train": model.n_train_,
         }
+        if model.density == "kernel":
+            if not np.isfinite(model.bandwidth_):
+                model.bandwidth_ = model._own_bandwidth()
+            entry["bandwidth"] = float(model.bandwidth_)
         if not any(mode is main for mode in model.modes_):
             entry["class_mode"] = _put_mode(arrays, f"c{ci}_class", main, shared)
         entry["modes"] = [
@@ -112,6 +119,7 @@ def save_library(library: Any, path: Any, *, overwrite: bool = False) -> Path:
     header = {
         "format": FORMAT,
         "version": VERSION,
+        "model": library.model,
         "params": _jsonable(_explicit_options(library.params)),
         "classes": classes,
         "extra": _jsonable(getattr(library, "extra_", {})),
@@ -353,14 +361,16 @@ def load_library(path: Any, library_cls: Any) -> Any:
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             raise ModelFileError(f"{p}: not a {FORMAT} file")
         version = header.get("version")
-        if version != VERSION:
+        if isinstance(version, bool) or version not in _READABLE_VERSIONS:
             raise ModelFileError(
                 f"{p}: model file version {version!r} is not supported by this shapegrasp "
-                f"(reads version {VERSION}); re-train or upgrade"
+                f"(reads versions {', '.join(map(str, _READABLE_VERSIONS))}); re-train or upgrade"
             )
         try:
             params = _upgrade_params(dict(header["params"]))
-            lib = library_cls(**params)
+            # a version 1 file predates named models: its parameters are the paper's defaults
+            lib = library_cls(model=str(header.get("model", "paper")), **params)
+            params = lib.params
             n = lib.n_points
             models = {}
             for entry in header["classes"]:
@@ -380,6 +390,10 @@ def load_library(path: Any, library_cls: Any) -> Any:
                 model.size_ = float(entry["size"])
                 model.area_ = float(entry["area"])
                 model.n_train_ = int(entry["n_train"])
+                if model.density == "kernel":
+                    model.bandwidth_ = float(entry["bandwidth"])
+                    if not (np.isfinite(model.bandwidth_) and model.bandwidth_ > 0):
+                        raise ModelFileError(f"{p}: class {label!r} has an invalid bandwidth")
                 if not (np.isfinite(model.size_) and model.size_ > 0 and np.isfinite(model.area_)):
                     raise ModelFileError(f"{p}: class {label!r} has an invalid size or area")
                 if label in models:

@@ -1,0 +1,305 @@
+"""Exemplar kernel densities: a class likelihood as sharp as the nearest neighbour.
+
+Model layer (issue 22). The paper's class model is one Gaussian in the tangent space at the
+class mean (§III-A); its likelihood ranks shapes by their distance to that mean, scaled by the
+class's whole covariance, and loses to a plain nearest-neighbour rule on the same shapes. A
+kernel density over the class's training shapes (its *exemplars*),
+
+    p(x | C) = 1/N_C · Σ_i  (2π h²)^(-D/2) · exp(-d(x, x_i)² / (2 h²)),      D = 2n - 4,
+
+is explained by the exemplars nearest to x, and as the bandwidth h shrinks its maximum-
+likelihood class becomes the nearest neighbour's. One h is shared by all classes, so the
+normaliser cancels between them and a class of wide spread is not punished for it; the
+library chooses h on held-out training shapes (:func:`select_bandwidth`).
+
+Distances (``kernel_distance``):
+
+* ``"procrustes"`` -- d = sin ρ, ρ the rigid Procrustes distance at the best cyclic shift
+  (and mirror image). For a fixed correspondence ``sin ρ`` is the length of the tangent
+  vector at the exemplar (:func:`~shapegrasp.procrustes.to_tangent`), so each kernel is
+  exactly an isotropic Gaussian in the exemplar's tangent space and the mixture integrates
+  to one (a Monte Carlo check is in the tests).
+* ``"height"`` -- the retrieval distance of :func:`shapegrasp.correspond.pairwise_distances`:
+  COPAP on height functions, its objective per point plus 0.05 × the Procrustes distance of
+  the matched points. The correspondence is chosen per pair, as when the paper scores a
+  COPAP-aligned contour under its Gaussian, so the same formula is then a kernel score in
+  that distance's units rather than an exactly normalised density.
+
+Only the ``neighbours`` exemplars of each class nearest by the rigid distance (an FFT per
+pair) are scored with the distance; the others' terms are dropped. With a bandwidth of the
+order of the nearest distances they weigh exp(-Δ²/2h²) less, which is negligible for all
+but near ties.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import logsumexp
+
+from ._validate import check_positive_int
+from .correspond import (
+    DEFAULT_PROCRUSTES_WEIGHT,
+    RETRIEVAL_HEIGHT_OPTIONS,
+    CorrespondenceBatch,
+    height_descriptors,
+    mirror,
+    run_pair_chunks,
+)
+from .correspond.costs import _default_skip
+from .correspond.retrieval import _matched_distances
+from .procrustes import preshape, tangent_dimension, to_points
+
+__all__ = [
+    "KERNEL_DISTANCES",
+    "DEFAULT_NEIGHBOURS",
+    "ExemplarSet",
+    "exemplar_distances",
+    "kernel_log_density",
+    "select_bandwidth",
+]
+
+KERNEL_DISTANCES = ("procrustes", "height")
+#: Exemplars of each class scored with the kernel distance (the nearest by the rigid
+#: distance). MPEG-7 5-fold (16 training shapes a class), kernel on the height distance:
+#: 1 → 97.3 %, 3 → 98.1 %, 5 → 98.4 %, all 16 → 98.4 % (``benchmarks/results/mpeg7``).
+DEFAULT_NEIGHBOURS = 5
+_LOG_2PI = float(np.log(2.0 * np.pi))
+#: observations per block of the rigid prefilter (bounds its (block, E, n) FFT array)
+_BLOCK = 16
+
+
+@dataclass
+class ExemplarSet:
+    """The exemplars of one or more classes, with what scoring needs of them cached.
+
+    Attributes
+    ----------
+    preshapes : (E, n) ndarray of complex128
+        Exemplar pre-shapes (unit size, centred).
+    owner : (E,) ndarray of intp
+        Class index (0..K-1) of each exemplar.
+    counts : (K,) ndarray of intp
+        Exemplars per class.
+    """
+
+    preshapes: NDArray[np.complex128]
+    owner: NDArray[np.intp]
+    counts: NDArray[np.intp]
+    _heights: dict[int, NDArray[np.float64]] = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def from_classes(cls, groups: list[NDArray[np.complex128]]) -> ExemplarSet:
+        """Stack the exemplar pre-shapes of K classes ((N_c, n) arrays, in class order)."""
+        owner = np.concatenate([np.full(len(g), c, dtype=np.intp) for c, g in enumerate(groups)])
+        counts = np.array([len(g) for g in groups], dtype=np.intp)
+        return cls(np.concatenate(groups), owner, counts)
+
+    @property
+    def points(self) -> NDArray[np.float64]:
+        """Exemplars as (E, n, 2) contours of unit centroid size times sqrt(n)."""
+        return to_points(self.preshapes * np.sqrt(self.preshapes.shape[-1]))
+
+    def heights(self, which: NDArray[np.intp]) -> dict[int, NDArray[np.float64]]:
+        """Height descriptors of exemplars `which` (each computed once, when first needed)."""
+        missing = [int(i) for i in np.unique(which) if int(i) not in self._heights]
+        if missing:
+            pts = to_points(self.preshapes[missing] * np.sqrt(self.preshapes.shape[-1]))
+            for i, p in zip(missing, pts, strict=True):
+                self._heights[i] = height_descriptors(p, RETRIEVAL_HEIGHT_OPTIONS)
+        return self._heights
+
+
+def _rigid_similarity(
+    z: NDArray[np.complex128], ex: NDArray[np.complex128], reflection: bool
+) -> NDArray[np.float64]:
+    """Cos ρ of every observation (k, n) against every exemplar (E, n): (k, E)."""
+    fex = np.conj(np.fft.fft(ex, axis=-1))[None]
+    out = np.empty((len(z), len(ex)))
+    for lo in range(0, len(z), _BLOCK):
+        block = z[lo : lo + _BLOCK]
+        variants = [block] + ([np.conj(block[:, ::-1])] if reflection else [])
+        best = np.zeros((len(block), len(ex)))
+        for v in variants:
+            c = np.fft.ifft(fex * np.fft.fft(v, axis=-1)[:, None, :], axis=-1)
+            best = np.maximum(best, np.abs(c).max(axis=-1))
+        out[lo : lo + _BLOCK] = best
+    return np.clip(out, 0.0, 1.0)
+
+
+def exemplar_distances(
+    points: NDArray[np.float64],
+    exemplars: ExemplarSet,
+    *,
+    distance: str = "height",
+    allow_reflection: bool = True,
+    neighbours: int = DEFAULT_NEIGHBOURS,
+    exclude: NDArray[np.bool_] | None = None,
+) -> NDArray[np.float64]:
+    """Kernel distances of observations to the nearest exemplars of every class.
+
+    Parameters
+    ----------
+    points : (k, n, 2) ndarray of float64
+        Observations resampled to the exemplars' n points.
+    exemplars : ExemplarSet
+    distance : {"procrustes", "height"}
+        See the module docstring.
+    allow_reflection : bool
+        Also match each observation's mirror image (the smaller distance counts).
+    neighbours : int
+        Exemplars per class scored (the nearest by the rigid distance).
+    exclude : (k, E) ndarray of bool, optional
+        Pairs never scored (e.g. an observation that is itself an exemplar).
+
+    Returns
+    -------
+    distances : (k, K, m) ndarray of float64
+        ``m = min(neighbours, max N_c)``; +inf pads classes with fewer exemplars (and
+        excluded ones).
+    """
+    neighbours = check_positive_int(neighbours, "neighbours")
+    z = preshape(points)
+    sim = _rigid_similarity(z, exemplars.preshapes, allow_reflection)
+    if exclude is not None:
+        sim = np.where(exclude, -np.inf, sim)
+    k, n_classes = len(points), len(exemplars.counts)
+    m = int(min(neighbours, exemplars.counts.max()))
+    chosen = np.full((k, n_classes, m), -1, dtype=np.intp)
+    starts = np.concatenate([[0], np.cumsum(exemplars.counts)])
+    for c in range(n_classes):
+        lo, hi = starts[c], starts[c + 1]
+        mc = min(m, hi - lo)
+        part = sim[:, lo:hi]
+        idx = np.argsort(-part, axis=1, kind="stable")[:, :mc]
+        ok = np.take_along_axis(part, idx, axis=1) > -np.inf
+        chosen[:, c, :mc] = np.where(ok, lo + idx, -1)
+    out = np.full((k, n_classes, m), np.inf)
+    valid = chosen >= 0
+    obs_idx = np.broadcast_to(np.arange(k)[:, None, None], chosen.shape)[valid]
+    ex_idx = chosen[valid]
+    if distance == "procrustes":
+        cos = sim[obs_idx, ex_idx]
+        out[valid] = np.sqrt(np.maximum(1.0 - cos**2, 0.0))  # sin ρ: the tangent length
+    elif distance == "height":
+        out[valid] = _height_distance(points, exemplars, obs_idx, ex_idx, allow_reflection)
+    else:
+        raise ValueError(f"distance must be one of {KERNEL_DISTANCES}, got {distance!r}")
+    return out
+
+
+def _height_distance(
+    points: NDArray[np.float64],
+    exemplars: ExemplarSet,
+    obs_idx: NDArray[np.intp],
+    ex_idx: NDArray[np.intp],
+    allow_reflection: bool,
+) -> NDArray[np.float64]:
+    """The retrieval distance of each (observation, exemplar) pair (COPAP, height cost)."""
+    if len(ex_idx) == 0:
+        return np.zeros(0)
+    opt = RETRIEVAL_HEIGHT_OPTIONS
+    lam = _default_skip(opt, None)
+    n = points.shape[1]
+    big_e, k = len(exemplars.preshapes), len(points)
+    known = exemplars.heights(ex_idx)
+    # exemplars no pair uses are never passed to the native call: any array holds the slot
+    filler = next(iter(known.values()))
+    ex_h = [known.get(e, filler) for e in range(big_e)]
+    obs_h = [height_descriptors(p, opt) for p in points]
+    # pair (exemplar e, observation j) = indices (e, E + j); the native batch mirrors the
+    # second contour of a pair, found at index + count. The exemplars' own mirror slots are
+    # never used: they repeat the exemplars (no copy) to keep the indexing.
+    heights = ex_h + obs_h
+    if allow_reflection:
+        heights = heights + ex_h + [height_descriptors(mirror(p), opt) for p in points]
+    desc = {
+        "heights": heights,
+        "re": [],
+        "im": [],
+        "count": big_e + k,
+        "reflection": allow_reflection,
+    }
+    pairs = np.column_stack([ex_idx, big_e + obs_idx]).astype(np.int64)
+    assign, cost, refl = run_pair_chunks(desc, pairs, opt, lam, 4096)
+    batch = CorrespondenceBatch(pairs.astype(np.intp), assign, cost, refl)
+    every = np.concatenate([exemplars.points, points])
+    d = cost / n
+    if DEFAULT_PROCRUSTES_WEIGHT > 0:
+        d = d + DEFAULT_PROCRUSTES_WEIGHT * _matched_distances(every, batch, lam, 4096)
+    return np.asarray(d, dtype=np.float64)
+
+
+def kernel_log_density(
+    distances: NDArray[np.float64], counts: NDArray[np.intp], bandwidth: float, n_points: int
+) -> NDArray[np.float64]:
+    """Log kernel density of each observation under each class: (k, K).
+
+    Parameters
+    ----------
+    distances : (k, K, m) ndarray of float64
+        From :func:`exemplar_distances` (+inf terms drop out).
+    counts : (K,) ndarray of int
+        Exemplars of each class (N_c of the 1/N_c weight).
+    bandwidth : float
+        h, in the distance's units.
+    n_points : int
+        Points per contour (the dimension D = 2n - 4 of the normaliser).
+    """
+    d = tangent_dimension(n_points)
+    h2 = float(bandwidth) ** 2
+    with np.errstate(invalid="ignore"):
+        terms = -(distances**2) / (2.0 * h2)
+    ll = logsumexp(terms, axis=-1) - np.log(np.asarray(counts, dtype=np.float64))[None]
+    return np.asarray(ll - 0.5 * d * (_LOG_2PI + np.log(h2)), dtype=np.float64)
+
+
+#: Bandwidths tried by :func:`select_bandwidth`, as multiples of the median distance of a
+#: held-out shape to the nearest exemplar of its own class.
+BANDWIDTH_GRID = tuple(float(x) for x in np.geomspace(0.05, 5.0, 25))
+
+
+def select_bandwidth(
+    distances: NDArray[np.float64], truth: NDArray[np.intp], counts: NDArray[np.intp]
+) -> tuple[float, list[dict[str, float]]]:
+    """The bandwidth that maximises the mean held-out log posterior of the true class.
+
+    Parameters
+    ----------
+    distances : (q, K, m) ndarray of float64
+        Held-out training shapes against the exemplars (themselves excluded).
+    truth : (q,) ndarray of int
+        Class index of each held-out shape.
+    counts : (K,) ndarray of int
+        Exemplars of each class (the held-out shape's own class one fewer is not worth the
+        bias here: every class loses one the same way in leave-one-out).
+
+    Returns
+    -------
+    bandwidth : float
+    table : list of dict
+        ``{"bandwidth", "log_posterior", "accuracy"}`` for every candidate.
+    """
+    own = distances[np.arange(len(truth)), truth].min(axis=-1)
+    scale = float(np.median(own[np.isfinite(own)])) if np.isfinite(own).any() else 1.0
+    scale = scale if scale > 0 else 1.0
+    table = []
+    for f in BANDWIDTH_GRID:
+        h = f * scale
+        ll = kernel_log_density(distances, counts, h, 4)  # the normaliser cancels here
+        post = ll[np.arange(len(truth)), truth] - logsumexp(ll, axis=1)
+        acc = float(np.mean(np.argmax(ll, axis=1) == truth))
+        table.append({"bandwidth": h, "log_posterior": float(np.mean(post)), "accuracy": acc})
+    best = max(range(len(table)), key=lambda i: (table[i]["log_posterior"], -i))
+    return table[best]["bandwidth"], table
+
+
+def options_record() -> dict[str, Any]:
+    """The height options of the kernel distance, for a model file's header."""
+    return {
+        "height": asdict(RETRIEVAL_HEIGHT_OPTIONS),
+        "procrustes_weight": DEFAULT_PROCRUSTES_WEIGHT,
+    }

@@ -1,0 +1,154 @@
+"""The exemplar kernel density (issue 22): known answers, a Monte Carlo integral, invariances."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import ellipse, similarity, star
+from shapegrasp import ShapeLibrary, ShapeModel, errors
+from shapegrasp._validate import as_contour
+from shapegrasp.contour import resample
+from shapegrasp.correspond import pairwise_distances
+from shapegrasp.kernel import (
+    ExemplarSet,
+    exemplar_distances,
+    kernel_log_density,
+    select_bandwidth,
+)
+from shapegrasp.procrustes import from_tangent, preshape, tangent_dimension, to_points
+
+
+def _tangent_basis(mu: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (2n - 4, 2n) of the tangent space at pre-shape mu."""
+    n = len(mu)
+    fixed = [
+        np.concatenate([np.ones(n), np.zeros(n)]),  # translation x
+        np.concatenate([np.zeros(n), np.ones(n)]),  # translation y
+        np.concatenate([mu.real, mu.imag]),  # scale
+        np.concatenate([-mu.imag, mu.real]),  # rotation
+    ]
+    q, _ = np.linalg.qr(np.column_stack(fixed), mode="complete")
+    return q[:, 4:].T
+
+
+def test_the_rigid_kernel_density_integrates_to_its_weight():
+    # two far-apart exemplars, bandwidth small: the kernel at one of them is a Gaussian in
+    # its tangent space and carries weight 1/2; importance sampling from a wider Gaussian
+    n, h = 8, 0.02
+    a, b = ellipse(n, 40, 10), star(n, arms=3, depth=0.5)
+    model = ShapeModel(n_points=n, density="kernel", kernel_distance="procrustes", bandwidth=h).fit(
+        [a, b]
+    )
+    mu = model.modes_[0].mean
+    basis = _tangent_basis(mu)
+    d = tangent_dimension(n)
+    assert basis.shape == (d, 2 * n)
+    rng = np.random.default_rng(0)
+    s = 1.25 * h
+    coef = rng.standard_normal((20000, d)) * s
+    z = from_tangent(coef @ basis, mu)
+    log_q = -0.5 * np.sum(coef**2, axis=1) / s**2 - 0.5 * d * np.log(2 * np.pi * s**2)
+    log_p = model._score_resampled(to_points(z))
+    integral = float(np.mean(np.exp(log_p - log_q)))
+    assert integral == pytest.approx(0.5, rel=0.03)
+
+
+def test_kernel_distances_are_the_retrieval_distances(toys):
+    contours, _ = toys
+    raw = [as_contour(c) for c in contours[:7]]
+    pts = np.stack([resample(c, 100) for c in raw])
+    ex = ExemplarSet.from_classes([preshape(pts[1:4]), preshape(pts[4:])])
+    d = exemplar_distances(pts[:1], ex, distance="height", neighbours=10)
+    truth = pairwise_distances(raw, method="copap", cost="height")[0]
+    np.testing.assert_allclose(np.sort(d[0, 0]), np.sort(truth[1:4]), rtol=1e-9)
+    np.testing.assert_allclose(np.sort(d[0, 1]), np.sort(truth[4:]), rtol=1e-9)
+    # the rigid kernel distance is sin of the rigid Procrustes distance
+    rigid = exemplar_distances(pts[:1], ex, distance="procrustes", neighbours=10)
+    truth = pairwise_distances(raw, method="shift", allow_reflection=True)[0]
+    np.testing.assert_allclose(np.sort(rigid[0, 0]), np.sort(np.sin(truth[1:4])), atol=1e-9)
+
+
+def test_a_small_bandwidth_is_the_nearest_neighbour_rule(toys):
+    contours, labels = toys
+    train = list(range(0, len(labels), 2))
+    test = list(range(1, len(labels), 2))
+    lib = ShapeLibrary(bandwidth=1e-4, neighbours=100).fit(
+        [contours[i] for i in train], [labels[i] for i in train]
+    )
+    pred = lib.predict([contours[i] for i in test])
+    d = pairwise_distances(contours, method="copap", cost="height")
+    nearest = [labels[train[int(np.argmin(d[i, train]))]] for i in test]
+    assert list(pred) == nearest
+
+
+def test_samples_of_a_class_are_classified_as_it(toys_library):
+    for c in toys_library.classes_:
+        samples = toys_library.models_[c].sample(5, rng=1)
+        assert list(toys_library.predict(list(samples))) == [c] * 5
+
+
+def test_classification_is_invariant_to_similarity_and_start_point(toys, toys_library):
+    contours, labels = toys
+    held = [as_contour(contours[i]) for i in range(2, len(labels), 12)]
+    ll = toys_library.log_likelihoods(held)
+    moved = [similarity(np.roll(c, 17, axis=0), 2.5, 0.8, (300.0, -40.0)) for c in held]
+    ll_moved = toys_library.log_likelihoods(moved)
+    assert list(toys_library.predict(held)) == list(toys_library.predict(moved))
+    # the resampling starts elsewhere on the contour: the scores move only a little
+    assert np.all(np.argmax(ll, 1) == np.argmax(ll_moved, 1))
+    # a mirror image is allowed: it gets its shape's class
+    mirrored = [c * np.array([-1.0, 1.0]) for c in held]
+    assert list(toys_library.predict(mirrored)) == list(toys_library.predict(held))
+
+
+def test_the_library_shares_one_bandwidth_chosen_on_held_out_shapes(toys_library):
+    bandwidths = {m.bandwidth_ for m in toys_library.models_.values()}
+    assert len(bandwidths) == 1
+    (h,) = bandwidths
+    table = toys_library.extra_["bandwidth_selection"]
+    best = max(table, key=lambda r: r["log_posterior"])
+    assert best["bandwidth"] == h == toys_library.extra_["bandwidth"]
+    assert toys_library.temperature_ == 1.0
+
+
+def test_select_bandwidth_finds_the_calibrated_width():
+    # one exemplar a class; 8 of 10 queries lie at 1 from their class and 2 from the other,
+    # 2 the other way round. The mean log posterior p log s(t) + (1 - p) log s(-t), with
+    # t = (2² - 1²) / (2 h²), is largest where s(t) = p = 0.8: h = sqrt(3 / (2 log 4))
+    counts = np.array([1, 1])
+    right = [[[1.0], [2.0]]] * 8
+    wrong = [[[2.0], [1.0]]] * 2
+    d = np.array(right + wrong)
+    truth = np.zeros(10, dtype=np.intp)
+    h, table = select_bandwidth(d, truth, counts)
+    optimum = np.sqrt(3.0 / (2.0 * np.log(4.0)))
+    step = np.log(table[1]["bandwidth"] / table[0]["bandwidth"])
+    assert abs(np.log(h / optimum)) <= step
+    ll = kernel_log_density(d, counts, h, 10)
+    assert np.mean(np.argmax(ll, axis=1) == truth) == 0.8
+
+
+def test_kernel_library_round_trips_through_a_file(toys, toys_library, tmp_path):
+    contours, _ = toys
+    path = tmp_path / "kernel.npz"
+    toys_library.save(path)
+    back = ShapeLibrary.load(path)
+    assert back.model == "kernel"
+    some = contours[::9]
+    np.testing.assert_allclose(back.log_likelihoods(some), toys_library.log_likelihoods(some))
+
+
+def test_named_models_and_their_errors():
+    assert ShapeLibrary().params["density"] == "kernel"
+    assert ShapeLibrary(model="paper").params["density"] == "gaussian"
+    assert ShapeLibrary(model="paper", allow_reflection=True).params["allow_reflection"]
+    with pytest.raises(errors.InvalidInputError, match="model must be one of"):
+        ShapeLibrary(model="svm")
+    with pytest.raises(errors.InvalidInputError, match="n_modes"):
+        ShapeLibrary(n_modes=2)  # a mixture is the paper's Gaussian: model="paper"
+    with pytest.raises(errors.InvalidInputError, match="bandwidth"):
+        ShapeLibrary(bandwidth=0.0)
+    lib = ShapeLibrary(model="paper")
+    lib.set_params(model="kernel")
+    assert lib.params["density"] == "kernel"  # the old name's parameters do not stick

@@ -199,7 +199,7 @@ def test_local_path_never_imports_dask():
         "correspond_many(c[:4], allow_reflection=True)\n"
         "pairwise_distances(c[:5])\n"
         "cross_validate(c, l, folds=2)\n"
-        "ShapeLibrary().fit(c, l)\n"
+        "ShapeLibrary(partial_temperature=1.0).fit(c, l)\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed'))\n"
         "assert not bad, bad\n"
     )

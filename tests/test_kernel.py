@@ -107,26 +107,32 @@ def test_the_library_shares_one_bandwidth_chosen_on_held_out_shapes(toys_library
     assert len(bandwidths) == 1
     (h,) = bandwidths
     table = toys_library.extra_["bandwidth_selection"]
-    best = max(table, key=lambda r: r["log_posterior"])
+    # the most accurate on the held-out shapes, the narrowest of ties
+    top = max(r["accuracy"] for r in table)
+    best = min((r for r in table if r["accuracy"] == top), key=lambda r: r["bandwidth"])
     assert best["bandwidth"] == h == toys_library.extra_["bandwidth"]
-    assert toys_library.temperature_ == 1.0
+    assert toys_library.temperature_ > 0
 
 
 def test_select_bandwidth_finds_the_calibrated_width():
     # one exemplar a class; 8 of 10 queries lie at 1 from their class and 2 from the other,
-    # 2 the other way round. The mean log posterior p log s(t) + (1 - p) log s(-t), with
-    # t = (2² - 1²) / (2 h²), is largest where s(t) = p = 0.8: h = sqrt(3 / (2 log 4))
+    # 2 the other way round. Every bandwidth ranks them the same (80 %): the narrowest is
+    # kept, and the temperature makes the effective width h·sqrt(T) the calibrated one:
+    # p log s(t) + (1 - p) log s(-t), t = (2² - 1²) / (2 h² T), is largest where s(t) = 0.8
     counts = np.array([1, 1])
-    right = [[[1.0], [2.0]]] * 8
-    wrong = [[[2.0], [1.0]]] * 2
-    d = np.array(right + wrong)
+    d = np.array([[[1.0], [2.0]]] * 8 + [[[2.0], [1.0]]] * 2)
     truth = np.zeros(10, dtype=np.intp)
-    h, table = select_bandwidth(d, truth, counts)
-    optimum = np.sqrt(3.0 / (2.0 * np.log(4.0)))
-    step = np.log(table[1]["bandwidth"] / table[0]["bandwidth"])
-    assert abs(np.log(h / optimum)) <= step
+    h, t, table = select_bandwidth(d, truth, counts)
+    assert h == min(r["bandwidth"] for r in table)
+    assert h * np.sqrt(t) == pytest.approx(np.sqrt(3.0 / (2.0 * np.log(4.0))), rel=1e-3)
+    # a bandwidth that ranks better wins over a narrower one: a query at 1.0 and 1.05 from
+    # its class's two exemplars, 0.95 and 3.0 from the other's, is right only when wide
+    counts = np.array([2, 2])
+    d = np.array([[[1.0, 1.05], [0.95, 3.0]]])
+    h, _, table = select_bandwidth(d, np.zeros(1, dtype=np.intp), counts)
+    assert table[0]["accuracy"] == 0.0 and max(r["accuracy"] for r in table) == 1.0
     ll = kernel_log_density(d, counts, h, 10)
-    assert np.mean(np.argmax(ll, axis=1) == truth) == 0.8
+    assert np.argmax(ll[0]) == 0
 
 
 def test_kernel_library_round_trips_through_a_file(toys, toys_library, tmp_path):

@@ -405,12 +405,9 @@ def test_bad_arguments():
 
 
 @pytest.fixture(scope="module")
-def toy_library():
-    from shapegrasp.datasets import load_toys
-    from shapegrasp.library import ShapeLibrary
-
-    contours, labels = load_toys()
-    return ShapeLibrary().fit(contours, labels)
+def toy_library(toys_library):
+    """The session's toys library (the default model; fitted once for every test file)."""
+    return toys_library
 
 
 @pytest.mark.slow

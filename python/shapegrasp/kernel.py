@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from scipy.special import logsumexp
 
 from ._validate import check_positive_int
+from .contour import resample
 from .correspond import (
     DEFAULT_PROCRUSTES_WEIGHT,
     RETRIEVAL_HEIGHT_OPTIONS,
@@ -63,10 +64,11 @@ __all__ = [
 ]
 
 KERNEL_DISTANCES = ("procrustes", "height")
-#: Exemplars of each class scored with the kernel distance (the nearest by the rigid
-#: distance). MPEG-7 5-fold (16 training shapes a class), kernel on the height distance:
-#: 1 → 97.3 %, 3 → 98.1 %, 5 → 98.4 %, all 16 → 98.4 % (``benchmarks/results/mpeg7``).
-DEFAULT_NEIGHBOURS = 5
+#: Exemplars of each class scored with the kernel distance: the nearest by a cheap screen
+#: (the height distance at ``COARSE_POINTS`` points; the rigid distance for "procrustes").
+DEFAULT_NEIGHBOURS = 3
+#: Points of the screening problems of the height distance.
+COARSE_POINTS = 32
 _LOG_2PI = float(np.log(2.0 * np.pi))
 #: observations per block of the rigid prefilter (bounds its (block, E, n) FFT array)
 _BLOCK = 16
@@ -90,6 +92,7 @@ class ExemplarSet:
     owner: NDArray[np.intp]
     counts: NDArray[np.intp]
     _heights: dict[int, NDArray[np.float64]] = field(default_factory=dict, repr=False)
+    _coarse: list[NDArray[np.float64]] | None = field(default=None, repr=False)
 
     @classmethod
     def from_classes(cls, groups: list[NDArray[np.complex128]]) -> ExemplarSet:
@@ -102,6 +105,16 @@ class ExemplarSet:
     def points(self) -> NDArray[np.float64]:
         """Exemplars as (E, n, 2) contours of unit centroid size times sqrt(n)."""
         return to_points(self.preshapes * np.sqrt(self.preshapes.shape[-1]))
+
+    def coarse_heights(self) -> list[NDArray[np.float64]]:
+        """Height descriptors of every exemplar at ``COARSE_POINTS`` points (computed once)."""
+        if self._coarse is None:
+            pts = self.points
+            self._coarse = [
+                height_descriptors(resample(p, COARSE_POINTS), RETRIEVAL_HEIGHT_OPTIONS)
+                for p in pts
+            ]
+        return self._coarse
 
     def heights(self, which: NDArray[np.intp]) -> dict[int, NDArray[np.float64]]:
         """Height descriptors of exemplars `which` (each computed once, when first needed)."""
@@ -162,20 +175,25 @@ def exemplar_distances(
         excluded ones).
     """
     neighbours = check_positive_int(neighbours, "neighbours")
-    z = preshape(points)
-    sim = _rigid_similarity(z, exemplars.preshapes, allow_reflection)
-    if exclude is not None:
-        sim = np.where(exclude, -np.inf, sim)
+    if distance not in KERNEL_DISTANCES:
+        raise ValueError(f"distance must be one of {KERNEL_DISTANCES}, got {distance!r}")
     k, n_classes = len(points), len(exemplars.counts)
+    if distance == "procrustes":
+        sim = _rigid_similarity(preshape(points), exemplars.preshapes, allow_reflection)
+        screen = 1.0 - sim  # nearer = smaller; the same order as sin ρ
+    else:
+        screen = _coarse_height_distance(points, exemplars, allow_reflection)
+    if exclude is not None:
+        screen = np.where(exclude, np.inf, screen)
     m = int(min(neighbours, exemplars.counts.max()))
     chosen = np.full((k, n_classes, m), -1, dtype=np.intp)
     starts = np.concatenate([[0], np.cumsum(exemplars.counts)])
     for c in range(n_classes):
         lo, hi = starts[c], starts[c + 1]
         mc = min(m, hi - lo)
-        part = sim[:, lo:hi]
-        idx = np.argsort(-part, axis=1, kind="stable")[:, :mc]
-        ok = np.take_along_axis(part, idx, axis=1) > -np.inf
+        part = screen[:, lo:hi]
+        idx = np.argsort(part, axis=1, kind="stable")[:, :mc]
+        ok = np.isfinite(np.take_along_axis(part, idx, axis=1))
         chosen[:, c, :mc] = np.where(ok, lo + idx, -1)
     out = np.full((k, n_classes, m), np.inf)
     valid = chosen >= 0
@@ -184,31 +202,53 @@ def exemplar_distances(
     if distance == "procrustes":
         cos = sim[obs_idx, ex_idx]
         out[valid] = np.sqrt(np.maximum(1.0 - cos**2, 0.0))  # sin ρ: the tangent length
-    elif distance == "height":
-        out[valid] = _height_distance(points, exemplars, obs_idx, ex_idx, allow_reflection)
     else:
-        raise ValueError(f"distance must be one of {KERNEL_DISTANCES}, got {distance!r}")
+        out[valid] = _height_distance(points, exemplars, obs_idx, ex_idx, allow_reflection)
     return out
 
 
-def _height_distance(
+def _coarse_height_distance(
+    points: NDArray[np.float64], exemplars: ExemplarSet, allow_reflection: bool
+) -> NDArray[np.float64]:
+    """COPAP objective per point of every (observation, exemplar) pair at ``COARSE_POINTS``.
+
+    (k, E). A 32-point problem costs about a sixth of a 100-point one and ranks the
+    exemplars nearly as the full distance does (the screening of :func:`exemplar_distances`).
+    """
+    nc = COARSE_POINTS
+    k, big_e = len(points), len(exemplars.preshapes)
+    coarse_pts = np.stack([resample(p, nc) for p in points])
+    ex_idx = np.tile(np.arange(big_e), k)
+    obs_idx = np.repeat(np.arange(k), big_e)
+    coarse = exemplars.coarse_heights()
+    cost = _pair_costs(coarse_pts, coarse, big_e, obs_idx, ex_idx, allow_reflection)[1]
+    return cost.reshape(k, big_e) / nc
+
+
+def _pair_costs(
     points: NDArray[np.float64],
-    exemplars: ExemplarSet,
+    ex_heights: list[NDArray[np.float64]] | dict[int, NDArray[np.float64]],
+    big_e: int,
     obs_idx: NDArray[np.intp],
     ex_idx: NDArray[np.intp],
     allow_reflection: bool,
-) -> NDArray[np.float64]:
-    """The retrieval distance of each (observation, exemplar) pair (COPAP, height cost)."""
-    if len(ex_idx) == 0:
-        return np.zeros(0)
+) -> tuple[CorrespondenceBatch, NDArray[np.float64]]:
+    """COPAP on the height cost of each (exemplar ex_idx[p], observation obs_idx[p]) pair.
+
+    `ex_heights` holds the descriptors of the `big_e` exemplars (those the pairs use, at
+    least) at the observations' point count. Returns the batch (pairs index exemplars first, then
+    observations at E + j) and its objectives.
+    """
     opt = RETRIEVAL_HEIGHT_OPTIONS
     lam = _default_skip(opt, None)
-    n = points.shape[1]
-    big_e, k = len(exemplars.preshapes), len(points)
-    known = exemplars.heights(ex_idx)
+    k = len(points)
     # exemplars no pair uses are never passed to the native call: any array holds the slot
-    filler = next(iter(known.values()))
-    ex_h = [known.get(e, filler) for e in range(big_e)]
+    filler = ex_heights[0] if isinstance(ex_heights, list) else next(iter(ex_heights.values()))
+    ex_h = (
+        ex_heights
+        if isinstance(ex_heights, list)
+        else [ex_heights.get(e, filler) for e in range(big_e)]
+    )
     obs_h = [height_descriptors(p, opt) for p in points]
     # pair (exemplar e, observation j) = indices (e, E + j); the native batch mirrors the
     # second contour of a pair, found at index + count. The exemplars' own mirror slots are
@@ -224,8 +264,25 @@ def _height_distance(
         "reflection": allow_reflection,
     }
     pairs = np.column_stack([ex_idx, big_e + obs_idx]).astype(np.int64)
-    assign, cost, refl = run_pair_chunks(desc, pairs, opt, lam, 4096)
-    batch = CorrespondenceBatch(pairs.astype(np.intp), assign, cost, refl)
+    assign, cost, refl = run_pair_chunks(desc, pairs, opt, lam, 8192)
+    return CorrespondenceBatch(pairs.astype(np.intp), assign, cost, refl), cost
+
+
+def _height_distance(
+    points: NDArray[np.float64],
+    exemplars: ExemplarSet,
+    obs_idx: NDArray[np.intp],
+    ex_idx: NDArray[np.intp],
+    allow_reflection: bool,
+) -> NDArray[np.float64]:
+    """The retrieval distance of each (observation, exemplar) pair (COPAP, height cost)."""
+    if len(ex_idx) == 0:
+        return np.zeros(0)
+    known = exemplars.heights(ex_idx)
+    big_e = len(exemplars.preshapes)
+    batch, cost = _pair_costs(points, known, big_e, obs_idx, ex_idx, allow_reflection)
+    n = points.shape[1]
+    lam = _default_skip(RETRIEVAL_HEIGHT_OPTIONS, None)
     every = np.concatenate([exemplars.points, points])
     d = cost / n
     if DEFAULT_PROCRUSTES_WEIGHT > 0:
@@ -264,8 +321,15 @@ BANDWIDTH_GRID = tuple(float(x) for x in np.geomspace(0.05, 5.0, 25))
 
 def select_bandwidth(
     distances: NDArray[np.float64], truth: NDArray[np.intp], counts: NDArray[np.intp]
-) -> tuple[float, list[dict[str, float]]]:
-    """The bandwidth that maximises the mean held-out log posterior of the true class.
+) -> tuple[float, float, list[dict[str, float]]]:
+    """Bandwidth and temperature from held-out training shapes.
+
+    The bandwidth decides the ranking: the one with the most held-out shapes classified
+    right, the smallest of ties (h -> 0 is the nearest-neighbour rule, so the kernel gives
+    that rule up only where the held-out shapes say smoothing helps). The temperature T of
+    the posteriors ``softmax(log p / T)`` then maximises their mean log posterior of the
+    true class at that bandwidth, as :func:`~shapegrasp.library.calibrate_temperature` does
+    for the Gaussian models.
 
     Parameters
     ----------
@@ -274,32 +338,37 @@ def select_bandwidth(
     truth : (q,) ndarray of int
         Class index of each held-out shape.
     counts : (K,) ndarray of int
-        Exemplars of each class (the held-out shape's own class one fewer is not worth the
-        bias here: every class loses one the same way in leave-one-out).
+        Exemplars of each class (the held-out shape's own class has one fewer; every class
+        loses one the same way in leave-one-out, so the bias is left).
 
     Returns
     -------
     bandwidth : float
+    temperature : float
     table : list of dict
-        ``{"bandwidth", "log_posterior", "accuracy"}`` for every candidate.
+        ``{"bandwidth", "accuracy", "log_posterior"}`` (at T = 1) for every candidate.
     """
-    own = distances[np.arange(len(truth)), truth].min(axis=-1)
+    from scipy.optimize import minimize_scalar
+
+    rows = np.arange(len(truth))
+    own = distances[rows, truth].min(axis=-1)
     scale = float(np.median(own[np.isfinite(own)])) if np.isfinite(own).any() else 1.0
     scale = scale if scale > 0 else 1.0
-    table = []
+    table, lls = [], []
     for f in BANDWIDTH_GRID:
         h = f * scale
         ll = kernel_log_density(distances, counts, h, 4)  # the normaliser cancels here
-        post = ll[np.arange(len(truth)), truth] - logsumexp(ll, axis=1)
+        post = ll[rows, truth] - logsumexp(ll, axis=1)
         acc = float(np.mean(np.argmax(ll, axis=1) == truth))
-        table.append({"bandwidth": h, "log_posterior": float(np.mean(post)), "accuracy": acc})
-    best = max(range(len(table)), key=lambda i: (table[i]["log_posterior"], -i))
-    return table[best]["bandwidth"], table
+        table.append({"bandwidth": h, "accuracy": acc, "log_posterior": float(np.mean(post))})
+        lls.append(ll)
+    best = max(range(len(table)), key=lambda i: (table[i]["accuracy"], -i))
+    ll = lls[best]
+    ll = np.where(np.isfinite(ll), ll, np.min(ll[np.isfinite(ll)]) - 1e3)
 
+    def nll(log_t: float) -> float:
+        z = ll / np.exp(log_t)
+        return float(-np.mean(z[rows, truth] - logsumexp(z, axis=1)))
 
-def options_record() -> dict[str, Any]:
-    """The height options of the kernel distance, for a model file's header."""
-    return {
-        "height": asdict(RETRIEVAL_HEIGHT_OPTIONS),
-        "procrustes_weight": DEFAULT_PROCRUSTES_WEIGHT,
-    }
+    res = minimize_scalar(nll, bounds=(np.log(1e-3), np.log(1e12)), method="bounded")
+    return table[best]["bandwidth"], float(np.exp(res.x)), table

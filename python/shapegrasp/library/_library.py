@@ -218,7 +218,8 @@ class ShapeLibrary:
         rate then equals the accuracy). ``"auto"`` fits T on the training data only: an
         inner 2-fold split, T maximising the held-out log posterior of the true class
         (with the rigid correspondence, for speed). 1.0 gives the raw posteriors. A kernel
-        model's bandwidth is chosen by that criterion already: "auto" is then 1.
+        model fits T on the held-out shapes that choose its bandwidth (1 with a fixed
+        `bandwidth`).
     partial_temperature : float or "auto"
         The same for partial observations (:meth:`complete`), whose classes are compared
         by the evidence of the visible boundary; ``"auto"`` fits it on occluded held-out
@@ -435,16 +436,17 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             if self.partial_temperature == "auto":
                 self.partial_temperature_ = 1.0 if partial_t is None else partial_t
         if self._kernel():
-            if self.params.get("bandwidth", "auto") == "auto":
-                h, table = self._select_bandwidth(contours, groups, progress)
-                for model in self.models_.values():
-                    model.bandwidth_ = h
-                extra["bandwidth_selection"] = table
+            auto_h = self.params.get("bandwidth", "auto") == "auto"
+            if auto_h or self.temperature == "auto":
+                h, t, table = self._select_bandwidth(contours, groups, progress)
+                if auto_h:
+                    for model in self.models_.values():
+                        model.bandwidth_ = h
+                    extra["bandwidth_selection"] = table
+                if self.temperature == "auto":
+                    # fitted on the same held-out shapes, at the bandwidth in use
+                    self.temperature_ = t if auto_h else 1.0
             extra["bandwidth"] = float(next(iter(self.models_.values())).bandwidth_)
-            if self.temperature == "auto":
-                # the bandwidth was chosen by the held-out log posterior of the true class,
-                # the criterion of the temperature: a second scale would only undo it
-                self.temperature_ = 1.0
         extra["temperature"] = self.temperature_
         extra["partial_temperature"] = self.partial_temperature_
         self.extra_ = extra
@@ -467,12 +469,12 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
 
     def _select_bandwidth(
         self, contours: Sequence[Any], groups: list[NDArray[np.intp]], progress: bool = False
-    ) -> tuple[float, list[dict[str, float]]]:
+    ) -> tuple[float, float, list[dict[str, float]]]:
         """One kernel bandwidth for all classes, by leave-one-out on held-out training shapes.
 
         Up to ``_BANDWIDTH_QUERIES`` shapes of each class are scored against every class's
-        exemplars without themselves; the bandwidth maximising their mean log posterior of
-        the true class is kept (:func:`shapegrasp.kernel.select_bandwidth`).
+        exemplars without themselves; the bandwidth and the temperature come from their
+        scores (:func:`shapegrasp.kernel.select_bandwidth`).
         """
         gen = np.random.default_rng(0)
         ex = self._exemplars()
@@ -487,7 +489,8 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 own.append(int(starts[c] + pos))
         model = next(iter(self.models_.values()))
         if not picks:
-            return float(model.bandwidth_), []
+            h = model.bandwidth_ if np.isfinite(model.bandwidth_) else model._own_bandwidth()
+            return float(h), 1.0, []
         pts = np.stack([resample(as_contour(contours[i]), self.n_points) for i in picks])
         exclude = np.zeros((len(picks), len(ex.owner)), dtype=bool)
         exclude[np.arange(len(picks)), own] = True

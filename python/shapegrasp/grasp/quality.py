@@ -20,6 +20,8 @@ __all__ = ["is_force_closure", "ferrari_canny"]
 
 #: Angular tolerance (radians) of every friction-cone test.
 _ANGLE_TOL = 1e-9
+#: Vertices (a, b, c, o) of the four facets of a tetrahedron 0-3, o the one left out.
+_FACETS = np.array([[1, 0, 0, 0], [2, 2, 1, 1], [3, 3, 3, 2], [0, 1, 2, 3]])
 
 
 def _cone_angles(
@@ -87,25 +89,18 @@ def _epsilon(
     tau = (r[..., 0] * forces[..., 1] - r[..., 1] * forces[..., 0]) / lam
     w = np.concatenate([forces, tau[..., None]], axis=-1)  # (M, 4, 3)
     vol = np.abs(np.linalg.det(w[:, 1:] - w[:, :1]))
-    eps = np.full(len(w), np.inf)
-    for omit in range(4):
-        a, b, c = (w[:, k] for k in range(4) if k != omit)
-        o = w[:, omit]
-        u, v = b - a, c - a
-        nf = np.stack(
-            [
-                u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
-                u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-                u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-            ],
-            axis=1,
-        )
-        side = np.sign(np.sum(nf * (o - a), axis=1))
-        nf = nf * side[:, None]
-        nn = np.linalg.norm(nf, axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            dist = -np.sum(nf * a, axis=1) / nn
-        eps = np.fmin(eps, np.where(nn > 0, dist, -np.inf))
+    # the four facets of the tetrahedron at once: facet f = (a, b, c), opposite vertex o
+    a, b, c, o = (w[:, k] for k in _FACETS)  # each (M, 4, 3)
+    u, v = b - a, c - a
+    nf = np.empty_like(u)
+    nf[..., 0] = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
+    nf[..., 1] = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
+    nf[..., 2] = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    nf *= np.sign(np.sum(nf * (o - a), axis=2))[..., None]  # outwards
+    nn = np.sqrt(np.sum(nf * nf, axis=2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dist = -np.sum(nf * a, axis=2) / nn
+    eps = np.fmin.reduce(np.where(nn > 0, dist, -np.inf), axis=1, initial=np.inf)
     eps = np.where(vol > 1e-12, eps, 0.0)
     return np.clip(eps, 0.0, None)
 

@@ -7,10 +7,13 @@ rectangles of the boolean pair matrix F, then ranked and de-duplicated.
 
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
 from .quality import _centroid_and_radius, _epsilon
@@ -42,23 +45,34 @@ def _make_candidate(
     half: float,
     tol: float,
     perimeter: float,
+    S_list: list[float] | None = None,
 ) -> _Candidate | None:
-    """Shrink a rectangle's two runs by `half` arc length at both ends; None if one vanishes."""
+    """Shrink a rectangle's two runs by `half` arc length at both ends; None if one vanishes.
+
+    `S_list` is ``S.tolist()`` (the same numbers; bisecting a list is faster than slicing).
+    """
+    if S_list is None:
+        S_list = S.tolist()
     lo_out = []
     count = []
     lengths = []
     centre = []
     for lo, hi in (r1, r2):
-        sk = S[lo + n : hi + n + 1]
-        a = int(np.searchsorted(sk, sk[0] + half - tol, side="left"))
-        b = int(np.searchsorted(sk, sk[-1] - half + tol, side="right")) - 1
+        first, last = lo + n, hi + n  # S_list[first : last + 1] is the run's arc length
+        a = bisect_left(S_list, S_list[first] + half - tol, first, last + 1) - first
+        b = bisect_right(S_list, S_list[last] - half + tol, first, last + 1) - first - 1
         if a > b:
             return None
+        sa, sb = S_list[first + a], S_list[first + b]
         lo_out.append(lo + a)
         count.append(b - a + 1)
-        lengths.append(float(sk[b] - sk[a]))
-        mid = 0.5 * (sk[a] + sk[b])
-        centre.append(int((lo + a + np.argmin(np.abs(sk[a : b + 1] - mid))) % n))
+        lengths.append(sb - sa)
+        mid = 0.5 * (sa + sb)
+        if b - a < 2:  # (no slice needed for one or two points)
+            k = a if b == a or abs(sa - mid) <= abs(sb - mid) else b
+        else:
+            k = a + int(np.argmin(np.abs(S[first + a : first + b + 1] - mid)))
+        centre.append(int((lo + k) % n))
     return _Candidate(
         lo=(lo_out[0], lo_out[1]),
         count=(count[0], count[1]),
@@ -86,9 +100,8 @@ def _select(
     n = len(pts)
     todo = [k for k, c in enumerate(cands) if np.isnan(c.epsilon)]
     if todo:
-        cp = np.array([[pts[cands[k].centre[0]], pts[cands[k].centre[1]]] for k in todo])
-        cn = np.array([[nrm[cands[k].centre[0]], nrm[cands[k].centre[1]]] for k in todo])
-        for k, e in zip(todo, _epsilon(cp, cn, mu, centroid, lam), strict=True):
+        ab = np.array([cands[k].centre for k in todo])  # (T, 2) canonical indices
+        for k, e in zip(todo, _epsilon(pts[ab], nrm[ab], mu, centroid, lam), strict=True):
             cands[k].epsilon = float(e)
     q = np.array([c.quality for c in cands])
     tot = np.array([c.total for c in cands])
@@ -98,16 +111,19 @@ def _select(
     rank = np.lexsort((-eps, -np.round(tot, _QUALITY_DECIMALS), -np.round(q, _QUALITY_DECIMALS)))
     alive = np.ones(len(cands), dtype=bool)
     chosen: list[int] = []
-    for k in rank:
+    for k in rank.tolist():
         if not alive[k]:
             continue
-        if accept is not None and not accept(int(k)):
+        if accept is not None and not accept(k):
             continue
-        chosen.append(int(k))
+        chosen.append(k)
         if len(chosen) == top:
             break
         alive &= _overlap(lo, cnt, lo[k], cnt[k], n) <= _NMS_OVERLAP
     return chosen
+
+
+_SHIFTS = np.array([-1, 0, 1])
 
 
 def _overlap(
@@ -122,17 +138,14 @@ def _overlap(
     The overlap of two cyclic index runs A, B is |A & B| / min(|A|, |B|); that of two pairs
     is the better of the two pairings of the minimum over the two regions.
     """
-
-    def frac(k: int, m: int) -> NDArray[np.float64]:
-        a0, ca = lo[:, k], cnt[:, k]
-        b0, cb = lo0[m], cnt0[m]
-        inter = np.zeros(len(lo))
-        for shift in (-n, 0, n):
-            hi = np.minimum(a0 + ca, b0 + shift + cb)
-            inter += np.maximum(0, hi - np.maximum(a0, b0 + shift))
-        return inter / np.minimum(ca, cb)
-
-    return np.maximum(np.minimum(frac(0, 0), frac(1, 1)), np.minimum(frac(0, 1), frac(1, 0)))
+    a0, ca = lo[:, :, None, None], cnt[:, :, None, None]  # (M, 2, 1, 1): region k
+    b0 = lo0[None, None, :, None] + n * _SHIFTS  # (1, 1, 2, 3): region m, shifted
+    cb = cnt0[None, None, :, None]
+    inter = np.maximum(0, np.minimum(a0 + ca, b0 + cb) - np.maximum(a0, b0)).sum(axis=3)
+    frac = inter / np.minimum(ca[..., 0], cb[..., 0])  # (M, 2, 2): [k, m]
+    return np.maximum(
+        np.minimum(frac[:, 0, 0], frac[:, 1, 1]), np.minimum(frac[:, 0, 1], frac[:, 1, 0])
+    )
 
 
 def _best_rectangle(
@@ -190,17 +203,25 @@ def _extents(
     """
     n = len(F)
     ar = np.arange(n)
-    idx = (ar[:, None] + ar[None, :]) % n  # rotated rows: G[a, t] = F[a, a + t], G[:, 0] False
-    G = F[ar[:, None], idx]
+    G = _rotate(F, +1)  # G[a, t] = F[a, (a + t) % n]; G[:, 0] False
     last_false = np.maximum.accumulate(np.where(~G, ar[None, :], 0), axis=1)
     next_false = np.minimum.accumulate(np.where(~G, ar[None, :], n)[:, ::-1], axis=1)[:, ::-1]
     Lrot = ar[None, :] - last_false - 1
     Rrot = next_false - ar[None, :] - 1
-    L = np.empty((n, n), dtype=np.intp)
-    R = np.empty((n, n), dtype=np.intp)
-    L[ar[:, None], idx] = Lrot
-    R[ar[:, None], idx] = Rrot
-    return G, L, R, Rrot
+    return G, _rotate(Lrot, -1), _rotate(Rrot, -1), Rrot
+
+
+def _rotate(M: NDArray[Any], sign: int) -> NDArray[Any]:
+    """Rows of a square matrix rotated: ``out[a, t] = M[a, (t + sign * a) % n]``, sign = +-1.
+
+    A strided view of the rows repeated twice (a copy is returned), instead of a gather.
+    """
+    n = len(M)
+    twice = np.concatenate([M, M], axis=1)
+    if sign < 0:
+        twice = twice[:, n:]  # out[a, t] = twice[a, n + t - a], n + t - a in [1, 2n - 1]
+    s0, s1 = twice.strides
+    return as_strided(twice, shape=(n, n), strides=(s0 + sign * s1, s1)).copy()
 
 
 def _search(
@@ -240,6 +261,7 @@ def _search(
     order = np.lexsort((np.round(arm / lam, 9), -np.round(ub, _QUALITY_DECIMALS)))
 
     tol = 1e-9 * perimeter
+    S_list = S.tolist()
     covered = np.zeros((n, n), dtype=bool)
     cands: list[_Candidate] = []
     verdict: dict[int, bool] = {}
@@ -266,10 +288,10 @@ def _search(
         # only, so that shifted, possibly distinct, rectangles are still found).
         c1 = np.arange(lo1 + (hi1 - lo1 + 2) // 4, hi1 - (hi1 - lo1 + 2) // 4 + 1) % n
         c2 = np.arange(lo2 + (hi2 - lo2 + 2) // 4, hi2 - (hi2 - lo2 + 2) // 4 + 1) % n
-        covered[np.ix_(c1, c2)] = True
-        covered[np.ix_(c2, c1)] = True
+        covered[c1[:, None], c2[None, :]] = True
+        covered[c2[:, None], c1[None, :]] = True
         covered[i, j] = covered[j, i] = True
-        cand = _make_candidate((lo1, hi1), (lo2, hi2), S, n, half, tol, perimeter)
+        cand = _make_candidate((lo1, hi1), (lo2, hi2), S, n, half, tol, perimeter, S_list)
         if cand is not None:
             cands.append(cand)
         if len(cands) - n_ranked >= 8:

@@ -262,7 +262,8 @@ def plan_grasps(
     S = np.concatenate([s - perimeter, s, s + perimeter])
     tol = 1e-9 * perimeter
 
-    F_nom = _pair_matrix(pts, nrm, beta, usable, width_limit)
+    geometry = _pair_geometry(pts)
+    F_nom = _pair_matrix(geometry, nrm, beta, usable, width_limit)
 
     # the robust pair matrix (boundary.py): dense normals, cells, margin, corners cut
     h = chord_half_length(perimeter / n, sigma)
@@ -272,7 +273,7 @@ def plan_grasps(
     noise_angle = min(noise_angle, theta)
     beta_r = alpha - noise_angle - turn
     usable_r = obs & (turn <= theta + _ANGLE_TOL) & (beta_r >= -_ANGLE_TOL)
-    F_rob = _pair_matrix(pts, rob_nrm, beta_r, usable_r, width_limit)
+    F_rob = _pair_matrix(geometry, rob_nrm, beta_r, usable_r, width_limit)
 
     F, use_nrm = (F_rob, rob_nrm) if robust else (F_nom, nrm)
     if np.count_nonzero(usable_r if robust else usable) < 2 or not F.any():
@@ -299,15 +300,14 @@ def plan_grasps(
         return u[::-1] if flipped else u  # list in the caller's (increasing, cyclic) order
 
     grasps = []
-    nominal_extents: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None
+    nominal_extents: NDArray[np.intp] | None = None
     for k in chosen:
         cand = cands[k]
         centre = list(cand.centre)
         own = (cand.region(0), cand.region(1))
         if robust:
             if nominal_extents is None:
-                _, Ln, Rn, _ = _extents(F_nom)
-                nominal_extents = (Ln, Rn)
+                nominal_extents = _extents(F_nom)[1]
             other = _rectangle_at(F_nom, cand.centre, S, tol, nominal_extents)
         else:
             other = _rectangle_within(F_rob, own, cand.centre, S, tol)
@@ -357,22 +357,53 @@ def _placements(cand: _Candidate, n: int, k: int) -> list[tuple[int, int]]:
     return [cand.centre, *[ab for ab in ranked if ab != cand.centre]]
 
 
-def _pair_matrix(
+def _pair_geometry(
     pts: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``dx[a, b], dy[a, b] = p_b - p_a`` and ``dist = |p_b - p_a|``, each (N, N)."""
+    dx = pts[None, :, 0] - pts[:, None, 0]
+    dy = pts[None, :, 1] - pts[:, None, 1]
+    return dx, dy, np.hypot(dx, dy)
+
+
+def _within_cone(
+    c: NDArray[np.float64], s: NDArray[np.float64], b: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """``arctan2(c, s) <= b[:, None]`` for ``c >= 0`` (or NaN), without most of the arctans.
+
+    With ``x = arctan2(c, s) - b``, ``g = c cos b - s sin b = hypot(c, s) sin x``. For
+    ``0 <= b < pi`` the angle is in ``[0, pi]``, so ``x`` is in ``(-pi, pi]`` and the sign of
+    ``g`` decides wherever ``|g|`` exceeds its rounding error by far (``1e-12 (c + |s|)``,
+    against about ``1e-15``); the few cells closer to the cone's edge, rows with ``b`` outside
+    ``[0, pi)`` and NaNs are decided by the arctangent itself, so the result is the same.
+    """
+    with np.errstate(invalid="ignore"):
+        cb, sb = np.cos(b)[:, None], np.sin(b)[:, None]
+        g = c * cb - s * sb
+        slack = 1e-12 * (c + np.abs(s))
+        ok = g < -slack
+        plain = ((b >= 0.0) & (b < np.pi))[:, None]
+        unsure = ~(ok | (g > slack)) | ~plain
+        rows, cols = np.nonzero(unsure)
+        ok[rows, cols] = np.arctan2(c[rows, cols], s[rows, cols]) <= b[rows]
+    return ok
+
+
+def _pair_matrix(
+    geometry: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
     nrm: NDArray[np.float64],
     beta: NDArray[np.float64],
     usable: NDArray[np.bool_],
     width_limit: float | None,
 ) -> NDArray[np.bool_]:
-    """Force-closure matrix F[a, b] (symmetric); ``beta`` = each point's shrunk cone half-angle."""
-    d = pts[None, :, :] - pts[:, None, :]  # d[a, b] = p_b - p_a
-    with np.errstate(invalid="ignore"):
-        ang = np.arctan2(
-            np.abs(nrm[:, None, 0] * d[..., 1] - nrm[:, None, 1] * d[..., 0]),
-            nrm[:, None, 0] * d[..., 0] + nrm[:, None, 1] * d[..., 1],
-        )
-        ok = ang <= (beta + 0.5 * _ANGLE_TOL)[:, None]  # stricter than is_force_closure
-    dist = np.hypot(d[..., 0], d[..., 1])
+    """Force-closure matrix F[a, b] (symmetric); ``beta`` = each point's shrunk cone half-angle.
+
+    `geometry` is :func:`_pair_geometry` of the points.
+    """
+    dx, dy, dist = geometry
+    cross = np.abs(nrm[:, None, 0] * dy - nrm[:, None, 1] * dx)
+    dot = nrm[:, None, 0] * dx + nrm[:, None, 1] * dy
+    ok = _within_cone(cross, dot, beta + 0.5 * _ANGLE_TOL)  # stricter than is_force_closure
     F = ok & ok.T & (dist > 0)
     F &= usable[:, None] & usable[None, :]
     if width_limit is not None:

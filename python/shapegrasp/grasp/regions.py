@@ -151,8 +151,7 @@ def _overlap(
 def _best_rectangle(
     i: int,
     j: int,
-    L: NDArray[np.intp],
-    R: NDArray[np.intp],
+    LR: NDArray[np.intp],
     S: NDArray[np.float64],
     tol: float,
 ) -> tuple[int, int, int, int]:
@@ -161,24 +160,22 @@ def _best_rectangle(
     Enumerates every run I = [i - l, i + r] of rows that are True at column j; for each, the
     largest column run J containing j on which all rows of I are True is
     [j - min L[I, j], j + min R[I, j]]. Maximises min(len I, len J) (arc length), then
-    len I + len J, then the balance of I and J around the seed. `S[k + n]` is the arc length
-    of unwrapped index k. Returns unwrapped index bounds (lo1, hi1, lo2, hi2).
+    len I + len J, then the balance of I and J around the seed. ``LR = (L, R)`` of F
+    (:func:`_extents`), `S[k + n]` the arc length of unwrapped index k. Returns unwrapped
+    index bounds (lo1, hi1, lo2, hi2).
     """
-    n = len(L)
-    lc, rc = int(L[j, i]), int(R[j, i])
-    rows_b = (i - np.arange(lc + 1)) % n
-    rows_f = (i + np.arange(rc + 1)) % n
-    jl = np.minimum(
-        np.minimum.accumulate(L[rows_b, j])[:, None], np.minimum.accumulate(L[rows_f, j])[None, :]
-    )
-    jr = np.minimum(
-        np.minimum.accumulate(R[rows_b, j])[:, None], np.minimum.accumulate(R[rows_f, j])[None, :]
-    )
+    n = LR.shape[1]
+    lc, rc = int(LR[0, j, i]), int(LR[1, j, i])
+    col = LR[:, (i + np.arange(-lc, rc + 1)) % n, j]  # (2, lc + rc + 1): L and R at rows I
+    back = np.minimum.accumulate(col[:, lc::-1], axis=1)  # rows i, i - 1, ..., i - lc
+    fwd = np.minimum.accumulate(col[:, lc:], axis=1)  # rows i, i + 1, ..., i + rc
+    jlr = np.minimum(back[:, :, None], fwd[:, None, :])  # (2, lc + 1, rc + 1)
+    jl, jr = jlr[0], jlr[1]
     ci, cj = i + n, j + n
     ib = S[ci] - S[ci - lc : ci + 1][::-1]
     if_ = S[ci : ci + rc + 1] - S[ci]
-    jb = S[cj] - S[cj - int(L[i, j]) : cj + 1][::-1]
-    jf = S[cj : cj + int(R[i, j]) + 1] - S[cj]
+    jb = S[cj] - S[cj - int(LR[0, i, j]) : cj + 1][::-1]
+    jf = S[cj : cj + int(LR[1, i, j]) + 1] - S[cj]
     len_i = ib[:, None] + if_[None, :]
     jbk = jb[jl]
     jfk = jf[jr]
@@ -188,18 +185,18 @@ def _best_rectangle(
     ter = np.where(
         sec >= sec.max() - tol, -np.abs(if_[None, :] - ib[:, None]) - np.abs(jfk - jbk), -np.inf
     )
-    a, b = np.unravel_index(int(np.argmax(ter)), ter.shape)
-    return (i - int(a), i + int(b), j - int(jl[a, b]), j + int(jr[a, b]))
+    a, b = divmod(int(np.argmax(ter)), ter.shape[1])
+    return (i - a, i + b, j - int(jl[a, b]), j + int(jr[a, b]))
 
 
 def _extents(
     F: NDArray[np.bool_],
-) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
-    """Run extents of the rows of F: (G, L, R, Rrot).
+) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
+    """Run extents of the rows of F: (G, LR, Rrot).
 
-    ``L[a, b]`` / ``R[a, b]`` = number of consecutive True cells of row a before / after b;
-    ``G[a, t] = F[a, a + t]`` (rows rotated so that the diagonal comes first) and ``Rrot`` is R
-    in that rotated layout.
+    ``LR[0, a, b]`` = L[a, b] / ``LR[1, a, b]`` = R[a, b] = number of consecutive True cells
+    of row a before / after b; ``G[a, t] = F[a, a + t]`` (rows rotated so that the diagonal
+    comes first) and ``Rrot`` is R in that rotated layout.
     """
     n = len(F)
     ar = np.arange(n)
@@ -208,20 +205,21 @@ def _extents(
     next_false = np.minimum.accumulate(np.where(~G, ar[None, :], n)[:, ::-1], axis=1)[:, ::-1]
     Lrot = ar[None, :] - last_false - 1
     Rrot = next_false - ar[None, :] - 1
-    return G, _rotate(Lrot, -1), _rotate(Rrot, -1), Rrot
+    return G, _rotate(np.stack([Lrot, Rrot]), -1), Rrot
 
 
 def _rotate(M: NDArray[Any], sign: int) -> NDArray[Any]:
-    """Rows of a square matrix rotated: ``out[a, t] = M[a, (t + sign * a) % n]``, sign = +-1.
+    """Rows of square matrices rotated: ``out[..., a, t] = M[..., a, (t + sign * a) % n]``.
 
-    A strided view of the rows repeated twice (a copy is returned), instead of a gather.
+    `sign` is +1 or -1. A strided view of the rows repeated twice (a copy is returned), instead
+    of a gather.
     """
-    n = len(M)
-    twice = np.concatenate([M, M], axis=1)
+    n = M.shape[-1]
+    twice = np.concatenate([M, M], axis=-1)
     if sign < 0:
-        twice = twice[:, n:]  # out[a, t] = twice[a, n + t - a], n + t - a in [1, 2n - 1]
-    s0, s1 = twice.strides
-    return as_strided(twice, shape=(n, n), strides=(s0 + sign * s1, s1)).copy()
+        twice = twice[..., n:]  # out[a, t] = twice[a, n + t - a], n + t - a in [1, 2n - 1]
+    *lead, s0, s1 = twice.strides
+    return as_strided(twice, shape=M.shape, strides=(*lead, s0 + sign * s1, s1)).copy()
 
 
 def _search(
@@ -244,7 +242,8 @@ def _search(
     no seed can enter the top list. `accept` rejects candidates (cached per candidate).
     """
     n = len(pts)
-    G, L, R, Rrot = _extents(F)
+    G, LR, Rrot = _extents(F)
+    L, R = LR
     starts = G & ~np.roll(G, 1, axis=1)
     sa, st = np.nonzero(starts)
     si = sa
@@ -283,7 +282,7 @@ def _search(
         i, j = int(si[k]), int(sj[k])
         if covered[i, j]:
             continue
-        lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
+        lo1, hi1, lo2, hi2 = _best_rectangle(i, j, LR, S, tol)
         # Seeds well inside this rectangle would find it again: skip them (the middle half
         # only, so that shifted, possibly distinct, rectangles are still found).
         c1 = np.arange(lo1 + (hi1 - lo1 + 2) // 4, hi1 - (hi1 - lo1 + 2) // 4 + 1) % n
@@ -309,12 +308,13 @@ def _rectangle_at(
     centre: tuple[int, int],
     S: NDArray[np.float64],
     tol: float,
-    extents: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+    extents: NDArray[np.intp] | None = None,
 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Best all-True rectangle of F containing `centre`, or nearest to it.
 
-    `extents` = (L, R) of F if already computed. Returns the two runs as canonical indices, the
-    first containing (or nearest to) centre[0]; two empty arrays if F has no True cell.
+    `extents` = LR of F (:func:`_extents`) if already computed. Returns the two runs as
+    canonical indices, the first containing (or nearest to) centre[0]; two empty arrays if F
+    has no True cell.
     """
     n = len(F)
     empty = (np.zeros(0, np.intp), np.zeros(0, np.intp))
@@ -327,11 +327,8 @@ def _rectangle_at(
         dj = np.minimum(np.abs(cols - j), n - np.abs(cols - j))
         k = int(np.argmin(di + dj))
         i, j = int(rows[k]), int(cols[k])
-    if extents is None:
-        _, L, R, _ = _extents(F)
-    else:
-        L, R = extents
-    lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
+    LR = _extents(F)[1] if extents is None else extents
+    lo1, hi1, lo2, hi2 = _best_rectangle(i, j, LR, S, tol)
     return np.arange(lo1, hi1 + 1) % n, np.arange(lo2, hi2 + 1) % n
 
 

@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_contour, check_positive_int, check_real
 from ..errors import InputTypeError, InvalidInputError
+from .boundary import chord_half_length, dense_normals
 from .normals import _default_window, _normals
 from .quality import _fc
 from .result import Grasp
@@ -21,16 +22,17 @@ __all__ = [
     "MIN_FORCE_CLOSURE_PROBABILITY",
 ]
 
-#: Default decision threshold on :func:`force_closure_probability`: grasp now if the best
-#: grasp's probability reaches it. Measured on training-type scenes (``python
-#: benchmarks/bench_grasp.py --calibrate``: toys of the training half, 24 shapes x 3 hidden
-#: fractions, robust grasps on the completed contour, 5 x 5 placements, 20 posterior samples):
-#: the probability is bimodal (71 of 72 scenes at 1.0, one at 0.0; of the two grasps that
-#: failed on the true shape, one is that scene), so every threshold in (0, 1] accepts 98.6 %
-#: of the grasps with 98.6 % success;
-#: 0.5 is the middle of that interval ("more likely force-closed than not"). The former rule,
-#: ``quality >= 0.02``, accepted 27.8 % on the same scenes and refused grasps that held in
-#: 96 % of the cases.
+#: Default decision threshold on :func:`force_closure_probability`: the scene grasps its
+#: target when the grasp's probability reaches it. Measured on training-type scenes
+#: (``python benchmarks/bench_grasp.py --calibrate``: toys of the training half, 24 shapes x 5
+#: hidden fractions x 2, the best grasp planned as the scene plans it, 5 x 5 placements, 20
+#: samples of the class model widened by ``shapegrasp.scene.probability.SAMPLE_SPREAD``): with
+#: equal costs for a grasp that fails and a removal that was not needed, the threshold that
+#: refuses the most failing minus holding grasps. Of 238 grasps, 14 have probability 0 and
+#: all fail on the true shape, 31 lie in between (2 fail) and 193 at 1 (none fail); every
+#: threshold in [0.05, 0.5] refuses exactly the 14, and 0.5, the largest, is the default:
+#: 94 % accepted, 99.1 % of them hold (93.3 % of all). The former rule, ``quality >= 0.02``,
+#: accepted 19 % (95.6 % held) and refused grasps that held in 93 % of the cases.
 MIN_FORCE_CLOSURE_PROBABILITY = 0.5
 
 
@@ -47,6 +49,21 @@ def _grasp_list(grasps: Any) -> list[Grasp]:
         if not isinstance(g, Grasp):
             raise InputTypeError(f"grasps[{k}] must be a Grasp, got {type(g).__name__}")
     return out
+
+
+def _contour_list(contours: Any, name: str) -> list[Any]:
+    bad_type = InputTypeError(
+        f"{name} must be a sequence of contours, got {type(contours).__name__}"
+    )
+    if isinstance(contours, (str, bytes)) or contours is None:
+        raise bad_type
+    try:
+        clist: list[Any] = list(contours)
+    except TypeError:
+        raise bad_type from None
+    if len(clist) == 0:
+        raise InvalidInputError(f"{name} must contain at least one contour")
+    return clist
 
 
 def _region_points(region: NDArray[np.float64], k: int) -> NDArray[np.float64]:
@@ -83,10 +100,9 @@ def grasp_robustness(
     :func:`is_force_closure` is applied. With ``points = k > 1``, k placements are taken in
     each region instead (evenly by arc length from its first to its last point) and a contour
     counts only if all k x k pairs are force-closed on it: the probability that the whole
-    region pair holds. Over samples of the class model's posterior given the visible boundary
-    (:func:`shapegrasp.complete.sample_completions`) this estimates the probability that the
-    grasp is force-closed under shape uncertainty; compare it with
-    :data:`MIN_FORCE_CLOSURE_PROBABILITY` to decide.
+    region pair holds. Snapping to the nearest point never sees a hidden part that lies in
+    the fingers' way; the decision's probability, :func:`force_closure_probability`, closes
+    the fingers along the grasp axis instead.
 
     Parameters
     ----------
@@ -116,17 +132,7 @@ def grasp_robustness(
         `grasps` is not a sequence of :class:`Grasp`.
     """
     glist = _grasp_list(grasps)
-    bad_type = InputTypeError(
-        f"contours must be a sequence of contours, got {type(contours).__name__}"
-    )
-    if isinstance(contours, (str, bytes)) or contours is None:
-        raise bad_type
-    try:
-        clist: list[Any] = list(contours)
-    except TypeError:
-        raise bad_type from None
-    if len(clist) == 0:
-        raise InvalidInputError("contours must contain at least one contour")
+    clist = _contour_list(contours, "contours")
     if friction is None:
         mus = np.array([g.friction for g in glist], dtype=np.float64)
     else:
@@ -189,45 +195,169 @@ def rank_by_robustness(
     return [glist[k] for k in order]
 
 
+def _closing_holds(
+    pairs: NDArray[np.float64],
+    poly: NDArray[np.float64],
+    nrm: NDArray[np.float64],
+    alpha: float,
+    approach: float,
+) -> NDArray[np.bool_]:
+    """Whether fingers closing along each placement pair's axis hold the polygon `poly`.
+
+    `pairs` (P, 2, 2): the planned contacts (q1, q2). Finger k starts `approach` beyond its
+    contact on the line q1-q2 and moves towards the other; it touches `poly` at the first
+    crossing of the line with the polygon's boundary (the planned contact if the shape there
+    is as planned; an earlier point where the shape bulges across the line; a later one where
+    it lies further in). A finger that starts inside the polygon lands on the object. The
+    pair holds when neither does and the two touching points, with normals interpolated
+    from the polygon's vertex normals `nrm` along their edges, are force-closed (half-angle
+    `alpha`). Returns (P,) bool.
+    """
+    q1, q2 = pairs[:, 0], pairs[:, 1]
+    axis = q2 - q1
+    width = np.hypot(axis[:, 0], axis[:, 1])
+    u = axis / np.maximum(width, 1e-300)[:, None]
+    start = q1 - approach * u  # finger 1's start; finger 2 starts at start + end * u
+    end = width + 2.0 * approach
+    # side of every vertex w.r.t. each line (strict: a vertex on the line counts as below)
+    rel = poly[None, :, :] - start[:, None, :]  # (P, m, 2)
+    side = u[:, None, 0] * rel[..., 1] - u[:, None, 1] * rel[..., 0]
+    along = u[:, None, 0] * rel[..., 0] + u[:, None, 1] * rel[..., 1]
+    above = side > 0
+    nxt = np.roll(np.arange(len(poly)), -1)
+    cross = above != above[:, nxt]  # edge e = (e, e + 1) crosses the line
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = side / (side - side[:, nxt])  # where along edge e it crosses
+        tau = along + f * (along[:, nxt] - along)  # position on the line from `start`
+    tau = np.where(cross, tau, np.nan)
+    inside_1 = np.count_nonzero(tau < 0.0, axis=1) % 2 == 1
+    inside_2 = np.count_nonzero(tau > end[:, None], axis=1) % 2 == 1
+    t1 = np.where(tau >= 0.0, tau, np.inf)
+    t2 = np.where(tau <= end[:, None], tau, -np.inf)
+    e1, e2 = np.argmin(t1, axis=1), np.argmax(t2, axis=1)
+    rows = np.arange(len(pairs))
+    a1, a2 = t1[rows, e1], t2[rows, e2]
+    ok = ~inside_1 & ~inside_2 & np.isfinite(a1) & np.isfinite(a2) & (a1 < a2)
+    if not ok.any():
+        return ok
+    hit = start[:, None, :] + np.stack([a1, a2], axis=1)[..., None] * u[:, None, :]
+    fr = np.nan_to_num(np.stack([f[rows, e1], f[rows, e2]], axis=1))[..., None]
+    edge = np.stack([e1, e2], axis=1)
+    n_hit = (1.0 - fr) * nrm[edge] + fr * nrm[nxt[edge]]
+    n_hit /= np.maximum(np.hypot(n_hit[..., 0], n_hit[..., 1]), 1e-300)[..., None]
+    return ok & _fc(hit, n_hit, alpha)
+
+
 def force_closure_probability(
     grasps: Sequence[Grasp],
     samples: Sequence[ArrayLike] | NDArray[np.float64],
     *,
     points: int = 5,
     friction: float | None = None,
+    approach: float | None = None,
+    noise: float = 0.5,
 ) -> NDArray[np.float64]:
-    """Probability that each grasp's whole region pair is force-closed under shape uncertainty.
+    """Probability that each grasp's whole region pair holds under shape uncertainty.
 
-    The share of `samples` (plausible complete shapes, e.g.
-    ``shapegrasp.complete.sample_completions(completion, model, 20, rng=rng)``) on which all
-    ``points x points`` placements of the two regions are force-closed
-    (:func:`grasp_robustness` with `points`). Decide with
-    ``probability >= MIN_FORCE_CLOSURE_PROBABILITY``.
+    For each sample (a plausible complete shape of the object, same frame, e.g. the class
+    model's completions given the visible boundary: :func:`shapegrasp.complete.
+    sample_completions`, or the scene's boundaries with those completions in the hidden
+    gaps), ``points x points`` placements of the two regions are tested the way a parallel
+    gripper closes on them (:func:`_closing_holds`): each finger starts `approach` beyond
+    its planned contact on the closing axis and touches the sample where the axis first
+    crosses its boundary. Where the sample has the planned boundary, that is the planned
+    contact; where a hidden part bulges across the axis or lies further in, the finger
+    touches the sample there instead, with the sample's normal, and a finger that would
+    start inside the sample lands on the object. Normals are measured on each sample as the
+    robust planner measures them (:func:`~shapegrasp.grasp.boundary.dense_normals`, chords
+    of :func:`~shapegrasp.grasp.boundary.chord_half_length` of the sample's spacing and
+    `noise`), so a pixel staircase does not tilt them. A sample counts if all placements are
+    force-closed. The result is the share of such samples: grasps wholly on boundary that
+    every sample shares get 1 (or 0), those that depend on inferred geometry something in
+    between. Decide with ``probability >= MIN_FORCE_CLOSURE_PROBABILITY``.
 
     Parameters
     ----------
     grasps : sequence of Grasp
         Grasps planned on one contour.
     samples : sequence of (N_s, 2) array_like, or (S, N, 2) array_like
-        Alternative contours in the same frame.
+        Alternative closed contours in the same frame (either orientation).
     points : int, default 5
-        Placements per region.
+        Placements per region (evenly by arc length, first to last point); 1: the
+        recommended contacts only.
     friction : float, optional
         Default: each grasp's own.
+    approach : float, optional
+        Distance (contour units, > 0) from each planned contact at which the fingers start
+        closing: a gripper's clearance. Default: the larger of the mean point spacing of
+        the contour each grasp was planned on and 4 `noise` (a start nearer the measured
+        boundary than that cannot be told to be outside it). Not 0: a finger starting
+        exactly on the boundary is neither inside nor outside.
+    noise : float, default 0.5
+        Standard deviation of the boundary's position noise (contour units, >= 0), as in
+        :func:`plan_grasps`.
 
     Returns
     -------
     (len(grasps),) ndarray of float64
         In [0, 1].
 
+    Raises
+    ------
+    InvalidContourError
+        A malformed sample.
+    InvalidInputError
+        No samples, or a bad `points`, `friction` or `approach`.
+    InputTypeError
+        `grasps` is not a sequence of :class:`Grasp`.
+
     Examples
     --------
+    A grasp across a 40 x 10 box holds on the box (probability 1); on a sample whose top
+    side bulges 3 px over the upper contact, higher than the fingers' start 2 px above it,
+    the upper finger lands on the object:
+
     >>> import numpy as np
     >>> from shapegrasp.grasp import plan_grasps
-    >>> t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
-    >>> disc = np.c_[np.cos(t), np.sin(t)] * 40 + 50
-    >>> grasps = plan_grasps(disc, top=1)
-    >>> float(force_closure_probability(grasps, [disc, disc * 1.05])[0])
+    >>> s = np.linspace(0, 100, 200, endpoint=False)
+    >>> k = [0, 40, 50, 90, 100]
+    >>> box = np.c_[np.interp(s, k, [0, 40, 40, 0, 0]), np.interp(s, k, [0, 0, 10, 10, 0])]
+    >>> g = plan_grasps(box, max_width=12.0, top=1)
+    >>> float(force_closure_probability(g, [box], approach=2.0)[0])
     1.0
+    >>> bump = box.copy()
+    >>> bump[:, 1] += 3.0 * (bump[:, 1] > 5) * np.exp(-(((bump[:, 0] - 20) / 8) ** 2))
+    >>> float(force_closure_probability(g, [box, bump], approach=2.0)[0])
+    0.5
     """
-    return grasp_robustness(grasps, samples, friction=friction, points=points)
+    glist = _grasp_list(grasps)
+    clist = _contour_list(samples, "samples")
+    k = check_positive_int(points, "points")
+    if friction is None:
+        mus = np.array([g.friction for g in glist], dtype=np.float64)
+    else:
+        mus = np.full(len(glist), check_real(friction, "friction", minimum=0.0))
+    sigma = check_real(noise, "noise", minimum=0.0)
+    reach: NDArray[np.float64]
+    if approach is None:
+        reach = np.array([max(_spacing(g.contour), 4.0 * sigma) for g in glist])
+    else:
+        reach = np.full(len(glist), check_real(approach, "approach", minimum=0.0, strict_min=True))
+    polys = [as_contour(c, name=f"samples[{j}]") for j, c in enumerate(clist)]
+    if not glist:
+        return np.zeros(0, dtype=np.float64)
+    # each (k * k, 2, 2); one placement: the recommended contacts
+    placements = [g.contacts[None] if k == 1 else _placements(g, k) for g in glist]
+    hits = np.zeros(len(glist))
+    for poly in polys:
+        nrm, _, _ = dense_normals(poly, chord_half_length(_spacing(poly), sigma))
+        for m, pairs in enumerate(placements):
+            ok = _closing_holds(pairs, poly, nrm, float(np.arctan(mus[m])), float(reach[m]))
+            hits[m] += bool(np.all(ok))
+    return hits / len(polys)
+
+
+def _spacing(contour: NDArray[np.float64]) -> float:
+    """Mean distance between neighbouring points of a closed contour."""
+    edge = np.hypot(*(np.roll(contour, -1, axis=0) - contour).T)
+    return float(edge.mean())

@@ -276,7 +276,27 @@ def build_parser() -> argparse.ArgumentParser:
         "IMAGE; the object of pixel value v is reported as id v - 1",
     )
     p.add_argument("--p-threshold", type=float, default=0.7, help="posterior to grasp (0.7)")
-    p.add_argument("--min-quality", type=float, default=0.02, help="grasp quality (0.02)")
+    p.add_argument(
+        "--min-grasp-probability",
+        type=float,
+        default=None,
+        help="force-closure probability, under the class model's shape uncertainty, that the "
+        "target's grasp needs to be taken (default: shapegrasp.grasp."
+        "MIN_FORCE_CLOSURE_PROBABILITY)",
+    )
+    p.add_argument(
+        "--no-grasp-probability",
+        action="store_true",
+        help="decide without the force-closure probability (the rule before it: posterior "
+        "and --min-quality)",
+    )
+    p.add_argument(
+        "--min-quality",
+        type=float,
+        default=0.0,
+        help="deprecated as the criterion; an extra floor on the grasp's placement tolerance "
+        "(Nguyen's quality; default 0: off)",
+    )
     p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")

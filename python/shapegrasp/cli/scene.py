@@ -167,6 +167,20 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grasp_probability(args: argparse.Namespace) -> float | None:
+    """--min-grasp-probability (default the package's), or None with --no-grasp-probability."""
+    from ..errors import InvalidInputError
+    from ..grasp import MIN_FORCE_CLOSURE_PROBABILITY
+
+    if args.no_grasp_probability:
+        if args.min_grasp_probability is not None:
+            raise InvalidInputError("--min-grasp-probability and --no-grasp-probability clash")
+        return None
+    if args.min_grasp_probability is None:
+        return MIN_FORCE_CLOSURE_PROBABILITY
+    return float(args.min_grasp_probability)
+
+
 def cmd_scene(args: argparse.Namespace) -> int:
     """``shapegrasp scene``: Algorithm 1 on one frame; grasp or remove."""
     from ..errors import InvalidInputError
@@ -200,6 +214,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
         "target": args.target,
         "p_threshold": args.p_threshold,
         "min_quality": args.min_quality,
+        "min_grasp_probability": _grasp_probability(args),
         "friction": args.friction,
         "max_width": args.max_width,
         "gripper": _gripper(args),
@@ -242,5 +257,9 @@ def cmd_scene(args: argparse.Namespace) -> int:
     if result.rgbd is not None and result.rgbd.get("support_plane") is None:
         lines.append("no support plane found in the depth image")
     lines.append(f"plan: {plan['action']} object {plan['object']}: {plan['reason']}")
+    if plan.get("target_grasp_probability") is not None:
+        lines.append(
+            f"target grasp force-closure probability: {plan['target_grasp_probability']:.2f}"
+        )
     _emit(args, payload, "\n".join(lines))
     return 0

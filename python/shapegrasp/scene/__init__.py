@@ -32,8 +32,9 @@ module per stage; data flow one way, and :mod:`.analyze` drives them in this ord
    the completed contour with finger regions on the observed boundary only (§VI-A,
    :func:`~shapegrasp.grasp.plan_grasps`).
 6. **Decide** (:mod:`.decide`, §VI): grasp the target now if its class posterior exceeds a
-   threshold (0.7 in the paper) and a grasp of sufficient quality reaches its visible
-   boundary; otherwise remove an object lying on it first.
+   threshold (0.7 in the paper) and one of its grasps holds on enough of the plausible
+   shapes the class model gives it (the force-closure probability, :mod:`.probability`);
+   otherwise remove an object lying on it first.
 
 The library's answers (which classes complete a set of visible runs) are cached per
 observation in :mod:`._explain`, shared by stages 3–5; :mod:`._types` holds the containers

@@ -17,12 +17,13 @@ from .._validate import check_positive_int, check_real
 from ..complete import Completion, grasp_boundary
 from ..contour import MAX_PIXELS
 from ..errors import InputTypeError, InvalidInputError, ShapeGraspError
-from ..grasp import plan_grasps
+from ..grasp import MIN_FORCE_CLOSURE_PROBABILITY, plan_grasps
 from ._explain import _Explainer, _Visibility
 from ._types import _MIN_OBJECT_LENGTH, SceneObject
 from .decide import _plan
 from .group import _absorb_fragments, _group_objects
 from .order import _DepthOrder, _object_occluders, _occlusion_order, _segments
+from .probability import SAMPLES, choose_grasp, sample_boundaries
 from .segment import _as_labels, segment_image
 
 __all__ = ["analyze_scene", "SceneAnalysis", "SceneObject"]
@@ -47,7 +48,9 @@ class SceneAnalysis:
         The input picture (None when a label image was given).
     timings : dict of str to float
         Seconds spent in "segmentation", "contours", "depth", "grouping", "completion"
-        (which includes the library's work for depth and grouping), "grasps", "total", and
+        (which includes the library's work for depth and grouping), "grasps",
+        "grasp_probability" (the decision, with the target's force-closure probability),
+        "total", and
         "library" (all shape completion and classification calls together).
     occlusions : list of (int, int, str)
         For every pair of adjacent segments, ``(front, behind, cue)``: the labels of the
@@ -122,7 +125,7 @@ def analyze_scene(
     *,
     target: str | None = None,
     p_threshold: float = 0.7,
-    min_quality: float = 0.02,
+    min_quality: float = 0.0,
     friction: float = 0.5,
     max_width: float | None = None,
     segment_options: dict[str, Any] | None = None,
@@ -136,6 +139,7 @@ def analyze_scene(
     table_frame: bool = True,
     gripper: Any = None,
     robust_grasps: bool = False,
+    min_grasp_probability: float | None = MIN_FORCE_CLOSURE_PROBABILITY,
 ) -> SceneAnalysis:
     """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
 
@@ -154,8 +158,11 @@ def analyze_scene(
     p_threshold : float
         Class posterior the target must exceed to be grasped now (paper: 0.7).
     min_quality : float
-        Smallest acceptable grasp quality (Nguyen's criterion, see
-        :class:`~shapegrasp.grasp.Grasp`).
+        Deprecated as the decision's criterion (it was 0.02, a number nothing explained:
+        on training-type scenes it refused 81 % of the best grasps, 93 % of which held on
+        the true shape); kept as an optional extra floor on the target grasp's placement
+        tolerance (Nguyen's criterion, :class:`~shapegrasp.grasp.Grasp`), for a gripper
+        whose positioning error is known. Default 0: off.
     friction : float
         Coulomb friction coefficient of the fingers.
     max_width : float, optional
@@ -203,9 +210,15 @@ def analyze_scene(
         the dense boundary, a margin angle, regions cut at corners; see
         :func:`~shapegrasp.grasp.plan_grasps`), rather than the nominal regions. Off by
         default: in the robot simulation (``benchmarks/bench_retrieval.py --robust``, 50
-        piles) every executed grasp held on true labels (110/110 against 117/119) with fewer
-        grasps (2.20 against 2.38), but from rendered images 92 % of the targets were
-        retrieved against 94 % (one pile more lost).
+        piles, the decision by force-closure probability) they hold as often on true labels
+        (72/83 against 72/82, 1.66 grasps per pile against 1.64) and from rendered images
+        retrieve 92 % of the targets against 94 % (one pile more lost).
+    min_grasp_probability : float or None
+        The target is grasped only when its grasp is force-closed on at least this share of
+        the plausible shapes (default
+        :data:`~shapegrasp.grasp.MIN_FORCE_CLOSURE_PROBABILITY`; see "Plan" below). None:
+        no probability is computed and the decision is the one before issue 23 (posterior,
+        and `min_quality` if given).
     table_frame : bool
         With depth: classify each object by its top-down outline on the support plane
         (``contour_table``, which does not change with the camera's tilt), its hidden stretches
@@ -264,9 +277,19 @@ def analyze_scene(
     connected pieces is taken as one object from the start.
 
     **Plan** (§VI). With a `target`: the object whose completions give the target class
-    the highest posterior. If that posterior exceeds `p_threshold` and the object has a
-    grasp of quality >= `min_quality` — or any grasp, when nothing lies on it (removing
-    other objects could not reveal more of it) — ``{"action": "grasp"}`` on it. Otherwise
+    the highest posterior. If that posterior exceeds `p_threshold`, the force-closure
+    probability of its best grasps (the planner's first three) is computed over
+    :data:`~shapegrasp.scene.probability.SAMPLES` plausible shapes: the class model's
+    completions given the visible part (:mod:`~shapegrasp.scene.probability`) in the hidden
+    gaps of the planning boundary, the fingers closing along each grasp's axis from the
+    gripper's clearance (else the larger of the boundary's point spacing and 2 px) beyond
+    its contacts (:func:`~shapegrasp.grasp.force_closure_probability`). The first of those
+    grasps whose probability reaches `min_grasp_probability` (and whose quality reaches
+    `min_quality`) is taken, ``{"action": "grasp"}`` — or, when nothing lies on the target
+    (removing other objects could not reveal more of it), its most probable grasp whatever
+    the probability. The plan reports ``target_grasp_probability`` (also when refused) and
+    ``grasp_probability`` (of the plan's grasp; None when it removes another object).
+    Otherwise
     ``{"action": "remove"}`` of an occluder of the target: among the objects in front of
     it (followed up to the top of the pile), an unoccluded one, preferring the best
     grasp. If the target is not found (no object gives it posterior >= 0.05) or nothing
@@ -288,6 +311,10 @@ def analyze_scene(
             )
     p_threshold = check_real(p_threshold, "p_threshold", minimum=0.0, maximum=1.0)
     min_quality = check_real(min_quality, "min_quality", minimum=0.0)
+    if min_grasp_probability is not None:
+        min_grasp_probability = check_real(
+            min_grasp_probability, "min_grasp_probability", minimum=0.0, maximum=1.0
+        )
     friction = check_real(friction, "friction", minimum=0.0)
     if max_width is not None:
         max_width = check_real(max_width, "max_width", minimum=0.0, strict_min=True)
@@ -385,6 +412,7 @@ def analyze_scene(
     t0 = time.perf_counter()
     occluders, depth = _object_occluders([g for g, _ in explained], front_of)
     objects: list[SceneObject] = []
+    planned: dict[int, tuple[NDArray[np.float64], NDArray[np.bool_], Any]] = {}
     for k, (g, comps) in enumerate(explained):
         best = comps[0]
         boundary, seen = best.contour, ~best.hidden
@@ -397,16 +425,18 @@ def analyze_scene(
                     boundary, seen = grasp_boundary(best, runs)
             except ShapeGraspError:
                 pass
+        obj_gripper = _gripper_for(gripper, g, labels, depth_m, cam)
         grasps = plan_grasps(
             boundary,
             observed=seen,
             friction=friction,
             max_width=max_width,
             robust=robust_grasps,
-            gripper=_gripper_for(gripper, g, labels, depth_m, cam),
+            gripper=obj_gripper,
             obstacles=labels if gripper is not None else None,
             exclude=list(g) if gripper is not None else None,
         )
+        planned[k] = (boundary, seen, obj_gripper)
         objects.append(
             SceneObject(
                 id=k,
@@ -428,7 +458,25 @@ def analyze_scene(
             objects = _classify_on_table(objects, rgbd["objects"], library, cam, seg.plane.frame)
 
     # 6. the decision
-    plan = _plan(objects, target, p_threshold, min_quality)
+    t0 = time.perf_counter()
+
+    def probability(obj: SceneObject) -> tuple[int, float]:
+        """The target's grasp to take and its force-closure probability (.probability)."""
+        boundary, seen, grip = planned[obj.id]
+        model = library.models_[obj.completion.label]
+        samples = sample_boundaries(obj.completion, model, boundary, seen, SAMPLES, rng=obj.id)
+        clearance = None if grip is None or grip.clearance <= 0 else grip.clearance
+        assert min_grasp_probability is not None
+        return choose_grasp(
+            obj.grasps,
+            samples,
+            min_grasp_probability,
+            min_quality=min_quality,
+            approach=clearance,
+        )
+
+    plan = _plan(objects, target, p_threshold, min_quality, min_grasp_probability, probability)
+    timings["grasp_probability"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     timings["library"] = explainer.seconds
     return SceneAnalysis(

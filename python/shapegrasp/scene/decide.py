@@ -1,11 +1,14 @@
 """Stage 4: the decision of §VI -- grasp the target now, or remove an object lying on it.
 
 Input: the objects found (:class:`._types.SceneObject`, with their class posteriors,
-grasps and occluders); output: the plan dict of :attr:`.analyze.SceneAnalysis.plan`.
+grasps and occluders) and, for the target, the force-closure probability of its best grasps
+under the class model's shape uncertainty (:mod:`.probability`); output: the plan dict of
+:attr:`.analyze.SceneAnalysis.plan`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -37,86 +40,143 @@ def _top_of_pile(objects: list[SceneObject], exclude: frozenset[int] = frozenset
     return best.id
 
 
+#: Given an object, the index of the grasp to take and its force-closure probability.
+Probability = Callable[[SceneObject], tuple[int, float]]
+
+
 def _plan(
-    objects: list[SceneObject], target: str | None, p_threshold: float, min_quality: float
+    objects: list[SceneObject],
+    target: str | None,
+    p_threshold: float,
+    min_quality: float,
+    min_probability: float | None = None,
+    probability: Probability | None = None,
 ) -> dict[str, Any]:
+    """The plan dict; with `probability`, a target's grasp must reach `min_probability`."""
     if not objects:
-        return {"action": "remove", "object": None, "grasp": None, "reason": "no object found"}
+        return _with_probability(
+            {"action": "remove", "object": None, "grasp": None, "reason": "no object found"}
+        )
     if target is None:
         free = [o for o in objects if not o.occluded_by and o.grasps]
         if free:
             o = max(free, key=lambda o: (o.posterior * _grasp_quality(o), -o.id))
-            return {
-                "action": "grasp",
-                "object": o.id,
-                "grasp": o.best_grasp,
-                "reason": f"best unoccluded object ({o.label}, p={o.posterior:.2f})",
-            }
+            return _with_probability(
+                {
+                    "action": "grasp",
+                    "object": o.id,
+                    "grasp": o.best_grasp,
+                    "reason": f"best unoccluded object ({o.label}, p={o.posterior:.2f})",
+                }
+            )
         k = _top_of_pile(objects)
         assert k is not None
-        return {
-            "action": "remove",
-            "object": k,
-            "grasp": objects[k].best_grasp,
-            "reason": "no unoccluded object has a grasp",
-        }
+        return _with_probability(
+            {
+                "action": "remove",
+                "object": k,
+                "grasp": objects[k].best_grasp,
+                "reason": "no unoccluded object has a grasp",
+            }
+        )
     probs = [o.probability(target) for o in objects]
     t = int(np.argmax(probs))
     p = probs[t]
     if p < 0.05:
         k = _top_of_pile(objects)
         assert k is not None
-        return {
-            "action": "remove",
-            "object": k,
-            "grasp": objects[k].best_grasp,
-            "reason": f"no {target} found; removing the top of the pile",
-        }
+        return _with_probability(
+            {
+                "action": "remove",
+                "object": k,
+                "grasp": objects[k].best_grasp,
+                "reason": f"no {target} found; removing the top of the pile",
+            }
+        )
     obj = objects[t]
-    grasp_ok = obj.label == target and obj.grasps and obj.grasps[0].quality >= min_quality
-    if p > p_threshold and grasp_ok:
-        return {
-            "action": "grasp",
-            "object": t,
-            "grasp": obj.best_grasp,
-            "reason": f"{target} found with p={p:.2f} > {p_threshold}, "
-            f"grasp quality {obj.grasps[0].quality:.3f}",
-        }
-    if p > p_threshold and obj.label == target and obj.grasps and not obj.occluded_by:
+    candidate = bool(obj.label == target and obj.grasps)
+    grasp, fc = obj.best_grasp, None
+    if candidate and p > p_threshold and probability is not None and min_probability is not None:
+        k, fc = probability(obj)
+        grasp = obj.grasps[k]
+    quality = grasp.quality if grasp is not None else 0.0
+    fc_text = "" if fc is None else f"force-closure probability {fc:.2f}, "
+    if (
+        p > p_threshold
+        and candidate
+        and quality >= min_quality
+        and (fc is None or min_probability is None or fc >= min_probability)
+    ):
+        passed = "" if fc is None else f"force-closure probability {fc:.2f} >= {min_probability}, "
+        return _with_probability(
+            {
+                "action": "grasp",
+                "object": t,
+                "grasp": grasp,
+                "reason": f"{target} found with p={p:.2f} > {p_threshold}, "
+                f"{passed}grasp quality {quality:.3f}",
+            },
+            fc,
+        )
+    if p > p_threshold and candidate and not obj.occluded_by:
         # nothing lies on it: removing other objects cannot reveal more of it, so the
-        # quality threshold (which asks whether a partly hidden target can be taken now)
-        # has nothing to wait for
-        return {
-            "action": "grasp",
-            "object": t,
-            "grasp": obj.best_grasp,
-            "reason": f"{target} found with p={p:.2f} > {p_threshold} and nothing on it; "
-            f"best grasp quality {obj.grasps[0].quality:.3f}",
-        }
-    why = (
-        f"p({target})={p:.2f} <= {p_threshold}"
-        if p <= p_threshold
-        else f"no grasp of quality >= {min_quality} on its visible boundary"
-    )
+        # thresholds (which ask whether a partly hidden target can be taken now) have
+        # nothing to wait for
+        return _with_probability(
+            {
+                "action": "grasp",
+                "object": t,
+                "grasp": grasp,
+                "reason": f"{target} found with p={p:.2f} > {p_threshold} and nothing on it; "
+                f"{fc_text}grasp quality {quality:.3f}",
+            },
+            fc,
+        )
+    if p <= p_threshold:
+        why = f"p({target})={p:.2f} <= {p_threshold}"
+    elif not candidate:
+        why = "no grasp on its visible boundary"
+    elif quality < min_quality:
+        why = f"no grasp of quality >= {min_quality} on its visible boundary"
+    else:
+        why = f"its best grasp's force-closure probability {fc:.2f} < {min_probability}"
     occ = _occluders_to_remove(objects, t)
     if occ is not None:
-        return {
-            "action": "remove",
-            "object": occ,
-            "grasp": objects[occ].best_grasp,
-            "reason": f"{target} (object {t}) uncertain: {why}; removing "
-            + _on_top_text(objects, occ, t),
-        }
+        return _with_probability(
+            {
+                "action": "remove",
+                "object": occ,
+                "grasp": objects[occ].best_grasp,
+                "reason": f"{target} (object {t}) uncertain: {why}; removing "
+                + _on_top_text(objects, occ, t),
+            },
+            fc,
+        )
     k = _top_of_pile(objects, exclude=frozenset({t}))
     if k is None:
         k = t
-    return {
-        "action": "remove",
-        "object": k,
-        "grasp": objects[k].best_grasp,
-        "reason": f"{target} candidate (object {t}) is not occluded but {why}; "
-        "removing the top of the pile",
-    }
+    return _with_probability(
+        {
+            "action": "remove",
+            "object": k,
+            "grasp": objects[k].best_grasp,
+            "reason": f"{target} candidate (object {t}) is not occluded but {why}; "
+            "removing the top of the pile",
+        },
+        fc,
+    )
+
+
+def _with_probability(plan: dict[str, Any], fc: float | None = None) -> dict[str, Any]:
+    """Add the force-closure probabilities (None where not computed).
+
+    ``target_grasp_probability``: that of the target's grasp the decision considered (also
+    when it was refused); ``grasp_probability``: that of the plan's own grasp, i.e. the same
+    number when the plan grasps the target, None when it removes another object.
+    """
+    plan["target_grasp_probability"] = None if fc is None else float(fc)
+    plan["grasp_probability"] = None if fc is None or plan["action"] != "grasp" else float(fc)
+    return plan
 
 
 def _on_top_text(objects: list[SceneObject], k: int, t: int) -> str:

@@ -18,7 +18,8 @@ Issue 23 adds three measurements, each its own mode:
   5 x 5 sampled placements on the true shape (nominal vs robust planner), and planning time;
 * ``--piles`` — finger collisions with neighbours in simulated piles, without and with the
   gripper model;
-* ``--calibrate`` — the threshold on the force-closure probability, from training shapes.
+* ``--calibrate`` — the completion samples' spread and the threshold on the force-closure
+  probability, from training shapes.
 """
 
 from __future__ import annotations
@@ -294,7 +295,7 @@ def run_piles(args) -> dict:
     t_plan = {"nominal": [], "gripper": []}
     for seed in range(args.n_piles):
         pile = make_pile(seed)
-        labels = pile.labels()
+        labels = pile.labels
         h, w = labels.shape
         for i in range(len(pile)):
             if not (labels == i + 1).any():
@@ -358,12 +359,41 @@ def run_piles(args) -> dict:
     return out
 
 
+def _spread_ratio(comp, model, truth, rng, k=50):
+    """RMS distance of the inferred points from the truth / RMS spread of raw samples."""
+    from scipy.spatial import cKDTree
+
+    from shapegrasp.grasp import _normals
+
+    h = comp.hidden
+    if h.sum() < 3:
+        return None
+    draws = sample_completions(comp, model, k, rng=rng)
+    nrm, _ = _normals(comp.contour, 1)
+    f = np.linspace(0.0, 1.0, 20, endpoint=False)[None, :, None]
+    dense = (truth[:, None] + f * (np.roll(truth, -1, axis=0) - truth)[:, None]).reshape(-1, 2)
+    err = cKDTree(dense).query(comp.contour[h])[0]
+    dev = np.sum((draws[:, h] - comp.contour[h][None]) * nrm[h][None], axis=2)
+    return float(np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(dev.std(axis=0) ** 2)))
+
+
 def run_calibrate(args) -> dict:
-    """Force-closure probability of the best grasp vs its success on the true shape.
+    """Spread of the completion samples, then the threshold on the force-closure probability.
 
     Training-type data only: the toys' even half (the issue-5 benchmark tests on the odd half)
     is split again, models fitted on one quarter, scenes made from the other quarter.
+
+    1. Spread: per scene, the RMS distance (normal direction) of the completion's inferred
+       points from the true boundary over the RMS spread of 50 raw posterior samples; the
+       median is the factor ``shapegrasp.scene.probability.SAMPLE_SPREAD``.
+    2. Threshold: the best grasp planned as the scene plans it (the dense observed boundary
+       with the completion in the gaps, --calibration-regions), its force-closure
+       probability over SAMPLES boundaries with the samples widened by the measured spread,
+       and whether it holds on the true shape (the same closing test, the truth's normals).
     """
+    from shapegrasp.grasp import force_closure_probability
+    from shapegrasp.scene.probability import SAMPLE_SPREAD, SAMPLES, sample_boundaries
+
     contours, labels = load_toys()
     labels = list(labels)
     idx = np.arange(len(labels))
@@ -377,27 +407,40 @@ def run_calibrate(args) -> dict:
     for c in sorted(set(labels)):
         members = [i for i in idx[cal] if labels[i] == c]
         chosen += list(rng.permutation(members)[: args.per_class])
-    probs, success, quality = [], [], []
+    scenes = []
     for i in chosen:
-        for f in args.fractions:
+        for f in np.repeat(args.fractions, args.repeats):
             scene = make_scene(contours[i], (), hidden_fraction=f, rng=int(rng.integers(2**31)))
-            truth = np.asarray(scene.target)
             segs = [np.asarray(s) for s in scene.segments]
             comp = lib.complete(segs, top=1)[0]
-            if args.calibration_boundary == "dense":
-                contour, observed = grasp_boundary(comp, segs)
-            else:  # the completed 100-point contour: normals depend on inferred geometry
-                contour, observed = comp.contour, ~comp.hidden
-            grasps = plan_grasps(
-                contour, observed=observed, friction=args.friction, top=1, robust=True
-            )
-            if not grasps:
-                continue
-            samples = sample_completions(comp, lib.models_[comp.label], 20, rng=rng)
-            k = args.calibration_points
-            probs.append(float(grasp_robustness(grasps, samples, points=k)[0]))
-            success.append(bool(grasp_robustness(grasps, [truth], points=k)[0] == 1.0))
-            quality.append(grasps[0].quality)
+            scenes.append((np.asarray(scene.target), segs, comp, lib.models_[comp.label]))
+    ratios = [r for t, _, c, m in scenes if (r := _spread_ratio(c, m, t, rng)) is not None]
+    spread = SAMPLE_SPREAD if args.spread is None else args.spread
+    print(
+        f"spread: inferred points err {np.median(ratios):.1f} x the samples' spread (median "
+        f"of {len(ratios)} scenes; quartiles {np.percentile(ratios, 25):.1f}, "
+        f"{np.percentile(ratios, 75):.1f}); package SAMPLE_SPREAD {SAMPLE_SPREAD}"
+    )
+    probs, probs_raw, success, quality = [], [], [], []
+    for truth, segs, comp, model in scenes:
+        boundary, observed = grasp_boundary(comp, segs)
+        grasps = plan_grasps(
+            boundary,
+            observed=observed,
+            friction=args.friction,
+            top=1,
+            robust=args.calibration_regions == "robust",
+        )
+        if not grasps:
+            continue
+        samples = sample_boundaries(
+            comp, model, boundary, observed, SAMPLES, rng=rng, spread=spread
+        )
+        probs.append(float(force_closure_probability(grasps, samples)[0]))
+        raw = sample_boundaries(comp, model, boundary, observed, SAMPLES, rng=rng, spread=1.0)
+        probs_raw.append(float(force_closure_probability(grasps, raw)[0]))
+        success.append(bool(force_closure_probability(grasps, [truth])[0] == 1.0))
+        quality.append(grasps[0].quality)
     p = np.array(probs)
     ok = np.array(success)
     q = np.array(quality)
@@ -412,20 +455,24 @@ def run_calibrate(args) -> dict:
                 "success_when_refused": float(ok[~acc].mean()) if (~acc).any() else None,
             }
         )
-    target = args.target_success
-    passing = [
-        c
-        for c in curve
-        if c["success_when_accepted"] is not None and c["success_when_accepted"] >= target
+    # equal costs of a grasp that fails and of a removal that was not needed: the threshold
+    # maximises (failing grasps refused - holding grasps refused); the largest of the ties
+    net = [
+        int(np.sum((p < c["threshold"]) & ~ok) - np.sum((p < c["threshold"]) & ok)) for c in curve
     ]
-    chosen_t = min(c["threshold"] for c in passing) if passing else None
+    for c, v in zip(curve, net, strict=True):
+        c["failing_minus_holding_refused"] = v
+    best = max(net) if net else 0
+    chosen_t = max(c["threshold"] for c, v in zip(curve, net, strict=True) if v == best)
     q_acc = q >= 0.02
     out = {
-        "boundary": args.calibration_boundary,
-        "points_per_region": args.calibration_points,
+        "regions": args.calibration_regions,
+        "samples": SAMPLES,
+        "spread_ratios": sorted(ratios),
+        "spread_measured": float(np.median(ratios)),
+        "spread": spread,
         "scenes_with_a_grasp": int(len(p)),
         "base_success": float(ok.mean()) if len(ok) else None,
-        "target_success_when_accepted": target,
         "threshold": chosen_t,
         "min_quality_0.02": {
             "accepted": float(q_acc.mean()) if len(q) else None,
@@ -433,18 +480,31 @@ def run_calibrate(args) -> dict:
         },
         "curve": curve,
         "probabilities": sorted(float(v) for v in p),
+        "probabilities_unwidened": sorted(probs_raw),
+        # per scene: probability, the same with unwidened samples, held on the true shape
+        "probability_success": [
+            [float(a), float(r), bool(b)] for a, r, b in zip(p, probs_raw, ok, strict=True)
+        ],
         "failures_probability": sorted(float(v) for v in p[~ok]),
     }
-    print(f"{len(p)} calibration scenes with a grasp, base success {out['base_success']:.1%}")
-    print("| threshold | accepted | success if accepted | success if refused |")
-    print("|---|---|---|---|")
+    n_mid = int(np.sum((p > 0) & (p < 1)))
+    n_mid_raw = int(np.sum((np.array(probs_raw) > 0) & (np.array(probs_raw) < 1)))
+    print(
+        f"{len(p)} calibration scenes with a grasp, base success {out['base_success']:.1%}; "
+        f"probability strictly between 0 and 1: {n_mid} (unwidened samples: {n_mid_raw})"
+    )
+    print(
+        "| threshold | accepted | success if accepted | success if refused "
+        "| failing - holding refused |"
+    )
+    print("|---|---|---|---|---|")
     for c in curve:
         fmt = lambda v: "-" if v is None else f"{v:.1%}"  # noqa: E731
         print(
             f"| {c['threshold']:.2f} | {fmt(c['accepted'])} | {fmt(c['success_when_accepted'])} "
-            f"| {fmt(c['success_when_refused'])} |"
+            f"| {fmt(c['success_when_refused'])} | {c['failing_minus_holding_refused']} |"
         )
-    print(f"smallest threshold with >= {target:.0%} success when accepted: {chosen_t}")
+    print(f"threshold (most failing minus holding grasps refused, largest of ties): {chosen_t}")
     print(f"min_quality 0.02 for comparison: {out['min_quality_0.02']}")
     return out
 
@@ -460,10 +520,12 @@ def issue23() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="timing: best of this many runs")
     ap.add_argument("--n-piles", type=int, default=20)
     ap.add_argument("--per-class", type=int, default=4)
-    ap.add_argument("--fractions", type=float, nargs="+", default=[0.1, 0.3, 0.45])
-    ap.add_argument("--target-success", type=float, default=0.95)
-    ap.add_argument("--calibration-boundary", choices=("completion", "dense"), default="completion")
-    ap.add_argument("--calibration-points", type=int, default=5)
+    ap.add_argument("--fractions", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.45, 0.6])
+    ap.add_argument("--calibration-regions", choices=("nominal", "robust"), default="nominal")
+    ap.add_argument("--spread", type=float, default=None, help="default: SAMPLE_SPREAD")
+    ap.add_argument(
+        "--repeats", type=int, default=2, help="calibration scenes per shape and fraction"
+    )
     ap.add_argument("--friction", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write the results as JSON here")

@@ -11,8 +11,13 @@ Reported: the median time per scene and its split into segmentation, contours, d
 order, grouping, shape completion/classification (all library calls) and grasp planning,
 plus how often the top class of each object is its true class.
 
+With ``--probability`` each scene is analysed twice with a target (the class of one of its
+objects): the decision without the force-closure probability (``min_grasp_probability=None``,
+the rule before issue 23) and with it (the default); the ratio of the two medians is the
+time the probability adds.
+
 Run:  python benchmarks/bench_scene.py [--data DIR] [--scenes N] [--prefilter K]
-      [--reflection] [--json OUT]
+      [--reflection] [--probability] [--json OUT]
 Without MPEG-7 at /work/shared/data/mpeg7 (or --data) it prints a message and exits 0.
 """
 
@@ -32,8 +37,16 @@ from shapegrasp.library import ShapeLibrary
 from shapegrasp.scene import analyze_scene
 from shapegrasp.synthetic import pile_from_contours as make_pile
 
-DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mpeg7"
-STAGES = ("segmentation", "contours", "library", "grasps", "total")
+# next to the checkout (../shared), or next to the worktrees' folder (../../shared)
+DEFAULT_DATA = next(
+    (
+        p / "shared" / "data" / "mpeg7"
+        for p in list(Path(__file__).resolve().parents)[2:4]
+        if (p / "shared" / "data" / "mpeg7").is_dir()
+    ),
+    Path(__file__).resolve().parents[2] / "shared" / "data" / "mpeg7",
+)
+STAGES = ("segmentation", "contours", "library", "grasps", "grasp_probability", "total")
 
 
 def main() -> int:
@@ -45,6 +58,11 @@ def main() -> int:
     ap.add_argument("--prefilter", type=int, default=3, help="classes completed per observation")
     ap.add_argument("--reflection", action="store_true", help="library matches mirror images")
     ap.add_argument("--no-image", action="store_true", help="only time the label-image path")
+    ap.add_argument(
+        "--probability",
+        action="store_true",
+        help="with a target, time the decision with and without the force-closure probability",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write every measurement as JSON here")
     args = ap.parse_args()
@@ -85,7 +103,30 @@ def main() -> int:
         pieces = connected(pile.labels, background=0, connectivity=2).astype(np.int32)
         inputs = [("labels", pieces)] + ([] if args.no_image else [("image", pile.image)])
         for kind, inp in inputs:
-            res = analyze_scene(inp, lib, prefilter=args.prefilter)
+            if args.probability:
+                target = str(classes[s % len(classes)])
+                # alternate the order so that neither run profits from a warmer cache
+                runs = {}
+                for mode in ("off", "on") if s % 2 == 0 else ("on", "off"):
+                    runs[mode] = analyze_scene(
+                        inp,
+                        lib,
+                        prefilter=args.prefilter,
+                        target=target,
+                        **({"min_grasp_probability": None} if mode == "off" else {}),
+                    )
+                res = runs["on"]
+                probability = {
+                    "target": target,
+                    "seconds_without": runs["off"].timings["total"],
+                    "seconds_with": runs["on"].timings["total"],
+                    "action_without": runs["off"].plan["action"],
+                    "action_with": runs["on"].plan["action"],
+                    "target_grasp_probability": res.plan.get("target_grasp_probability"),
+                }
+            else:
+                res = analyze_scene(inp, lib, prefilter=args.prefilter)
+                probability = None
             correct = 0
             for obj in res.objects:
                 px = np.isin(res.labels, obj.segments)
@@ -100,6 +141,7 @@ def main() -> int:
                     "segments": int(res.labels.max()),
                     "correct": int(correct),
                     "timings": res.timings,
+                    **({"probability": probability} if probability else {}),
                 }
             )
             t = res.timings
@@ -118,6 +160,35 @@ def main() -> int:
         med = {k: float(np.median([r["timings"].get(k, 0.0) for r in sel])) for k in STAGES}
         acc = sum(r["correct"] for r in sel) / max(sum(r["objects"] for r in sel), 1)
         summary[kind] = {"median_seconds": med, "label_accuracy": acc}
+        if args.probability:
+            pr = [r["probability"] for r in sel]
+            without = float(np.median([x["seconds_without"] for x in pr]))
+            with_p = float(np.median([x["seconds_with"] for x in pr]))
+            spent = [r["timings"]["grasp_probability"] for r in sel]
+            when = [
+                t
+                for t, x in zip(spent, pr, strict=True)
+                if x["target_grasp_probability"] is not None
+            ]
+            share = sum(spent) / sum(r["timings"]["total"] for r in sel)
+            summary[kind]["probability"] = {
+                "median_seconds_without": without,
+                "median_seconds_with": with_p,
+                "ratio": with_p / without,
+                "computed": len(when),
+                "mean_seconds_when_computed": float(np.mean(when)) if when else 0.0,
+                "max_seconds": float(max(spent)),
+                "share_of_total": share,
+                "decisions_changed": sum(x["action_without"] != x["action_with"] for x in pr),
+            }
+            print(
+                f"{kind}: with a target, median {without:.3f} s without the force-closure "
+                f"probability, {with_p:.3f} s with it (ratio {with_p / without:.3f}); the "
+                f"probability, computed in {len(when)}/{len(pr)} scenes, took "
+                f"{summary[kind]['probability']['mean_seconds_when_computed']:.3f} s on average "
+                f"(at most {max(spent):.3f} s, {share:.1%} of all time); decisions changed: "
+                f"{summary[kind]['probability']['decisions_changed']}"
+            )
         print(
             f"{kind}: median {med['total']:.2f} s per scene = segmentation "
             f"{med['segmentation']:.2f} + contours {med['contours']:.2f} + completion "

@@ -7,10 +7,13 @@ rectangles of the boolean pair matrix F, then ranked and de-duplicated.
 
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
 from .quality import _centroid_and_radius, _epsilon
@@ -42,23 +45,34 @@ def _make_candidate(
     half: float,
     tol: float,
     perimeter: float,
+    S_list: list[float] | None = None,
 ) -> _Candidate | None:
-    """Shrink a rectangle's two runs by `half` arc length at both ends; None if one vanishes."""
+    """Shrink a rectangle's two runs by `half` arc length at both ends; None if one vanishes.
+
+    `S_list` is ``S.tolist()`` (the same numbers; bisecting a list is faster than slicing).
+    """
+    if S_list is None:
+        S_list = S.tolist()
     lo_out = []
     count = []
     lengths = []
     centre = []
     for lo, hi in (r1, r2):
-        sk = S[lo + n : hi + n + 1]
-        a = int(np.searchsorted(sk, sk[0] + half - tol, side="left"))
-        b = int(np.searchsorted(sk, sk[-1] - half + tol, side="right")) - 1
+        first, last = lo + n, hi + n  # S_list[first : last + 1] is the run's arc length
+        a = bisect_left(S_list, S_list[first] + half - tol, first, last + 1) - first
+        b = bisect_right(S_list, S_list[last] - half + tol, first, last + 1) - first - 1
         if a > b:
             return None
+        sa, sb = S_list[first + a], S_list[first + b]
         lo_out.append(lo + a)
         count.append(b - a + 1)
-        lengths.append(float(sk[b] - sk[a]))
-        mid = 0.5 * (sk[a] + sk[b])
-        centre.append(int((lo + a + np.argmin(np.abs(sk[a : b + 1] - mid))) % n))
+        lengths.append(sb - sa)
+        mid = 0.5 * (sa + sb)
+        if b - a < 2:  # (no slice needed for one or two points)
+            k = a if b == a or abs(sa - mid) <= abs(sb - mid) else b
+        else:
+            k = a + int(np.argmin(np.abs(S[first + a : first + b + 1] - mid)))
+        centre.append(int((lo + k) % n))
     return _Candidate(
         lo=(lo_out[0], lo_out[1]),
         count=(count[0], count[1]),
@@ -86,9 +100,8 @@ def _select(
     n = len(pts)
     todo = [k for k, c in enumerate(cands) if np.isnan(c.epsilon)]
     if todo:
-        cp = np.array([[pts[cands[k].centre[0]], pts[cands[k].centre[1]]] for k in todo])
-        cn = np.array([[nrm[cands[k].centre[0]], nrm[cands[k].centre[1]]] for k in todo])
-        for k, e in zip(todo, _epsilon(cp, cn, mu, centroid, lam), strict=True):
+        ab = np.array([cands[k].centre for k in todo])  # (T, 2) canonical indices
+        for k, e in zip(todo, _epsilon(pts[ab], nrm[ab], mu, centroid, lam), strict=True):
             cands[k].epsilon = float(e)
     q = np.array([c.quality for c in cands])
     tot = np.array([c.total for c in cands])
@@ -98,16 +111,19 @@ def _select(
     rank = np.lexsort((-eps, -np.round(tot, _QUALITY_DECIMALS), -np.round(q, _QUALITY_DECIMALS)))
     alive = np.ones(len(cands), dtype=bool)
     chosen: list[int] = []
-    for k in rank:
+    for k in rank.tolist():
         if not alive[k]:
             continue
-        if accept is not None and not accept(int(k)):
+        if accept is not None and not accept(k):
             continue
-        chosen.append(int(k))
+        chosen.append(k)
         if len(chosen) == top:
             break
         alive &= _overlap(lo, cnt, lo[k], cnt[k], n) <= _NMS_OVERLAP
     return chosen
+
+
+_SHIFTS = np.array([-1, 0, 1])
 
 
 def _overlap(
@@ -122,24 +138,20 @@ def _overlap(
     The overlap of two cyclic index runs A, B is |A & B| / min(|A|, |B|); that of two pairs
     is the better of the two pairings of the minimum over the two regions.
     """
-
-    def frac(k: int, m: int) -> NDArray[np.float64]:
-        a0, ca = lo[:, k], cnt[:, k]
-        b0, cb = lo0[m], cnt0[m]
-        inter = np.zeros(len(lo))
-        for shift in (-n, 0, n):
-            hi = np.minimum(a0 + ca, b0 + shift + cb)
-            inter += np.maximum(0, hi - np.maximum(a0, b0 + shift))
-        return inter / np.minimum(ca, cb)
-
-    return np.maximum(np.minimum(frac(0, 0), frac(1, 1)), np.minimum(frac(0, 1), frac(1, 0)))
+    a0, ca = lo[:, :, None, None], cnt[:, :, None, None]  # (M, 2, 1, 1): region k
+    b0 = lo0[None, None, :, None] + n * _SHIFTS  # (1, 1, 2, 3): region m, shifted
+    cb = cnt0[None, None, :, None]
+    inter = np.maximum(0, np.minimum(a0 + ca, b0 + cb) - np.maximum(a0, b0)).sum(axis=3)
+    frac = inter / np.minimum(ca[..., 0], cb[..., 0])  # (M, 2, 2): [k, m]
+    return np.maximum(
+        np.minimum(frac[:, 0, 0], frac[:, 1, 1]), np.minimum(frac[:, 0, 1], frac[:, 1, 0])
+    )
 
 
 def _best_rectangle(
     i: int,
     j: int,
-    L: NDArray[np.intp],
-    R: NDArray[np.intp],
+    LR: NDArray[np.intp],
     S: NDArray[np.float64],
     tol: float,
 ) -> tuple[int, int, int, int]:
@@ -148,24 +160,22 @@ def _best_rectangle(
     Enumerates every run I = [i - l, i + r] of rows that are True at column j; for each, the
     largest column run J containing j on which all rows of I are True is
     [j - min L[I, j], j + min R[I, j]]. Maximises min(len I, len J) (arc length), then
-    len I + len J, then the balance of I and J around the seed. `S[k + n]` is the arc length
-    of unwrapped index k. Returns unwrapped index bounds (lo1, hi1, lo2, hi2).
+    len I + len J, then the balance of I and J around the seed. ``LR = (L, R)`` of F
+    (:func:`_extents`), `S[k + n]` the arc length of unwrapped index k. Returns unwrapped
+    index bounds (lo1, hi1, lo2, hi2).
     """
-    n = len(L)
-    lc, rc = int(L[j, i]), int(R[j, i])
-    rows_b = (i - np.arange(lc + 1)) % n
-    rows_f = (i + np.arange(rc + 1)) % n
-    jl = np.minimum(
-        np.minimum.accumulate(L[rows_b, j])[:, None], np.minimum.accumulate(L[rows_f, j])[None, :]
-    )
-    jr = np.minimum(
-        np.minimum.accumulate(R[rows_b, j])[:, None], np.minimum.accumulate(R[rows_f, j])[None, :]
-    )
+    n = LR.shape[1]
+    lc, rc = int(LR[0, j, i]), int(LR[1, j, i])
+    col = LR[:, (i + np.arange(-lc, rc + 1)) % n, j]  # (2, lc + rc + 1): L and R at rows I
+    back = np.minimum.accumulate(col[:, lc::-1], axis=1)  # rows i, i - 1, ..., i - lc
+    fwd = np.minimum.accumulate(col[:, lc:], axis=1)  # rows i, i + 1, ..., i + rc
+    jlr = np.minimum(back[:, :, None], fwd[:, None, :])  # (2, lc + 1, rc + 1)
+    jl, jr = jlr[0], jlr[1]
     ci, cj = i + n, j + n
     ib = S[ci] - S[ci - lc : ci + 1][::-1]
     if_ = S[ci : ci + rc + 1] - S[ci]
-    jb = S[cj] - S[cj - int(L[i, j]) : cj + 1][::-1]
-    jf = S[cj : cj + int(R[i, j]) + 1] - S[cj]
+    jb = S[cj] - S[cj - int(LR[0, i, j]) : cj + 1][::-1]
+    jf = S[cj : cj + int(LR[1, i, j]) + 1] - S[cj]
     len_i = ib[:, None] + if_[None, :]
     jbk = jb[jl]
     jfk = jf[jr]
@@ -175,32 +185,41 @@ def _best_rectangle(
     ter = np.where(
         sec >= sec.max() - tol, -np.abs(if_[None, :] - ib[:, None]) - np.abs(jfk - jbk), -np.inf
     )
-    a, b = np.unravel_index(int(np.argmax(ter)), ter.shape)
-    return (i - int(a), i + int(b), j - int(jl[a, b]), j + int(jr[a, b]))
+    a, b = divmod(int(np.argmax(ter)), ter.shape[1])
+    return (i - a, i + b, j - int(jl[a, b]), j + int(jr[a, b]))
 
 
 def _extents(
     F: NDArray[np.bool_],
-) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
-    """Run extents of the rows of F: (G, L, R, Rrot).
+) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
+    """Run extents of the rows of F: (G, LR, Rrot).
 
-    ``L[a, b]`` / ``R[a, b]`` = number of consecutive True cells of row a before / after b;
-    ``G[a, t] = F[a, a + t]`` (rows rotated so that the diagonal comes first) and ``Rrot`` is R
-    in that rotated layout.
+    ``LR[0, a, b]`` = L[a, b] / ``LR[1, a, b]`` = R[a, b] = number of consecutive True cells
+    of row a before / after b; ``G[a, t] = F[a, a + t]`` (rows rotated so that the diagonal
+    comes first) and ``Rrot`` is R in that rotated layout.
     """
     n = len(F)
     ar = np.arange(n)
-    idx = (ar[:, None] + ar[None, :]) % n  # rotated rows: G[a, t] = F[a, a + t], G[:, 0] False
-    G = F[ar[:, None], idx]
+    G = _rotate(F, +1)  # G[a, t] = F[a, (a + t) % n]; G[:, 0] False
     last_false = np.maximum.accumulate(np.where(~G, ar[None, :], 0), axis=1)
     next_false = np.minimum.accumulate(np.where(~G, ar[None, :], n)[:, ::-1], axis=1)[:, ::-1]
     Lrot = ar[None, :] - last_false - 1
     Rrot = next_false - ar[None, :] - 1
-    L = np.empty((n, n), dtype=np.intp)
-    R = np.empty((n, n), dtype=np.intp)
-    L[ar[:, None], idx] = Lrot
-    R[ar[:, None], idx] = Rrot
-    return G, L, R, Rrot
+    return G, _rotate(np.stack([Lrot, Rrot]), -1), Rrot
+
+
+def _rotate(M: NDArray[Any], sign: int) -> NDArray[Any]:
+    """Rows of square matrices rotated: ``out[..., a, t] = M[..., a, (t + sign * a) % n]``.
+
+    `sign` is +1 or -1. A strided view of the rows repeated twice (a copy is returned), instead
+    of a gather.
+    """
+    n = M.shape[-1]
+    twice = np.concatenate([M, M], axis=-1)
+    if sign < 0:
+        twice = twice[..., n:]  # out[a, t] = twice[a, n + t - a], n + t - a in [1, 2n - 1]
+    *lead, s0, s1 = twice.strides
+    return as_strided(twice, shape=M.shape, strides=(*lead, s0 + sign * s1, s1)).copy()
 
 
 def _search(
@@ -223,7 +242,8 @@ def _search(
     no seed can enter the top list. `accept` rejects candidates (cached per candidate).
     """
     n = len(pts)
-    G, L, R, Rrot = _extents(F)
+    G, LR, Rrot = _extents(F)
+    L, R = LR
     starts = G & ~np.roll(G, 1, axis=1)
     sa, st = np.nonzero(starts)
     si = sa
@@ -240,6 +260,7 @@ def _search(
     order = np.lexsort((np.round(arm / lam, 9), -np.round(ub, _QUALITY_DECIMALS)))
 
     tol = 1e-9 * perimeter
+    S_list = S.tolist()
     covered = np.zeros((n, n), dtype=bool)
     cands: list[_Candidate] = []
     verdict: dict[int, bool] = {}
@@ -261,15 +282,15 @@ def _search(
         i, j = int(si[k]), int(sj[k])
         if covered[i, j]:
             continue
-        lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
+        lo1, hi1, lo2, hi2 = _best_rectangle(i, j, LR, S, tol)
         # Seeds well inside this rectangle would find it again: skip them (the middle half
         # only, so that shifted, possibly distinct, rectangles are still found).
         c1 = np.arange(lo1 + (hi1 - lo1 + 2) // 4, hi1 - (hi1 - lo1 + 2) // 4 + 1) % n
         c2 = np.arange(lo2 + (hi2 - lo2 + 2) // 4, hi2 - (hi2 - lo2 + 2) // 4 + 1) % n
-        covered[np.ix_(c1, c2)] = True
-        covered[np.ix_(c2, c1)] = True
+        covered[c1[:, None], c2[None, :]] = True
+        covered[c2[:, None], c1[None, :]] = True
         covered[i, j] = covered[j, i] = True
-        cand = _make_candidate((lo1, hi1), (lo2, hi2), S, n, half, tol, perimeter)
+        cand = _make_candidate((lo1, hi1), (lo2, hi2), S, n, half, tol, perimeter, S_list)
         if cand is not None:
             cands.append(cand)
         if len(cands) - n_ranked >= 8:
@@ -287,12 +308,13 @@ def _rectangle_at(
     centre: tuple[int, int],
     S: NDArray[np.float64],
     tol: float,
-    extents: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+    extents: NDArray[np.intp] | None = None,
 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Best all-True rectangle of F containing `centre`, or nearest to it.
 
-    `extents` = (L, R) of F if already computed. Returns the two runs as canonical indices, the
-    first containing (or nearest to) centre[0]; two empty arrays if F has no True cell.
+    `extents` = LR of F (:func:`_extents`) if already computed. Returns the two runs as
+    canonical indices, the first containing (or nearest to) centre[0]; two empty arrays if F
+    has no True cell.
     """
     n = len(F)
     empty = (np.zeros(0, np.intp), np.zeros(0, np.intp))
@@ -305,11 +327,8 @@ def _rectangle_at(
         dj = np.minimum(np.abs(cols - j), n - np.abs(cols - j))
         k = int(np.argmin(di + dj))
         i, j = int(rows[k]), int(cols[k])
-    if extents is None:
-        _, L, R, _ = _extents(F)
-    else:
-        L, R = extents
-    lo1, hi1, lo2, hi2 = _best_rectangle(i, j, L, R, S, tol)
+    LR = _extents(F)[1] if extents is None else extents
+    lo1, hi1, lo2, hi2 = _best_rectangle(i, j, LR, S, tol)
     return np.arange(lo1, hi1 + 1) % n, np.arange(lo2, hi2 + 1) % n
 
 

@@ -18,7 +18,7 @@ Data: MPEG-7 at ``../shared/data/mpeg7`` (not shipped; skipped with a message wh
 and the bundled toys. Threads: ``RAYON_NUM_THREADS`` (2 on the reference machine).
 
 Run:  python benchmarks/bench_classes.py [--data DIR] [--models kernel paper ...]
-      [--neighbours 3 5 ...] [--json benchmarks/results/classes.json]
+      [--neighbours 3 5 ...] [--cache DIR] [--json benchmarks/results/classes.json]
 """
 
 from __future__ import annotations
@@ -70,6 +70,7 @@ def run(
     labels: list[str],
     models: list[str],
     neighbours: list[int],
+    cache: Path | None = None,
 ) -> dict[str, Any]:
     folds = stratified_folds(labels, 5, rng=0)  # the folds cross_validate uses (rng=0)
     rows = []
@@ -83,9 +84,17 @@ def run(
             ]
         key = json.dumps(own, sort_keys=True)
         if key not in matrices:
-            t0 = time.perf_counter()
-            matrices[key] = pairwise_distances(contours, **own)
-            print(f"[{name}] own distance {own}: {time.perf_counter() - t0:.1f} s", flush=True)
+            stem = "_".join(f"{k}-{v}" for k, v in sorted(own.items()))
+            file = cache / f"{name}_{stem}.npy" if cache else None
+            if file is not None and file.is_file():
+                matrices[key] = np.load(file)
+            else:
+                t0 = time.perf_counter()
+                matrices[key] = pairwise_distances(contours, **own)
+                secs = time.perf_counter() - t0
+                print(f"[{name}] own distance {own}: {secs:.1f} s", flush=True)
+                if file is not None:
+                    np.save(file, matrices[key])
         nn = nn_on_folds(matrices[key], labels, folds)
         for label, p in variants:
             res = cross_validate(contours, labels, folds=5, rng=0, **p)
@@ -115,8 +124,12 @@ def main() -> None:
         "--neighbours", nargs="*", type=int, default=[], help="extra kernel prefilter sizes"
     )
     ap.add_argument("--no-toys", action="store_true")
+    ap.add_argument("--cache", help="folder keeping the all-pairs matrices between runs")
     ap.add_argument("--json")
     args = ap.parse_args()
+    cache = Path(args.cache) if args.cache else None
+    if cache is not None:
+        cache.mkdir(parents=True, exist_ok=True)
     out: dict[str, Any] = {
         "machine": platform.platform(),
         "threads": os.environ.get("RAYON_NUM_THREADS", "all cores"),
@@ -125,13 +138,13 @@ def main() -> None:
     }
     if not args.no_toys:
         c, lab = load_toys()
-        out["results"].append(run("toys", c, lab, args.models, args.neighbours))
+        out["results"].append(run("toys", c, lab, args.models, args.neighbours, cache))
     data = Path(args.data) if args.data else next((p for p in _MPEG7 if p.is_dir()), None)
     if data is None or not data.is_dir():
         print("MPEG-7 not found (../shared/data/mpeg7): toys only")
     else:
         c, lab = load_shapes(data)
-        out["results"].append(run("mpeg7", c, lab, args.models, args.neighbours))
+        out["results"].append(run("mpeg7", c, lab, args.models, args.neighbours, cache))
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
 

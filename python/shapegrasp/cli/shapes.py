@@ -103,14 +103,19 @@ def cmd_classify(args: argparse.Namespace) -> int:
 
     lib = _load_library(args.library, "classify LIBRARY IMAGE...")
     contours = [contour_from_mask(read_mask(f), cut_width=args.cut_width) for f in args.files]
-    proba = lib.predict_proba(contours)
+    proba, pvalue, _ = lib._predict(contours)
+    known = lib.is_known(pvalue)
     results = []
     lines = []
-    for f, row in zip(args.files, proba, strict=True):
+    for f, row, p, ok in zip(args.files, proba, pvalue, known, strict=True):
         order = np.argsort(row)[::-1][: args.top]
         top = [{"label": str(lib.classes_[i]), "posterior": float(row[i])} for i in order]
-        results.append({"file": f, "label": top[0]["label"], "top": top})
-        lines.append(f"{f}: " + ", ".join(f"{t['label']} {t['posterior']:.3f}" for t in top))
+        ok = bool(ok) or lib.unknown is None
+        label = top[0]["label"] if ok else lib.unknown
+        novelty = None if np.isnan(p) else float(p)
+        results.append({"file": f, "label": label, "known": ok, "novelty_p": novelty, "top": top})
+        ranked = ", ".join(f"{t['label']} {t['posterior']:.3f}" for t in top)
+        lines.append(f"{f}: {ranked}" if ok else f"{f}: {label} (p = {p:.3g}; closest {ranked})")
     if args.plot:
         from ..plot import plot_posteriors, save
 

@@ -36,10 +36,13 @@ from ..complete import (
 )
 from ..contour import resample
 from ..errors import InputTypeError, InvalidInputError, NotFittedError
-from ..kernel import ExemplarSet, kernel_log_density, select_bandwidth
+from ..kernel import ExemplarSet, kernel_log_density
 from ..model import ShapeModel
+from ._bandwidth import select_library_bandwidth
+from ._inputs import _is_contour, _refuse_one_contour
 from .calibrate import calibrate_temperature, stratified_folds
 from .modelfile import load_library, save_library
+from .novelty import NOVELTY_LEVEL, calibrate_complete, complete_scores, pvalues
 
 __all__ = ["ShapeLibrary", "complete_with_library"]
 
@@ -52,9 +55,6 @@ MODELS: dict[str, dict[str, Any]] = {
     "paper": {"density": "gaussian", "allow_reflection": False, "correspondence": "shift"},
 }
 DEFAULT_MODEL = "kernel"
-
-#: held-out training shapes per class scored to choose the kernel bandwidth
-_BANDWIDTH_QUERIES = 2
 
 #: keyword arguments that a library passes on to each class's ShapeModel
 _MODEL_PARAMS = tuple(
@@ -162,40 +162,6 @@ def complete_with_library(
     return out[:top] if top is not None else out
 
 
-def _refuse_one_contour(observations: Any, name: str) -> None:
-    """A lone (N, 2) contour where a sequence of observations is expected: say how to fix it."""
-    arr = observations if isinstance(observations, np.ndarray) else None
-    if arr is None and isinstance(observations, (list, tuple)) and len(observations) >= 3:
-        # a list of (x, y) pairs of plain numbers is one contour too
-        head = observations[:3]
-        if all(
-            isinstance(p, (list, tuple))
-            and len(p) == 2
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
-            for p in head
-        ):
-            arr = np.zeros((len(observations), 2))
-    if (
-        arr is not None
-        and arr.ndim == 2
-        and arr.shape[-1] == 2
-        and (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer))
-    ):
-        raise InvalidInputError(
-            f"{name} must be a sequence of observations, got one ({len(arr)}, 2) contour; "
-            f"wrap it in a list: [contour]"
-        )
-
-
-def _is_contour(obs: Any) -> bool:
-    """A complete contour is one (N, 2) array; a partial observation is a list of them."""
-    if isinstance(obs, np.ndarray):
-        return obs.ndim in (2, 3) and obs.dtype != object
-    if isinstance(obs, (list, tuple)) and obs and isinstance(obs[0], np.ndarray):
-        return False
-    return np.asarray(obs, dtype=object).ndim == 2
-
-
 class ShapeLibrary:
     """One :class:`ShapeModel` per object class, with maximum-posterior classification.
 
@@ -211,6 +177,14 @@ class ShapeLibrary:
         the class Gaussian centred on every training shape, mirror images allowed.
         ``"paper"``: the paper's single tangent-space Gaussian per class with the rigid
         correspondence (§III-A).
+    unknown : str or None
+        The label :meth:`predict` gives a shape of no known class (an open-world library,
+        :mod:`shapegrasp.library.novelty`); None: every shape gets a class (closed world).
+    novelty_level : float
+        The level α of the open-world test: a shape is unknown when its conformal p-value
+        (:meth:`novelty`) is below α, which happens to at most about α of the shapes of
+        known classes (default 0.01). Partial observations use 2 α (their calibration
+        sample is about 100 shapes, so p-values step by 1 %).
     temperature : float or "auto"
         Posteriors are ``softmax(log p(m | C_i) / T)``. The tangent-space density counts its
         2n - 4 coordinates as independent evidence, but neighbouring contour points are
@@ -261,21 +235,30 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         self,
         *,
         model: str = DEFAULT_MODEL,
+        unknown: str | None = "unknown",
+        novelty_level: float = NOVELTY_LEVEL,
         temperature: float | str = "auto",
         partial_temperature: float | str = "auto",
         tune: dict[str, Any] | None = None,
         **params: Any,
     ) -> None:
-        unknown = sorted(set(params) - set(_MODEL_PARAMS))
-        if unknown:
+        unexpected = sorted(set(params) - set(_MODEL_PARAMS))
+        if unexpected:
             raise InputTypeError(
-                f"ShapeLibrary got unexpected keyword argument(s) {', '.join(map(repr, unknown))}; "
-                f"it takes temperature, partial_temperature, tune and the ShapeModel "
+                "ShapeLibrary got unexpected keyword argument(s) "
+                f"{', '.join(map(repr, unexpected))}; it takes model, unknown, novelty_level, "
+                "temperature, partial_temperature, tune and the ShapeModel "
                 f"parameters {', '.join(_MODEL_PARAMS)}"
             )
         if not isinstance(model, str) or model not in MODELS:
             raise InvalidInputError(f"model must be one of {tuple(MODELS)}, got {model!r}")
         self.model = model
+        if unknown is not None and (not isinstance(unknown, str) or not unknown):
+            raise InputTypeError(f"unknown must be a label (str) or None, got {unknown!r}")
+        self.unknown = unknown
+        self.novelty_level = check_real(
+            novelty_level, "novelty_level", minimum=0, maximum=0.5, strict_min=True
+        )
         self._explicit = dict(params)
         if params.get("exemplars") and "density" not in params:
             params = {**params, "density": "exemplars"}
@@ -330,6 +313,8 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         """
         return {
             "model": self.model,
+            "unknown": self.unknown,
+            "novelty_level": self.novelty_level,
             "temperature": self.temperature,
             "partial_temperature": self.partial_temperature,
             "tune": self._tune_arg,
@@ -347,11 +332,14 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         self.partial_temperature = fresh.partial_temperature
         self._tune_arg, self.tune = fresh._tune_arg, fresh.tune
         self.model, self._explicit, self.params = fresh.model, fresh._explicit, fresh.params
+        self.unknown, self.novelty_level = fresh.unknown, fresh.novelty_level
         return self
 
     def __repr__(self) -> str:
         defaults = {
             "model": DEFAULT_MODEL,
+            "unknown": "unknown",
+            "novelty_level": NOVELTY_LEVEL,
             "temperature": "auto",
             "partial_temperature": "auto",
             "tune": None,
@@ -422,6 +410,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             )
         # a kernel library's full temperature is its bandwidth (below): no inner fits for it
         full_auto = self.temperature == "auto" and not self._kernel()
+        residuals: list[float] = []
         if full_auto or self.partial_temperature == "auto":
             full_t, partial_t = calibrate_temperature(
                 ShapeLibrary,
@@ -430,6 +419,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 self.params,
                 partial=self.partial_temperature == "auto",
                 progress=progress,
+                residuals=residuals,
             )
             if self.temperature == "auto":
                 self.temperature_ = full_t
@@ -438,7 +428,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         if self._kernel():
             auto_h = self.params.get("bandwidth", "auto") == "auto"
             if auto_h or self.temperature == "auto":
-                h, t, table = self._select_bandwidth(contours, groups, progress)
+                h, t, table = select_library_bandwidth(self, contours, groups, progress)
                 if auto_h:
                     for model in self.models_.values():
                         model.bandwidth_ = h
@@ -449,6 +439,15 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             extra["bandwidth"] = float(next(iter(self.models_.values())).bandwidth_)
         extra["temperature"] = self.temperature_
         extra["partial_temperature"] = self.partial_temperature_
+        with progress_bar(
+            progress, total=1, desc="calibrate the open-world test", unit="step"
+        ) as bar:
+            novelty = calibrate_complete(self)
+            bar.update(1)
+        if novelty is not None:
+            extra["novelty"] = novelty
+        if residuals:
+            extra["partial_novelty"] = sorted(residuals)
         self.extra_ = extra
         return self
 
@@ -467,40 +466,6 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             self._exemplar_cache = cached
         return cached[1]
 
-    def _select_bandwidth(
-        self, contours: Sequence[Any], groups: list[NDArray[np.intp]], progress: bool = False
-    ) -> tuple[float, float, list[dict[str, float]]]:
-        """One kernel bandwidth for all classes, by leave-one-out on held-out training shapes.
-
-        Up to ``_BANDWIDTH_QUERIES`` shapes of each class are scored against every class's
-        exemplars without themselves; the bandwidth and the temperature come from their
-        scores (:func:`shapegrasp.kernel.select_bandwidth`).
-        """
-        gen = np.random.default_rng(0)
-        ex = self._exemplars()
-        starts = np.concatenate([[0], np.cumsum(ex.counts)])
-        picks, truth, own = [], [], []
-        for c, idx in enumerate(groups):
-            if len(idx) < 3:  # one left out must leave two to compare
-                continue
-            for pos in gen.choice(len(idx), size=min(_BANDWIDTH_QUERIES, len(idx)), replace=False):
-                picks.append(int(idx[pos]))
-                truth.append(c)
-                own.append(int(starts[c] + pos))
-        model = next(iter(self.models_.values()))
-        if not picks:
-            h = model.bandwidth_ if np.isfinite(model.bandwidth_) else model._own_bandwidth()
-            return float(h), 1.0, []
-        pts = np.stack([resample(as_contour(contours[i]), self.n_points) for i in picks])
-        exclude = np.zeros((len(picks), len(ex.owner)), dtype=bool)
-        exclude[np.arange(len(picks)), own] = True
-        with progress_bar(
-            progress, total=len(picks), desc="choose the kernel bandwidth", unit="held-out shape"
-        ) as bar:
-            d = model._kernel_distances(pts, ex, exclude)
-            bar.update(len(picks))
-        return select_bandwidth(d, np.asarray(truth), ex.counts)
-
     def _select(
         self, contours: Sequence[Any], labels: list[str]
     ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -517,9 +482,9 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             correct = 0
             for f in (0, 1):
                 tr, te = np.flatnonzero(folds != f).tolist(), np.flatnonzero(folds == f).tolist()
-                lib = ShapeLibrary(temperature=1.0, partial_temperature=1.0, **params).fit(
-                    [contours[i] for i in tr], [labels[i] for i in tr]
-                )
+                lib = ShapeLibrary(
+                    temperature=1.0, partial_temperature=1.0, unknown=None, **params
+                ).fit([contours[i] for i in tr], [labels[i] for i in tr])
                 pred = lib.predict([contours[i] for i in te])
                 correct += sum(p == labels[i] for p, i in zip(pred, te, strict=True))
             tried.append(opts)
@@ -547,6 +512,9 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         -------
         loglik : (len(contours), len(classes_)) ndarray of float64
         """
+        return self._scores(contours)[0]
+
+    def _resampled(self, contours: Sequence[Any]) -> NDArray[np.float64]:
         self._check_fitted()
         if isinstance(contours, np.ndarray) and contours.ndim == 2:
             raise InvalidInputError("contours must be a sequence of (N, 2) arrays, got one array")
@@ -554,13 +522,90 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         pts = np.empty((len(contours), self.n_points, 2))
         for i, c in enumerate(contours):
             pts[i] = resample(as_contour(c, name=f"contours[{i}]"), self.n_points)
+        return pts
+
+    def _scores(
+        self, contours: Sequence[Any], novelty: bool = False
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Log-likelihoods (k, K) and, with `novelty`, conformal p-values (k,; NaN: none)."""
+        pts = self._resampled(contours)
+        cal = self.extra_.get("novelty") if novelty else None
+        d = None
+        model = self.models_[self._classes[0]]
+        if self._kernel() or cal is not None:
+            # every class at once: one screen and one native batch of pairs
+            d = model._kernel_distances(pts, self._exemplars())
         if self._kernel():
-            # every class at once: one rigid prefilter and one native batch of pairs
-            ex = self._exemplars()
-            model = self.models_[self._classes[0]]
-            d = model._kernel_distances(pts, ex)
-            return kernel_log_density(d, ex.counts, model.bandwidth_, self.n_points)
-        return np.stack([self.models_[c]._score_resampled(pts) for c in self.classes_], axis=1)
+            assert d is not None
+            ll = kernel_log_density(d, self._exemplars().counts, model.bandwidth_, self.n_points)
+        else:
+            ll = np.stack([self.models_[c]._score_resampled(pts) for c in self.classes_], axis=1)
+        p = np.full(len(pts), np.nan)
+        if cal is not None and d is not None and len(pts):
+            scales = np.asarray(cal["scales"], dtype=np.float64)
+            scores = complete_scores(d, np.argmax(ll, axis=1), scales)
+            p = pvalues(cal["scores"], scores, self.novelty_level)
+        return ll, p
+
+    def novelty(self, observations: Sequence[Any]) -> NDArray[np.float64]:
+        """Conformal p-values of the open-world test (:mod:`shapegrasp.library.novelty`).
+
+        Parameters
+        ----------
+        observations : sequence
+            Complete contours ((N, 2) arrays) or partial observations (lists of segments).
+
+        Returns
+        -------
+        p : (len(observations),) ndarray of float64
+            Small: unlike every known class. A shape is unknown when p < `novelty_level`
+            (2 × that for a partial one). NaN where the library has no calibration (the
+            paper's model for complete contours; no partial temperature fitted).
+        """
+        return self._predict(observations)[1]
+
+    def _predict(
+        self, observations: Sequence[Any]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Posteriors (k, K), novelty p-values (k,) and which observations are partial."""
+        _refuse_one_contour(observations, "observations")
+        observations = as_sequence(observations, "observations")
+        partial = np.array([not _is_contour(o) for o in observations], dtype=bool)
+        out = np.zeros((len(observations), len(self.classes_)))
+        p = np.full(len(observations), np.nan)
+        full_idx = np.flatnonzero(~partial)
+        if len(full_idx):
+            ll, p[full_idx] = self._scores([observations[i] for i in full_idx], novelty=True)
+            ll = ll / self.temperature_
+            out[full_idx] = np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
+        col = {c: k for k, c in enumerate(self.classes_)}
+        cal = self.extra_.get("partial_novelty")
+        for i in np.flatnonzero(partial):
+            comps = self.complete(observations[i])
+            for comp in comps:
+                out[i, col[comp.label]] = comp.posterior
+            if cal and comps:
+                p[i] = self.partial_novelty(comps[0])
+        return out, p, partial
+
+    def partial_novelty(self, completion: Completion) -> float:
+        """Conformal p-value of a partial observation from its most probable completion.
+
+        NaN when the library has no partial calibration (``partial_temperature`` given).
+        """
+        cal = self.extra_.get("partial_novelty")
+        if not cal:
+            return float("nan")
+        r = completion.fit_rms / max(completion.scale, 1e-300)
+        return float(pvalues(cal, np.array([r]), 2 * self.novelty_level)[0])
+
+    def is_known(self, p: Any, partial: Any = False) -> NDArray[np.bool_]:
+        """Which p-values (:meth:`novelty`) pass the open-world test (NaN passes)."""
+        p = np.asarray(p, dtype=np.float64)
+        level = np.where(
+            np.asarray(partial, dtype=bool), 2 * self.novelty_level, self.novelty_level
+        )
+        return np.asarray(~(p < level), dtype=bool)
 
     def predict_proba(self, observations: Sequence[Any]) -> NDArray[np.float64]:
         """Posterior class probabilities with a uniform prior (eq. 7–9, and eq. 33).
@@ -577,20 +622,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         proba : (len(observations), len(classes_)) ndarray of float64
             Rows sum to 1; columns follow `classes_`.
         """
-        _refuse_one_contour(observations, "observations")
-        observations = as_sequence(observations, "observations")
-        partial = [not _is_contour(o) for o in observations]
-        out = np.zeros((len(observations), len(self.classes_)))
-        full_idx = [i for i, p in enumerate(partial) if not p]
-        if full_idx:
-            ll = self.log_likelihoods([observations[i] for i in full_idx])
-            ll = ll / self.temperature_
-            out[full_idx] = np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
-        col = {c: k for k, c in enumerate(self.classes_)}
-        for i in (i for i, p in enumerate(partial) if p):
-            for comp in self.complete(observations[i]):
-                out[i, col[comp.label]] = comp.posterior
-        return out
+        return self._predict(observations)[0]
 
     def complete(
         self, segments: Any, *, top: int | None = None, **options: Any
@@ -616,12 +648,18 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
     def predict(self, observations: Sequence[Any]) -> NDArray[np.str_]:
         """Maximum-posterior class of each observation (eq. 9); see :meth:`predict_proba`.
 
+        An open-world library (`unknown` set) answers `unknown` for an observation that
+        fails the test of :meth:`novelty`.
+
         Returns
         -------
         labels : (len(observations),) ndarray of str
         """
-        proba = self.predict_proba(observations)
-        return self.classes_[np.argmax(proba, axis=1)]
+        proba, p, partial = self._predict(observations)
+        labels = self.classes_[np.argmax(proba, axis=1)].astype(object)
+        if self.unknown is not None:
+            labels[~self.is_known(p, partial)] = self.unknown
+        return np.asarray(labels.tolist(), dtype=str)
 
     def score(self, contours: Sequence[Any], labels: Sequence[Any]) -> float:
         """Classification accuracy on labelled contours."""

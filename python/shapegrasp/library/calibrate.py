@@ -64,6 +64,7 @@ def calibrate_temperature(
     *,
     partial: bool = True,
     progress: bool = False,
+    residuals: list[float] | None = None,
 ) -> tuple[float, float | None]:
     """Posterior temperatures from an inner 2-fold split of the training data.
 
@@ -74,7 +75,9 @@ def calibrate_temperature(
     fewer than 4 examples cannot be split: T = 1 and no partial temperature (None).
     With `progress`, each inner fold is reported (:mod:`shapegrasp._progress`).
     `library_cls` is the :class:`~shapegrasp.library.ShapeLibrary` class (passed in so that
-    this module does not import the one that uses it).
+    this module does not import the one that uses it). A list passed as `residuals` receives
+    the relative fit residual of each occluded shape's best completion (the open-world
+    test's calibration, :mod:`shapegrasp.library.novelty`).
     """
     from scipy.optimize import minimize_scalar
 
@@ -101,7 +104,7 @@ def calibrate_temperature(
             truth += [col[labels[i]] for i in te]
             if partial:
                 te_c, te_l = [contours[i] for i in te], [labels[i] for i in te]
-                sc, tt = partial_scores(lib, te_c, te_l, f)
+                sc, tt = partial_scores(lib, te_c, te_l, f, residuals)
                 partial_rows += sc
                 partial_truth += tt
             bar.update(1)
@@ -132,13 +135,18 @@ _PARTIAL_FRACTIONS = (0.15, 0.3, 0.45)
 
 
 def partial_scores(
-    lib: Any, contours: list[Any], labels: list[str], seed: int
+    lib: Any,
+    contours: list[Any],
+    labels: list[str],
+    seed: int,
+    residuals: list[float] | None = None,
 ) -> tuple[list[NDArray[np.float64]], list[int]]:
     """Evidence rows of occluded held-out shapes (classes not completed get -inf).
 
     Up to ``_PARTIAL_CALIBRATION`` shapes, spread over the classes, each hidden by simple
     occluders at one of ``_PARTIAL_FRACTIONS``; an observation whose true class the
-    prefilter dropped says nothing about the temperature and is left out.
+    prefilter dropped says nothing about the temperature and is left out. `residuals`, if
+    given, receives ``fit_rms / scale`` of every observation's most probable completion.
     """
     gen = np.random.default_rng(seed)
     by_class: dict[str, list[int]] = {}
@@ -164,6 +172,9 @@ def partial_scores(
         row = np.full(len(lib.classes_), -np.inf)
         for comp in comps:
             row[col[comp.label]] = _score(comp)
+        if residuals is not None and comps:
+            best = max(comps, key=lambda c: c.posterior)
+            residuals.append(float(best.fit_rms / max(best.scale, 1e-300)))
         if np.isfinite(row[col[labels[i]]]):
             rows.append(row)
             truth.append(col[labels[i]])

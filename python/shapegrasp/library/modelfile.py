@@ -424,4 +424,34 @@ def load_library(path: Any, library_cls: Any) -> Any:
         ):
             raise ModelFileError(f"{p}: invalid posterior {key.replace('_', ' ')} {value!r}")
         setattr(lib, key + "_", float(value))
+    _check_novelty(lib.extra_, len(models), p)
     return lib
+
+
+def _finite_list(value: Any, positive: bool = False) -> bool:
+    if not isinstance(value, list) or not value:
+        return False
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        return False
+    arr = np.asarray(value, dtype=np.float64)
+    return bool(np.all(np.isfinite(arr)) and (not positive or np.all(arr > 0)))
+
+
+def _check_novelty(extra: dict[str, Any], n_classes: int, p: Path) -> None:
+    """The open-world calibration of a header's "extra": what :mod:`.novelty` reads."""
+    cal = extra.get("novelty")
+    if cal is not None:
+        ok = (
+            isinstance(cal, dict)
+            and _finite_list(cal.get("scales"), positive=True)
+            and len(cal["scales"]) == n_classes
+            and _finite_list(cal.get("scores"))
+        )
+        if not ok:
+            raise ModelFileError(f"{p}: invalid open-world calibration ('novelty')")
+        cal["scores"] = sorted(float(v) for v in cal["scores"])
+    partial = extra.get("partial_novelty")
+    if partial is not None:
+        if not _finite_list(partial):
+            raise ModelFileError(f"{p}: invalid open-world calibration ('partial_novelty')")
+        extra["partial_novelty"] = sorted(float(v) for v in partial)

@@ -16,6 +16,7 @@ __all__ = ["plot_scene", "plot_scene_panels"]
 
 _PLAN_COLOUR = "tab:red"
 _OTHER_COLOUR = "tab:blue"
+_UNKNOWN_COLOUR = "tab:gray"
 _GRASP_COLOUR = "tab:cyan"
 # on a photo with more objects than this only the object of the plan is named
 _MAX_NAMED = 12
@@ -175,6 +176,8 @@ def _scene_completions(analysis: SceneAnalysis, ax: Any) -> None:
     names: list[tuple[np.ndarray, str]] = []
     for obj in analysis.objects:
         colour = _PLAN_COLOUR if obj.id == target else _OTHER_COLOUR
+        if not obj.known and obj.id != target:
+            colour = _UNKNOWN_COLOUR  # of no known class: still an obstacle
         c, hid = obj.completion.contour, obj.completion.hidden
         n = len(c)
         inferred = hid | np.roll(hid, -1)  # edge k -> k+1 touches an inferred point
@@ -193,7 +196,12 @@ def _scene_completions(analysis: SceneAnalysis, ax: Any) -> None:
         if len(analysis.objects) > _MAX_NAMED and obj.id != target:
             continue  # a cluttered photo: name only the object of the plan
         names.append(
-            (_scene_label_anchor(analysis, obj), f"{obj.id}: {obj.label} {obj.posterior:.2f}")
+            (
+                _scene_label_anchor(analysis, obj),
+                f"{obj.id}: {obj.label} {obj.posterior:.2f}"
+                if obj.known
+                else f"{obj.id}: {obj.label}",
+            )
         )
     g = analysis.plan.get("grasp")
     _place_labels(ax, names, avoid=None if g is None else g.contacts)

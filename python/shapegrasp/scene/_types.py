@@ -98,6 +98,11 @@ class SceneObject:
     depth : int
         0 for an object with nothing in front of it, else 1 + the largest depth of the
         objects in front of it.
+    known : bool
+        False when the library's open-world test says the object is of no class it knows
+        (:meth:`~shapegrasp.library.ShapeLibrary.novelty`); `label` is then the library's
+        `unknown` label, the completion keeps the closest class, and the object is never
+        taken for a target (it is still an obstacle, with grasps to remove it).
     """
 
     id: int
@@ -110,6 +115,7 @@ class SceneObject:
     occluded_by: tuple[int, ...]
     visible_fraction: float
     depth: int = 0
+    known: bool = True
 
     def __repr__(self) -> str:
         under = f", under {list(self.occluded_by)}" if self.occluded_by else ""
@@ -124,7 +130,12 @@ class SceneObject:
         return self.grasps[0] if self.grasps else None
 
     def probability(self, label: str) -> float:
-        """Posterior of `label` among this object's completions (0 if not among them)."""
+        """Posterior of `label` among this object's completions (0 if not among them).
+
+        0 for an unknown object (:attr:`known` False): it is no class's instance.
+        """
+        if not self.known:
+            return 0.0
         for c in [self.completion, *self.alternatives]:
             if c.label == label:
                 return float(c.posterior)
@@ -136,6 +147,8 @@ class SceneObject:
             "id": self.id,
             "segments": list(self.segments),
             "label": self.label,
+            "known": self.known,
+            "closest_class": self.completion.label,
             "posterior": self.posterior,
             "contour": self.completion.contour.tolist(),
             "hidden": self.completion.hidden.tolist(),

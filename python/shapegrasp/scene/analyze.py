@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -93,7 +93,6 @@ class SceneAnalysis:
         metric = (self.rgbd or {}).get("objects", {})
         for o in self.objects:
             d = o.to_dict()
-            d["known"] = True  # until the library answers "unknown" (#21)
             d["occluded_by"] = [int(v) for v in o.occluded_by]
             extra = metric.get(o.id)
             if extra is not None:
@@ -457,6 +456,8 @@ def analyze_scene(
         if table_frame:
             objects = _classify_on_table(objects, rgbd["objects"], library, cam, seg.plane.frame)
 
+    objects = [_open_world(o, library) for o in objects]
+
     # 6. the decision
     t0 = time.perf_counter()
 
@@ -489,6 +490,22 @@ def analyze_scene(
         occlusions=occlusions.pairs,
         rgbd=rgbd,
     )
+
+
+def _open_world(obj: SceneObject, library: Any) -> SceneObject:
+    """`obj` marked unknown when the library's open-world test refuses its shape (#21)."""
+    unknown = getattr(library, "unknown", None)
+    if unknown is None:
+        return obj
+    comp = obj.completion
+    partial = bool(np.any(comp.hidden))
+    try:
+        p = library.partial_novelty(comp) if partial else library.novelty([comp.contour])[0]
+    except ShapeGraspError:
+        return obj
+    if bool(library.is_known(p, partial)):
+        return obj
+    return replace(obj, label=unknown, known=False)
 
 
 def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> Any:
@@ -595,8 +612,6 @@ def _classify_on_table(
     object's top height) is observed in the image-frame completion; the observed runs are
     completed as each class (or the whole outline classified when nothing is hidden).
     """
-    from dataclasses import replace
-
     from ..contour import cyclic_runs
 
     out = []

@@ -1,0 +1,45 @@
+"""What the library's methods accept as observations: contours, or lists of segments."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidInputError
+
+__all__: list[str] = []
+
+
+def _refuse_one_contour(observations: Any, name: str) -> None:
+    """A lone (N, 2) contour where a sequence of observations is expected: say how to fix it."""
+    arr = observations if isinstance(observations, np.ndarray) else None
+    if arr is None and isinstance(observations, (list, tuple)) and len(observations) >= 3:
+        # a list of (x, y) pairs of plain numbers is one contour too
+        head = observations[:3]
+        if all(
+            isinstance(p, (list, tuple))
+            and len(p) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
+            for p in head
+        ):
+            arr = np.zeros((len(observations), 2))
+    if (
+        arr is not None
+        and arr.ndim == 2
+        and arr.shape[-1] == 2
+        and (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer))
+    ):
+        raise InvalidInputError(
+            f"{name} must be a sequence of observations, got one ({len(arr)}, 2) contour; "
+            f"wrap it in a list: [contour]"
+        )
+
+
+def _is_contour(obs: Any) -> bool:
+    """A complete contour is one (N, 2) array; a partial observation is a list of them."""
+    if isinstance(obs, np.ndarray):
+        return obs.ndim in (2, 3) and obs.dtype != object
+    if isinstance(obs, (list, tuple)) and obs and isinstance(obs[0], np.ndarray):
+        return False
+    return np.asarray(obs, dtype=object).ndim == 2

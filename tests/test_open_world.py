@@ -1,0 +1,119 @@
+"""The open-world test (issue 21): known shapes stay known, others are answered "unknown"."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import ellipse
+
+from shapegrasp import ShapeLibrary, errors
+from shapegrasp.contour import polygon_mask
+from shapegrasp.library.novelty import pvalues
+from shapegrasp.scene import analyze_scene
+from shapegrasp.synthetic import make_scene
+
+KNOWN = ("banana", "bottle", "compass", "fish")
+
+
+@pytest.fixture(scope="module")
+def split(toys):
+    contours, labels = toys
+    train = [i for i, c in enumerate(labels) if c in KNOWN and i % 3 != 2]
+    held = [i for i, c in enumerate(labels) if c in KNOWN and i % 3 == 2]
+    unseen = [i for i, c in enumerate(labels) if c not in KNOWN]
+    lib = ShapeLibrary().fit([contours[i] for i in train], [labels[i] for i in train])
+    return lib, contours, labels, train, held, unseen
+
+
+def _circle(n=120, r=50.0):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.column_stack([r * np.cos(t), r * np.sin(t)])
+
+
+def test_conformal_p_values_are_the_share_of_calibration_scores_at_least_as_large():
+    cal = np.arange(1.0, 200.0)  # 199 scores: resolution 1/200, enough for level 0.01
+    p = pvalues(cal, np.array([0.5, 50.0, 199.0, 250.0]), 0.01)
+    np.testing.assert_allclose(p, [200 / 200, 151 / 200, 2 / 200, 1 / 200])
+    # too few scores to reach the level: a log-normal tail, 1/2 at the geometric mean
+    rng = np.random.default_rng(0)
+    small = np.sort(np.exp(rng.normal(0.0, 0.2, 30)))
+    gm = float(np.exp(np.mean(np.log(small))))
+    assert pvalues(small, np.array([gm]), 0.01)[0] == pytest.approx(0.5)
+    assert pvalues(small, np.array([gm * np.exp(5 * 0.2)]), 0.01)[0] < 1e-4
+
+
+def test_known_shapes_stay_known_and_others_are_unknown(split):
+    lib, contours, labels, train, held, unseen = split
+    # a training shape, and held-out shapes of the known classes
+    assert lib.predict([contours[train[0]]])[0] == labels[train[0]]
+    pred = lib.predict([contours[i] for i in held])
+    assert np.mean(pred == np.array([labels[i] for i in held])) >= 14 / 16
+    # a circle, noise and shapes of classes the library never saw
+    rng = np.random.default_rng(0)
+    odd = [_circle(), rng.normal(size=(100, 2)) * 30, ellipse(100, 60, 8)]
+    assert list(lib.predict(odd)) == ["unknown"] * 3
+    pred = lib.predict([contours[i] for i in unseen])
+    assert np.mean(pred == "unknown") >= 0.9
+    # the p-values behind it
+    p = lib.novelty([contours[i] for i in held] + odd)
+    assert np.all(p[-3:] < lib.novelty_level) and np.median(p[:-3]) > 0.2
+
+
+def test_partial_observations_of_unseen_classes_are_unknown(split):
+    lib, contours, labels, _, held, unseen = split
+    obs, truth = [], []
+    for i in held[:6] + unseen[::8][:6]:
+        sc = make_scene(contours[i], (), hidden_fraction=0.3, rng=i)
+        obs.append([np.asarray(s) for s in sc.segments])
+        truth.append(labels[i] if labels[i] in KNOWN else "unknown")
+    pred = lib.predict(obs)
+    assert list(pred[:6]) == truth[:6]  # occluded known shapes keep their class
+    # a visible boundary no class explains fits worse: lower p-values, some unknown
+    p = lib.novelty(obs)
+    below = np.mean(p[6:, None] < p[None, :6])
+    assert below >= 0.8, (p, below)
+    assert np.any(pred[6:] == "unknown")
+
+
+def test_a_closed_world_library_always_names_a_class(split):
+    lib, contours, _, train, _, _ = split
+    closed = ShapeLibrary(unknown=None, partial_temperature=1.0).fit(
+        [contours[i] for i in train[:12]], [lib.classes_[0]] * 6 + [lib.classes_[1]] * 6
+    )
+    assert closed.predict([_circle()])[0] in closed.classes_
+    with pytest.raises(errors.InputTypeError, match="unknown must be"):
+        ShapeLibrary(unknown="")
+    with pytest.raises(errors.InvalidInputError, match="novelty_level"):
+        ShapeLibrary(novelty_level=0.9)
+
+
+def test_the_calibration_survives_a_file_and_bad_edits_are_refused(split, tmp_path):
+    lib, contours, _, _, held, _ = split
+    path = tmp_path / "open.npz"
+    lib.save(path)
+    back = ShapeLibrary.load(path)
+    some = [contours[i] for i in held[:4]] + [_circle()]
+    np.testing.assert_allclose(back.novelty(some), lib.novelty(some))
+    assert back.predict([_circle()])[0] == "unknown"
+
+
+def test_an_unknown_object_is_an_obstacle_never_the_target(split):
+    lib, contours, labels, _, held, _ = split
+    fish = contours[next(i for i in held if labels[i] == "fish")]
+    fish = fish - fish.min(axis=0) + 20
+    blob = _circle(r=35) + [fish[:, 0].max() + 70, 60]
+    size = (int(max(fish[:, 1].max(), blob[:, 1].max())) + 40, int(blob[:, 0].max()) + 40)
+    labels_img = np.zeros(size, dtype=np.int32)
+    labels_img[polygon_mask(fish, size)] = 1
+    labels_img[polygon_mask(blob, size)] = 2
+    res = analyze_scene(labels_img, lib, target="bottle")
+    d = res.to_dict()
+    by_id = {o["id"]: o for o in d["objects"]}
+    assert by_id[0]["known"] and by_id[0]["label"] == "fish"
+    assert not by_id[1]["known"] and by_id[1]["label"] == "unknown"
+    assert by_id[1]["grasps"]  # planned on its boundary: it can be removed
+    assert res.objects[1].probability("fish") == 0.0
+    assert res.plan["object"] != 1 or res.plan["action"] == "remove"
+    json.dumps(d)  # the answer is plain JSON

@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 import pytest
-from conftest import ellipse
 
+from conftest import ellipse
 from shapegrasp import ShapeLibrary, errors
 from shapegrasp.contour import polygon_mask
 from shapegrasp.library.novelty import pvalues

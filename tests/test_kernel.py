@@ -73,7 +73,7 @@ def test_a_small_bandwidth_is_the_nearest_neighbour_rule(toys):
     contours, labels = toys
     train = list(range(0, len(labels), 2))
     test = list(range(1, len(labels), 2))
-    lib = ShapeLibrary(bandwidth=1e-4, neighbours=100).fit(
+    lib = ShapeLibrary(bandwidth=1e-4, neighbours=100, unknown=None).fit(
         [contours[i] for i in train], [labels[i] for i in train]
     )
     pred = lib.predict([contours[i] for i in test])
@@ -85,7 +85,8 @@ def test_a_small_bandwidth_is_the_nearest_neighbour_rule(toys):
 def test_samples_of_a_class_are_classified_as_it(toys_library):
     for c in toys_library.classes_:
         samples = toys_library.models_[c].sample(5, rng=1)
-        assert list(toys_library.predict(list(samples))) == [c] * 5
+        proba = toys_library.predict_proba(list(samples))
+        assert list(toys_library.classes_[np.argmax(proba, axis=1)]) == [c] * 5
 
 
 def test_classification_is_invariant_to_similarity_and_start_point(toys, toys_library):

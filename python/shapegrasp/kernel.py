@@ -25,10 +25,11 @@ Distances (``kernel_distance``):
   COPAP-aligned contour under its Gaussian, so the same formula is then a kernel score in
   that distance's units rather than an exactly normalised density.
 
-Only the ``neighbours`` exemplars of each class nearest by the rigid distance (an FFT per
-pair) are scored with the distance; the others' terms are dropped. With a bandwidth of the
-order of the nearest distances they weigh exp(-Δ²/2h²) less, which is negligible for all
-but near ties.
+Only a few exemplars are scored with the distance, the nearest by a cheap screen (the rigid
+distance, an FFT per pair; for "height" the same COPAP on 32 points, a sixth of the cost):
+``neighbours`` of each of the ``NEAR_CLASSES`` nearest classes and one of every other. The
+others' terms are dropped: with a bandwidth of the order of the nearest distances they weigh
+exp(-Δ²/2h²) less, which is negligible for all but near ties.
 """
 
 from __future__ import annotations
@@ -65,7 +66,13 @@ __all__ = [
 KERNEL_DISTANCES = ("procrustes", "height")
 #: Exemplars of each class scored with the kernel distance: the nearest by a cheap screen
 #: (the height distance at ``COARSE_POINTS`` points; the rigid distance for "procrustes").
-DEFAULT_NEIGHBOURS = 3
+#: With the height distance only the ``NEAR_CLASSES`` classes nearest by the screen get
+#: this many, the others their nearest one: on MPEG-7's 5 folds (16 training shapes a
+#: class) that matched the exact 1-NN of the distance over all training shapes (98.71 %)
+#: with 140 full problems per shape, where 3 a class (210) lost 6 shapes.
+DEFAULT_NEIGHBOURS = 8
+#: Classes scored with `neighbours` exemplars by the height distance (the rest with one).
+NEAR_CLASSES = 10
 #: Points of the screening problems of the height distance.
 COARSE_POINTS = 32
 _LOG_2PI = float(np.log(2.0 * np.pi))
@@ -187,12 +194,22 @@ def exemplar_distances(
     m = int(min(neighbours, exemplars.counts.max()))
     chosen = np.full((k, n_classes, m), -1, dtype=np.intp)
     starts = np.concatenate([[0], np.cumsum(exemplars.counts)])
+    # the classes nearest by the screen get `neighbours` exemplars each, the others their
+    # one nearest (the rigid screen is the distance itself: every class gets m)
+    near = np.ones((k, n_classes), dtype=bool)
+    if distance == "height" and n_classes > NEAR_CLASSES:
+        class_min = np.stack(
+            [screen[:, starts[c] : starts[c + 1]].min(axis=1) for c in range(n_classes)], axis=1
+        )
+        rank = np.argsort(np.argsort(class_min, axis=1, kind="stable"), axis=1)
+        near = rank < NEAR_CLASSES
     for c in range(n_classes):
         lo, hi = starts[c], starts[c + 1]
         mc = min(m, hi - lo)
         part = screen[:, lo:hi]
         idx = np.argsort(part, axis=1, kind="stable")[:, :mc]
         ok = np.isfinite(np.take_along_axis(part, idx, axis=1))
+        ok[~near[:, c], 1:] = False
         chosen[:, c, :mc] = np.where(ok, lo + idx, -1)
     out = np.full((k, n_classes, m), np.inf)
     valid = chosen >= 0

@@ -191,8 +191,9 @@ class ShapeModel:
         Distance of ``density="kernel"``: the retrieval distance (COPAP on height
         functions) or sin of the rigid Procrustes distance (an exact tangent Gaussian).
     neighbours : int
-        Training shapes per class scored by ``density="kernel"``: the nearest by the rigid
-        distance (:data:`shapegrasp.kernel.DEFAULT_NEIGHBOURS`).
+        Training shapes per class scored by ``density="kernel"``, the nearest by a cheap
+        screen (with the height distance: in the 10 nearest classes; one in the others);
+        :data:`shapegrasp.kernel.DEFAULT_NEIGHBOURS`.
 
     Attributes
     ----------

@@ -108,9 +108,11 @@ def test_the_library_shares_one_bandwidth_chosen_on_held_out_shapes(toys_library
     assert len(bandwidths) == 1
     (h,) = bandwidths
     table = toys_library.extra_["bandwidth_selection"]
-    # the most accurate on the held-out shapes, the narrowest of ties
-    top = max(r["accuracy"] for r in table)
-    best = min((r for r in table if r["accuracy"] == top), key=lambda r: r["bandwidth"])
+    # the narrowest within one held-out shape of the most accurate
+    n = len(toys_library.classes_) * 2
+    top = max(round(r["accuracy"] * n) for r in table)
+    ok = [r for r in table if round(r["accuracy"] * n) >= top - 1]
+    best = min(ok, key=lambda r: r["bandwidth"])
     assert best["bandwidth"] == h == toys_library.extra_["bandwidth"]
     assert toys_library.temperature_ > 0
 
@@ -126,14 +128,18 @@ def test_select_bandwidth_finds_the_calibrated_width():
     h, t, table = select_bandwidth(d, truth, counts)
     assert h == min(r["bandwidth"] for r in table)
     assert h * np.sqrt(t) == pytest.approx(np.sqrt(3.0 / (2.0 * np.log(4.0))), rel=1e-3)
-    # a bandwidth that ranks better wins over a narrower one: a query at 1.0 and 1.05 from
-    # its class's two exemplars, 0.95 and 3.0 from the other's, is right only when wide
+    # a bandwidth that ranks better by two shapes wins over a narrower one: queries at 1.0
+    # and 1.05 from their class's two exemplars, 0.95 and 3.0 from the other's, are right
+    # only when the kernel is wide; one such query alone is not evidence enough
     counts = np.array([2, 2])
-    d = np.array([[[1.0, 1.05], [0.95, 3.0]]])
-    h, _, table = select_bandwidth(d, np.zeros(1, dtype=np.intp), counts)
+    one = np.array([[[1.0, 1.05], [0.95, 3.0]]])
+    h_one, _, table = select_bandwidth(one, np.zeros(1, dtype=np.intp), counts)
     assert table[0]["accuracy"] == 0.0 and max(r["accuracy"] for r in table) == 1.0
-    ll = kernel_log_density(d, counts, h, 10)
-    assert np.argmax(ll[0]) == 0
+    assert h_one == table[0]["bandwidth"]
+    two = np.concatenate([one, one])
+    h, _, _ = select_bandwidth(two, np.zeros(2, dtype=np.intp), counts)
+    ll = kernel_log_density(two, counts, h, 10)
+    assert np.all(np.argmax(ll, axis=1) == 0)
 
 
 def test_kernel_library_round_trips_through_a_file(toys, toys_library, tmp_path):

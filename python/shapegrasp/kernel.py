@@ -340,9 +340,10 @@ def select_bandwidth(
 ) -> tuple[float, float, list[dict[str, float]]]:
     """Bandwidth and temperature from held-out training shapes.
 
-    The bandwidth decides the ranking: the one with the most held-out shapes classified
-    right, the smallest of ties (h -> 0 is the nearest-neighbour rule, so the kernel gives
-    that rule up only where the held-out shapes say smoothing helps). The temperature T of
+    The bandwidth decides the ranking: the narrowest one that classifies at most one
+    held-out shape fewer right than the best (h -> 0 is the nearest-neighbour rule, so the
+    kernel gives that rule up only where the held-out shapes say clearly, by two shapes at
+    least, that smoothing helps). The temperature T of
     the posteriors ``softmax(log p / T)`` then maximises their mean log posterior of the
     true class at that bandwidth, as :func:`~shapegrasp.library.calibrate_temperature` does
     for the Gaussian models.
@@ -378,7 +379,9 @@ def select_bandwidth(
         acc = float(np.mean(np.argmax(ll, axis=1) == truth))
         table.append({"bandwidth": h, "accuracy": acc, "log_posterior": float(np.mean(post))})
         lls.append(ll)
-    best = max(range(len(table)), key=lambda i: (table[i]["accuracy"], -i))
+    # one held-out shape more or less is noise: a wider kernel must win by two to be kept
+    counts_right = [round(r["accuracy"] * len(truth)) for r in table]
+    best = next(i for i, c in enumerate(counts_right) if c >= max(counts_right) - 1)
     ll = lls[best]
     ll = np.where(np.isfinite(ll), ll, np.min(ll[np.isfinite(ll)]) - 1e3)
 

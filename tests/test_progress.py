@@ -40,4 +40,5 @@ def test_library_fit_reports_its_slow_steps(capsys):
     err = capsys.readouterr().err
     assert "calibrate posteriors" not in err
     assert "shapegrasp: choose the kernel bandwidth 4 held-out shapes ..." in err
-    assert err.count("done in") == 2
+    assert "shapegrasp: calibrate the open-world test 1 step ..." in err
+    assert err.count("done in") == 3

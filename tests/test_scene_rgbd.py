@@ -36,7 +36,8 @@ def lib():
         labels.append("box")
         shapes.append(_ellipse(0, 0, 30 * s, 30 * s) + rng.normal(0, 0.3, (60, 2)))
         labels.append("disc")
-    return ShapeLibrary(temperature=1.0, partial_temperature=1.0).fit(shapes, labels)
+    # closed world: six near-perfect boxes and discs are no calibration for noisy outlines
+    return ShapeLibrary(temperature=1.0, partial_temperature=1.0, unknown=None).fit(shapes, labels)
 
 
 @pytest.fixture(scope="module")

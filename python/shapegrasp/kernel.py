@@ -184,6 +184,8 @@ def exemplar_distances(
     if distance not in KERNEL_DISTANCES:
         raise ValueError(f"distance must be one of {KERNEL_DISTANCES}, got {distance!r}")
     k, n_classes = len(points), len(exemplars.counts)
+    if k == 0:
+        return np.full((0, n_classes, int(min(neighbours, exemplars.counts.max()))), np.inf)
     if distance == "procrustes":
         sim = _rigid_similarity(preshape(points), exemplars.preshapes, allow_reflection)
         screen = 1.0 - sim  # nearer = smaller; the same order as sin ρ

@@ -439,11 +439,13 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             extra["bandwidth"] = float(next(iter(self.models_.values())).bandwidth_)
         extra["temperature"] = self.temperature_
         extra["partial_temperature"] = self.partial_temperature_
-        with progress_bar(
-            progress, total=1, desc="calibrate the open-world test", unit="step"
-        ) as bar:
-            novelty = calibrate_complete(self)
-            bar.update(1)
+        novelty = None
+        if any(m.density != "gaussian" for m in self.models_.values()):
+            with progress_bar(
+                progress, total=1, desc="calibrate the open-world test", unit="step"
+            ) as bar:
+                novelty = calibrate_complete(self)
+                bar.update(1)
         if novelty is not None:
             extra["novelty"] = novelty
         if residuals:
@@ -529,6 +531,8 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Log-likelihoods (k, K) and, with `novelty`, conformal p-values (k,; NaN: none)."""
         pts = self._resampled(contours)
+        if not len(pts):
+            return np.zeros((0, len(self._classes))), np.zeros(0)
         cal = self.extra_.get("novelty") if novelty else None
         d = None
         model = self.models_[self._classes[0]]

@@ -569,9 +569,9 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         return self._predict(observations)[1]
 
     def _predict(
-        self, observations: Sequence[Any]
+        self, observations: Sequence[Any], novelty: bool = True
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-        """Posteriors (k, K), novelty p-values (k,) and which observations are partial."""
+        """Posteriors (k, K), novelty p-values (k,; NaN without `novelty`), partial flags."""
         _refuse_one_contour(observations, "observations")
         observations = as_sequence(observations, "observations")
         partial = np.array([not _is_contour(o) for o in observations], dtype=bool)
@@ -579,7 +579,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         p = np.full(len(observations), np.nan)
         full_idx = np.flatnonzero(~partial)
         if len(full_idx):
-            ll, p[full_idx] = self._scores([observations[i] for i in full_idx], novelty=True)
+            ll, p[full_idx] = self._scores([observations[i] for i in full_idx], novelty)
             ll = ll / self.temperature_
             out[full_idx] = np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
         col = {c: k for k, c in enumerate(self.classes_)}
@@ -588,7 +588,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             comps = self.complete(observations[i])
             for comp in comps:
                 out[i, col[comp.label]] = comp.posterior
-            if cal and comps:
+            if novelty and cal and comps:
                 p[i] = self.partial_novelty(comps[0])
         return out, p, partial
 
@@ -626,7 +626,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         proba : (len(observations), len(classes_)) ndarray of float64
             Rows sum to 1; columns follow `classes_`.
         """
-        return self._predict(observations)[0]
+        return self._predict(observations, novelty=False)[0]
 
     def complete(
         self, segments: Any, *, top: int | None = None, **options: Any

@@ -165,8 +165,9 @@ def _fold_proba(
     contours, lab, fold_of, library_params = shared
     train = np.flatnonzero(fold_of != fold)
     test = np.flatnonzero(fold_of == fold)
-    # only complete contours are classified here: no need to calibrate partial posteriors
-    library_params = {"partial_temperature": 1.0, **library_params}
+    # only complete contours are classified here, in the closed world (the accuracy of the
+    # classes): no need to calibrate partial posteriors or the open-world test
+    library_params = {"partial_temperature": 1.0, "unknown": None, **library_params}
     lib = ShapeLibrary(**library_params).fit([contours[i] for i in train], [lab[i] for i in train])
     return [str(c) for c in lib.classes_], lib.predict_proba([contours[i] for i in test])
 

@@ -440,7 +440,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         extra["temperature"] = self.temperature_
         extra["partial_temperature"] = self.partial_temperature_
         novelty = None
-        if any(m.density != "gaussian" for m in self.models_.values()):
+        if self.unknown is not None and any(m.density != "gaussian" for m in self.models_.values()):
             with progress_bar(
                 progress, total=1, desc="calibrate the open-world test", unit="step"
             ) as bar:

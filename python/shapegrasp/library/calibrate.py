@@ -96,7 +96,7 @@ def calibrate_temperature(
     with progress_bar(progress, total=2, desc="calibrate posteriors", unit="inner fold") as bar:
         for f in (0, 1):
             tr, te = np.flatnonzero(folds != f).tolist(), np.flatnonzero(folds == f).tolist()
-            lib = library_cls(temperature=1.0, partial_temperature=1.0, **fast).fit(
+            lib = library_cls(temperature=1.0, partial_temperature=1.0, unknown=None, **fast).fit(
                 [contours[i] for i in tr], [labels[i] for i in tr]
             )
             rows.append(lib.log_likelihoods([contours[i] for i in te]))

@@ -124,8 +124,10 @@ def test_cross_validate_equals_local(client, toys):
 
 def test_library_fit_equals_local(client, toys):
     contours, labels = toys
-    local = ShapeLibrary(model="paper", n_modes=2, rng=3).fit(contours, labels)
-    remote = ShapeLibrary(model="paper", n_modes=2, rng=3).fit(contours, labels, client=client)
+    # the class fits are what run on the cluster: the local calibration is left out
+    params = {"model": "paper", "n_modes": 2, "rng": 3, "partial_temperature": 1.0}
+    local = ShapeLibrary(**params).fit(contours, labels)
+    remote = ShapeLibrary(**params).fit(contours, labels, client=client)
     np.testing.assert_array_equal(remote.classes_, local.classes_)
     for c in local.classes_:
         for m_local, m_remote in zip(

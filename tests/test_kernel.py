@@ -73,7 +73,7 @@ def test_a_small_bandwidth_is_the_nearest_neighbour_rule(toys):
     contours, labels = toys
     train = list(range(0, len(labels), 2))
     test = list(range(1, len(labels), 2))
-    lib = ShapeLibrary(bandwidth=1e-4, neighbours=100, unknown=None).fit(
+    lib = ShapeLibrary(bandwidth=1e-4, neighbours=100, unknown=None, partial_temperature=1.0).fit(
         [contours[i] for i in train], [labels[i] for i in train]
     )
     pred = lib.predict([contours[i] for i in test])

@@ -238,35 +238,26 @@ def _coarse_height_distance(
     coarse_pts = np.stack([resample(p, nc) for p in points])
     ex_idx = np.tile(np.arange(big_e), k)
     obs_idx = np.repeat(np.arange(k), big_e)
-    coarse = exemplars.coarse_heights()
-    cost = _pair_costs(coarse_pts, coarse, big_e, obs_idx, ex_idx, allow_reflection)[1]
+    cost = _pair_costs(coarse_pts, exemplars.coarse_heights(), obs_idx, ex_idx, allow_reflection)[1]
     return cost.reshape(k, big_e) / nc
 
 
 def _pair_costs(
     points: NDArray[np.float64],
-    ex_heights: list[NDArray[np.float64]] | dict[int, NDArray[np.float64]],
-    big_e: int,
+    ex_h: list[NDArray[np.float64]],
     obs_idx: NDArray[np.intp],
     ex_idx: NDArray[np.intp],
     allow_reflection: bool,
 ) -> tuple[CorrespondenceBatch, NDArray[np.float64]]:
     """COPAP on the height cost of each (exemplar ex_idx[p], observation obs_idx[p]) pair.
 
-    `ex_heights` holds the descriptors of the `big_e` exemplars (those the pairs use, at
-    least) at the observations' point count. Returns the batch (pairs index exemplars first, then
+    `ex_h` holds one descriptor array per exemplar, at the observations' point count (only
+    those the pairs use are read). Returns the batch (pairs index exemplars first, then
     observations at E + j) and its objectives.
     """
     opt = RETRIEVAL_HEIGHT_OPTIONS
     lam = _default_skip(opt, None)
-    k = len(points)
-    # exemplars no pair uses are never passed to the native call: any array holds the slot
-    filler = ex_heights[0] if isinstance(ex_heights, list) else next(iter(ex_heights.values()))
-    ex_h = (
-        ex_heights
-        if isinstance(ex_heights, list)
-        else [ex_heights.get(e, filler) for e in range(big_e)]
-    )
+    k, big_e = len(points), len(ex_h)
     obs_h = [height_descriptors(p, opt) for p in points]
     # pair (exemplar e, observation j) = indices (e, E + j); the native batch mirrors the
     # second contour of a pair, found at index + count. The exemplars' own mirror slots are
@@ -297,8 +288,10 @@ def _height_distance(
     if len(ex_idx) == 0:
         return np.zeros(0)
     known = exemplars.heights(ex_idx)
-    big_e = len(exemplars.preshapes)
-    batch, cost = _pair_costs(points, known, big_e, obs_idx, ex_idx, allow_reflection)
+    # exemplars no pair uses are never passed to the native call: any array holds the slot
+    filler = next(iter(known.values()))
+    ex_h = [known.get(e, filler) for e in range(len(exemplars.preshapes))]
+    batch, cost = _pair_costs(points, ex_h, obs_idx, ex_idx, allow_reflection)
     n = points.shape[1]
     lam = _default_skip(RETRIEVAL_HEIGHT_OPTIONS, None)
     every = np.concatenate([exemplars.points, points])

@@ -117,3 +117,41 @@ def test_an_unknown_object_is_an_obstacle_never_the_target(split):
     assert res.objects[1].probability("fish") == 0.0
     assert res.plan["object"] != 1 or res.plan["action"] == "remove"
     json.dumps(d)  # the answer is plain JSON
+
+
+def test_complete_and_grasp_commands_answer_unknown(split, tmp_path, capsys):
+    from PIL import Image
+
+    from shapegrasp.cli import main
+
+    lib, contours, labels, _, held, _ = split
+    fish = contours[next(i for i in held if labels[i] == "fish")]
+    fish = fish - fish.min(axis=0) + 20
+    blob = _circle(r=35) + [fish[:, 0].max() + 70, 60]
+    size = (int(max(fish[:, 1].max(), blob[:, 1].max())) + 40, int(blob[:, 0].max()) + 40)
+    img = np.zeros(size, dtype=np.uint8)
+    img[polygon_mask(fish, size)] = 1
+    img[polygon_mask(blob, size)] = 2
+    path, libfile = tmp_path / "labels.png", tmp_path / "open.npz"
+    Image.fromarray(img).save(path)
+    lib.save(libfile)
+    answers = {}
+    for obj in (0, 1):
+        assert main(["complete", str(libfile), str(path), "--object", str(obj), "--json"]) == 0
+        answers[obj] = json.loads(capsys.readouterr().out)
+    assert answers[0]["known"] and answers[0]["label"] == "fish"
+    assert not answers[1]["known"] and answers[1]["label"] == "unknown"
+    assert answers[1]["novelty_p"] < 2 * lib.novelty_level
+    assert answers[1]["closest_class"] == answers[1]["completions"][0]["label"]
+    # the text says it too
+    assert main(["complete", str(libfile), str(path), "--object", "1"]) == 0
+    assert capsys.readouterr().out.startswith("object 1: unknown")
+    # grasp --library: an unknown shape is planned on its visible boundary, not a completion
+    argv = ["grasp", str(path), "--object", "1", "--library", str(libfile), "--json"]
+    assert main(argv) == 0
+    g = json.loads(capsys.readouterr().out)
+    assert g["label"] == "unknown" and g["completion"] is None and g["grasps"]
+    argv[3] = "0"
+    assert main(argv) == 0
+    g = json.loads(capsys.readouterr().out)
+    assert g["label"] == "fish" and g["completion"]["label"] == "fish"

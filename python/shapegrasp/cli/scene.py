@@ -46,6 +46,24 @@ def _observation(labels: Any, obj: int) -> tuple[Any, Any, list[Any]]:
     return contour, observed, runs
 
 
+def _open_world_answer(lib: Any, best: Any) -> dict[str, Any]:
+    """The library's answer for a partial observation from its most probable completion.
+
+    ``label`` (the class, or the library's `unknown` label when the open-world test
+    refuses the visible boundary), ``known``, ``novelty_p`` (None without a calibration)
+    and ``closest_class`` (the most probable class, known or not); the same fields as
+    ``classify`` and the scene JSON.
+    """
+    p = lib.partial_novelty(best)
+    known = lib.unknown is None or bool(lib.is_known(p, True))
+    return {
+        "label": best.label if known else lib.unknown,
+        "known": known,
+        "novelty_p": None if np.isnan(p) else float(p),
+        "closest_class": best.label,
+    }
+
+
 def cmd_complete(args: argparse.Namespace) -> int:
     """``shapegrasp complete``: complete an occluded object of a label image."""
     from ..errors import InvalidInputError
@@ -56,17 +74,26 @@ def cmd_complete(args: argparse.Namespace) -> int:
     if not runs:
         raise InvalidInputError(f"object {args.object} has no boundary against the background")
     comps = lib.complete(runs, top=args.top)
+    answer = _open_world_answer(lib, comps[0])
     if args.plot:
-        _plot_completions(args.object, runs, comps, args.plot)
-    payload = {"object": args.object, "completions": [c.to_dict() for c in comps]}
-    text = "\n".join(
+        _plot_completions(args.object, runs, comps, args.plot, known=answer["known"])
+    payload = {"object": args.object, **answer, "completions": [c.to_dict() for c in comps]}
+    lines = [
         f"{c.label}: posterior {c.posterior:.3f}, {c.hidden_fraction:.0%} inferred" for c in comps
-    )
-    _emit(args, payload, text)
+    ]
+    if not answer["known"]:
+        lines.insert(
+            0,
+            f"object {args.object}: {answer['label']} (p = {answer['novelty_p']:.3g}: "
+            "no class explains its visible boundary; the completions below are the closest)",
+        )
+    _emit(args, payload, "\n".join(lines))
     return 0
 
 
-def _plot_completions(obj: int, runs: list[Any], comps: list[Any], path: str) -> None:
+def _plot_completions(
+    obj: int, runs: list[Any], comps: list[Any], path: str, known: bool = True
+) -> None:
     """The visible boundary, then each completion (observed solid, inferred dashed)."""
     from matplotlib.figure import Figure
 
@@ -93,7 +120,10 @@ def _plot_completions(obj: int, runs: list[Any], comps: list[Any], path: str) ->
         )
     for a in axes:
         a.tick_params(labelsize=7)
-    fig.suptitle(f"object {obj} completed as the {len(comps)} most probable classes", fontsize=10)
+    title = f"object {obj} completed as the {len(comps)} most probable classes"
+    if not known:
+        title = f"object {obj}: unknown (no class explains what is visible); the closest classes"
+    fig.suptitle(title, fontsize=10)
     save(fig, path)
 
 
@@ -121,14 +151,19 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     observed = None
     completion = None
     labels = None
+    answer: dict[str, Any] = {}
     contour = _read_contour_file(args.file)
     if contour is None and args.object is not None:
         labels = _read_labels(args.file)
         contour, observed, runs = _observation(labels, args.object)
         if args.library:
             lib = _load_library(args.library, "grasp FILE --library L --object K")
-            completion = lib.complete(runs, top=1)[0]
-            contour, observed = completion.contour, ~completion.hidden
+            best = lib.complete(runs, top=1)[0]
+            answer = _open_world_answer(lib, best)
+            # an unknown shape's completion is a guess of no class: plan on what is seen
+            if answer["known"]:
+                completion = best
+                contour, observed = completion.contour, ~completion.hidden
     elif contour is None:
         if args.library:
             raise InvalidInputError("--library needs a label image and --object K")
@@ -153,6 +188,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         ax = plot_grasp(best, contour=contour, completion=completion, max_width=args.max_width)
         save(ax, args.plot)
     payload = {
+        **answer,
         "grasps": [g.to_dict() for g in grasps],
         "completion": None if completion is None else completion.to_dict(),
     }
@@ -163,6 +199,11 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         )
         or "no force-closure grasp on the visible boundary"
     )
+    if answer and not answer["known"]:
+        text = (
+            f"{answer['label']} (p = {answer['novelty_p']:.3g}; closest {answer['closest_class']}):"
+            " planned on the visible boundary only\n" + text
+        )
     _emit(args, payload, text)
     return 0
 

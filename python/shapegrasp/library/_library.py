@@ -546,8 +546,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             ll = np.stack([self.models_[c]._score_resampled(pts) for c in self.classes_], axis=1)
         p = np.full(len(pts), np.nan)
         if cal is not None and d is not None and len(pts):
-            scales = np.asarray(cal["scales"], dtype=np.float64)
-            scores = complete_scores(d, np.argmax(ll, axis=1), scales)
+            scores = complete_scores(d, np.argmax(ll, axis=1), cal)
             p = pvalues(cal["scores"], scores, self.novelty_level)
         return ll, p
 

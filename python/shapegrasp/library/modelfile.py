@@ -443,8 +443,11 @@ def _check_novelty(extra: dict[str, Any], n_classes: int, p: Path) -> None:
     if cal is not None:
         ok = (
             isinstance(cal, dict)
-            and _finite_list(cal.get("scales"), positive=True)
-            and len(cal["scales"]) == n_classes
+            and (
+                cal.get("score") == "nearest"
+                if "scales" not in cal
+                else _finite_list(cal["scales"], positive=True) and len(cal["scales"]) == n_classes
+            )
             and _finite_list(cal.get("scores"))
         )
         if not ok:

@@ -14,10 +14,14 @@ library may call unknown; it needs no shape of an unknown class to set.
 
 Scores:
 
-* complete contours -- the kernel distance to the nearest training shape of the predicted
-  class, over that class's *scale* (the median distance of its training shapes to their
-  nearest other one), so that tight and wide classes are judged alike. Calibrated by
-  leave-one-out within each class.
+* complete contours -- the kernel distance to the nearest training shape (of any class).
+  Calibrated by leave-one-out over the training shapes. Dividing it by the predicted
+  class's scale, so that tight and wide classes are judged alike, was the first rule; it
+  rejected fewer unseen shapes at the same level, because a wide class then accepts what
+  lies far from it (10 random halvings of the development half of MPEG-7, the kernel
+  distance: 38 % against 33 % of the unseen classes rejected at level 0.01; confirmed on
+  the held-out half, 41 % against 30 %, with 0.6 against 0.9 points of known accuracy lost;
+  `benchmarks/experiments/open_world_scores.py`).
 * partial observations -- the relative residual (``fit_rms / scale``) of the best
   completion: a visible boundary that no class's completion explains fits badly.
   Calibrated on the occluded held-out shapes of the partial temperature's inner split
@@ -46,10 +50,21 @@ NOVELTY_LEVEL = 0.01
 def calibrate_complete(library: Any) -> dict[str, Any] | None:
     """Leave-one-out nonconformity scores of a fitted library's training shapes.
 
-    Returns ``{"scales": [per class], "scores": sorted list}``, or None when the classes
-    have no exemplars (the paper's Gaussian) or fewer than 2 training shapes each.
+    Each training shape's score is its kernel distance to the nearest other training shape
+    of any class, as an observation's is (:func:`complete_scores`). The nearest shape of
+    its own class is cheap (each class against itself) and is almost always the nearest
+    overall; the other classes can only lower a score, so they are searched (one screened
+    query against the whole library each) only for the largest scores, in decreasing order,
+    until every score that decides a p-value below ``4 × novelty_level`` is exact. The
+    scores below that are upper bounds, which moves no decision at the library's level.
+    A library with too few shapes for the conformal tail (:func:`pvalues` fits a log-normal
+    to all its scores) searches every shape.
+
+    Returns ``{"score": "nearest", "scores": sorted list}``, or None when the classes have
+    no exemplars (the paper's Gaussian) or fewer than 2 training shapes each.
     """
-    scales, scores = [], []
+    model = None
+    own = []
     for c in library._classes:
         model = library.models_[c]
         if model.density == "gaussian" or len(model.modes_) < 2:
@@ -57,26 +72,51 @@ def calibrate_complete(library: Any) -> dict[str, Any] | None:
         ex = model.exemplar_set()
         k = len(ex.preshapes)
         d = model._kernel_distances(to_points(ex.preshapes), ex, np.eye(k, dtype=bool))
-        nearest = d.min(axis=(1, 2))
-        nearest = nearest[np.isfinite(nearest)]
-        if not len(nearest):
-            return None
-        scale = float(np.median(nearest))
-        scale = scale if scale > 0 else float(np.finfo(float).tiny)
-        scales.append(scale)
-        scores.extend((nearest / scale).tolist())
-    return {"scales": scales, "scores": sorted(scores)}
+        own.append(d.min(axis=(1, 2)))
+    assert model is not None
+    scores = np.concatenate(own)
+    everyone = library._exemplars()
+    pts = to_points(everyone.preshapes)
+    n = len(scores)
+    level = float(getattr(library, "novelty_level", NOVELTY_LEVEL))
+    exact_tail = n if n + 1 < 2.0 / level else int(np.ceil(4 * level * (n + 1))) + 1
+    searched = np.zeros(n, dtype=bool)
+    batch = max(exact_tail, 8)
+    while not searched.all():
+        # the largest scores not yet searched: they may fall once other classes are seen
+        todo = [int(i) for i in np.argsort(-scores, kind="stable") if not searched[i]][:batch]
+        exclude = np.zeros((len(todo), n), dtype=bool)
+        exclude[np.arange(len(todo)), todo] = True
+        d = model._kernel_distances(pts[todo], everyone, exclude)
+        scores[todo] = np.minimum(scores[todo], d.min(axis=(1, 2)))
+        searched[todo] = True
+        # done when the exact tail lies above every score still an upper bound
+        rest = scores[~searched]
+        if not len(rest) or np.sum(scores[searched] >= rest.max()) >= exact_tail:
+            break
+    scores = scores[np.isfinite(scores)]
+    if not len(scores):
+        return None
+    return {"score": "nearest", "scores": sorted(float(v) for v in scores)}
 
 
 def complete_scores(
-    distances: NDArray[np.float64], predicted: NDArray[np.intp], scales: NDArray[np.float64]
+    distances: NDArray[np.float64],
+    predicted: NDArray[np.intp],
+    calibration: dict[str, Any],
 ) -> NDArray[np.float64]:
-    """Scores of observations: nearest distance to the predicted class over its scale.
+    """Scores of observations against a calibration of :func:`calibrate_complete`.
 
-    `distances` is (k, K, m) from :func:`shapegrasp.kernel.exemplar_distances`.
+    `distances` is (k, K, m) from :func:`shapegrasp.kernel.exemplar_distances`. The score
+    is the nearest distance to any training shape. Calibrations of model files written
+    before 2026-12-23 carry per-class ``"scales"`` instead: their score is the nearest
+    distance to the predicted class over its scale.
     """
-    nearest = distances[np.arange(len(predicted)), predicted].min(axis=-1)
-    return np.asarray(nearest / scales[predicted], dtype=np.float64)
+    if "scales" in calibration:
+        scales = np.asarray(calibration["scales"], dtype=np.float64)
+        nearest = distances[np.arange(len(predicted)), predicted].min(axis=-1)
+        return np.asarray(nearest / scales[predicted], dtype=np.float64)
+    return np.asarray(distances.min(axis=(1, 2)), dtype=np.float64)
 
 
 def pvalues(calibration: Any, scores: NDArray[np.float64], level: float) -> NDArray[np.float64]:
@@ -85,7 +125,7 @@ def pvalues(calibration: Any, scores: NDArray[np.float64], level: float) -> NDAr
     Conformal (empirical) when the calibration has at least ``2 / level - 1`` scores; with
     fewer the smallest empirical p-value, ``1 / (n + 1)``, could not go below the level, so
     the tail is extrapolated by a normal fit to the logarithms of the scores (their spread
-    is a ratio to the class scale: log-normal in the libraries we measured).
+    is a ratio of distances: log-normal in the libraries we measured).
     """
     from scipy.stats import norm
 

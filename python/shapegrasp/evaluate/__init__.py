@@ -325,7 +325,9 @@ def occlusion_benchmark(
         test = np.flatnonzero((fold_of == f_idx) & chosen).tolist()
         if len(test) == 0:
             continue
-        lib = ShapeLibrary(**library_params).fit(
+        # the accuracy of the classes: the closed world, as in the cross-validation
+        world: dict[str, Any] = {"unknown": None, **library_params}
+        lib = ShapeLibrary(**world).fit(
             [contours[i] for i in train], [lab[i] for i in train]
         )
         col = {c: k for k, c in enumerate(lib.classes_)}

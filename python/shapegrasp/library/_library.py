@@ -42,7 +42,14 @@ from ._bandwidth import select_library_bandwidth
 from ._inputs import _is_contour, _refuse_one_contour
 from .calibrate import calibrate_temperature, stratified_folds
 from .modelfile import load_library, save_library
-from .novelty import NOVELTY_LEVEL, calibrate_complete, complete_scores, pvalues
+from .novelty import (
+    NOVELTY_LEVEL,
+    calibrate_complete,
+    complete_scores,
+    partial_rule,
+    partial_score,
+    pvalues,
+)
 
 __all__ = ["ShapeLibrary", "complete_with_library"]
 
@@ -450,6 +457,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
             extra["novelty"] = novelty
         if residuals:
             extra["partial_novelty"] = sorted(residuals)
+            extra["partial_novelty_rule"] = partial_rule(self)
         self.extra_ = extra
         return self
 
@@ -599,7 +607,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         cal = self.extra_.get("partial_novelty")
         if not cal:
             return float("nan")
-        r = completion.fit_rms / max(completion.scale, 1e-300)
+        r = partial_score(self, completion, self.extra_.get("partial_novelty_rule", "residual"))
         return float(pvalues(cal, np.array([r]), 2 * self.novelty_level)[0])
 
     def is_known(self, p: Any, partial: Any = False) -> NDArray[np.bool_]:

@@ -21,6 +21,7 @@ from .._validate import check_positive_int
 from ..complete import _score
 from ..errors import InvalidInputError, ShapeGraspError
 from ..synthetic import make_scene
+from .novelty import partial_rule, partial_score
 
 __all__ = ["stratified_folds", "calibrate_temperature", "partial_scores"]
 
@@ -76,8 +77,8 @@ def calibrate_temperature(
     With `progress`, each inner fold is reported (:mod:`shapegrasp._progress`).
     `library_cls` is the :class:`~shapegrasp.library.ShapeLibrary` class (passed in so that
     this module does not import the one that uses it). A list passed as `residuals` receives
-    the relative fit residual of each occluded shape's best completion (the open-world
-    test's calibration, :mod:`shapegrasp.library.novelty`).
+    the open-world score of each occluded shape's best completion
+    (:func:`~shapegrasp.library.novelty.partial_score`), the test's calibration.
     """
     from scipy.optimize import minimize_scalar
 
@@ -146,7 +147,8 @@ def partial_scores(
     Up to ``_PARTIAL_CALIBRATION`` shapes, spread over the classes, each hidden by simple
     occluders at one of ``_PARTIAL_FRACTIONS``; an observation whose true class the
     prefilter dropped says nothing about the temperature and is left out. `residuals`, if
-    given, receives ``fit_rms / scale`` of every observation's most probable completion.
+    given, receives the open-world score of every observation's most probable completion
+    against `lib`, which has not seen it (:func:`~shapegrasp.library.novelty.partial_score`).
     """
     gen = np.random.default_rng(seed)
     by_class: dict[str, list[int]] = {}
@@ -174,7 +176,7 @@ def partial_scores(
             row[col[comp.label]] = _score(comp)
         if residuals is not None and comps:
             best = max(comps, key=lambda c: c.posterior)
-            residuals.append(float(best.fit_rms / max(best.scale, 1e-300)))
+            residuals.append(partial_score(lib, best, partial_rule(lib)))
         if np.isfinite(row[col[labels[i]]]):
             rows.append(row)
             truth.append(col[labels[i]])

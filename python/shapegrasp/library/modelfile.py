@@ -458,3 +458,5 @@ def _check_novelty(extra: dict[str, Any], n_classes: int, p: Path) -> None:
         if not _finite_list(partial):
             raise ModelFileError(f"{p}: invalid open-world calibration ('partial_novelty')")
         extra["partial_novelty"] = sorted(float(v) for v in partial)
+    if extra.get("partial_novelty_rule", "residual") not in ("nearest", "residual"):
+        raise ModelFileError(f"{p}: invalid open-world calibration ('partial_novelty_rule')")

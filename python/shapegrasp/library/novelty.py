@@ -22,8 +22,8 @@ Scores:
   distance: 38 % against 33 % of the unseen classes rejected at level 0.01; confirmed on
   the held-out half, 41 % against 30 %, with 0.6 against 0.9 points of known accuracy lost;
   `benchmarks/experiments/open_world_scores.py`).
-* partial observations -- the relative residual (``fit_rms / scale``) of the best
-  completion: a visible boundary that no class's completion explains fits badly.
+* partial observations -- the same nearest distance, of the best completion
+  (:func:`partial_score`; the completion's fit residual for libraries without exemplars).
   Calibrated on the occluded held-out shapes of the partial temperature's inner split
   (:func:`~shapegrasp.library.calibrate.partial_scores`).
 
@@ -40,7 +40,14 @@ from numpy.typing import NDArray
 
 from ..procrustes import to_points
 
-__all__ = ["NOVELTY_LEVEL", "calibrate_complete", "pvalues", "complete_scores"]
+__all__ = [
+    "NOVELTY_LEVEL",
+    "calibrate_complete",
+    "complete_scores",
+    "partial_rule",
+    "partial_score",
+    "pvalues",
+]
 
 #: Default level α: an observation whose p-value is below it is answered "unknown" (at most
 #: this share of shapes of known classes is, by the conformal guarantee).
@@ -117,6 +124,40 @@ def complete_scores(
         nearest = distances[np.arange(len(predicted)), predicted].min(axis=-1)
         return np.asarray(nearest / scales[predicted], dtype=np.float64)
     return np.asarray(distances.min(axis=(1, 2)), dtype=np.float64)
+
+
+def partial_rule(library: Any) -> str:
+    """How a library scores partial observations (:func:`partial_score`).
+
+    ``"nearest"`` with exemplars, else ``"residual"`` (the paper's Gaussian has no training
+    shapes to compare with).
+    """
+    models = list(library.models_.values())
+    ok = models and all(m.density != "gaussian" and len(m.modes_) >= 2 for m in models)
+    return "nearest" if ok else "residual"
+
+
+def partial_score(library: Any, completion: Any, rule: str) -> float:
+    """Nonconformity score of a partial observation from its most probable completion.
+
+    ``"nearest"``: the kernel distance of the completed contour to the nearest training
+    shape of any class, as for a complete contour. The completion follows the class only
+    where the boundary is hidden; what is seen keeps the observation's own shape, so a shape
+    of an unseen class stays far from every training shape. ``"residual"``: the relative
+    residual ``fit_rms / scale`` of the completion's fit to what is seen (libraries
+    without exemplars, and files written before 2026-12-23). At 30 % hidden on MPEG-7
+    (half of a half's classes known, two occluded held-out shapes per class), the AUC of
+    known against unseen was 0.90 for the nearest distance and 0.71 for the residual on a
+    split of the development half, 0.88 and 0.85 on one of the held-out half.
+    """
+    if rule == "residual":
+        return float(completion.fit_rms / max(completion.scale, 1e-300))
+    from ..contour import resample
+
+    pts = resample(np.asarray(completion.contour, dtype=np.float64), library.n_points)[None]
+    model = library.models_[library._classes[0]]
+    d = model._kernel_distances(pts, library._exemplars())
+    return float(d.min())
 
 
 def pvalues(calibration: Any, scores: NDArray[np.float64], level: float) -> NDArray[np.float64]:

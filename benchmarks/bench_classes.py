@@ -1,7 +1,9 @@
 """Class models against the nearest neighbour of their own distance, on the same folds (#22).
 
 For each named class model (``ShapeLibrary(model=...)``, and a few variants): stratified
-5-fold cross-validation accuracy, >5 % detection and seconds (``cross_validate``, seed 0),
+5-fold cross-validation accuracy, >5 % detection, wall seconds and the CPU seconds of all
+the process's threads (``cpu_seconds``: on a shared machine, the wall time it would take alone
+is about that over the threads; ``cross_validate``, seed 0),
 and the 1-NN accuracy of the model's own distance on the *same* folds, from the exact
 all-pairs distance matrix (``pairwise_distances``: every training shape, no prefilter):
 
@@ -97,6 +99,7 @@ def run(
                     np.save(file, matrices[key])
         nn = nn_on_folds(matrices[key], labels, folds)
         for label, p in variants:
+            cpu0 = time.process_time()
             res = cross_validate(contours, labels, folds=5, rng=0, **p)
             row = {
                 "config": label,
@@ -104,6 +107,9 @@ def run(
                 "accuracy": res.accuracy,
                 "detect_5pct": res.detect_5pct,
                 "seconds": res.seconds,
+                # every thread of this process: about the wall time on an idle machine
+                # times the threads, whatever else runs beside it
+                "cpu_seconds": time.process_time() - cpu0,
                 "own_distance": own,
                 "nn1_same_folds": nn,
             }

@@ -327,9 +327,7 @@ def occlusion_benchmark(
             continue
         # the accuracy of the classes: the closed world, as in the cross-validation
         world: dict[str, Any] = {"unknown": None, **library_params}
-        lib = ShapeLibrary(**world).fit(
-            [contours[i] for i in train], [lab[i] for i in train]
-        )
+        lib = ShapeLibrary(**world).fit([contours[i] for i in train], [lab[i] for i in train])
         col = {c: k for k, c in enumerate(lib.classes_)}
         pool = np.flatnonzero(fold_of == f_idx)
         for i in test:

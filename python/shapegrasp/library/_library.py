@@ -427,6 +427,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 partial=self.partial_temperature == "auto",
                 progress=progress,
                 residuals=residuals,
+                reference=self,
             )
             if self.temperature == "auto":
                 self.temperature_ = full_t

@@ -66,6 +66,7 @@ def calibrate_temperature(
     partial: bool = True,
     progress: bool = False,
     residuals: list[float] | None = None,
+    reference: Any = None,
 ) -> tuple[float, float | None]:
     """Posterior temperatures from an inner 2-fold split of the training data.
 
@@ -78,7 +79,9 @@ def calibrate_temperature(
     `library_cls` is the :class:`~shapegrasp.library.ShapeLibrary` class (passed in so that
     this module does not import the one that uses it). A list passed as `residuals` receives
     the open-world score of each occluded shape's best completion
-    (:func:`~shapegrasp.library.novelty.partial_score`), the test's calibration.
+    (:func:`~shapegrasp.library.novelty.partial_score`), the test's calibration: against
+    `reference` (the library being fitted on all of `contours`) without the shape itself,
+    or against the inner fold's library when None.
     """
     from scipy.optimize import minimize_scalar
 
@@ -91,6 +94,14 @@ def calibrate_temperature(
         # here), and its full temperature is its bandwidth: score with the exemplars
         fast["density"] = "exemplars"
     folds = stratified_folds(labels, 2, rng=0)
+    # each shape's index among the reference library's exemplars (classes sorted, each
+    # class's shapes in the order given, as ShapeLibrary.fit lays them out)
+    exemplar_of = np.zeros(len(labels), dtype=np.intp)
+    at = 0
+    for c in sorted(counts):
+        idx = [i for i, x in enumerate(labels) if x == c]
+        exemplar_of[idx] = np.arange(at, at + len(idx))
+        at += len(idx)
     rows, truth = [], []
     partial_rows: list[NDArray[np.float64]] = []
     partial_truth: list[int] = []
@@ -105,7 +116,9 @@ def calibrate_temperature(
             truth += [col[labels[i]] for i in te]
             if partial:
                 te_c, te_l = [contours[i] for i in te], [labels[i] for i in te]
-                sc, tt = partial_scores(lib, te_c, te_l, f, residuals)
+                sc, tt = partial_scores(
+                    lib, te_c, te_l, f, residuals, reference, exemplar_of[te].tolist()
+                )
                 partial_rows += sc
                 partial_truth += tt
             bar.update(1)
@@ -141,6 +154,8 @@ def partial_scores(
     labels: list[str],
     seed: int,
     residuals: list[float] | None = None,
+    reference: Any = None,
+    exemplar_of: list[int] | None = None,
 ) -> tuple[list[NDArray[np.float64]], list[int]]:
     """Evidence rows of occluded held-out shapes (classes not completed get -inf).
 
@@ -148,7 +163,9 @@ def partial_scores(
     occluders at one of ``_PARTIAL_FRACTIONS``; an observation whose true class the
     prefilter dropped says nothing about the temperature and is left out. `residuals`, if
     given, receives the open-world score of every observation's most probable completion
-    against `lib`, which has not seen it (:func:`~shapegrasp.library.novelty.partial_score`).
+    (:func:`~shapegrasp.library.novelty.partial_score`): against `reference` without the
+    shape (its exemplar index there is ``exemplar_of[i]``), else against `lib`, which has
+    not seen it.
     """
     gen = np.random.default_rng(seed)
     by_class: dict[str, list[int]] = {}
@@ -176,7 +193,11 @@ def partial_scores(
             row[col[comp.label]] = _score(comp)
         if residuals is not None and comps:
             best = max(comps, key=lambda c: c.posterior)
-            residuals.append(partial_score(lib, best, partial_rule(lib)))
+            if reference is not None and exemplar_of is not None:
+                rule = partial_rule(reference)
+                residuals.append(partial_score(reference, best, rule, exemplar_of[i]))
+            else:
+                residuals.append(partial_score(lib, best, partial_rule(lib)))
         if np.isfinite(row[col[labels[i]]]):
             rows.append(row)
             truth.append(col[labels[i]])

@@ -137,7 +137,7 @@ def partial_rule(library: Any) -> str:
     return "nearest" if ok else "residual"
 
 
-def partial_score(library: Any, completion: Any, rule: str) -> float:
+def partial_score(library: Any, completion: Any, rule: str, exclude: int | None = None) -> float:
     """Nonconformity score of a partial observation from its most probable completion.
 
     ``"nearest"``: the kernel distance of the completed contour to the nearest training
@@ -149,6 +149,12 @@ def partial_score(library: Any, completion: Any, rule: str) -> float:
     (half of a half's classes known, two occluded held-out shapes per class), the AUC of
     known against unseen was 0.90 for the nearest distance and 0.71 for the residual on a
     split of the development half, 0.88 and 0.85 on one of the held-out half.
+
+    `exclude` is the index (into the library's exemplars, :meth:`ShapeLibrary._exemplars`)
+    of a training shape left out of the nearest one: the calibration scores each held-out
+    shape against the whole library without itself, so that its reference set is the one an
+    observation meets (the inner fold's library, with half the shapes, puts every shape
+    farther from its nearest one and the test would accept almost everything).
     """
     if rule == "residual":
         return float(completion.fit_rms / max(completion.scale, 1e-300))
@@ -156,7 +162,12 @@ def partial_score(library: Any, completion: Any, rule: str) -> float:
 
     pts = resample(np.asarray(completion.contour, dtype=np.float64), library.n_points)[None]
     model = library.models_[library._classes[0]]
-    d = model._kernel_distances(pts, library._exemplars())
+    ex = library._exemplars()
+    mask = None
+    if exclude is not None:
+        mask = np.zeros((1, len(ex.owner)), dtype=bool)
+        mask[0, exclude] = True
+    d = model._kernel_distances(pts, ex, mask)
     return float(d.min())
 
 

@@ -456,7 +456,13 @@ def analyze_scene(
         if table_frame:
             objects = _classify_on_table(objects, rgbd["objects"], library, cam, seg.plane.frame)
 
-    objects = [_open_world(o, library) for o in objects]
+    # an object classified by its table-frame outline was tested there (the image-frame
+    # completion is an oblique view of it, unlike the top-down shapes the library knows)
+    on_table = (rgbd or {}).get("objects", {})
+    objects = [
+        o if "label_image" in on_table.get(o.id, {}) else _open_world(o, library)
+        for o in objects
+    ]
 
     # 6. the decision
     t0 = time.perf_counter()
@@ -610,7 +616,9 @@ def _classify_on_table(
 
     Each outline point is observed when the image point it falls on (projected at the
     object's top height) is observed in the image-frame completion; the observed runs are
-    completed as each class (or the whole outline classified when nothing is hidden).
+    completed as each class (or the whole outline classified when nothing is hidden). The
+    library's open-world test (#21) is made on the same outline: an object it refuses is
+    labelled ``library.unknown`` with ``known`` False.
     """
     from ..contour import cyclic_runs
 
@@ -629,7 +637,8 @@ def _classify_on_table(
         observed = ~np.asarray(o.completion.hidden)[np.argmin(d2, axis=1)]
         mm = xy * _TABLE_UNIT
         try:
-            if observed.all():
+            partial = not observed.all()
+            if not partial:
                 proba = library.predict_proba([mm])[0]
                 k = int(np.argmax(proba))
                 label, post = str(library.classes_[k]), float(proba[k])
@@ -640,9 +649,16 @@ def _classify_on_table(
                     continue
                 best = library.complete(runs, top=1)[0]
                 label, post = best.label, float(best.posterior)
+            known = True
+            if getattr(library, "unknown", None) is not None:
+                p = library.partial_novelty(best) if partial else library.novelty([mm])[0]
+                known = bool(library.is_known(p, partial))
         except ShapeGraspError:
             out.append(o)
             continue
         info["label_image"], info["posterior_image"] = o.label, o.posterior
-        out.append(replace(o, label=label, posterior=post))
+        info["closest_class_table"] = label
+        if not known:
+            label = library.unknown
+        out.append(replace(o, label=label, posterior=post, known=known))
     return out

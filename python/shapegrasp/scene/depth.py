@@ -180,7 +180,12 @@ def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
     return max(2, int(math.ceil(r)))
 
 
-def _creases(ps: NDArray[np.float64], n: NDArray[np.float64], r: int) -> NDArray[np.bool_]:
+def _creases(
+    ps: NDArray[np.float64],
+    n: NDArray[np.float64],
+    r: int,
+    surface: NDArray[np.bool_] | None = None,
+) -> NDArray[np.bool_]:
     """Concave creases: pixels midway between points 2r apart whose normals converge.
 
     LCCP (Stein et al., CVPR 2014): two surface patches with centres x1, x2 and normals
@@ -188,12 +193,25 @@ def _creases(ps: NDArray[np.float64], n: NDArray[np.float64], r: int) -> NDArray
     β = 10° separates two objects (a box standing against another, a cup on a bowl).
     Pairs are taken along the rows, the columns and both diagonals, so a crease closes
     with the depth jumps it meets at any angle.
+
+    LCCP tests *adjacent* patches only: with `surface` (the measured pixels without a
+    depth jump), a pair is tested only when every pixel on the straight line between
+    its two points is surface. Across a depth jump the two points lie on surfaces that
+    do not meet (the near arm of a V-shaped object and the far arm's inner wall seen
+    behind it look "concave" to the test), and the jump already cuts there.
     """
     h, w = n.shape[:2]
     out = np.zeros((h, w), bool)
     cos_b = math.cos(_CREASE_ANGLE)
     q = max(1, int(round(r / math.sqrt(2.0))))
     for dy, dx in ((0, r), (r, 0), (q, q), (q, -q)):
+        broken = None
+        if surface is not None:  # a gap or a jump on the line between the pair's points
+            k = max(abs(dy), abs(dx))
+            line = np.zeros((2 * k + 1, 2 * k + 1), bool)
+            t = np.arange(-k, k + 1)
+            line[k + np.sign(dy) * t, k + np.sign(dx) * t] = True
+            broken = ndi.binary_dilation(~surface, structure=line)
         # p = pixel - (dy, dx), p' = pixel + (dy, dx), for every pixel where both exist
         ya, yb = slice(0, h - 2 * dy), slice(2 * dy, h)
         xa = slice(max(0, -2 * dx), w - max(0, 2 * dx))
@@ -203,7 +221,10 @@ def _creases(ps: NDArray[np.float64], n: NDArray[np.float64], r: int) -> NDArray
             concave = np.einsum("...i,...i->...", n1 - n2, ps[ya, xa] - ps[yb, xb]) < 0
             sharp = np.einsum("...i,...i->...", n1, n2) < cos_b
         xm = slice(max(0, -2 * dx) + dx, w - max(0, 2 * dx) + dx)
-        out[dy : h - dy, xm] |= concave & sharp
+        hit = concave & sharp
+        if broken is not None:
+            hit &= ~broken[dy : h - dy, xm]
+        out[dy : h - dy, xm] |= hit
     return out
 
 
@@ -534,7 +555,7 @@ def segment_depth(
     if creases:
         r = _normal_radius(cam, noise, z_ref)
         ps, nrm = _normals(p, fg & ~cut, r)
-        crease = _creases(ps, nrm, r) & fg
+        crease = _creases(ps, nrm, r, fg & ~cut) & fg
         n_crease = int(crease.sum())
         cut = cut | crease
     free = fg & ~cut

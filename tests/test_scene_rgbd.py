@@ -199,3 +199,73 @@ def test_the_picture_gives_the_metric_opening(lib, frame):
     assert a.plan["action"] == "grasp"
     assert "gripper opening" in title and "mm" in title
     assert "from depth" in fig.axes[1].get_title()
+
+
+# ------------------------------------------------------------------------------------------
+# the depth stage on the generator's frames (its visible masks are the truth)
+# ------------------------------------------------------------------------------------------
+
+
+def _own_label(labels, visible):
+    """The label covering most of `visible` and its IoU with it."""
+    vals, counts = np.unique(labels[visible & (labels > 0)], return_counts=True)
+    lab = int(vals[np.argmax(counts)])
+    m = labels == lab
+    return lab, float((m & visible).sum() / (m | visible).sum())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_box_on_a_box_is_cut_at_the_foot_of_its_short_wall(seed):
+    # at 25° the upper box's front wall is a few pixels high in the image: the 1.5 cm
+    # crease scale has both of its points on horizontal tops and sees no crease there
+    from shapegrasp.scene.depth import segment_depth
+
+    prisms = [
+        Prism(_rect(0, 0, 0.14, 0.10), 0.05),
+        Prism(_rect(0.01, -0.01, 0.06, 0.05), 0.04, on=0),
+    ]
+    sc = render_rgbd_scene(prisms, tilt_degrees=25.0, rng=seed)
+    seg = segment_depth(sc.depth, sc.camera)
+    low, _ = _own_label(seg.labels, sc.objects[0].visible)
+    top, iou = _own_label(seg.labels, sc.objects[1].visible)
+    assert top != low and iou > 0.85
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_dropouts_along_an_objects_edge_stay_with_it(seed):
+    # the generator drops half the pixels along depth edges, on both sides of the edge
+    from shapegrasp.scene.depth import segment_depth
+
+    sc = render_rgbd_scene([Prism(_rect(0, 0, 0.10, 0.06), 0.08)], tilt_degrees=30.0, rng=seed)
+    seg = segment_depth(sc.depth, sc.camera)
+    lab, _ = _own_label(seg.labels, sc.objects[0].visible)
+    unmeasured = np.isnan(sc.depth)
+    mine = unmeasured & sc.objects[0].visible
+    table = unmeasured & (sc.labels == 0)
+    assert (seg.labels[mine] == lab).mean() > 0.7  # 0.25-0.37 without the rim rule
+    assert (seg.labels[table] > 0).mean() < 0.05
+
+
+def test_table_frame_objects_take_the_open_world_verdict_of_their_outline():
+    # the oblique image-frame outline is unlike the library's top-down shapes; the
+    # table-frame outline is what was classified, so it is what the open-world test judges
+    rng = np.random.default_rng(0)
+    shapes, labels = [], []
+    for _ in range(8):
+        s = rng.uniform(0.9, 1.1)
+        shapes.append(_rect(0, 0, 100 * s, 60 * s) + rng.normal(0, 0.3, (4, 2)))
+        labels.append("box")
+        shapes.append(_ellipse(0, 0, 40 * s, 40 * s) + rng.normal(0, 0.3, (60, 2)))
+        labels.append("disc")
+    open_lib = ShapeLibrary().fit(shapes, labels)
+    sc = render_rgbd_scene([Prism(_rect(0, 0, 0.10, 0.06), 0.08)], tilt_degrees=40.0, rng=3)
+    a = analyze_scene(sc.rgb, open_lib, depth=sc.depth, camera=sc.camera)
+    (obj,) = a.objects
+    info = a.rgbd["objects"][obj.id]
+    assert "label_image" in info  # classified in the table frame
+    mm = np.asarray(info["contour_table"]) * 1000.0
+    if not obj.completion.hidden.any():
+        want = bool(open_lib.is_known(open_lib.novelty([mm])[0]))
+        assert obj.known == want
+        assert obj.label == (info["closest_class_table"] if want else open_lib.unknown)
+    assert info["closest_class_table"] == "box"

@@ -460,8 +460,7 @@ def analyze_scene(
     # completion is an oblique view of it, unlike the top-down shapes the library knows)
     on_table = (rgbd or {}).get("objects", {})
     objects = [
-        o if "label_image" in on_table.get(o.id, {}) else _open_world(o, library)
-        for o in objects
+        o if "label_image" in on_table.get(o.id, {}) else _open_world(o, library) for o in objects
     ]
 
     # 6. the decision

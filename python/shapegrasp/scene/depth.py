@@ -48,6 +48,9 @@ _MAX_SLANT = math.radians(75.0)
 _CREASE_ANGLE = math.radians(10.0)
 #: A graspable tabletop object is below this height (a reach bound, not a frame property).
 _MAX_HEIGHT = 0.6
+#: Support (pixels) of the fine crease scale: the random error's own bound of
+#: :func:`_normal_radius`, at which only sharp creases stand out of the quantisation.
+_FINE_RADIUS = 2
 
 
 @dataclass(frozen=True)
@@ -180,11 +183,24 @@ def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
     return max(2, int(math.ceil(r)))
 
 
+def _crease_angle(cam: Camera, noise: DepthNoise, z: float, r: int) -> float:
+    """Sharpest crease angle (radians) normals over 2r pixels resolve at depth `z`.
+
+    The inverse of :func:`_normal_radius`: the quantisation tilts a tangent over 2r pixels
+    by up to atan(step / (2r · z / f)), and a crease must exceed three times that. At 2 px
+    and 0.8 m on a Kinect v1 about 50°: the 90° foot of a side wall standing on another
+    object's top, too narrow in the image for the 1.5 cm scale (whose two points then
+    both lie on horizontal tops), stands out.
+    """
+    return 3.0 * math.atan(noise.step(z) * cam.fx / (2.0 * r * z))
+
+
 def _creases(
     ps: NDArray[np.float64],
     n: NDArray[np.float64],
     r: int,
     surface: NDArray[np.bool_] | None = None,
+    angle: float = _CREASE_ANGLE,
 ) -> NDArray[np.bool_]:
     """Concave creases: pixels midway between points 2r apart whose normals converge.
 
@@ -198,11 +214,14 @@ def _creases(
     depth jump), a pair is tested only when every pixel on the straight line between
     its two points is surface. Across a depth jump the two points lie on surfaces that
     do not meet (the near arm of a V-shaped object and the far arm's inner wall seen
-    behind it look "concave" to the test), and the jump already cuts there.
+    behind it look "concave" to the test), and the jump already cuts there. (Used at the
+    fine scale; at the coarse one it also spares the V's notch but leaves slivers beside
+    a crease that the wider band swallowed, spurious objects in
+    ``tests/test_scene_depth.py``.)
     """
     h, w = n.shape[:2]
     out = np.zeros((h, w), bool)
-    cos_b = math.cos(_CREASE_ANGLE)
+    cos_b = math.cos(angle)
     q = max(1, int(round(r / math.sqrt(2.0))))
     for dy, dx in ((0, r), (r, 0), (q, q), (q, -q)):
         broken = None
@@ -296,6 +315,23 @@ def _regrow_invalid(labels: NDArray[np.int32], invalid: NDArray[np.bool_]) -> No
     fill = give[comp]
     sel = (fill > 0) & (labels == 0)
     labels[sel] = fill[sel]
+
+
+def _rim_invalid(
+    labels: NDArray[np.int32], invalid: NDArray[np.bool_], region: NDArray[np.bool_]
+) -> None:
+    """Give a pixel without measurement next to an object (4-neighbour) its label (in place).
+
+    Structured-light sensors drop pixels along depth edges on both sides of the edge (the
+    correlation window straddles it), so an object loses a ragged rim; such a hole joins
+    the table's side and the sensor's shadow, so :func:`_regrow_invalid` (by the rim's
+    majority) cannot give it back. One pixel, the nearest measured one's label: as likely
+    the object's as the table's for a pixel of the edge's own width, and no further.
+    """
+    dist, (iy, ix) = ndi.distance_transform_edt(invalid, return_indices=True)
+    near = labels[iy, ix]
+    grow = invalid & region & (dist <= 1.0) & (near > 0) & (labels == 0)
+    labels[grow] = near[grow]
 
 
 def _fill_holes(labels: NDArray[np.int32]) -> None:
@@ -444,12 +480,16 @@ def segment_depth(
        noise model above the plane (and below 0.6 m, a tabletop object's reach).
     3. Cuts: depth discontinuities between neighbouring pixels (more than a 75°-slanted
        surface plus 3 σ allows at that depth) and, with `creases`, concave surface creases
-       sharper than 10° (LCCP's convexity criterion on normals from the back-projected
-       points, estimated over 1.5 cm).
+       (LCCP's convexity criterion on normals from the back-projected points) at two
+       scales: sharper than 10° over about 1.5 cm, and, over 2 px between points joined by
+       measured surface without a jump, sharper than the quantisation lets that small a
+       support resolve (about 50° at 0.8 m: the foot of a side wall standing on another
+       object, too narrow in an oblique view for the coarse scale).
     4. Regions: 4-connected pieces of the cut foreground with at least the pixel area of a
        2 cm x 2 cm patch at their depth, regrown (watershed on the depth gradient) over the
-       cut and smaller pieces; holes filled; pixels without measurement given to the object
-       that owns most of their rim.
+       cut and smaller pieces; pixels without measurement next to an object given to it
+       (one pixel: the edge's dropouts); holes filled; larger holes in the measurement
+       given to the object that owns most of their rim.
     5. Colour, only with `rgb` and only inside depth regions: `colour_merge` joins two
        regions split by a crease alone (no depth jump) whose mean colours differ by less than
        a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then splits a
@@ -555,7 +595,12 @@ def segment_depth(
     if creases:
         r = _normal_radius(cam, noise, z_ref)
         ps, nrm = _normals(p, fg & ~cut, r)
-        crease = _creases(ps, nrm, r, fg & ~cut) & fg
+        crease = _creases(ps, nrm, r) & fg
+        # the fine scale: the smallest support (2 px) and the sharpest crease it resolves
+        beta = _crease_angle(cam, noise, z_ref, _FINE_RADIUS)
+        if beta < math.pi / 2:
+            ps, nrm = _normals(p, fg & ~cut, _FINE_RADIUS)
+            crease |= _creases(ps, nrm, _FINE_RADIUS, fg & ~cut, beta) & fg
         n_crease = int(crease.sum())
         cut = cut | crease
     free = fg & ~cut
@@ -576,6 +621,7 @@ def segment_depth(
             grad = np.nan_to_num(np.hypot(*np.gradient(np.where(valid, d, 0.0))), nan=1.0)
             labels = watershed(grad, markers, mask=fg).astype(np.int32)
     if labels.any():
+        _rim_invalid(labels, ~valid, plane.region)
         _fill_holes(labels)
         _regrow_invalid(labels, ~valid & plane.region)
         _fill_holes(labels)

@@ -48,11 +48,12 @@ def _segment_distance(p: np.ndarray, poly: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(q - p, axis=1)))
 
 
-def run(scenes: int, seed: int, table_frame: bool = True) -> dict:
+def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = False) -> dict:
     contours, labels = load_toys()
-    lib = ShapeLibrary().fit(contours, labels)
+    lib = ShapeLibrary(unknown=None if closed_world else "unknown").fit(contours, labels)
     gen = np.random.default_rng(seed)
     tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
+    tot["unknown"] = 0
     errors: list[float] = []
     seconds: list[float] = []
     spurious = 0
@@ -106,6 +107,7 @@ def run(scenes: int, seed: int, table_frame: bool = True) -> dict:
                 f_obj, b_obj = a.objects[match[front]], a.objects[match[back]]
                 order_ok += int(f_obj.id in b_obj.occluded_by and b_obj.id not in f_obj.occluded_by)
         class_ok = sum(a.objects[j].label == sc.objects[t].name for t, j in match.items())
+        tot["unknown"] += sum(not a.objects[j].known for j in match.values())
         for t, j in match.items():
             fp = sc.objects[t].footprint
             for g in d["objects"][j]["grasps"][:3]:
@@ -147,6 +149,8 @@ def run(scenes: int, seed: int, table_frame: bool = True) -> dict:
         "order_accuracy": tot["order_ok"] / max(tot["pairs"], 1),
         "order_pairs": tot["pairs"],
         "class_accuracy_of_found": tot["class_ok"] / max(tot["found"], 1),
+        # every object is a toy of the library: "unknown" is a wrong answer here
+        "unknown_of_found": tot["unknown"] / max(tot["found"], 1),
         "contact_error_mm_median": float(np.median(err)) if len(err) else None,
         "contact_error_mm_p90": float(np.quantile(err, 0.9)) if len(err) else None,
         "contacts": int(len(err)),
@@ -165,8 +169,15 @@ def main() -> None:
         action="store_true",
         help="classify by the outline in the image instead of the table-frame outline",
     )
+    ap.add_argument(
+        "--closed-world",
+        action="store_true",
+        help="a library without the open-world test (every object gets a class)",
+    )
     args = ap.parse_args()
-    res = run(args.scenes, args.seed, table_frame=not args.image_frame)
+    res = run(
+        args.scenes, args.seed, table_frame=not args.image_frame, closed_world=args.closed_world
+    )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))
     if args.out:

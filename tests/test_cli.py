@@ -88,6 +88,14 @@ def test_evaluate_json_and_confusion_picture(toys_subset_dir, tmp_path, capsys):
     assert sorted(ev["per_class"]) == ["banana", "hammer", "mug"]
     with Image.open(out) as im:
         assert im.size[0] > 500
+    # two folds at once on threads: the same answers (each fold is a pure function)
+    assert main(["evaluate", str(toys_subset_dir), "--folds", "3", "--json", "--jobs", "2"]) == 0
+    par = json.loads(capsys.readouterr().out)
+    assert (par["accuracy"], par["detect_5pct"], par["per_class"]) == (
+        ev["accuracy"],
+        ev["detect_5pct"],
+        ev["per_class"],
+    )
 
 
 def test_retrieve_precision_picture(toys_subset_dir, tmp_path, capsys):

@@ -205,6 +205,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="seed of the folds and the occlusion scenes (0)"
     )
     p.add_argument("--scheduler", help="Dask scheduler address (run the folds on a cluster)")
+    p.add_argument(
+        "--jobs",
+        type=_count,
+        default=1,
+        help="folds fitted at once on threads of this process (default 1; 2 on 2 cores "
+        "halves the time; Ctrl-C then waits for the running folds)",
+    )
     p.add_argument("--plot", help="picture of the confusion matrix and per-class accuracy")
     p.add_argument(
         "--occlusion",

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -131,15 +133,22 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from ..evaluate import cross_validate
 
     contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
-    res = cross_validate(
-        contours,
-        labels,
-        folds=args.folds,
-        rng=args.seed,
-        progress=_progress(args),
-        client=args.scheduler,
-        **_library_params(args),
-    )
+    if args.jobs > 1 and args.scheduler:
+        raise UsageError("--jobs runs the folds here; --scheduler on a cluster: choose one")
+    with contextlib.ExitStack() as stack:
+        pool = None
+        if args.jobs > 1:  # the native parts release the GIL: threads share the cores
+            pool = stack.enter_context(ThreadPoolExecutor(args.jobs))
+        res = cross_validate(
+            contours,
+            labels,
+            folds=args.folds,
+            rng=args.seed,
+            progress=_progress(args),
+            client=args.scheduler,
+            executor=pool,
+            **_library_params(args),
+        )
     if args.plot:
         _plot_evaluation(res, args.plot)
     d = res.to_dict()

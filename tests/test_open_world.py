@@ -169,3 +169,37 @@ def test_complete_and_grasp_commands_answer_unknown(split, tmp_path, capsys):
     assert main(argv) == 0
     g = json.loads(capsys.readouterr().out)
     assert g["label"] == "fish" and g["completion"]["label"] == "fish"
+
+
+def test_the_calibration_tail_equals_a_search_of_every_shape(toys):
+    """Other classes are searched only for the largest scores: the tail must be exact."""
+    from shapegrasp.library.novelty import calibrate_complete
+    from shapegrasp.procrustes import to_points
+
+    contours, labels = toys
+    idx = [i for i, c in enumerate(labels) if c in ("banana", "bottle", "mug")]
+    # classes that mix the toys at random: a shape's nearest is often in another class
+    mixed = np.random.default_rng(0).permutation(np.repeat(["a", "b", "c"], 12)).tolist()
+    # level 0.1 over 36 shapes: the conformal tail (17 scores), not the log-normal fit
+    lib = ShapeLibrary(unknown=None, partial_temperature=1.0, novelty_level=0.1).fit(
+        [contours[i] for i in idx], mixed
+    )
+    cal = calibrate_complete(lib)
+    ex = lib._exemplars()
+    n = len(ex.owner)
+    model = lib.models_[lib.classes_[0]]
+    brute = model._kernel_distances(to_points(ex.preshapes), ex, np.eye(n, dtype=bool))
+    brute = np.sort(brute.min(axis=(1, 2)))
+    tail = int(np.ceil(4 * 0.1 * (n + 1))) + 1
+    own = np.concatenate(
+        [
+            m._kernel_distances(to_points(m.exemplar_set().preshapes), m.exemplar_set(), eye).min(
+                axis=(1, 2)
+            )
+            for m in lib.models_.values()
+            for eye in [np.eye(len(m.exemplar_set().preshapes), dtype=bool)]
+        ]
+    )
+    assert np.sort(own)[-1] > brute[-1] + 1e-6  # the test means something: own class differs
+    np.testing.assert_allclose(cal["scores"][-tail:], brute[-tail:], rtol=1e-12)
+    assert np.all(np.asarray(cal["scores"]) >= brute - 1e-12)  # the rest: upper bounds

@@ -113,15 +113,22 @@ def test_the_calibration_survives_a_file_and_bad_edits_are_refused(split, tmp_pa
     assert back.predict([_circle()])[0] == "unknown"
 
 
-def test_an_unknown_object_is_an_obstacle_never_the_target(split):
-    lib, contours, labels, _, held, _ = split
+def _fish_and_blob(split, dtype=np.int32):
+    """A label image: a held-out fish (object 0) beside a disc of no class (object 1)."""
+    _, contours, labels, _, held, _ = split
     fish = contours[next(i for i in held if labels[i] == "fish")]
     fish = fish - fish.min(axis=0) + 20
     blob = _circle(r=35) + [fish[:, 0].max() + 70, 60]
     size = (int(max(fish[:, 1].max(), blob[:, 1].max())) + 40, int(blob[:, 0].max()) + 40)
-    labels_img = np.zeros(size, dtype=np.int32)
-    labels_img[polygon_mask(fish, size)] = 1
-    labels_img[polygon_mask(blob, size)] = 2
+    image = np.zeros(size, dtype=dtype)
+    image[polygon_mask(fish, size)] = 1
+    image[polygon_mask(blob, size)] = 2
+    return image
+
+
+def test_an_unknown_object_is_an_obstacle_never_the_target(split):
+    lib = split[0]
+    labels_img = _fish_and_blob(split)
     res = analyze_scene(labels_img, lib, target="bottle")
     d = res.to_dict()
     by_id = {o["id"]: o for o in d["objects"]}
@@ -138,14 +145,8 @@ def test_complete_and_grasp_commands_answer_unknown(split, tmp_path, capsys):
 
     from shapegrasp.cli import main
 
-    lib, contours, labels, _, held, _ = split
-    fish = contours[next(i for i in held if labels[i] == "fish")]
-    fish = fish - fish.min(axis=0) + 20
-    blob = _circle(r=35) + [fish[:, 0].max() + 70, 60]
-    size = (int(max(fish[:, 1].max(), blob[:, 1].max())) + 40, int(blob[:, 0].max()) + 40)
-    img = np.zeros(size, dtype=np.uint8)
-    img[polygon_mask(fish, size)] = 1
-    img[polygon_mask(blob, size)] = 2
+    lib = split[0]
+    img = _fish_and_blob(split, np.uint8)
     path, libfile = tmp_path / "labels.png", tmp_path / "open.npz"
     Image.fromarray(img).save(path)
     lib.save(libfile)

@@ -25,17 +25,23 @@ def _ellipse(cx, cy, a, b, n=60):
     return np.column_stack([cx + a * np.cos(t), cy + b * np.sin(t)])
 
 
+def _boxes_and_discs(k, box, radius):
+    """k boxes (box = (width, height)) and k discs, slightly scaled and jittered."""
+    rng = np.random.default_rng(0)
+    shapes, labels = [], []
+    for _ in range(k):
+        s = rng.uniform(0.9, 1.1)
+        shapes.append(_rect(0, 0, box[0] * s, box[1] * s) + rng.normal(0, 0.3, (4, 2)))
+        labels.append("box")
+        shapes.append(_ellipse(0, 0, radius * s, radius * s) + rng.normal(0, 0.3, (60, 2)))
+        labels.append("disc")
+    return shapes, labels
+
+
 @pytest.fixture(scope="module")
 def lib():
     """Boxes and discs, in pixels of a top-down view (the class models are 2-D)."""
-    rng = np.random.default_rng(0)
-    shapes, labels = [], []
-    for _ in range(6):
-        s = rng.uniform(0.9, 1.1)
-        shapes.append(_rect(0, 0, 80 * s, 50 * s) + rng.normal(0, 0.3, (4, 2)))
-        labels.append("box")
-        shapes.append(_ellipse(0, 0, 30 * s, 30 * s) + rng.normal(0, 0.3, (60, 2)))
-        labels.append("disc")
+    shapes, labels = _boxes_and_discs(6, (80, 50), 30)
     # closed world: six near-perfect boxes and discs are no calibration for noisy outlines
     return ShapeLibrary(temperature=1.0, partial_temperature=1.0, unknown=None).fit(shapes, labels)
 
@@ -249,14 +255,7 @@ def test_dropouts_along_an_objects_edge_stay_with_it(seed):
 def test_table_frame_objects_take_the_open_world_verdict_of_their_outline():
     # the oblique image-frame outline is unlike the library's top-down shapes; the
     # table-frame outline is what was classified, so it is what the open-world test judges
-    rng = np.random.default_rng(0)
-    shapes, labels = [], []
-    for _ in range(8):
-        s = rng.uniform(0.9, 1.1)
-        shapes.append(_rect(0, 0, 100 * s, 60 * s) + rng.normal(0, 0.3, (4, 2)))
-        labels.append("box")
-        shapes.append(_ellipse(0, 0, 40 * s, 40 * s) + rng.normal(0, 0.3, (60, 2)))
-        labels.append("disc")
+    shapes, labels = _boxes_and_discs(8, (100, 60), 40)
     open_lib = ShapeLibrary().fit(shapes, labels)
     sc = render_rgbd_scene([Prism(_rect(0, 0, 0.10, 0.06), 0.08)], tilt_degrees=40.0, rng=3)
     a = analyze_scene(sc.rgb, open_lib, depth=sc.depth, camera=sc.camera)

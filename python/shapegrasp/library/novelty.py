@@ -85,7 +85,7 @@ def calibrate_complete(library: Any) -> dict[str, Any] | None:
     everyone = library._exemplars()
     pts = to_points(everyone.preshapes)
     n = len(scores)
-    level = float(getattr(library, "novelty_level", NOVELTY_LEVEL))
+    level = float(library.novelty_level)
     exact_tail = n if n + 1 < 2.0 / level else int(np.ceil(4 * level * (n + 1))) + 1
     searched = np.zeros(n, dtype=bool)
     batch = max(exact_tail, 8)

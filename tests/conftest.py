@@ -121,6 +121,41 @@ def toys_library(toys):
     )
 
 
+@pytest.fixture
+def reuse_toys_fit(monkeypatch, toys, toys_library):
+    """Make ``ShapeLibrary.fit`` of exactly :func:`toys_library`'s fit return a copy of it.
+
+    For code under test that fits the demo's library itself (the demo, the README figures):
+    a fit with the same parameters on the same shapes, in the same order, is answered from
+    the session's library; any other fit runs. Yields a list that gets one True per reuse,
+    so a test can assert that the code asked for exactly that fit.
+    """
+    import copy
+
+    from shapegrasp.library import ShapeLibrary
+
+    contours, labels = toys
+    keep = toys_training_indices(labels)
+    real_fit = ShapeLibrary.fit
+    reused: list[bool] = []
+
+    def fit(self, x, y, **kwargs):
+        same = (
+            self.get_params() == toys_library.get_params()
+            and list(y) == [labels[i] for i in keep]
+            and len(x) == len(keep)
+            and all(np.array_equal(a, contours[i]) for a, i in zip(x, keep, strict=True))
+        )
+        if not same:
+            return real_fit(self, x, y, **kwargs)
+        self.__dict__.update(copy.deepcopy(toys_library.__dict__))
+        reused.append(True)
+        return self
+
+    monkeypatch.setattr(ShapeLibrary, "fit", fit)
+    return reused
+
+
 @pytest.fixture(scope="session")
 def toys_library_file(toys_library, tmp_path_factory) -> Path:
     """:func:`toys_library` saved once per session (the CLI's ``LIBRARY`` argument)."""

@@ -8,37 +8,13 @@ from shapegrasp.cli import main
 from shapegrasp.datasets import toys_path
 
 
-def test_demo_writes_picture_and_json(tmp_path, capsys, monkeypatch, toys, toys_library):
-    import copy
-
-    from conftest import toys_training_indices
-    from shapegrasp.library import ShapeLibrary
-
+def test_demo_writes_picture_and_json(tmp_path, capsys, reuse_toys_fit):
     # the demo fits the session's toys library (same shapes, parameters and seed): reuse it,
     # after checking that the demo asks for exactly that fit
-    contours, labels = toys
-    keep = toys_training_indices(labels)
-    real_fit = ShapeLibrary.fit
-    reused: list[bool] = []
-
-    def fit(self, x, y, **kwargs):
-        same = (
-            self.get_params() == toys_library.get_params()
-            and list(y) == [labels[i] for i in keep]
-            and len(x) == len(keep)
-            and all(np.array_equal(a, contours[i]) for a, i in zip(x, keep, strict=True))
-        )
-        if not same:
-            return real_fit(self, x, y, **kwargs)
-        self.__dict__.update(copy.deepcopy(toys_library.__dict__))
-        reused.append(True)
-        return self
-
-    monkeypatch.setattr(ShapeLibrary, "fit", fit)
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert reused == [True]
+    assert reuse_toys_fit == [True]
     assert summary["accuracy"] > 0.8
     for f in summary["files"]:
         assert (tmp_path / "demo" / f.split("/")[-1]).stat().st_size > 0

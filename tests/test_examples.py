@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
+import runpy
 import sys
 from pathlib import Path
 
@@ -12,17 +11,14 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_readme_figures_writes_both_pictures(tmp_path):
+def test_readme_figures_writes_both_pictures(tmp_path, monkeypatch, reuse_toys_fit):
+    # run as a script (``__main__``, its own argv) in this process, so that its fit of the
+    # demo's library is answered by the session's one (checked to be exactly that fit)
     script = ROOT / "examples" / "readme_figures.py"
-    run = subprocess.run(
-        [sys.executable, "-W", "error", str(script), str(tmp_path)],
-        cwd=tmp_path,
-        env=dict(os.environ, MPLBACKEND="Agg"),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert run.returncode == 0, run.stderr[-3000:]
+    monkeypatch.setattr(sys, "argv", [str(script), str(tmp_path)])
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(script), run_name="__main__")
+    assert reuse_toys_fit == [True]
     for name in ("models.png", "completion.png"):
         with Image.open(tmp_path / name) as im:
             assert im.format == "PNG"

@@ -1,9 +1,12 @@
 """Time shape completion's inner fit: the Rust kernel against its numpy oracle.
 
 ``shapegrasp.complete._fit_at`` (one layout of the observation: rigid offsets, PPCA fits,
-correspondence refinement, assembly, evidence) runs in Rust but for the FFT ranking of the
-offsets; ``tests/oracles/completion.py`` (``fit_at``) is the same computation in numpy (the
-code before the port, kept as the oracle of the tests).
+correspondence refinement, assembly, evidence) runs in Rust, one native call per hidden
+fraction (``_core.complete_grid``: every gap rule, the rigid ranking, a fit from each ranked
+offset, the winner's assembly and evidence); ``tests/oracles/completion.py`` (``fit_at``)
+is the same computation in numpy (the code before the port, kept as the oracle of the
+tests). A second table times it against the path before 2026-12-23: the offsets ranked by
+numpy's FFT in Python, then one native ``complete_at`` per offset, each assembled and scored.
 Both are timed in the same run, interleaved, on:
 
 - a toy model (bundled silhouettes, ``ShapeLibrary`` defaults: n = 100, q = 3) and
@@ -12,7 +15,8 @@ Both are timed in the same run, interleaved, on:
   segment), or two segments with ``--segments 2``;
 
 and so is a whole per-class ``complete()`` (the grid of hidden fractions, secant roots,
-orders and mirrors), with ``_fit_at`` swapped for the oracle for the "numpy" column.
+orders and mirrors), with ``_fit_at`` and ``_fit_grid`` swapped for the oracle for the
+"numpy" column.
 With ``--segments 2`` a second table gives the cost of starting the fit from both gap
 rules (``complete._FIT_GAPS``) against the bridge rule alone, the Rust path both times.
 
@@ -102,6 +106,36 @@ def patched(fn: Callable[[], Any], name: str, value: Any) -> Callable[[], Any]:
     return run
 
 
+def per_offset_fit_at(segs: list[np.ndarray], mode: Any, h: float, n_offsets: int, iters: int):
+    """``_fit_at`` as it was before 2026-12-23: FFT ranking in numpy, a native call per offset."""
+    from shapegrasp._native import core
+
+    kernel: dict[str, Any] = {
+        "mean": np.ascontiguousarray(mode.mean, dtype=np.complex128),
+        "basis": C._cplx(mode.components),
+        "prior": np.maximum(mode.variances - mode.residual, 1e-12),
+        "residual": float(mode.residual),
+        "weight": float(mode.weight),
+        "n_offsets": 1,
+        "iters": iters,
+        "refine": 4,
+    }
+    best = None
+    for rule in C._fit_gaps(segs):
+        y, obs, _ = C._layout(segs, len(mode.mean), h, rule)
+        scores = C._offset_scores(y, obs.astype(np.float64), mode.mean)
+        for s in np.argsort(scores, kind="stable")[:n_offsets]:
+            out = core.complete_at(segs, h=h, offsets=np.array([s]), gaps=rule, **kernel)
+            key = out.fit.rms / abs(out.fit.a)
+            if best is None or key < best[0]:
+                best = (key, out)
+    return best
+
+
+def _numpy_grid(segs: list[np.ndarray], mode: Any, hs: Any, *args: Any) -> list[Any]:
+    return [numpy_fit_at(segs, mode, h, *args) for h in hs]
+
+
 def cases(
     name: str, model: ShapeModel, segs: list[np.ndarray]
 ) -> dict[str, tuple[Callable[[], Any], Callable[[], Any]]]:
@@ -109,13 +143,28 @@ def cases(
     mode = model.modes_[0]
     fit_args = (segs, mode, 0.3, 3, 30)
     whole = lambda: C.complete(segs, model)  # noqa: E731
+    numpy_whole = patched(patched(whole, "_fit_at", numpy_fit_at), "_fit_grid", _numpy_grid)
     return {
         f"{name}: _fit_at (h = 0.3)": (
             lambda: numpy_fit_at(*fit_args),
             lambda: C._fit_at(*fit_args),
         ),
-        f"{name}: complete(), one class": (patched(whole, "_fit_at", numpy_fit_at), whole),
+        f"{name}: complete(), one class": (numpy_whole, whole),
     }
+
+
+def _per_offset_grid(segs: list[np.ndarray], mode: Any, hs: Any, n_offsets: int, iters: int, *_):
+    outs = [per_offset_fit_at(segs, mode, h, n_offsets, iters)[1] for h in hs]
+    return [
+        (
+            o.contour,
+            o.hidden,
+            C._Fit(o.fit.a, o.fit.t, o.fit.c, o.fit.z, o.fit.rms, o.fit.cov),
+            o.inferred_fraction,
+            o.evidence,
+        )
+        for o in outs
+    ]
 
 
 def main() -> int:
@@ -158,6 +207,22 @@ def main() -> int:
     print("|---|---:|---:|---:|")
     for name, (slow, fast) in res.items():
         print(f"| {name} | {slow * 1e3:.3f} | {fast * 1e3:.3f} | {slow / fast:.1f} |")
+    before = {
+        k.replace("complete(), one class", "complete(), one class"): (
+            patched(pair[1], "_fit_grid", _per_offset_grid),
+            pair[1],
+        )
+        for k, pair in pairs.items()
+        if "complete()" in k
+    }
+    res2 = measure(before, args.rounds, args.min_time)
+    print(
+        "\n| case (Rust) | before: a native call per offset, ms | now: one per fraction, ms |"
+        " before / now |"
+    )
+    print("|---|---:|---:|---:|")
+    for name, (slow, fast) in res2.items():
+        print(f"| {name} | {slow * 1e3:.3f} | {fast * 1e3:.3f} | {slow / fast:.2f} |")
     if args.segments == 2:
         wholes = {k: pair[1] for k, pair in pairs.items() if "complete()" in k}
         gaps = measure(

@@ -203,6 +203,9 @@ def test_complete_is_unchanged_by_the_kernel(libraries, toys_data, monkeypatch):
         model = lib.models_[labels[(k + 1) % len(labels)]]
         fast = C.complete(segs, model)
         monkeypatch.setattr(C, "_fit_at", oracle.fit_at)
+        monkeypatch.setattr(
+            C, "_fit_grid", lambda s, m, hs, *a: [oracle.fit_at(s, m, h, *a) for h in hs]
+        )
         slow = C.complete(segs, model)
         monkeypatch.undo()
         np.testing.assert_array_equal(fast.hidden, slow.hidden)

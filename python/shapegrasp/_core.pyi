@@ -30,6 +30,7 @@ __all__ = [
     "complete_fit",
     "completion_layout",
     "complete_at",
+    "complete_grid",
     "PARALLEL_THRESHOLD",
 ]
 
@@ -174,3 +175,17 @@ def complete_at(
     refine: int,
     gaps: str = "bridge",
 ) -> LayoutCompletion: ...
+def complete_grid(
+    segments: list[NDArray[np.float64]],
+    *,
+    hs: list[float],
+    gaps: list[str],
+    mean: NDArray[np.complex128],
+    basis: NDArray[np.complex128],
+    prior: NDArray[np.float64],
+    residual: float,
+    weight: float,
+    n_offsets: int,
+    iters: int,
+    refine: int,
+) -> list[LayoutCompletion]: ...

@@ -231,49 +231,55 @@ def _fit_at(
 ) -> tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]:
     """Best completion starting with fraction `h` of the model points hidden.
 
-    Observed points start evenly laid out on the model (best rigid offsets by FFT), then
-    the correspondence is refined (§V-B steps 3–4): each observed point moves to its
+    Observed points start evenly laid out on the model (the `n_offsets` best rigid offsets),
+    then the correspondence is refined (§V-B steps 3–4): each observed point moves to its
     nearest position on the fitted shape (monotone along its segment) and the shape is
-    refitted. Several segments are laid out with each gap rule of ``_FIT_GAPS`` (see
-    :func:`_layout`), and the fit with the least scale-free residual is kept. Returns
-    (contour in model order, hidden mask, fit, inferred fraction g of the perimeter,
-    evidence of the visible boundary).
+    refitted. Every one of the best rigid placements is refined (refining only the
+    best-fitting one lost 4 points of top-1 accuracy at 30 % hidden on a development fold
+    of MPEG-7). Several segments are laid out with each gap rule of ``_FIT_GAPS`` (see
+    :func:`_layout`), and the fit with the least scale-free residual ``rms / |a|`` is kept
+    (a fit may not win by shrinking the shape). Returns (contour in model order, hidden
+    mask, fit, inferred fraction g of the perimeter, evidence of the visible boundary).
 
-    Everything but the rigid ranking of the offsets (numpy's FFT, :func:`_offset_scores`)
-    runs in the Rust core (``shapegrasp_core::completion``); ``tests/oracles/completion.py``
-    is the same computation in numpy, which the tests compare it with.
+    All of it runs in the Rust core (``shapegrasp_core::completion::complete_best``);
+    ``tests/oracles/completion.py`` is the same computation in numpy (its rigid ranking by
+    FFT, :func:`_offset_scores`), which the tests compare it with.
     """
-    kernel: dict[str, Any] = {  # the class model and the iteration counts, the same for every start
-        "mean": np.ascontiguousarray(mode.mean, dtype=np.complex128),
-        "basis": _cplx(mode.components),
-        "prior": np.maximum(mode.variances - mode.residual, 1e-12),
-        "residual": float(mode.residual),
-        "weight": float(mode.weight),
-        "n_offsets": 1,
-        "iters": iters,
-        "refine": refine,
-    }
-    best: tuple[float, Any] | None = None
-    for rule in _fit_gaps(segs):
-        y_slots, obs, _ = _layout(segs, len(mode.mean), h, rule)
-        scores = _offset_scores(y_slots, obs.astype(np.float64), mode.mean)
-        # every one of the best rigid placements is refined: refining only the best-fitting
-        # one lost 4 points of top-1 accuracy at 30 % hidden on a development fold of MPEG-7
-        for s in np.argsort(scores, kind="stable")[:n_offsets]:
-            out = _core.complete_at(segs, h=h, offsets=np.array([s]), gaps=rule, **kernel)
-            key = out.fit.rms / abs(out.fit.a)  # a fit may not win by shrinking the shape
-            if best is None or key < best[0]:
-                best = (key, out)
-    assert best is not None
-    out = best[1]
-    f = out.fit
-    return (
-        out.contour,
-        out.hidden,
-        _Fit(f.a, f.t, f.c, f.z, f.rms, f.cov),
-        out.inferred_fraction,
-        out.evidence,
+    return _fit_grid(segs, mode, [h], n_offsets, iters, refine)[0]
+
+
+def _fit_grid(
+    segs: list[NDArray[np.float64]],
+    mode: Mode,
+    hs: Sequence[float],
+    n_offsets: int,
+    iters: int,
+    refine: int = 4,
+) -> list[tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]]:
+    """:func:`_fit_at` at each hidden fraction of `hs`, in one native call (in parallel)."""
+    outs = _core.complete_grid(
+        segs,
+        hs=[float(h) for h in hs],
+        gaps=list(_fit_gaps(segs)),
+        mean=np.ascontiguousarray(mode.mean, dtype=np.complex128),
+        basis=_cplx(mode.components),
+        prior=np.maximum(mode.variances - mode.residual, 1e-12),
+        residual=float(mode.residual),
+        weight=float(mode.weight),
+        n_offsets=n_offsets,
+        iters=iters,
+        refine=refine,
     )
+    return [
+        (
+            out.contour,
+            out.hidden,
+            _Fit(out.fit.a, out.fit.t, out.fit.c, out.fit.z, out.fit.rms, out.fit.cov),
+            out.inferred_fraction,
+            out.evidence,
+        )
+        for out in outs
+    ]
 
 
 def _complete_mode(
@@ -299,7 +305,8 @@ def _complete_mode(
     if hidden_fraction is not None:
         c, hd, fit, _, ev = _fit_at(segs, mode, hidden_fraction, n_offsets, iters)
         return [(c, hd, fit, hidden_fraction, ev)]
-    fits = [(h, *_fit_at(segs, mode, h, n_offsets, iters, refine)) for h in grid]
+    grid_fits = _fit_grid(segs, mode, grid, n_offsets, iters, refine)
+    fits = [(h, *fit) for h, fit in zip(grid, grid_fits, strict=True)]
     gap = [g[4] - g[0] for g in fits]
     # every fit that is nearly self-consistent is a candidate, and so is the secant root
     # of each sign change of g(h) - h; the caller picks among them by evidence

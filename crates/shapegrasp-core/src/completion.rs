@@ -1452,14 +1452,28 @@ pub fn complete_at(
         counts: &lay.counts,
     };
     let fit = fit_completion(&obs, model, offsets, opts)?;
-    let (contour, hidden) = assemble(&fit.fit, &y, &fit.u, &lay.counts, n);
+    finish(segments, &arcs, &y, &lay.counts, fit, model, weight)
+}
+
+/// The completed contour, its inferred fraction and the evidence of a finished fit.
+fn finish(
+    segments: &[&[[f64; 2]]],
+    arcs: &[Vec<f64>],
+    y: &[Complex],
+    counts: &[usize],
+    fit: CompletionFit,
+    model: &CompletionModel<'_>,
+    weight: f64,
+) -> Result<LayoutCompletion, CoreError> {
+    let n = model.n();
+    let (contour, hidden) = assemble(&fit.fit, y, &fit.u, counts, n);
     let inferred = inferred_fraction(&contour, &hidden);
-    let (probe_y, probe_counts) = probe(segments, &arcs, n);
+    let (probe_y, probe_counts) = probe(segments, arcs, n);
     let ev = evidence(
         &probe_y,
         &probe_counts,
         &fit.u,
-        &lay.counts,
+        counts,
         &fit.fit,
         model,
         weight,
@@ -1471,6 +1485,92 @@ pub fn complete_at(
         inferred_fraction: inferred,
         evidence: ev,
     })
+}
+
+/// The `k` cyclic offsets at which the observed points fit the mean best rigidly.
+///
+/// For offset `s` the point in slot `j` pairs with mean point `(j + s) mod n`; the score is
+/// the residual of the least-squares similarity fit, `var(y) - |cov(y, μ)|² / var(μ)` over
+/// the observed slots (numpy's `_offset_scores`, which gets all `n` from FFT
+/// cross-correlations; here they are direct sums, `O(K n)` for `K` observed points, which
+/// is cheaper at the model sizes used). Smallest first, ties by offset; NaN last.
+pub fn rigid_offsets(y: &[Complex], slots: &[usize], mean: &[Complex], k: usize) -> Vec<usize> {
+    let n = mean.len();
+    if n == 0 || y.is_empty() {
+        return Vec::new();
+    }
+    let cnt = y.len() as f64;
+    let sy = y.iter().fold(Complex::default(), |acc, &v| acc + v);
+    let syy: f64 = y.iter().map(|v| v.re * v.re + v.im * v.im).sum();
+    let var_y = syy - (sy.re * sy.re + sy.im * sy.im) / cnt;
+    let mut scored: Vec<(f64, usize)> = (0..n)
+        .map(|s| {
+            let (mut s_mu, mut s_mumu, mut s_ymu) = (Complex::default(), 0.0, Complex::default());
+            for (&v, &j) in y.iter().zip(slots) {
+                let m = mean[(j + s) % n];
+                s_mu = s_mu + m;
+                s_mumu += m.re * m.re + m.im * m.im;
+                s_ymu = s_ymu + v.conj() * m;
+            }
+            let var_mu = s_mumu - (s_mu.re * s_mu.re + s_mu.im * s_mu.im) / cnt;
+            let cov = s_ymu - (sy.conj() * s_mu).scale(1.0 / cnt);
+            let cov2 = cov.re * cov.re + cov.im * cov.im;
+            let r = (var_y - cov2 / var_mu.max(1e-300)).max(0.0);
+            (if r.is_nan() { f64::INFINITY } else { r }, s)
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    scored.into_iter().take(k).map(|(_, s)| s).collect()
+}
+
+/// The whole of numpy's `_fit_at`: for each gap rule in `rules`, lay the segments out with
+/// fraction `h` hidden ([`layout`]), rank the offsets rigidly ([`rigid_offsets`]), and fit
+/// and refine from each of the best `opts.n_offsets` separately ([`fit_completion`] from
+/// that one offset); the fit with the lowest `rms / |a|` over all rules and offsets wins
+/// (the first on ties), and only it is assembled and scored as in [`complete_at`].
+pub fn complete_best(
+    segments: &[&[[f64; 2]]],
+    h: f64,
+    rules: &[Gaps],
+    model: &CompletionModel<'_>,
+    weight: f64,
+    opts: CompletionOptions,
+) -> Result<LayoutCompletion, CoreError> {
+    model.validate()?;
+    if !(weight.is_finite() && weight >= 0.0) {
+        return Err(bad(format!("weight must be finite and >= 0, got {weight}")));
+    }
+    if opts.n_offsets == 0 {
+        return Err(bad("n_offsets must be >= 1".to_string()));
+    }
+    if rules.is_empty() {
+        return Err(bad("no gap rule given".to_string()));
+    }
+    let n = model.n();
+    let arcs = validate_segments(segments)?;
+    let one = CompletionOptions {
+        n_offsets: 1,
+        ..opts
+    };
+    let mut best: Option<(f64, Vec<Complex>, Vec<usize>, CompletionFit)> = None;
+    for &rule in rules {
+        let lay = layout_arcs(segments, &arcs, n, h, rule)?;
+        let (y, slots) = (lay.points(), lay.slot_indices());
+        let obs = LaidOut {
+            y: &y,
+            slots: &slots,
+            counts: &lay.counts,
+        };
+        for s in rigid_offsets(&y, &slots, model.mean, opts.n_offsets) {
+            let fit = fit_completion(&obs, model, &[s], one)?;
+            let key = relative_rms(&fit.fit);
+            if best.as_ref().map_or(true, |b| key < b.0) {
+                best = Some((key, y.clone(), lay.counts.clone(), fit));
+            }
+        }
+    }
+    let (_, y, counts, fit) = best.ok_or(CoreError::Internal("no offset was fitted"))?;
+    finish(segments, &arcs, &y, &counts, fit, model, weight)
 }
 
 #[cfg(test)]
@@ -1882,6 +1982,97 @@ mod tests {
         for (g, w) in got.u.iter().zip(&u) {
             assert!((g - w).abs() < 1e-3, "{g} vs {w}");
         }
+    }
+
+    #[test]
+    fn rigid_offsets_rank_by_the_residual_of_a_direct_similarity_fit() {
+        let n = 48;
+        let mean = shape(n);
+        let a = Complex::new(30.0, -12.0);
+        let t = Complex::new(5.0, 9.0);
+        // 30 of the 48 points from point 11 on, slightly perturbed, in slots 0..30
+        let y: Vec<Complex> = (0..30)
+            .map(|j| {
+                let wob = Complex::new((j as f64 * 1.3).sin(), (j as f64 * 0.7).cos()).scale(0.2);
+                a * mean[(j + 11) % n] + t + wob
+            })
+            .collect();
+        let slots: Vec<usize> = (0..30).collect();
+        // brute force: the least-squares similarity fit at each offset, its residual
+        let resid = |s: usize| -> f64 {
+            let src: Vec<Complex> = slots.iter().map(|&j| mean[(j + s) % n]).collect();
+            let (fa, ft) = fit_similarity(&src, &y);
+            src.iter()
+                .zip(&y)
+                .map(|(&m, &v)| {
+                    let d = v - (fa * m + ft);
+                    d.re * d.re + d.im * d.im
+                })
+                .sum()
+        };
+        let mut brute: Vec<(f64, usize)> = (0..n).map(|s| (resid(s), s)).collect();
+        brute.sort_by(|p, q| p.0.total_cmp(&q.0));
+        let got = rigid_offsets(&y, &slots, &mean, 5);
+        assert_eq!(got[0], 11);
+        let want: Vec<usize> = brute.iter().take(5).map(|b| b.1).collect();
+        assert_eq!(got, want);
+        assert!(rigid_offsets(&[], &[], &mean, 3).is_empty());
+    }
+
+    #[test]
+    fn complete_best_is_the_best_of_complete_at_over_rules_and_ranked_offsets() {
+        let n = 40;
+        let mean = shape(n);
+        let basis = basis(n);
+        let prior = [0.03, 0.01];
+        let model = CompletionModel {
+            mean: &mean,
+            basis: &basis,
+            prior: &prior,
+            residual: 1e-4,
+        };
+        let a = Complex::new(50.0, 20.0);
+        let seg = |lo: usize, hi: usize| -> Vec<[f64; 2]> {
+            (lo..hi)
+                .map(|i| {
+                    let v = a * (mean[i % n] + basis[i % n].scale(0.2));
+                    [v.re, v.im]
+                })
+                .collect()
+        };
+        let (s1, s2) = (seg(3, 17), seg(22, 35));
+        let segs: Vec<&[[f64; 2]]> = vec![&s1, &s2];
+        let opts = CompletionOptions {
+            n_offsets: 3,
+            iters: 30,
+            refine: 2,
+        };
+        let one = CompletionOptions {
+            n_offsets: 1,
+            ..opts
+        };
+        let rules = [Gaps::Bridge, Gaps::Equal];
+        for h in [0.1, 0.3, 0.55] {
+            let got = complete_best(&segs, h, &rules, &model, 1.0, opts).unwrap_or_else(|e| {
+                unreachable!("{e}");
+            });
+            let mut best: Option<(f64, LayoutCompletion)> = None;
+            for &rule in &rules {
+                let lay = layout(&segs, n, h, rule).unwrap_or_else(|e| unreachable!("{e}"));
+                let ranked = rigid_offsets(&lay.points(), &lay.slot_indices(), &mean, 3);
+                for s in ranked {
+                    let out = complete_at(&segs, h, rule, &[s], &model, 1.0, one)
+                        .unwrap_or_else(|e| unreachable!("{e}"));
+                    let key = relative_rms(&out.fit.fit);
+                    if best.as_ref().map_or(true, |b| key < b.0) {
+                        best = Some((key, out));
+                    }
+                }
+            }
+            let want = best.map(|b| b.1);
+            assert_eq!(Some(got), want, "h = {h}");
+        }
+        assert!(complete_best(&segs, 0.3, &[], &model, 1.0, opts).is_err());
     }
 
     #[test]

@@ -82,8 +82,8 @@ pub use batch::{
     PARALLEL_THRESHOLD, STOP_CHECK_INTERVAL,
 };
 pub use completion::{
-    complete_at, fit_completion, layout, CompletionFit, CompletionModel, CompletionOptions,
-    Complex, Gaps, LaidOut, Layout, LayoutCompletion, PpcaFit,
+    complete_at, complete_best, fit_completion, layout, rigid_offsets, CompletionFit,
+    CompletionModel, CompletionOptions, Complex, Gaps, LaidOut, Layout, LayoutCompletion, PpcaFit,
 };
 pub use copap::{
     assignment_cost, copap, copap_all_cuts, copap_brute_force, copap_fixed_cut,

@@ -782,6 +782,62 @@ fn complete_at(
     })
 }
 
+/// `_fit_at` at each hidden fraction of `hs` (`shapegrasp_core::completion::complete_best`),
+/// GIL released, the fractions in parallel on rayon's pool: per fraction, the layouts of
+/// every gap rule in `gaps`, the rigid ranking of their offsets, a refined fit from each of
+/// the best `n_offsets`, and the completion of the best fit.
+#[pyfunction]
+#[pyo3(signature = (
+    segments, *, hs, gaps, mean, basis, prior, residual, weight, n_offsets, iters, refine
+))]
+#[allow(clippy::too_many_arguments)]
+fn complete_grid(
+    py: Python<'_>,
+    segments: Vec<PyReadonlyArray2<'_, f64>>,
+    hs: Vec<f64>,
+    gaps: Vec<String>,
+    mean: PyReadonlyArray1<'_, Complex64>,
+    basis: PyReadonlyArray2<'_, Complex64>,
+    prior: PyReadonlyArray1<'_, f64>,
+    residual: f64,
+    weight: f64,
+    n_offsets: &Bound<'_, PyAny>,
+    iters: &Bound<'_, PyAny>,
+    refine: &Bound<'_, PyAny>,
+) -> PyResult<Vec<LayoutCompletion>> {
+    use rayon::prelude::*;
+
+    let segs = segment_list(&segments)?;
+    let q = prior.shape()[0];
+    let arrays = ModelArrays::new(&mean, &basis, q)?;
+    let pv = slice(&prior, "prior")?;
+    let opts = completion_options(n_offsets, iters, refine)?;
+    let rules = gaps
+        .iter()
+        .map(|g| gap_rule(g))
+        .collect::<PyResult<Vec<_>>>()?;
+    let model = arrays.model(pv, residual);
+    let outs = py
+        .detach(|| {
+            let views: Vec<&[[f64; 2]]> = segs.iter().map(Vec::as_slice).collect();
+            hs.par_iter()
+                .map(|&h| core::complete_best(&views, h, &rules, &model, weight, opts))
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .map_err(to_py)?;
+    outs.into_iter()
+        .map(|out| {
+            Ok(LayoutCompletion {
+                contour: to_np(&out.contour).into_pyarray(py).unbind(),
+                hidden: out.hidden.into_pyarray(py).unbind(),
+                fit: Py::new(py, CompletionFit::new(py, out.fit, q)?)?,
+                inferred_fraction: out.inferred_fraction,
+                evidence: out.evidence,
+            })
+        })
+        .collect()
+}
+
 /// Number of threads rayon's global pool uses (RAYON_NUM_THREADS, else logical CPUs).
 #[pyfunction]
 fn num_threads() -> usize {
@@ -809,6 +865,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(complete_fit, m)?)?;
     m.add_function(wrap_pyfunction!(completion_layout, m)?)?;
     m.add_function(wrap_pyfunction!(complete_at, m)?)?;
+    m.add_function(wrap_pyfunction!(complete_grid, m)?)?;
     m.add("PARALLEL_THRESHOLD", core::PARALLEL_THRESHOLD)?;
     Ok(())
 }

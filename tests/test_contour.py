@@ -45,6 +45,29 @@ def test_disc_contour_is_round_and_centered():
     assert 2 * np.pi * 20 < arc_length(c) < 1.06 * 2 * np.pi * 20.5
 
 
+def test_smoothing_takes_out_the_staircase_of_a_coarse_disc():
+    """A disc of radius 6.3 px: the blurred trace lies nearer the true circle, same size."""
+    yy, xx = np.mgrid[:24, :24]
+    r0, c0 = 6.3, np.array([11.7, 12.2])
+    mask = (xx - c0[0]) ** 2 + (yy - c0[1]) ** 2 <= r0**2
+    errs = {}
+    for smooth in (0.0, 1.0):
+        c = contour_from_mask(mask, smooth=smooth)
+        r = np.hypot(*(c - c0).T)
+        errs[smooth] = float(np.sqrt(np.mean((r - np.mean(r)) ** 2)))
+        assert abs(np.mean(r) - r0) < 0.5  # a Gaussian blur moves a curved edge little
+        assert signed_area(c) > 0
+    assert errs[1.0] < 0.7 * errs[0.0], errs  # 0.24 -> 0.14 px
+
+
+def test_smoothing_a_part_too_thin_falls_back_to_the_pixel_trace():
+    mask = np.zeros((9, 30), bool)
+    mask[4, 3:27] = True  # one pixel wide: no 0.5 level once blurred by sigma 1
+    np.testing.assert_array_equal(contour_from_mask(mask, smooth=1.0), contour_from_mask(mask))
+    with pytest.raises(errors.InvalidInputError):
+        contour_from_mask(mask, smooth=-1.0)
+
+
 def test_largest_component_kept_and_holes_ignored():
     mask = disc_mask()
     mask[28:33, 38:43] = False  # a hole

@@ -120,16 +120,25 @@ def orient(contour: Any) -> NDArray[np.float64]:
     return as_contour(contour)
 
 
-def _trace_outer(mask: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Sub-pixel outer boundary of a single-component mask, canonical form."""
+def _trace_outer(mask: NDArray[np.bool_], smooth: float = 0.0) -> NDArray[np.float64]:
+    """Sub-pixel outer boundary of a single-component mask, canonical form.
+
+    With `smooth` > 0 the 0.5 level of the mask blurred by a Gaussian of that σ (pixels) is
+    traced instead; a part too thin to keep that level falls back to the plain trace.
+    """
     filled = ndi.binary_fill_holes(mask)
-    padded = np.pad(filled, 1).astype(np.float64)  # closed curves even at the image border
-    # 'high': diagonal foreground pixels are connected (8-connectivity of the object)
-    curves = measure.find_contours(padded, 0.5, fully_connected="high")
+    pad = 1 + int(np.ceil(4 * smooth))  # closed curves even at the image border
+    padded = np.pad(filled, pad).astype(np.float64)
+    curves = []
+    if smooth > 0:
+        curves = measure.find_contours(ndi.gaussian_filter(padded, smooth), 0.5)
+    if not curves:
+        # 'high': diagonal foreground pixels are connected (8-connectivity of the object)
+        curves = measure.find_contours(padded, 0.5, fully_connected="high")
     if not curves:
         raise InvalidImageError("mask has no foreground pixel")
     outer = max(curves, key=lambda c: abs(signed_area(c)))
-    xy = np.column_stack([outer[:, 1] - 1.0, outer[:, 0] - 1.0])
+    xy = np.column_stack([outer[:, 1] - pad, outer[:, 0] - pad])
     return as_contour(xy, name="traced contour")
 
 
@@ -198,7 +207,7 @@ def close_cuts(mask: Any, radius: float, *, elongation: float = 3.0) -> NDArray[
 
 
 def contour_from_mask(
-    mask: Any, *, cut_width: float = 0.0, max_pixels: int = MAX_PIXELS
+    mask: Any, *, cut_width: float = 0.0, smooth: float = 0.0, max_pixels: int = MAX_PIXELS
 ) -> NDArray[np.float64]:
     """Outer boundary of the largest 8-connected foreground component, with sub-pixel accuracy.
 
@@ -215,6 +224,10 @@ def contour_from_mask(
         the component's area (dimensionless; 0.05 bridges a slit 5 px wide in an object of
         100 × 100 px; at most 1), with :func:`close_cuts`, before tracing. 0 (the
         default) traces the boundary as it is.
+    smooth : float
+        Gaussian σ in pixels: trace the 0.5 level of the component blurred by it, which
+        removes the one-pixel staircase of a coarse raster (features much narrower than
+        about 2σ are rounded off). 0 (the default) traces the pixel boundary.
     max_pixels : int
         Refuse images with more pixels than this.
 
@@ -241,12 +254,13 @@ def contour_from_mask(
     if not m.any():
         raise InvalidImageError("mask has no foreground pixel")
     cut_width = check_real(cut_width, "cut_width", minimum=0.0, maximum=1.0)
+    smooth = check_real(smooth, "smooth", minimum=0.0, maximum=100.0)
     labels, sizes = _components(m)
     k = int(np.argmax(sizes))
     obj = labels == k
     if cut_width > 0:
         obj = close_cuts(obj, 0.5 * cut_width * np.sqrt(float(sizes[k])))
-    return _trace_outer(obj)
+    return _trace_outer(obj, smooth)
 
 
 def contours_from_mask(

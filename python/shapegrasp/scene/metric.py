@@ -148,6 +148,15 @@ def object_mask(labels: NDArray[Any], segments: tuple[int, ...]) -> NDArray[np.b
     return np.asarray(ndi.binary_fill_holes(m), dtype=bool)
 
 
+#: Gaussian σ, in cells, of the occupancy grid whose 0.5 level is the table-frame outline.
+#: The pixel trace of a 2 mm grid is a staircase of one-cell steps, which a 50 mm object
+#: carries as 4 % shape noise; σ = 1 cell takes out the steps (their 2-cell period keeps
+#: under 1 % of its amplitude) and keeps the 10 mm features a finger meets (45 %). The
+#: measured boundary itself is known to about a cell: the pixel footprint at 0.8 m is
+#: 1.5 mm and the depth noise (~0.9 mm) moves a point of an oblique top by about as much.
+_OUTLINE_SMOOTH = 1.0
+
+
 def table_outline(
     mask: NDArray[np.bool_],
     depth: NDArray[np.float64],
@@ -161,8 +170,10 @@ def table_outline(
     The object's measured points are projected onto the plane, rasterised on a grid of
     `cell` metres (a pixel at 0.8 m spans about 1.5 mm on a Kinect-class camera, so 2 mm
     cells are filled without gaps after one closing), and the outline of the largest
-    component is traced. It does not depend on the view; what the camera could not see of
-    the object is missing from it (the completion's job).
+    component is traced at the 0.5 level of the grid blurred by one cell
+    (:data:`_OUTLINE_SMOOTH`), not along the cells' staircase. It does not depend on the
+    view; what the camera could not see of the object is missing from it (the completion's
+    job).
 
     Parameters
     ----------
@@ -191,7 +202,7 @@ def table_outline(
     if grid.sum() < 3:
         return None
     try:
-        outline = contour_from_mask(grid)
+        outline = contour_from_mask(grid, smooth=_OUTLINE_SMOOTH)
     except ValueError:
         return None
     return np.asarray(outline * cell + lo + 0.5 * cell, dtype=np.float64)

@@ -166,6 +166,19 @@ def test_rust_fit_equals_numpy_oracle(libraries, toys_data, kind, count):
     assert excused <= max(2, count // 50)
 
 
+def test_the_grid_in_one_call_equals_one_call_per_fraction(libraries, toys_data):
+    """``_fit_grid`` runs the fractions in parallel: the same fits as one at a time."""
+    rng = np.random.default_rng(8)
+    for segs, mode, _, n_off, refine in _random_cases(rng, libraries["default"], toys_data[0], 12):
+        hs = [*C._H_GRID, float(rng.uniform(0.02, 0.7))]
+        together = C._fit_grid(segs, mode, hs, n_off, 30, refine)
+        for h, got in zip(hs, together, strict=True):
+            alone = C._fit_at(segs, mode, h, n_off, 30, refine)
+            np.testing.assert_array_equal(got[0], alone[0])
+            np.testing.assert_array_equal(got[1], alone[1])
+            assert got[3] == alone[3] and got[4] == alone[4]
+
+
 def test_layout_equals_the_oracle(libraries, toys_data):
     """The slots, mask and counts the FFT ranking sees are those of the numpy layout."""
     rng = np.random.default_rng(6)

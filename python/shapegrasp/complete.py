@@ -241,9 +241,8 @@ def _fit_at(
     (a fit may not win by shrinking the shape). Returns (contour in model order, hidden
     mask, fit, inferred fraction g of the perimeter, evidence of the visible boundary).
 
-    All of it runs in the Rust core (``shapegrasp_core::completion::complete_best``);
-    ``tests/oracles/completion.py`` is the same computation in numpy (its rigid ranking by
-    FFT, :func:`_offset_scores`), which the tests compare it with.
+    It runs in Rust (``shapegrasp_core::completion::complete_best``); the tests compare it
+    with the same computation in numpy, ``tests/oracles/completion.py``.
     """
     return _fit_grid(segs, mode, [h], n_offsets, iters, refine)[0]
 

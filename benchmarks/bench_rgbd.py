@@ -7,8 +7,17 @@ textured, shaded, with depth noise, quantisation and dropouts) and is analysed w
 top-down toy silhouettes. Figures, per frame and in total:
 
 * **found**: true objects (at least a third visible) for which a reported object's completed
-  contour, filled, has IoU >= 0.75 with the true amodal mask (each reported object counted
-  once);
+  contour, filled, has IoU >= 0.75 with the true amodal region of what that contour
+  describes (each reported object counted once). In the table frame (the default) the
+  contour is the completed top-down outline mapped into the image on the plane of the
+  object's top face, so the truth is the top face's amodal region (the true footprint at
+  the top's height, projected); with ``--image-frame`` the contour completes the visible
+  region, top face and side walls, so the truth is the whole prism's amodal mask. (The
+  whole prism is not the truth for a top face: on these frames the top face alone has a
+  median IoU of 0.43 with it, as the toys stand 2-15 cm tall and the camera is tilted up
+  to 45 degrees.)
+* **found, footprint**: the same in the table frame (metres, view-independent): the
+  completed table-frame outline against the true footprint, IoU >= 0.75 (table frame only);
 * **isolated**: true objects whose visible mask is mostly (> 50 %) covered by one reported
   object that covers no other true object for more than half of it;
 * **order**: for pairs of found objects that the truth says overlap in the image, whether
@@ -34,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from shapegrasp import ShapeLibrary, load_toys
+from shapegrasp.camera import TableFrame
 from shapegrasp.contour import polygon_mask
 from shapegrasp.scene import analyze_scene
 from shapegrasp.synthetic import make_rgbd_scene
@@ -48,12 +58,32 @@ def _segment_distance(p: np.ndarray, poly: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(q - p, axis=1)))
 
 
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.logical_and(a, b).sum() / max(np.logical_or(a, b).sum(), 1))
+
+
+def _top_face(sc, o) -> np.ndarray:
+    """The image region of object `o`'s whole top face (amodal), as a mask."""
+    fp = np.asarray(o.footprint)
+    top = np.column_stack([fp, np.full(len(fp), o.top)])
+    return polygon_mask(sc.camera.project(sc.table.to_camera(top)), sc.depth.shape)
+
+
+def _footprint_iou(a: np.ndarray, b: np.ndarray, cell: float = 0.0005) -> float:
+    """IoU of two table-frame polygons (metres), rasterised at `cell` metres."""
+    lo = np.minimum(a.min(axis=0), b.min(axis=0)) - 2 * cell
+    size = np.ceil((np.maximum(a.max(axis=0), b.max(axis=0)) - lo) / cell).astype(int) + 2
+    shape = (int(size[1]), int(size[0]))
+    return _iou(polygon_mask((a - lo) / cell, shape), polygon_mask((b - lo) / cell, shape))
+
+
 def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = False) -> dict:
     contours, labels = load_toys()
     lib = ShapeLibrary(unknown=None if closed_world else "unknown").fit(contours, labels)
     gen = np.random.default_rng(seed)
     tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
     tot["unknown"] = 0
+    tot["found_footprint"] = 0
     errors: list[float] = []
     seconds: list[float] = []
     spurious = 0
@@ -71,16 +101,36 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
         match: dict[int, int] = {}  # true id -> reported id
         used: set[int] = set()
         for t in truth:
-            ious = [
-                (np.logical_and(f, t.amodal).sum() / max(np.logical_or(f, t.amodal).sum(), 1), j)
-                for j, f in enumerate(filled)
-                if j not in used
-            ]
+            region = _top_face(sc, t) if table_frame else t.amodal
+            ious = [(_iou(f, region), j) for j, f in enumerate(filled) if j not in used]
             if ious:
                 iou, j = max(ious)
                 if iou >= 0.75:
                     match[t.id] = j
                     used.add(j)
+        # the completed table-frame outlines, in the generator's table frame
+        completed = []
+        sp = d.get("support_plane")
+        frame = TableFrame.from_plane(sp["origin"], sp["normal"]) if sp else None
+        for od in d["objects"]:
+            c = od.get("contour_table_completed")
+            if c is None or frame is None:
+                completed.append(None)
+                continue
+            c = np.asarray(c)
+            xyz = frame.to_camera(np.column_stack([c, np.zeros(len(c))]))
+            completed.append(sc.table.to_table(xyz)[:, :2])
+        fp_found = 0
+        used_fp: set[int] = set()
+        for t in truth:
+            fps = [
+                (_footprint_iou(c, np.asarray(t.footprint)), j)
+                for j, c in enumerate(completed)
+                if c is not None and j not in used_fp
+            ]
+            if fps and max(fps)[0] >= 0.75:
+                fp_found += 1
+                used_fp.add(max(fps)[1])
         iso = 0
         for t in truth:
             cover = [np.logical_and(m, t.visible).sum() for m in seg_masks]
@@ -117,6 +167,7 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
                         errors.append(1000 * _segment_distance(c[:2], fp))
         tot["true"] += len(truth)
         tot["found"] += len(match)
+        tot["found_footprint"] += fp_found
         tot["isolated"] += iso
         tot["pairs"] += pairs
         tot["order_ok"] += order_ok
@@ -127,13 +178,15 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
                 "true": len(truth),
                 "reported": len(a.objects),
                 "found": len(match),
+                "found_footprint": fp_found,
                 "isolated": iso,
                 "seconds": seconds[-1],
             }
         )
         print(
             f"frame {k:2d}: tilt {sc.tilt_degrees:4.1f}, {len(truth)} objects, "
-            f"{len(a.objects)} reported, {len(match)} found, {iso} isolated, "
+            f"{len(a.objects)} reported, {len(match)} found ({fp_found} footprints), "
+            f"{iso} isolated, "
             f"{seconds[-1]:.2f} s",
             flush=True,
         )
@@ -144,6 +197,8 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
         "classified_in": "table frame" if table_frame else "image frame",
         "objects": tot["true"],
         "found": tot["found"] / max(tot["true"], 1),
+        "found_against": "top face" if table_frame else "whole prism (amodal mask)",
+        "found_footprint": tot["found_footprint"] / max(tot["true"], 1) if table_frame else None,
         "isolated": tot["isolated"] / max(tot["true"], 1),
         "spurious_per_frame": spurious / scenes,
         "order_accuracy": tot["order_ok"] / max(tot["pairs"], 1),

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -97,6 +98,8 @@ class SceneAnalysis:
             extra = metric.get(o.id)
             if extra is not None:
                 d["contour_table"] = extra["contour_table"]
+                if "contour_table_completed" in extra:
+                    d["contour_table_completed"] = extra["contour_table_completed"]
                 d["height"] = extra["height"]
                 for gd, m in zip(d["grasps"], extra["grasps"], strict=False):
                     gd.update(m if m is not None else {"contacts_3d": None})
@@ -219,11 +222,15 @@ def analyze_scene(
         no probability is computed and the decision is the one before issue 23 (posterior,
         and `min_quality` if given).
     table_frame : bool
-        With depth: classify each object by its top-down outline on the support plane
-        (``contour_table``, which does not change with the camera's tilt), its hidden stretches
-        completed there, instead of by its outline in the oblique image. The class models
-        are 2-D, learnt from top-down silhouettes; the image-frame completion is still
-        what the grasps are planned on.
+        With depth: classify and complete each object by its top-down outline on the
+        support plane (``contour_table``, which does not change with the camera's tilt; the
+        class models are 2-D, learnt from top-down silhouettes), its hidden stretches
+        completed there (:mod:`~shapegrasp.scene.table`). The object's ``completion`` (and
+        its ``contour``) is then that completed outline mapped back into the image on the
+        plane of its top surface: the top face as the camera sees it, not the silhouette
+        with the side walls; ``contour_table_completed`` gives it in metres. The grasps are
+        still planned on the image-frame completion of the visible region (their metric
+        contacts lifted onto the object's side). False: everything in the image frame.
 
     Returns
     -------
@@ -386,7 +393,7 @@ def analyze_scene(
     order = _DepthOrder(explainer, segments.by_label, segments.neighbours, visibility)
     decide = order.decide
     if depth_m is not None and seg is not None:
-        decide = _measured_order(labels, depth_m, order.decide)
+        decide = _measured_order(labels, depth_m, order.decide, cam, seg.plane)
     occlusions = _occlusion_order(segments, decide)
     observed, front_of = occlusions.observed, occlusions.front_of
     timings["depth"] = time.perf_counter() - t0
@@ -411,7 +418,7 @@ def analyze_scene(
     t0 = time.perf_counter()
     occluders, depth = _object_occluders([g for g, _ in explained], front_of)
     objects: list[SceneObject] = []
-    planned: dict[int, tuple[NDArray[np.float64], NDArray[np.bool_], Any]] = {}
+    planned: dict[int, tuple[NDArray[np.float64], NDArray[np.bool_], Any, Completion]] = {}
     for k, (g, comps) in enumerate(explained):
         best = comps[0]
         boundary, seen = best.contour, ~best.hidden
@@ -435,7 +442,7 @@ def analyze_scene(
             obstacles=labels if gripper is not None else None,
             exclude=list(g) if gripper is not None else None,
         )
-        planned[k] = (boundary, seen, obj_gripper)
+        planned[k] = (boundary, seen, obj_gripper, best)
         objects.append(
             SceneObject(
                 id=k,
@@ -452,9 +459,31 @@ def analyze_scene(
         )
     timings["grasps"] = time.perf_counter() - t0
     if rgbd is not None and seg is not None and seg.plane is not None and depth_m is not None:
-        rgbd["objects"] = _metric_objects(objects, labels, depth_m, cam, seg.plane.frame)
+        from .table import complete_on_table, hiding_region, metric_objects
+
+        rgbd["objects"] = metric_objects(objects, labels, depth_m, cam, seg.plane.frame)
         if table_frame:
-            objects = _classify_on_table(objects, rgbd["objects"], library, cam, seg.plane.frame)
+            by_id = {k: g for k, (g, _) in enumerate(explained)}
+            behind_by_depth = {(f, b) for f, b, cue in occlusions.pairs if cue == "depth"}
+
+            def hiding(obj: SceneObject) -> NDArray[np.bool_]:
+                g = set(by_id[obj.id])
+                # every neighbour but those the object is measured in front of (or rests
+                # on): a touching one may be another piece of it, cut at a crease
+                near = {v for u in g for v in segments.neighbours.get(u, ()) if v not in g}
+                near -= {v for v in near if any((u, v) in behind_by_depth for u in g)}
+                return hiding_region(labels, near, depth_m, cam, seg.plane.frame)
+
+            objects = complete_on_table(
+                objects,
+                rgbd["objects"],
+                library,
+                cam,
+                seg.plane.frame,
+                top=top_classes,
+                prefilter=prefilter,
+                hiding=hiding,
+            )
 
     # an object classified by its table-frame outline was tested there (the image-frame
     # completion is an oblique view of it, unlike the top-down shapes the library knows)
@@ -468,9 +497,10 @@ def analyze_scene(
 
     def probability(obj: SceneObject) -> tuple[int, float]:
         """The target's grasp to take and its force-closure probability (.probability)."""
-        boundary, seen, grip = planned[obj.id]
-        model = library.models_[obj.completion.label]
-        samples = sample_boundaries(obj.completion, model, boundary, seen, SAMPLES, rng=obj.id)
+        # the grasps were planned on the image-frame completion: sample that one
+        boundary, seen, grip, planned_on = planned[obj.id]
+        model = library.models_[planned_on.label]
+        samples = sample_boundaries(planned_on, model, boundary, seen, SAMPLES, rng=obj.id)
         clearance = None if grip is None or grip.clearance <= 0 else grip.clearance
         assert min_grasp_probability is not None
         return choose_grasp(
@@ -547,6 +577,40 @@ def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
     return d, cam
 
 
+def _resting(
+    labels: Any, depth: Any, cam: Any, plane: Any, touching: list[dict[str, Any]]
+) -> set[tuple[int, int]]:
+    """``(upper, lower)`` for the touching pairs where one segment rests on the other.
+
+    A segment's base is the 5th percentile of its points' heights above the plane, its top
+    the 95th (robust to a few stray pixels at its edges). `upper` rests on `lower` when its
+    base is at least `lower`'s top less 3 σ of a difference of two readings at that depth
+    (:class:`~shapegrasp.scene.plane.DepthNoise`), and above the table by as much.
+    """
+    from .metric import object_points
+    from .plane import _K_INLIER, KINECT_V1
+
+    # the noise model segment_depth and depth_occlusion are run with
+    noise = KINECT_V1
+    ends: dict[int, tuple[float, float, float]] = {}
+    for u in {int(t["a"]) for t in touching} | {int(t["b"]) for t in touching}:
+        pts, _, idx = object_points(labels == u, depth, cam, plane.frame)
+        if len(pts) >= 3:
+            z = float(np.median(depth.reshape(-1)[idx]))
+            lo, hi = np.quantile(pts[:, 2], [0.05, 0.95])
+            ends[u] = (float(lo), float(hi), _K_INLIER * math.sqrt(2.0) * float(noise.sigma(z)))
+    out = set()
+    for t in touching:
+        a, b = int(t["a"]), int(t["b"])
+        if a not in ends or b not in ends:
+            continue
+        for up, low in ((a, b), (b, a)):
+            base, _, tol = ends[up]
+            if base > tol and base >= ends[low][1] - tol:
+                out.add((up, low))
+    return out
+
+
 def _plane_dict(plane: Any) -> dict[str, Any] | None:
     if plane is None:
         return None
@@ -559,12 +623,22 @@ def _plane_dict(plane: Any) -> dict[str, Any] | None:
     }
 
 
-def _measured_order(labels: Any, depth: Any, fallback: Any) -> Any:
-    """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`."""
+def _measured_order(
+    labels: Any, depth: Any, fallback: Any, cam: Any = None, plane: Any = None
+) -> Any:
+    """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`.
+
+    Where two segments only touch (no depth step at their boundary) and one rests on the
+    other -- its lowest points at the other's top height, within the sensor's noise -- the
+    upper one is in front: it covers the lower one's top face, while the lower one hides
+    nothing of it. Other touching pairs (side by side) go to `fallback`.
+    """
     from .occlusion import depth_occlusion
 
     occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth)
     front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
+    if cam is not None and plane is not None:
+        front |= _resting(labels, depth, cam, plane, occl["touching"])
 
     def in_front(u: int, v: int) -> tuple[bool, str]:
         if (u, v) in front:
@@ -574,90 +648,3 @@ def _measured_order(labels: Any, depth: Any, fallback: Any) -> Any:
         return fallback(u, v)
 
     return in_front
-
-
-def _metric_objects(
-    objects: list[SceneObject], labels: Any, depth: Any, cam: Any, frame: Any
-) -> dict[int, dict[str, Any]]:
-    """Per object: its table-frame outline, height and every grasp in metres."""
-    from .metric import metric_grasp, object_mask, object_points, table_outline
-
-    out: dict[int, dict[str, Any]] = {}
-    for o in objects:
-        mask = object_mask(labels, o.segments)
-        outline = table_outline(mask, depth, cam, frame)
-        pts, _, _ = object_points(mask, depth, cam, frame)
-        grasps = []
-        for g in o.grasps:
-            m = metric_grasp(np.asarray(g.contacts), mask, depth, cam, frame)
-            grasps.append(None if m is None else m.to_dict())
-        out[o.id] = {
-            "contour_table": None if outline is None else outline.tolist(),
-            "height": float(np.quantile(pts[:, 2], 0.95)) if len(pts) else None,
-            "grasps": grasps,
-        }
-    return out
-
-
-#: table-frame outlines are classified in millimetres, so that the completion's limits in
-#: "pixels" (shortest visible run, probe spacing) mean about what they mean in an image
-_TABLE_UNIT = 1000.0
-
-
-def _classify_on_table(
-    objects: list[SceneObject],
-    metric: dict[int, dict[str, Any]],
-    library: Any,
-    cam: Any,
-    frame: Any,
-) -> list[SceneObject]:
-    """Objects relabelled by their top-down outline on the table (see ``table_frame``).
-
-    Each outline point is observed when the image point it falls on (projected at the
-    object's top height) is observed in the image-frame completion; the observed runs are
-    completed as each class (or the whole outline classified when nothing is hidden). The
-    library's open-world test (#21) is made on the same outline: an object it refuses is
-    labelled ``library.unknown`` with ``known`` False.
-    """
-    from ..contour import cyclic_runs
-
-    out = []
-    for o in objects:
-        info = metric.get(o.id) or {}
-        outline = info.get("contour_table")
-        height = info.get("height")
-        if outline is None or height is None or len(outline) < 8:
-            out.append(o)
-            continue
-        xy = np.asarray(outline, dtype=np.float64)
-        pix = cam.project(frame.to_camera(np.column_stack([xy, np.full(len(xy), height)])))
-        img = np.asarray(o.completion.contour)
-        d2 = ((pix[:, None, :] - img[None, :, :]) ** 2).sum(axis=2)
-        observed = ~np.asarray(o.completion.hidden)[np.argmin(d2, axis=1)]
-        mm = xy * _TABLE_UNIT
-        try:
-            partial = not observed.all()
-            if not partial:
-                proba = library.predict_proba([mm])[0]
-                k = int(np.argmax(proba))
-                label, post = str(library.classes_[k]), float(proba[k])
-            else:
-                runs = [mm[r] for r in cyclic_runs(observed) if len(r) >= 3]
-                if not runs:
-                    out.append(o)
-                    continue
-                best = library.complete(runs, top=1)[0]
-                label, post = best.label, float(best.posterior)
-            known = True
-            if getattr(library, "unknown", None) is not None:
-                p = library.partial_novelty(best) if partial else library.novelty([mm])[0]
-                known = bool(library.is_known(p, partial))
-        except ShapeGraspError:
-            out.append(o)
-            continue
-        info["label_image"], info["posterior_image"] = o.label, o.posterior
-        info["closest_class_table"] = label
-        if not known:
-            label = library.unknown
-        out.append(replace(o, label=label, posterior=post, known=known))
-    return out

@@ -1,0 +1,283 @@
+"""Objects in the table frame: classified and completed from their top-down outline.
+
+Scene stage (issue 20, item 5). With depth, a camera and the support plane, an object's
+measured points projected onto the plane give its top-down outline in metres
+(:func:`~shapegrasp.scene.metric.table_outline`): what the paper's 2-D class models describe,
+whatever the camera's tilt. Here that outline is completed as each class of the library, in
+millimetres, with the parts the image-frame analysis found hidden (against a nearer object
+or the image border) left to the completion; completions whose inferred points the camera
+would have seen are ranked last, as in the image. Each completion is then mapped back into
+the image on the plane of the object's top surface, so that the object's ``contour`` is the
+outline of its top face as the camera sees it, point for point the completed table-frame
+outline.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+from scipy.spatial import cKDTree
+
+from ..complete import Completion
+from ..contour import cumulative_arc_length, cyclic_runs
+from ..errors import ShapeGraspError
+from ._explain import _JUNCTION_SLACK, _Explainer, _Explanation
+from ._types import SceneObject
+
+__all__: list[str] = []
+
+#: table-frame outlines are completed in millimetres, so that the completion's limits in
+#: "pixels" (shortest visible run, probe spacing) mean about what they mean in an image
+#: (a Kinect-class pixel spans 1.5 mm at 0.8 m)
+_TABLE_UNIT = 1000.0
+#: shortest outline to complete: a few cells of the 2 mm raster of ``table_outline``
+_MIN_OUTLINE_POINTS = 8
+#: measured points (metres, in the plane) that speak for an outline point: those within
+#: one and a half cells of the 2 mm raster it was traced on
+_OUTLINE_REACH = 0.003
+
+
+def metric_objects(
+    objects: list[SceneObject], labels: Any, depth: Any, cam: Any, frame: Any
+) -> dict[int, dict[str, Any]]:
+    """Per object: its table-frame outline, height and every grasp in metres."""
+    from .metric import metric_grasp, object_mask, object_points, table_outline
+
+    out: dict[int, dict[str, Any]] = {}
+    for o in objects:
+        mask = object_mask(labels, o.segments)
+        outline = table_outline(mask, depth, cam, frame)
+        pts, pix, _ = object_points(mask, depth, cam, frame)
+        grasps = []
+        for g in o.grasps:
+            m = metric_grasp(np.asarray(g.contacts), mask, depth, cam, frame)
+            grasps.append(None if m is None else m.to_dict())
+        out[o.id] = {
+            "contour_table": None if outline is None else outline.tolist(),
+            "height": float(np.quantile(pts[:, 2], 0.95)) if len(pts) else None,
+            "grasps": grasps,
+            # not output: what the outline was traced from (for its observed flags)
+            "_points": (pts[:, :2], pix),
+        }
+    return out
+
+
+def hiding_region(
+    labels: NDArray[np.int32], segments: set[int], depth: NDArray[np.float64], cam: Any, frame: Any
+) -> NDArray[np.bool_]:
+    """Where an object's boundary can be hidden from the camera, as an (H, W) mask.
+
+    The pixels of the `segments` that may lie in front of it (those of `labels` it is not
+    measured in front of), with the unmeasured pixels within the projector shadow's
+    width of them through unmeasured pixels (a nearer object's dropped edge and its shadow
+    hide as much as the object itself; :func:`shadow_width` of their height and depth),
+    widened by the junction slack; and a band of that width along the image border (an
+    object cut by the frame). The reach is bounded so that the dropouts along the object's
+    own edges, which hide nothing, are not taken in through a chain of unmeasured pixels.
+    """
+    from .metric import object_points
+    from .plane import KINECT_V1
+
+    fronts = np.isin(labels, list(segments)) if segments else np.zeros(labels.shape, bool)
+    reach = 0
+    if fronts.any():
+        pts, _, idx = object_points(fronts, depth, cam, frame)
+        if len(pts):
+            z = float(np.median(depth.reshape(-1)[idx]))
+            h = float(np.quantile(pts[:, 2], 0.95))
+            reach = shadow_width(h, z, cam.fx, KINECT_V1.baseline)
+    grown = fronts
+    if reach > 0 and fronts.any():
+        grown = ndi.binary_dilation(fronts, iterations=reach, mask=fronts | ~np.isfinite(depth))
+    border = np.ones_like(grown)
+    border[1:-1, 1:-1] = False
+    return np.asarray(ndi.distance_transform_edt(~(grown | border)) <= _JUNCTION_SLACK)
+
+
+def shadow_width(height: float, z: float, fx: float, baseline: float) -> int:
+    """Width (pixels) of the projector shadow beside an object `height` m tall at `z` m.
+
+    The disparity between the object's edge and the surface behind it, ``fx · baseline ·
+    dz / z²``, with the depth step dz at most the object's height (rounded up).
+    """
+    if not (z > 0 and height > 0):
+        return 0
+    return int(math.ceil(fx * baseline * height / (z * z)))
+
+
+def outline_observed(
+    outline: NDArray[np.float64],
+    points: NDArray[np.float64],
+    pixels: NDArray[np.float64],
+    hiding: NDArray[np.bool_],
+) -> NDArray[np.bool_]:
+    """Which points of a table-frame outline the camera saw, from the points it came from.
+
+    An outline point is observed when a measured point of the object near it (within
+    :data:`_OUTLINE_REACH` in the plane, or the nearest one) was seen away from anything
+    that could hide the object's boundary (:func:`hiding_region`): the object's edge was
+    measured there. It is hidden when all of them lie against a nearer object or the image
+    border, where the true edge may lie further out.
+
+    Parameters
+    ----------
+    outline : (N, 2) ndarray of float64
+        Table-frame outline, metres.
+    points : (K, 2) ndarray of float64
+        The object's measured points in the plane, metres.
+    pixels : (K, 2) ndarray of float64
+        Their (x, y) pixels.
+    hiding : (H, W) ndarray of bool
+
+    Returns
+    -------
+    (N,) ndarray of bool
+    """
+    h, w = hiding.shape
+    ij = np.rint(pixels).astype(np.intp)
+    clear = ~hiding[np.clip(ij[:, 1], 0, h - 1), np.clip(ij[:, 0], 0, w - 1)]
+    tree = cKDTree(points)
+    near = tree.query_ball_point(outline, _OUTLINE_REACH)
+    _, nearest = tree.query(outline)
+    return np.array(
+        [bool(clear[k]) or bool(np.any(clear[idx])) for k, idx in zip(nearest, near, strict=True)]
+    )
+
+
+def _to_image(
+    comp: Completion, height: float, cam: Any, frame: Any
+) -> tuple[Completion, NDArray[np.float64]]:
+    """A table-frame completion (mm) on the plane at `height` in the image, and in metres."""
+    xy = np.asarray(comp.contour, dtype=np.float64) / _TABLE_UNIT
+    pix = cam.project(frame.to_camera(np.column_stack([xy, np.full(len(xy), height)])))
+    img = replace(comp, contour=pix, translation=pix.mean(axis=0))
+    return img, xy
+
+
+def complete_on_table(
+    objects: list[SceneObject],
+    metric: dict[int, dict[str, Any]],
+    library: Any,
+    cam: Any,
+    frame: Any,
+    *,
+    top: int,
+    prefilter: int | None,
+    hiding: Any = None,
+) -> list[SceneObject]:
+    """Objects classified and completed by their top-down outline (``table_frame``).
+
+    Each outline point is observed or hidden as :func:`outline_observed` says. A wholly observed
+    outline is classified as it is; otherwise its observed runs are completed as each class
+    (the library's ``complete``). The completions, best first, replace the object's: their
+    contours are mapped into the image on the plane of its top surface, with the same
+    hidden flags; ``metric[id]`` gains ``contour_table_completed`` (metres, the same points)
+    and the image frame's ``label_image``/``posterior_image``. The library's open-world
+    test (#21) is made on the same outline: an object it refuses is labelled
+    ``library.unknown`` with ``known`` False.
+
+    Parameters
+    ----------
+    objects : list of SceneObject
+        The image-frame objects.
+    metric : dict of int to dict
+        :func:`metric_objects` of them (updated in place).
+    library : ShapeLibrary
+    cam : Camera
+    frame : TableFrame
+    top : int
+        Completions kept per object.
+    prefilter : int or None
+        As for :func:`~shapegrasp.scene.analyze_scene`.
+    hiding : callable
+        ``hiding(obj)`` -> (H, W) bool, :func:`hiding_region` of the object: where its
+        boundary can be hidden in the image. Completions whose inferred points, on the
+        plane of the top face, lie elsewhere more than the image frame allows are ranked
+        last.
+
+    Returns
+    -------
+    list of SceneObject
+        The same objects; those without a usable outline unchanged.
+    """
+    explainer = _Explainer(library, [], top=top, prefilter=prefilter)
+    out = []
+    for o in objects:
+        info = metric.get(o.id) or {}
+        outline = info.get("contour_table")
+        height = info.get("height")
+        if outline is None or height is None or len(outline) < _MIN_OUTLINE_POINTS:
+            out.append(o)
+            continue
+        xy = np.asarray(outline, dtype=np.float64)
+        hide = hiding(o)
+        observed = outline_observed(xy, *info["_points"], hide)
+        mm = xy * _TABLE_UNIT
+        partial = not observed.all()
+        try:
+            e = _explain(explainer, mm, observed)
+            if e is None:
+                out.append(o)
+                continue
+            mapped = [_to_image(c, height, cam, frame)[0] for c in e.completions]
+            ranked = _Explanation(mapped, e.visible_length, e.temperature).ranked(
+                hide if partial else None
+            )[:top]
+            best_mm = _back_to_table(ranked[0], e.completions, mapped)
+            known = True
+            if getattr(library, "unknown", None) is not None:
+                p = library.partial_novelty(best_mm) if partial else library.novelty([mm])[0]
+                known = bool(library.is_known(p, partial))
+        except ShapeGraspError:
+            out.append(o)
+            continue
+        best = ranked[0]
+        info["label_image"], info["posterior_image"] = o.label, o.posterior
+        info["closest_class_table"] = best.label
+        info["contour_table_completed"] = (np.asarray(best_mm.contour) / _TABLE_UNIT).tolist()
+        label = best.label if known else library.unknown
+        out.append(
+            replace(
+                o,
+                label=label,
+                posterior=float(best.posterior),
+                completion=best,
+                alternatives=list(ranked[1:]),
+                visible_fraction=float(1.0 - best.hidden_fraction),
+                known=known,
+            )
+        )
+    return out
+
+
+def _back_to_table(
+    chosen: Completion, table: list[Completion], mapped: list[Completion]
+) -> Completion:
+    """The table-frame completion (mm) that `chosen` (an image-mapped one) was made from."""
+    for t, m in zip(table, mapped, strict=True):
+        if m.label == chosen.label and m.contour is chosen.contour:
+            return t.with_posterior(chosen.label, chosen.posterior)
+    raise ShapeGraspError("internal: a ranked completion matches none of the table's")
+
+
+def _explain(
+    explainer: _Explainer, mm: NDArray[np.float64], observed: NDArray[np.bool_]
+) -> _Explanation | None:
+    """Completions of a table outline (mm) with `observed` flags, as each class."""
+    if observed.all():
+        return explainer._explain_closed(mm)
+    perimeter = float(cumulative_arc_length(mm)[-1])
+    min_len = max(4.0, 0.02 * perimeter)
+    runs = [
+        mm[r]
+        for r in cyclic_runs(observed)
+        if len(r) >= 3 and cumulative_arc_length(mm[r], closed=False)[-1] >= min_len
+    ]
+    if not runs:
+        return None
+    return explainer._explain_runs(runs)

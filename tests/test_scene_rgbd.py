@@ -268,3 +268,108 @@ def test_table_frame_objects_take_the_open_world_verdict_of_their_outline():
         assert obj.known == want
         assert obj.label == (info["closest_class_table"] if want else open_lib.unknown)
     assert info["closest_class_table"] == "box"
+
+
+# ------------------------------------------------------------------------------------------
+# the table frame: objects completed on the support plane, their top face in the image
+# ------------------------------------------------------------------------------------------
+
+
+def _iou(a, b):
+    return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+def _true_top_face(f, t):
+    """The image region of truth object t's whole top face (amodal)."""
+    from shapegrasp.contour import polygon_mask
+
+    fp = np.asarray(t.footprint)
+    top = f.table.to_camera(np.column_stack([fp, np.full(len(fp), t.top)]))
+    return polygon_mask(f.camera.project(top), f.depth.shape)
+
+
+def _footprint_iou(a, b, cell=0.0005):
+    """IoU of two table-frame polygons (metres)."""
+    from shapegrasp.contour import polygon_mask
+
+    lo = np.minimum(a.min(axis=0), b.min(axis=0)) - 2 * cell
+    w, h = (np.ceil((np.maximum(a.max(axis=0), b.max(axis=0)) - lo) / cell) + 2).astype(int)
+    return _iou(polygon_mask((a - lo) / cell, (h, w)), polygon_mask((b - lo) / cell, (h, w)))
+
+
+def _table_frame_truth(f, a):
+    """Per reported object: (truth object, its completed outline in the truth's table frame)."""
+    from shapegrasp.camera import TableFrame
+
+    d = a.to_dict()
+    sp = d["support_plane"]
+    frame = TableFrame.from_plane(sp["origin"], sp["normal"])
+    out = []
+    for o, od in zip(a.objects, d["objects"], strict=True):
+        seg = np.isin(a.labels, o.segments)
+        t = max(f.objects, key=lambda t: (seg & t.visible).sum())
+        c = np.asarray(od["contour_table_completed"])
+        xyz = frame.to_camera(np.column_stack([c, np.zeros(len(c))]))
+        out.append((t, f.table.to_table(xyz)[:, :2], od, frame))
+    return out
+
+
+def test_the_contour_is_the_completed_top_face_mapped_back_into_the_image(lib):
+    # a low box partly hidden behind a tall one, seen at 40°: its footprint is completed
+    # on the table, and its contour is that footprint on the plane of its top face
+    from shapegrasp.contour import polygon_mask
+
+    prisms = [
+        Prism(_rect(0.0, 0.07, 0.16, 0.08), 0.04, name="box"),
+        Prism(_rect(0.0, -0.03, 0.08, 0.05), 0.14, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=40.0, rng=2, depth_noise=0.0)
+    a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
+    assert len(a.objects) == 2
+    for o, (t, xy, od, frame) in zip(a.objects, _table_frame_truth(f, a), strict=True):
+        # hidden exactly for the one behind the other
+        assert o.completion.hidden.any() == bool(t.occluded_by)
+        filled = polygon_mask(np.asarray(o.completion.contour), f.depth.shape)
+        assert _iou(filled, _true_top_face(f, t)) > 0.85
+        assert _footprint_iou(xy, np.asarray(t.footprint)) > 0.85
+        # point for point the completed table outline, at the object's top height
+        c = np.asarray(od["contour_table_completed"])
+        top = frame.to_camera(np.column_stack([c, np.full(len(c), od["height"])]))
+        np.testing.assert_allclose(f.camera.project(top), od["contour"], atol=1e-6)
+        # the class and the probabilities come from the same completion
+        assert od["closest_class"] == a.rgbd["objects"][o.id]["closest_class_table"]
+        assert o.probability(o.completion.label) == pytest.approx(o.posterior)
+
+
+def test_a_box_resting_on_another_is_seen_whole(lib):
+    # where the upper box stands on the lower one there is no depth step: it rests on it,
+    # so nothing of its outline is hidden, and the lower one is completed under it
+    prisms = [
+        Prism(_rect(0.0, 0.0, 0.16, 0.10), 0.04, name="box"),
+        Prism(_rect(0.03, 0.0, 0.08, 0.05), 0.04, on=0, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=20.0, rng=2, depth_noise=0.0)
+    a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
+    matched = _table_frame_truth(f, a)
+    assert sorted(t.id for t, *_ in matched) == [0, 1]
+    for o, (t, xy, _, _) in zip(a.objects, matched, strict=True):
+        if t.id == 1:
+            assert not o.completion.hidden.any() and not o.occluded_by
+        assert _footprint_iou(xy, np.asarray(t.footprint)) > 0.9
+
+
+def test_a_top_face_contour_is_not_the_whole_prism():
+    # why bench_rgbd compares a table-frame contour with the top face: a box 8 cm tall at
+    # 40° shows as much side wall as top, and a perfect top face is far from the prism
+    from shapegrasp.contour import polygon_mask
+
+    shapes, labels = _boxes_and_discs(6, (80, 50), 30)
+    closed = ShapeLibrary(temperature=1.0, partial_temperature=1.0, unknown=None)
+    closed.fit(shapes, labels)
+    f = render_rgbd_scene([Prism(_rect(0, 0, 0.10, 0.06), 0.08)], tilt_degrees=40.0, rng=2)
+    (o,) = analyze_scene(f.rgb, closed, depth=f.depth, camera=f.camera).objects
+    (t,) = f.objects
+    filled = polygon_mask(np.asarray(o.completion.contour), f.depth.shape)
+    assert _iou(filled, _true_top_face(f, t)) > 0.9
+    assert _iou(filled, t.amodal) < 0.6
+    assert _iou(_true_top_face(f, t), t.amodal) < 0.6

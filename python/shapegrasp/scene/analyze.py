@@ -461,7 +461,8 @@ def analyze_scene(
     if rgbd is not None and seg is not None and seg.plane is not None and depth_m is not None:
         from .table import complete_on_table, hiding_region, metric_objects
 
-        rgbd["objects"] = metric_objects(objects, labels, depth_m, cam, seg.plane.frame)
+        frame = seg.plane.frame
+        rgbd["objects"] = metric_objects(objects, labels, depth_m, cam, frame)
         if table_frame:
             by_id = {k: g for k, (g, _) in enumerate(explained)}
             behind_by_depth = {(f, b) for f, b, cue in occlusions.pairs if cue == "depth"}
@@ -472,14 +473,14 @@ def analyze_scene(
                 # on): a touching one may be another piece of it, cut at a crease
                 near = {v for u in g for v in segments.neighbours.get(u, ()) if v not in g}
                 near -= {v for v in near if any((u, v) in behind_by_depth for u in g)}
-                return hiding_region(labels, near, depth_m, cam, seg.plane.frame)
+                return hiding_region(labels, near, depth_m, cam, frame)
 
             objects = complete_on_table(
                 objects,
                 rgbd["objects"],
                 library,
                 cam,
-                seg.plane.frame,
+                frame,
                 top=top_classes,
                 prefilter=prefilter,
                 hiding=hiding,

@@ -155,7 +155,11 @@ def _to_image(
     """A table-frame completion (mm) on the plane at `height` in the image, and in metres."""
     xy = np.asarray(comp.contour, dtype=np.float64) / _TABLE_UNIT
     pix = cam.project(frame.to_camera(np.column_stack([xy, np.full(len(xy), height)])))
-    img = replace(comp, contour=pix, translation=pix.mean(axis=0))
+    # centroid, centroid size and contour in pixels; the angle, the shape coefficients
+    # and the likelihoods stay those of the table-frame fit
+    centre = pix.mean(axis=0)
+    size = float(np.sqrt(np.mean(np.sum((pix - centre) ** 2, axis=1))))
+    img = replace(comp, contour=pix, translation=centre, scale=size)
     return img, xy
 
 
@@ -172,14 +176,16 @@ def complete_on_table(
 ) -> list[SceneObject]:
     """Objects classified and completed by their top-down outline (``table_frame``).
 
-    Each outline point is observed or hidden as :func:`outline_observed` says. A wholly observed
-    outline is classified as it is; otherwise its observed runs are completed as each class
-    (the library's ``complete``). The completions, best first, replace the object's: their
-    contours are mapped into the image on the plane of its top surface, with the same
-    hidden flags; ``metric[id]`` gains ``contour_table_completed`` (metres, the same points)
-    and the image frame's ``label_image``/``posterior_image``. The library's open-world
-    test (#21) is made on the same outline: an object it refuses is labelled
-    ``library.unknown`` with ``known`` False.
+    Each outline point is observed or hidden as :func:`outline_observed` says. A wholly
+    observed outline is classified as it is; otherwise its observed runs are completed as
+    each class (the library's ``complete``). The completions, best first, replace the
+    object's: their contours are mapped into the image on the plane of its top surface,
+    with the same hidden flags (and their centroid and centroid size in pixels; ``angle``,
+    ``fit_rms`` and the likelihoods stay those of the fit in millimetres); ``metric[id]``
+    gains ``contour_table_completed`` (metres, the same points) and the image frame's
+    ``label_image``/``posterior_image``. The library's open-world test (#21) is made on the
+    same outline: an object it refuses is labelled ``library.unknown`` with ``known``
+    False.
 
     Parameters
     ----------
@@ -216,7 +222,8 @@ def complete_on_table(
             continue
         xy = np.asarray(outline, dtype=np.float64)
         hide = hiding(o)
-        observed = outline_observed(xy, *info["_points"], hide)
+        points, pixels = info["_points"]
+        observed = outline_observed(xy, points, pixels, hide)
         mm = xy * _TABLE_UNIT
         partial = not observed.all()
         try:

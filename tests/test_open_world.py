@@ -91,12 +91,20 @@ def test_partial_observations_of_unseen_classes_are_unknown(split):
     assert np.any(pred[6:] == "unknown")
 
 
-def test_a_closed_world_library_always_names_a_class(split):
+def test_a_closed_world_library_always_names_a_class(split, tmp_path):
     lib, contours, _, train, _, _ = split
-    closed = ShapeLibrary(unknown=None, partial_temperature=1.0).fit(
-        [contours[i] for i in train[:12]], [lib.classes_[0]] * 6 + [lib.classes_[1]] * 6
-    )
+    shapes = [contours[i] for i in train[:12]]
+    names = [lib.classes_[0]] * 6 + [lib.classes_[1]] * 6
+    closed = ShapeLibrary(unknown=None, partial_temperature=1.0).fit(shapes, names)
     assert closed.predict([_circle()])[0] in closed.classes_
+    # and stays closed through a file, as another label and level stay what they were
+    closed.save(tmp_path / "closed.npz")
+    back = ShapeLibrary.load(tmp_path / "closed.npz")
+    assert back.unknown is None and back.predict([_circle()])[0] in back.classes_
+    other = ShapeLibrary(unknown="none of these", novelty_level=0.05, partial_temperature=1.0)
+    other.fit(shapes, names).save(tmp_path / "other.npz")
+    back = ShapeLibrary.load(tmp_path / "other.npz")
+    assert (back.unknown, back.novelty_level) == ("none of these", 0.05)
     with pytest.raises(errors.InputTypeError, match="unknown must be"):
         ShapeLibrary(unknown="")
     with pytest.raises(errors.InvalidInputError, match="novelty_level"):

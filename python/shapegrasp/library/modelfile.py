@@ -121,6 +121,8 @@ def save_library(library: Any, path: Any, *, overwrite: bool = False) -> Path:
         "version": VERSION,
         "model": library.model,
         "params": _jsonable(_explicit_options(library.params)),
+        # the open-world answer (issue 21): None is a closed-world library
+        "open_world": {"unknown": library.unknown, "novelty_level": library.novelty_level},
         "classes": classes,
         "extra": _jsonable(getattr(library, "extra_", {})),
     }
@@ -369,7 +371,12 @@ def load_library(path: Any, library_cls: Any) -> Any:
         try:
             params = _upgrade_params(dict(header["params"]))
             # a version 1 file predates named models: its parameters are the paper's defaults
-            lib = library_cls(model=str(header.get("model", "paper")), **params)
+            # files written before 2026-12-23 kept no open-world settings: the defaults
+            world = header.get("open_world") or {}
+            if not isinstance(world, dict):
+                raise ModelFileError(f"{p}: open_world must be an object")
+            open_world = {k: world[k] for k in ("unknown", "novelty_level") if k in world}
+            lib = library_cls(model=str(header.get("model", "paper")), **params, **open_world)
             params = lib.params
             n = lib.n_points
             models = {}

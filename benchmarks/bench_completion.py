@@ -110,16 +110,7 @@ def per_offset_fit_at(segs: list[np.ndarray], mode: Any, h: float, n_offsets: in
     """``_fit_at`` as it was before 2026-12-23: FFT ranking in numpy, a native call per offset."""
     from shapegrasp._native import core
 
-    kernel: dict[str, Any] = {
-        "mean": np.ascontiguousarray(mode.mean, dtype=np.complex128),
-        "basis": C._cplx(mode.components),
-        "prior": np.maximum(mode.variances - mode.residual, 1e-12),
-        "residual": float(mode.residual),
-        "weight": float(mode.weight),
-        "n_offsets": 1,
-        "iters": iters,
-        "refine": 4,
-    }
+    kernel: dict[str, Any] = {**C._mode_arrays(mode), "n_offsets": 1, "iters": iters, "refine": 4}
     best = None
     for rule in C._fit_gaps(segs):
         y, obs, _ = C._layout(segs, len(mode.mean), h, rule)
@@ -154,17 +145,7 @@ def cases(
 
 
 def _per_offset_grid(segs: list[np.ndarray], mode: Any, hs: Any, n_offsets: int, iters: int, *_):
-    outs = [per_offset_fit_at(segs, mode, h, n_offsets, iters)[1] for h in hs]
-    return [
-        (
-            o.contour,
-            o.hidden,
-            C._Fit(o.fit.a, o.fit.t, o.fit.c, o.fit.z, o.fit.rms, o.fit.cov),
-            o.inferred_fraction,
-            o.evidence,
-        )
-        for o in outs
-    ]
+    return [C._fit_result(per_offset_fit_at(segs, mode, h, n_offsets, iters)[1]) for h in hs]
 
 
 def main() -> int:
@@ -208,10 +189,7 @@ def main() -> int:
     for name, (slow, fast) in res.items():
         print(f"| {name} | {slow * 1e3:.3f} | {fast * 1e3:.3f} | {slow / fast:.1f} |")
     before = {
-        k.replace("complete(), one class", "complete(), one class"): (
-            patched(pair[1], "_fit_grid", _per_offset_grid),
-            pair[1],
-        )
+        k: (patched(pair[1], "_fit_grid", _per_offset_grid), pair[1])
         for k, pair in pairs.items()
         if "complete()" in k
     }

@@ -155,6 +155,10 @@ class _Fit:
     cov: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
 
 
+#: a completion fit: (contour, hidden, fit, a hidden fraction, evidence)
+_FitResult = tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]
+
+
 def _offset_scores(
     y_full: NDArray[np.complex128], w: NDArray[np.float64], mean: NDArray[np.complex128]
 ) -> NDArray[np.float64]:
@@ -228,21 +232,14 @@ def _fit_at(
     n_offsets: int,
     iters: int,
     refine: int = 4,
-) -> tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]:
+) -> _FitResult:
     """Best completion starting with fraction `h` of the model points hidden.
 
-    Observed points start evenly laid out on the model (the `n_offsets` best rigid offsets),
-    then the correspondence is refined (§V-B steps 3–4): each observed point moves to its
-    nearest position on the fitted shape (monotone along its segment) and the shape is
-    refitted. Every one of the best rigid placements is refined (refining only the
-    best-fitting one lost 4 points of top-1 accuracy at 30 % hidden on a development fold
-    of MPEG-7). Several segments are laid out with each gap rule of ``_FIT_GAPS`` (see
-    :func:`_layout`), and the fit with the least scale-free residual ``rms / |a|`` is kept
-    (a fit may not win by shrinking the shape). Returns (contour in model order, hidden
-    mask, fit, inferred fraction g of the perimeter, evidence of the visible boundary).
-
-    It runs in Rust (``shapegrasp_core::completion::complete_best``); the tests compare it
-    with the same computation in numpy, ``tests/oracles/completion.py``.
+    Observed points start evenly laid out on the model at each of the `n_offsets` best rigid
+    offsets and each gap rule of ``_FIT_GAPS``, every start refined (§V-B steps 3–4; only
+    the best one lost 4 points of top-1 at 30 % hidden on a development fold of MPEG-7);
+    the least ``rms / |a|`` wins (no win by shrinking). ``completion::complete_best`` in
+    Rust, ``tests/oracles/completion.py`` in numpy.
     """
     return _fit_grid(segs, mode, [h], n_offsets, iters, refine)[0]
 
@@ -254,31 +251,36 @@ def _fit_grid(
     n_offsets: int,
     iters: int,
     refine: int = 4,
-) -> list[tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]]:
+) -> list[_FitResult]:
     """:func:`_fit_at` at each hidden fraction of `hs`, in one native call (in parallel)."""
     outs = _core.complete_grid(
         segs,
         hs=[float(h) for h in hs],
         gaps=list(_fit_gaps(segs)),
-        mean=np.ascontiguousarray(mode.mean, dtype=np.complex128),
-        basis=_cplx(mode.components),
-        prior=np.maximum(mode.variances - mode.residual, 1e-12),
-        residual=float(mode.residual),
-        weight=float(mode.weight),
         n_offsets=n_offsets,
         iters=iters,
         refine=refine,
+        **_mode_arrays(mode),
     )
-    return [
-        (
-            out.contour,
-            out.hidden,
-            _Fit(out.fit.a, out.fit.t, out.fit.c, out.fit.z, out.fit.rms, out.fit.cov),
-            out.inferred_fraction,
-            out.evidence,
-        )
-        for out in outs
-    ]
+    return [_fit_result(out) for out in outs]
+
+
+def _mode_arrays(mode: Mode) -> dict[str, Any]:
+    """A Gaussian mode as the native completion takes it (mean, basis, prior, residual, weight)."""
+    return {
+        "mean": np.ascontiguousarray(mode.mean, dtype=np.complex128),
+        "basis": _cplx(mode.components),
+        "prior": np.maximum(mode.variances - mode.residual, 1e-12),
+        "residual": float(mode.residual),
+        "weight": float(mode.weight),
+    }
+
+
+def _fit_result(out: Any) -> _FitResult:
+    """A native ``LayoutCompletion`` as :func:`_fit_at`'s tuple."""
+    f = out.fit
+    fit = _Fit(f.a, f.t, f.c, f.z, f.rms, f.cov)
+    return (out.contour, out.hidden, fit, out.inferred_fraction, out.evidence)
 
 
 def _complete_mode(
@@ -290,16 +292,14 @@ def _complete_mode(
     iters: int,
     grid: Sequence[float] = _H_GRID,
     refine: int = 4,
-) -> list[tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]]:
-    """Candidate completions of ordered segments with one Gaussian.
+) -> list[_FitResult]:
+    """Candidate completions ``(contour, hidden, fit, h, evidence)`` with one Gaussian.
 
-    With a known hidden fraction, one candidate. Otherwise the self-consistency condition
-    g(h) = h (model points are evenly spaced by arc length, so the fraction of points
-    hidden must equal the inferred fraction of the perimeter) is solved on a grid of h:
-    each sign change of g(h) - h brackets a root, refined by one secant step; the roots are
-    the candidates together with every grid fit within ``_CONSISTENT`` of consistency
-    (the grid point closest to consistency if there is none). Each candidate is
-    ``(contour, hidden, fit, h, evidence)``.
+    With a known hidden fraction, one. Otherwise g(h) = h (model points are evenly spaced
+    by arc length, so the share of points hidden is the inferred share of the perimeter)
+    is solved on a grid of h: each sign change of g(h) - h brackets a root, refined by one
+    secant step; the roots and every grid fit within ``_CONSISTENT`` of consistency (else
+    the grid point closest to it) are the candidates.
     """
     if hidden_fraction is not None:
         c, hd, fit, _, ev = _fit_at(segs, mode, hidden_fraction, n_offsets, iters)

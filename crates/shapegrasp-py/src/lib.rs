@@ -773,6 +773,15 @@ fn complete_at(
             core::complete_at(&views, h, rule, &ov, &model, weight, opts)
         })
         .map_err(to_py)?;
+    layout_completion(py, out, q)
+}
+
+/// A core completion as the Python `LayoutCompletion` (`q` coefficients).
+fn layout_completion(
+    py: Python<'_>,
+    out: core::LayoutCompletion,
+    q: usize,
+) -> PyResult<LayoutCompletion> {
     Ok(LayoutCompletion {
         contour: to_np(&out.contour).into_pyarray(py).unbind(),
         hidden: out.hidden.into_pyarray(py).unbind(),
@@ -826,15 +835,7 @@ fn complete_grid(
         })
         .map_err(to_py)?;
     outs.into_iter()
-        .map(|out| {
-            Ok(LayoutCompletion {
-                contour: to_np(&out.contour).into_pyarray(py).unbind(),
-                hidden: out.hidden.into_pyarray(py).unbind(),
-                fit: Py::new(py, CompletionFit::new(py, out.fit, q)?)?,
-                inferred_fraction: out.inferred_fraction,
-                evidence: out.evidence,
-            })
-        })
+        .map(|out| layout_completion(py, out, q))
         .collect()
 }
 

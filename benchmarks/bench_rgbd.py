@@ -25,7 +25,8 @@ top-down toy silhouettes. Figures, per frame and in total:
 * **class**: top class of found objects against the true class;
 * **contact error**: for every metric grasp contact of a found object, the distance (mm)
   in the table plane to the true footprint's outline (the side the finger should touch);
-* **seconds** per frame (wall, the whole analysis).
+* **seconds** per frame (wall, the whole analysis), and CPU seconds (`time.process_time`,
+  all threads of this process: on a shared machine the figure that does not grow with the load).
 
 Usage::
 
@@ -86,13 +87,15 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
     tot["found_footprint"] = 0
     errors: list[float] = []
     seconds: list[float] = []
+    cpu: list[float] = []
     spurious = 0
     frames = []
     for k in range(scenes):
         sc = make_rgbd_scene(n_objects=int(gen.integers(2, 9)), rng=int(gen.integers(2**31)))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, table_frame=table_frame)
         seconds.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         d = a.to_dict()
         shape = sc.depth.shape
         filled = [polygon_mask(np.asarray(o.completion.contour), shape) for o in a.objects]
@@ -181,6 +184,7 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
                 "found_footprint": fp_found,
                 "isolated": iso,
                 "seconds": seconds[-1],
+                "cpu_seconds": cpu[-1],
             }
         )
         print(
@@ -210,6 +214,7 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
         "contact_error_mm_p90": float(np.quantile(err, 0.9)) if len(err) else None,
         "contacts": int(len(err)),
         "seconds_median": float(np.median(seconds)),
+        "cpu_seconds_median": float(np.median(cpu)),
         "frames": frames,
     }
 

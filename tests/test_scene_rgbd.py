@@ -261,7 +261,7 @@ def test_table_frame_objects_take_the_open_world_verdict_of_their_outline():
     a = analyze_scene(sc.rgb, open_lib, depth=sc.depth, camera=sc.camera)
     (obj,) = a.objects
     info = a.rgbd["objects"][obj.id]
-    assert "label_image" in info  # classified in the table frame
+    assert "contour_table_completed" in info  # classified in the table frame
     mm = np.asarray(info["contour_table"]) * 1000.0
     if not obj.completion.hidden.any():
         want = bool(open_lib.is_known(open_lib.novelty([mm])[0]))
@@ -378,3 +378,69 @@ def test_a_top_face_contour_is_not_the_whole_prism():
     assert _iou(filled, _true_top_face(f, t)) > 0.9
     assert _iou(filled, t.amodal) < 0.6
     assert _iou(_true_top_face(f, t), t.amodal) < 0.6
+
+
+# ------------------------------------------------------------------------------------------
+# grasps planned in the table frame: a top-down gripper on the object's own outline
+# ------------------------------------------------------------------------------------------
+
+
+def _outline_distance(p, poly):
+    """Distance from point p (2,) to the closed polygon's outline (N, 2)."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.sum((p - a) * ab, axis=1) / np.sum(ab * ab, axis=1), 0, 1)
+    return float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
+
+
+def test_grasps_close_on_the_boxs_sides_whatever_the_tilt(lib):
+    # a 10 x 6 cm box: seen at 40°, its image outline is top face and side wall together,
+    # but the grasps are planned on its top-down outline, so they are the same antipodal
+    # grasps across it at any tilt, their contacts on its sides
+    best, errors = [], []
+    for tilt in (0.0, 40.0):
+        f = render_rgbd_scene([Prism(_rect(0, 0, 0.10, 0.06), 0.06)], tilt_degrees=tilt, rng=4)
+        a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
+        (od,) = a.to_dict()["objects"]
+        (t,) = f.objects
+        footprint = np.asarray(t.footprint)
+        assert od["grasps"]
+        for g in od["grasps"]:
+            # across the width or across the length, to within the outline's cell
+            assert min(abs(g["opening"] - 0.06), abs(g["opening"] - 0.10)) < 0.004
+            # contacts_3d in the truth's table frame: on the footprint's outline, half height
+            xyz = f.table.to_table(np.asarray(g["contacts_3d"]))
+            np.testing.assert_allclose(xyz[:, 2], 0.03, atol=0.004)
+            errors += [_outline_distance(p, footprint) for p in xyz[:, :2]]
+        best.append(od["grasps"][0])
+    # the outline is traced on a 2 mm grid from noisy points: a cell and the noise (the
+    # issue's bound on the median contact error is 5 mm)
+    assert max(errors) < 0.005 and np.median(errors) < 0.0025
+    # Nguyen's quality (shorter region over the perimeter, scale-free): with friction 0.5
+    # the largest regions are 3 cm on the long sides (0.094) and 5 cm on the short ones
+    # (0.156), shrunk by the normals' uncertainty on a noisy outline; planned on the
+    # oblique image outline instead, the best grasp at 40° had 0.018
+    for g in best:
+        assert g["quality"] > 0.04
+
+
+def test_a_gripper_keeps_out_of_a_narrow_gap_between_two_boxes(lib):
+    from shapegrasp.grasp import ParallelGripper
+
+    # two boxes end to end with 1 cm between them: a 1.5 cm jaw cannot enter the gap, so
+    # the grasps across the length (opening 10 cm) are gone; across the width they stay
+    prisms = [
+        Prism(_rect(-0.055, 0.0, 0.10, 0.06), 0.05, name="box"),
+        Prism(_rect(0.055, 0.0, 0.10, 0.06), 0.05, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=20.0, rng=5, depth_noise=0.0)
+    free = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera).to_dict()
+    jaws = ParallelGripper(finger_width=0.01, finger_depth=0.015, max_opening=0.2, clearance=0.005)
+    held = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera, gripper=jaws).to_dict()
+    assert len(free["objects"]) == len(held["objects"]) == 2
+
+    def openings(d):
+        return [g["opening"] for o in d["objects"] for g in o["grasps"]]
+
+    assert max(openings(free)) > 0.09  # without the jaws, across the length too
+    assert openings(held) and max(openings(held)) < 0.07

@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -25,6 +24,7 @@ from .decide import _plan
 from .group import _absorb_fragments, _group_objects
 from .order import _DepthOrder, _object_occluders, _occlusion_order, _segments
 from .probability import SAMPLES, choose_grasp, sample_boundaries
+from .rgbd import _gripper_for, _measured_order, _plane_dict, _rgbd_inputs
 from .segment import _as_labels, segment_image
 
 __all__ = ["analyze_scene", "SceneAnalysis", "SceneObject"]
@@ -168,7 +168,9 @@ def analyze_scene(
     friction : float
         Coulomb friction coefficient of the fingers.
     max_width : float, optional
-        Largest gripper opening in pixels.
+        Largest gripper opening in pixels (for an object planned in the table frame,
+        the metres it spans at the object's median depth; a `gripper` in metres is the
+        metric way to say it).
     segment_options : dict, optional
         Keyword arguments of :func:`segment_image`.
     top_classes : int
@@ -228,9 +230,14 @@ def analyze_scene(
         completed there (:mod:`~shapegrasp.scene.table`). The object's ``completion`` (and
         its ``contour``) is then that completed outline mapped back into the image on the
         plane of its top surface: the top face as the camera sees it, not the silhouette
-        with the side walls; ``contour_table_completed`` gives it in metres. The grasps are
-        still planned on the image-frame completion of the visible region (their metric
-        contacts lifted onto the object's side). False: everything in the image frame.
+        with the side walls; ``contour_table_completed`` gives it in metres. Its grasps are
+        planned there too, for a top-down gripper closing on the object's sides
+        (:mod:`~shapegrasp.scene.topdown`: the friction cones and regions of the object
+        itself, whatever the tilt; `max_width` converted at the object's median depth,
+        the `gripper` in metres, the other objects' measured points its obstacles), and
+        drawn in the image on the plane of the top face. An object without a usable
+        outline is analysed in the image frame. False: everything in the image frame
+        (the grasps' metric contacts lifted from the image onto the object's side).
 
     Returns
     -------
@@ -403,23 +410,73 @@ def analyze_scene(
     groups, fragments = _group_objects(segments, occlusions, explainer, visibility, merge=group)
     timings["grouping"] = time.perf_counter() - t0
 
-    # 5. completion, classification and grasps per object
+    # 5. completion, classification and grasps per object (with depth, in the table frame)
     t0 = time.perf_counter()
-    explained: list[tuple[tuple[int, ...], list[Completion]]] = []
-    for g in groups:
-        e = explainer.explain({p: f for u in g for p, f in observed[u].items()})
-        if e is None or e.visible_length < _MIN_OBJECT_LENGTH:
-            continue
+    tabler = None
+    if table_frame and depth_m is not None and seg is not None and seg.plane is not None:
+        from .table import TableFitter
+        from .topdown import table_grasps
+
+        behind = {(f, b) for f, b, cue in occlusions.pairs if cue == "depth"}
+        tabler = TableFitter(
+            library,
+            labels,
+            depth_m,
+            cam,
+            seg.plane.frame,
+            segments.neighbours,
+            behind,
+            top=top_classes,
+            prefilter=prefilter,
+        )
+
+    def completions(g: tuple[int, ...]) -> list[Completion] | None:
+        obs = {p: f for u in g for p, f in observed[u].items()}
+        if explainer.visible_length(obs) < _MIN_OBJECT_LENGTH:
+            return None
+        fit = tabler.fit(g) if tabler is not None else None
+        if fit is not None:
+            return fit.ranked
+        e = explainer.explain(obs)
+        if e is None:
+            return None
         fronts = frozenset(set().union(*(front_of[u] for u in g)) - set(g))
-        explained.append((g, e.ranked(visibility.mask(fronts))[:top_classes]))
+        return e.ranked(visibility.mask(fronts))[:top_classes]
+
+    explained = [(g, c) for g in groups if (c := completions(g)) is not None]
     if fragments and explained:
-        explained = _absorb_fragments(explained, fragments, labels)
+        absorbed = _absorb_fragments(explained, fragments, labels)
+        explained = [
+            (g, c if g == g0 else (completions(g) or c))
+            for (g, _), (g0, c) in zip(absorbed, explained, strict=True)
+        ]
     timings["completion"] = time.perf_counter() - t0 + timings["depth"] + timings["grouping"]
     t0 = time.perf_counter()
     occluders, depth = _object_occluders([g for g, _ in explained], front_of)
     objects: list[SceneObject] = []
-    planned: dict[int, tuple[NDArray[np.float64], NDArray[np.bool_], Any, Completion]] = {}
+    planned: dict[int, tuple[Any, ...]] = {}
+    metric: dict[int, dict[str, Any]] = {}
     for k, (g, comps) in enumerate(explained):
+        fit = tabler.fit(g) if tabler is not None else None
+        if fit is not None and tabler is not None:
+            grasps, metric[k], planned[k] = table_grasps(
+                fit, g, tabler, gripper, friction, max_width, robust_grasps
+            )
+            obj = SceneObject(
+                id=k,
+                segments=tuple(int(u) for u in g),
+                label=comps[0].label if fit.known else library.unknown,
+                posterior=float(comps[0].posterior),
+                completion=comps[0],
+                alternatives=list(comps[1:]),
+                grasps=grasps,
+                occluded_by=occluders[k],
+                visible_fraction=float(1.0 - comps[0].hidden_fraction),
+                depth=depth[k],
+                known=fit.known,
+            )
+            objects.append(obj)
+            continue
         best = comps[0]
         boundary, seen = best.contour, ~best.hidden
         if best.hidden.any():
@@ -442,70 +499,41 @@ def analyze_scene(
             obstacles=labels if gripper is not None else None,
             exclude=list(g) if gripper is not None else None,
         )
-        planned[k] = (boundary, seen, obj_gripper, best)
-        objects.append(
-            SceneObject(
-                id=k,
-                segments=tuple(int(u) for u in g),
-                label=best.label,
-                posterior=float(best.posterior),
-                completion=best,
-                alternatives=list(comps[1:]),
-                grasps=grasps,
-                occluded_by=occluders[k],
-                visible_fraction=float(1.0 - best.hidden_fraction),
-                depth=depth[k],
-            )
+        planned[k] = (boundary, seen, obj_gripper, best, grasps)
+        obj = SceneObject(
+            id=k,
+            segments=tuple(int(u) for u in g),
+            label=best.label,
+            posterior=float(best.posterior),
+            completion=best,
+            alternatives=list(comps[1:]),
+            grasps=grasps,
+            occluded_by=occluders[k],
+            visible_fraction=float(1.0 - best.hidden_fraction),
+            depth=depth[k],
         )
+        objects.append(_open_world(obj, library))
     timings["grasps"] = time.perf_counter() - t0
     if rgbd is not None and seg is not None and seg.plane is not None and depth_m is not None:
-        from .table import complete_on_table, hiding_region, metric_objects
+        from .table import metric_objects
 
-        frame = seg.plane.frame
-        rgbd["objects"] = metric_objects(objects, labels, depth_m, cam, frame)
-        if table_frame:
-            by_id = {k: g for k, (g, _) in enumerate(explained)}
-            behind_by_depth = {(f, b) for f, b, cue in occlusions.pairs if cue == "depth"}
-
-            def hiding(obj: SceneObject) -> NDArray[np.bool_]:
-                g = set(by_id[obj.id])
-                # every neighbour but those the object is measured in front of (or rests
-                # on): a touching one may be another piece of it, cut at a crease
-                near = {v for u in g for v in segments.neighbours.get(u, ()) if v not in g}
-                near -= {v for v in near if any((u, v) in behind_by_depth for u in g)}
-                return hiding_region(labels, near, depth_m, cam, frame)
-
-            objects = complete_on_table(
-                objects,
-                rgbd["objects"],
-                library,
-                cam,
-                frame,
-                top=top_classes,
-                prefilter=prefilter,
-                hiding=hiding,
-            )
-
-    # an object classified by its table-frame outline was tested there (the image-frame
-    # completion is an oblique view of it, unlike the top-down shapes the library knows)
-    on_table = (rgbd or {}).get("objects", {})
-    objects = [
-        o if "label_image" in on_table.get(o.id, {}) else _open_world(o, library) for o in objects
-    ]
+        image_frame = [o for o in objects if o.id not in metric]
+        metric.update(metric_objects(image_frame, labels, depth_m, cam, seg.plane.frame))
+        rgbd["objects"] = metric
 
     # 6. the decision
     t0 = time.perf_counter()
 
     def probability(obj: SceneObject) -> tuple[int, float]:
         """The target's grasp to take and its force-closure probability (.probability)."""
-        # the grasps were planned on the image-frame completion: sample that one
-        boundary, seen, grip, planned_on = planned[obj.id]
+        # the completion the grasps were planned on (table frame: in millimetres), sampled
+        boundary, seen, grip, planned_on, grasps = planned[obj.id]
         model = library.models_[planned_on.label]
         samples = sample_boundaries(planned_on, model, boundary, seen, SAMPLES, rng=obj.id)
         clearance = None if grip is None or grip.clearance <= 0 else grip.clearance
         assert min_grasp_probability is not None
         return choose_grasp(
-            obj.grasps,
+            grasps,
             samples,
             min_grasp_probability,
             min_quality=min_quality,
@@ -542,110 +570,3 @@ def _open_world(obj: SceneObject, library: Any) -> SceneObject:
     if bool(library.is_known(p, partial)):
         return obj
     return replace(obj, label=unknown, known=False)
-
-
-def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> Any:
-    """The gripper in pixels for an object: as given, or scaled from metres at its depth."""
-    if gripper is None or depth is None or cam is None:
-        return gripper
-    z = depth[np.isin(labels, list(segs)) & np.isfinite(depth)]
-    if len(z) == 0:
-        return gripper
-    return gripper.scaled(float(np.sqrt(cam.fx * cam.fy)) / float(np.median(z)))
-
-
-def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
-    """Depth (metres, NaN = none) and camera, checked against the image and each other."""
-    if depth is None and camera is None:
-        return None, None
-    from ..camera import as_camera
-
-    if depth is None:
-        raise InvalidInputError("camera was given without depth; pass depth= as well")
-    if camera is None:
-        raise InvalidInputError(
-            "depth needs the camera's intrinsics: camera={'fx', 'fy', 'cx', 'cy'} (or 'K')"
-        )
-    cam = as_camera(camera)
-    d = np.asarray(depth, dtype=np.float64)
-    shape = np.shape(image)
-    if d.ndim != 2 or d.shape != tuple(shape[:2]):
-        raise InvalidInputError(
-            f"depth is {d.shape[1::-1] if d.ndim == 2 else d.shape} but the image is "
-            f"{tuple(shape[1::-1][-2:]) if len(shape) >= 2 else shape} (width, height)"
-        )
-    cam.check_image(d.shape, "depth")
-    return d, cam
-
-
-def _resting(
-    labels: Any, depth: Any, cam: Any, plane: Any, touching: list[dict[str, Any]]
-) -> set[tuple[int, int]]:
-    """``(upper, lower)`` for the touching pairs where one segment rests on the other.
-
-    A segment's base is the 5th percentile of its points' heights above the plane, its top
-    the 95th (robust to a few stray pixels at its edges). `upper` rests on `lower` when its
-    base is at least `lower`'s top less 3 σ of a difference of two readings at that depth
-    (:class:`~shapegrasp.scene.plane.DepthNoise`), and above the table by as much.
-    """
-    from .metric import object_points
-    from .plane import _K_INLIER, KINECT_V1
-
-    # the noise model segment_depth and depth_occlusion are run with
-    noise = KINECT_V1
-    ends: dict[int, tuple[float, float, float]] = {}
-    for u in {int(t["a"]) for t in touching} | {int(t["b"]) for t in touching}:
-        pts, _, idx = object_points(labels == u, depth, cam, plane.frame)
-        if len(pts) >= 3:
-            z = float(np.median(depth.reshape(-1)[idx]))
-            lo, hi = np.quantile(pts[:, 2], [0.05, 0.95])
-            ends[u] = (float(lo), float(hi), _K_INLIER * math.sqrt(2.0) * float(noise.sigma(z)))
-    out = set()
-    for t in touching:
-        a, b = int(t["a"]), int(t["b"])
-        if a not in ends or b not in ends:
-            continue
-        for up, low in ((a, b), (b, a)):
-            base, _, tol = ends[up]
-            if base > tol and base >= ends[low][1] - tol:
-                out.add((up, low))
-    return out
-
-
-def _plane_dict(plane: Any) -> dict[str, Any] | None:
-    if plane is None:
-        return None
-    f = plane.frame
-    return {
-        "normal": f.normal.tolist(),
-        "origin": f.origin.tolist(),
-        "tilt_degrees": f.tilt_degrees,
-        "residual": float(plane.residual),
-    }
-
-
-def _measured_order(
-    labels: Any, depth: Any, fallback: Any, cam: Any = None, plane: Any = None
-) -> Any:
-    """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`.
-
-    Where two segments only touch (no depth step at their boundary) and one rests on the
-    other -- its lowest points at the other's top height, within the sensor's noise -- the
-    upper one is in front: it covers the lower one's top face, while the lower one hides
-    nothing of it. Other touching pairs (side by side) go to `fallback`.
-    """
-    from .occlusion import depth_occlusion
-
-    occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth)
-    front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
-    if cam is not None and plane is not None:
-        front |= _resting(labels, depth, cam, plane, occl["touching"])
-
-    def in_front(u: int, v: int) -> tuple[bool, str]:
-        if (u, v) in front:
-            return True, "depth"
-        if (v, u) in front:
-            return False, "depth"
-        return fallback(u, v)
-
-    return in_front

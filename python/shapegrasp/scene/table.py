@@ -15,7 +15,7 @@ outline.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -45,14 +45,18 @@ _OUTLINE_REACH = 0.003
 def metric_objects(
     objects: list[SceneObject], labels: Any, depth: Any, cam: Any, frame: Any
 ) -> dict[int, dict[str, Any]]:
-    """Per object: its table-frame outline, height and every grasp in metres."""
+    """Per object planned in the image: its table-frame outline, height and grasps in metres.
+
+    The grasps' image contacts are lifted onto the object's side
+    (:func:`~shapegrasp.scene.metric.metric_grasp`).
+    """
     from .metric import metric_grasp, object_mask, object_points, table_outline
 
     out: dict[int, dict[str, Any]] = {}
     for o in objects:
         mask = object_mask(labels, o.segments)
         outline = table_outline(mask, depth, cam, frame)
-        pts, pix, _ = object_points(mask, depth, cam, frame)
+        pts, _, _ = object_points(mask, depth, cam, frame)
         grasps = []
         for g in o.grasps:
             m = metric_grasp(np.asarray(g.contacts), mask, depth, cam, frame)
@@ -61,8 +65,6 @@ def metric_objects(
             "contour_table": None if outline is None else outline.tolist(),
             "height": float(np.quantile(pts[:, 2], 0.95)) if len(pts) else None,
             "grasps": grasps,
-            # not output: what the outline was traced from (for its observed flags)
-            "_points": (pts[:, :2], pix),
         }
     return out
 
@@ -163,103 +165,175 @@ def _to_image(
     return img, xy
 
 
-def complete_on_table(
-    objects: list[SceneObject],
-    metric: dict[int, dict[str, Any]],
-    library: Any,
+@dataclass(frozen=True, eq=False)
+class TableFit:
+    """An object classified and completed by its top-down outline (:func:`fit_on_table`).
+
+    Attributes
+    ----------
+    ranked : list of Completion
+        Its completions as each class, best first, mapped into the image on the plane of
+        its top surface (pixels; the same hidden flags; ``angle``, ``fit_rms`` and the
+        likelihoods those of the fit in millimetres).
+    best : Completion
+        The first of them in the table frame, millimetres.
+    runs : list of (k, 2) ndarray of float64
+        The observed runs of the outline (mm) it was completed from, at full resolution;
+        empty when the whole outline was observed.
+    outline : (N, 2) ndarray of float64
+        The measured top-down outline, metres (``contour_table``).
+    observed : (N,) ndarray of bool
+        Which of its points the camera saw (:func:`outline_observed`).
+    height : float
+        The object's top above the table, metres (95th percentile of its points).
+    known : bool
+        The library's open-world verdict on this outline (#21).
+    """
+
+    ranked: list[Completion]
+    best: Completion
+    runs: list[NDArray[np.float64]]
+    outline: NDArray[np.float64]
+    observed: NDArray[np.bool_]
+    height: float
+    known: bool
+
+
+def fit_on_table(
+    mask: NDArray[np.bool_],
+    depth: NDArray[np.float64],
     cam: Any,
     frame: Any,
+    explainer: _Explainer,
+    hide: NDArray[np.bool_],
     *,
     top: int,
-    prefilter: int | None,
-    hiding: Any = None,
-) -> list[SceneObject]:
-    """Objects classified and completed by their top-down outline (``table_frame``).
+) -> TableFit | None:
+    """An object classified and completed by its top-down outline (``table_frame``).
 
     Each outline point is observed or hidden as :func:`outline_observed` says. A wholly
     observed outline is classified as it is; otherwise its observed runs are completed as
-    each class (the library's ``complete``). The completions, best first, replace the
-    object's: their contours are mapped into the image on the plane of its top surface,
-    with the same hidden flags (and their centroid and centroid size in pixels; ``angle``,
-    ``fit_rms`` and the likelihoods stay those of the fit in millimetres); ``metric[id]``
-    gains ``contour_table_completed`` (metres, the same points) and the image frame's
-    ``label_image``/``posterior_image``. The library's open-world test (#21) is made on the
-    same outline: an object it refuses is labelled ``library.unknown`` with ``known``
-    False.
+    each class (the library's ``complete``, in millimetres). Completions whose inferred
+    points, mapped into the image on the plane of the top face, lie where `hide` says
+    nothing could hide them are ranked last, as in the image. The library's open-world
+    test (#21) is made on the same outline.
 
     Parameters
     ----------
-    objects : list of SceneObject
-        The image-frame objects.
-    metric : dict of int to dict
-        :func:`metric_objects` of them (updated in place).
-    library : ShapeLibrary
+    mask : (H, W) ndarray of bool
+        The object's pixels.
+    depth : (H, W) ndarray of float64
+        Metres, NaN where nothing was measured.
     cam : Camera
     frame : TableFrame
+    explainer : _Explainer
+        Of the library, with no image pieces (its cache is not shared with the image's).
+    hide : (H, W) ndarray of bool
+        :func:`hiding_region` of the object: where its boundary can be hidden.
     top : int
-        Completions kept per object.
-    prefilter : int or None
-        As for :func:`~shapegrasp.scene.analyze_scene`.
-    hiding : callable
-        ``hiding(obj)`` -> (H, W) bool, :func:`hiding_region` of the object: where its
-        boundary can be hidden in the image. Completions whose inferred points, on the
-        plane of the top face, lie elsewhere more than the image frame allows are ranked
-        last.
+        Completions kept.
 
     Returns
     -------
-    list of SceneObject
-        The same objects; those without a usable outline unchanged.
+    TableFit or None
+        None without a usable outline (too few measured points, no height above the
+        table, or no run long enough to complete).
     """
-    explainer = _Explainer(library, [], top=top, prefilter=prefilter)
-    out = []
-    for o in objects:
-        info = metric.get(o.id) or {}
-        outline = info.get("contour_table")
-        height = info.get("height")
-        if outline is None or height is None or len(outline) < _MIN_OUTLINE_POINTS:
-            out.append(o)
-            continue
-        xy = np.asarray(outline, dtype=np.float64)
-        hide = hiding(o)
-        points, pixels = info["_points"]
-        observed = outline_observed(xy, points, pixels, hide)
-        mm = xy * _TABLE_UNIT
-        partial = not observed.all()
-        try:
-            e = _explain(explainer, mm, observed)
-            if e is None:
-                out.append(o)
-                continue
-            mapped = [_to_image(c, height, cam, frame)[0] for c in e.completions]
-            ranked = _Explanation(mapped, e.visible_length, e.temperature).ranked(
-                hide if partial else None
-            )[:top]
-            best_mm = _back_to_table(ranked[0], e.completions, mapped)
-            known = True
-            if getattr(library, "unknown", None) is not None:
-                p = library.partial_novelty(best_mm) if partial else library.novelty([mm])[0]
-                known = bool(library.is_known(p, partial))
-        except ShapeGraspError:
-            out.append(o)
-            continue
-        best = ranked[0]
-        info["label_image"], info["posterior_image"] = o.label, o.posterior
-        info["closest_class_table"] = best.label
-        info["contour_table_completed"] = (np.asarray(best_mm.contour) / _TABLE_UNIT).tolist()
-        label = best.label if known else library.unknown
-        out.append(
-            replace(
-                o,
-                label=label,
-                posterior=float(best.posterior),
-                completion=best,
-                alternatives=list(ranked[1:]),
-                visible_fraction=float(1.0 - best.hidden_fraction),
-                known=known,
+    from .metric import object_points, table_outline
+
+    outline = table_outline(mask, depth, cam, frame)
+    if outline is None or len(outline) < _MIN_OUTLINE_POINTS:
+        return None
+    pts, pixels, _ = object_points(mask, depth, cam, frame)
+    height = float(np.quantile(pts[:, 2], 0.95)) if len(pts) else 0.0
+    if not height > 0:
+        return None
+    library = explainer.library
+    observed = outline_observed(outline, pts[:, :2], pixels, hide)
+    mm = outline * _TABLE_UNIT
+    partial = not observed.all()
+    try:
+        e, runs = _explain(explainer, mm, observed)
+        if e is None:
+            return None
+        mapped = [_to_image(c, height, cam, frame)[0] for c in e.completions]
+        ranked = _Explanation(mapped, e.visible_length, e.temperature).ranked(
+            hide if partial else None
+        )[:top]
+        best_mm = _back_to_table(ranked[0], e.completions, mapped)
+        known = True
+        if getattr(library, "unknown", None) is not None:
+            p = library.partial_novelty(best_mm) if partial else library.novelty([mm])[0]
+            known = bool(library.is_known(p, partial))
+    except ShapeGraspError:
+        return None
+    return TableFit(ranked, best_mm, runs, outline, observed, height, known)
+
+
+class TableFitter:
+    """:func:`fit_on_table` of the objects of one frame, by their segment labels (cached).
+
+    Parameters
+    ----------
+    library : ShapeLibrary
+    labels : (H, W) ndarray of int32
+        The frame's segments.
+    depth : (H, W) ndarray of float64
+        Metres, NaN where nothing was measured.
+    cam : Camera
+    frame : TableFrame
+    neighbours : dict of int to set of int
+        Adjacent segments of each segment.
+    behind : set of (int, int)
+        ``(front, back)`` pairs of segments ordered by measured depth: an object's
+        boundary is not hidden by a segment it is measured in front of.
+    top, prefilter
+        As for :func:`~shapegrasp.scene.analyze_scene`.
+    """
+
+    def __init__(
+        self,
+        library: Any,
+        labels: NDArray[np.int32],
+        depth: NDArray[np.float64],
+        cam: Any,
+        frame: Any,
+        neighbours: dict[int, set[int]],
+        behind: set[tuple[int, int]],
+        *,
+        top: int,
+        prefilter: int | None,
+    ):
+        self.labels, self.depth, self.cam, self.frame = labels, depth, cam, frame
+        self.neighbours, self.behind, self.top = neighbours, behind, top
+        self.explainer = _Explainer(library, [], top=top, prefilter=prefilter)
+        self._fits: dict[tuple[int, ...], TableFit | None] = {}
+
+    def hiding(self, group: tuple[int, ...]) -> NDArray[np.bool_]:
+        """:func:`hiding_region` of the object made of segments `group`."""
+        g = set(group)
+        # every neighbour but those the object is measured in front of (or rests on): a
+        # touching one may be another piece of it, cut at a crease
+        near = {v for u in g for v in self.neighbours.get(u, ()) if v not in g}
+        near -= {v for v in near if any((u, v) in self.behind for u in g)}
+        return hiding_region(self.labels, near, self.depth, self.cam, self.frame)
+
+    def fit(self, group: tuple[int, ...]) -> TableFit | None:
+        """The table-frame fit of the object made of segments `group`, or None."""
+        if group not in self._fits:
+            from .metric import object_mask
+
+            mask = object_mask(self.labels, group)
+            self._fits[group] = fit_on_table(
+                mask,
+                self.depth,
+                self.cam,
+                self.frame,
+                self.explainer,
+                self.hiding(group),
+                top=self.top,
             )
-        )
-    return out
+        return self._fits[group]
 
 
 def _back_to_table(
@@ -274,10 +348,13 @@ def _back_to_table(
 
 def _explain(
     explainer: _Explainer, mm: NDArray[np.float64], observed: NDArray[np.bool_]
-) -> _Explanation | None:
-    """Completions of a table outline (mm) with `observed` flags, as each class."""
+) -> tuple[_Explanation | None, list[NDArray[np.float64]]]:
+    """Completions of a table outline (mm) with `observed` flags, as each class.
+
+    With the observed runs they were made from (full resolution; none for a closed outline).
+    """
     if observed.all():
-        return explainer._explain_closed(mm)
+        return explainer._explain_closed(mm), []
     perimeter = float(cumulative_arc_length(mm)[-1])
     min_len = max(4.0, 0.02 * perimeter)
     runs = [
@@ -286,5 +363,5 @@ def _explain(
         if len(r) >= 3 and cumulative_arc_length(mm[r], closed=False)[-1] >= min_len
     ]
     if not runs:
-        return None
-    return explainer._explain_runs(runs)
+        return None, []
+    return explainer._explain_runs(runs), runs

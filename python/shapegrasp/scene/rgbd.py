@@ -1,0 +1,124 @@
+"""RGB-D helpers of :func:`~shapegrasp.scene.analyze_scene`: inputs, gripper scale, depth order.
+
+Scene stage (issue 20): the depth image and the camera checked against the image and each
+other, a gripper in metres scaled to an object's pixels, and the pairwise occlusion order
+read from measured depth (a nearer object at a shared boundary, or one resting on another).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidInputError
+
+__all__: list[str] = []
+
+
+def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> Any:
+    """The gripper in pixels for an object: as given, or scaled from metres at its depth."""
+    if gripper is None or depth is None or cam is None:
+        return gripper
+    z = depth[np.isin(labels, list(segs)) & np.isfinite(depth)]
+    if len(z) == 0:
+        return gripper
+    return gripper.scaled(float(np.sqrt(cam.fx * cam.fy)) / float(np.median(z)))
+
+
+def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
+    """Depth (metres, NaN = none) and camera, checked against the image and each other."""
+    if depth is None and camera is None:
+        return None, None
+    from ..camera import as_camera
+
+    if depth is None:
+        raise InvalidInputError("camera was given without depth; pass depth= as well")
+    if camera is None:
+        raise InvalidInputError(
+            "depth needs the camera's intrinsics: camera={'fx', 'fy', 'cx', 'cy'} (or 'K')"
+        )
+    cam = as_camera(camera)
+    d = np.asarray(depth, dtype=np.float64)
+    shape = np.shape(image)
+    if d.ndim != 2 or d.shape != tuple(shape[:2]):
+        raise InvalidInputError(
+            f"depth is {d.shape[1::-1] if d.ndim == 2 else d.shape} but the image is "
+            f"{tuple(shape[1::-1][-2:]) if len(shape) >= 2 else shape} (width, height)"
+        )
+    cam.check_image(d.shape, "depth")
+    return d, cam
+
+
+def _resting(
+    labels: Any, depth: Any, cam: Any, plane: Any, touching: list[dict[str, Any]]
+) -> set[tuple[int, int]]:
+    """``(upper, lower)`` for the touching pairs where one segment rests on the other.
+
+    A segment's base is the 5th percentile of its points' heights above the plane, its top
+    the 95th (robust to a few stray pixels at its edges). `upper` rests on `lower` when its
+    base is at least `lower`'s top less 3 σ of a difference of two readings at that depth
+    (:class:`~shapegrasp.scene.plane.DepthNoise`), and above the table by as much.
+    """
+    from .metric import object_points
+    from .plane import _K_INLIER, KINECT_V1
+
+    # the noise model segment_depth and depth_occlusion are run with
+    noise = KINECT_V1
+    ends: dict[int, tuple[float, float, float]] = {}
+    for u in {int(t["a"]) for t in touching} | {int(t["b"]) for t in touching}:
+        pts, _, idx = object_points(labels == u, depth, cam, plane.frame)
+        if len(pts) >= 3:
+            z = float(np.median(depth.reshape(-1)[idx]))
+            lo, hi = np.quantile(pts[:, 2], [0.05, 0.95])
+            ends[u] = (float(lo), float(hi), _K_INLIER * math.sqrt(2.0) * float(noise.sigma(z)))
+    out = set()
+    for t in touching:
+        a, b = int(t["a"]), int(t["b"])
+        if a not in ends or b not in ends:
+            continue
+        for up, low in ((a, b), (b, a)):
+            base, _, tol = ends[up]
+            if base > tol and base >= ends[low][1] - tol:
+                out.add((up, low))
+    return out
+
+
+def _plane_dict(plane: Any) -> dict[str, Any] | None:
+    if plane is None:
+        return None
+    f = plane.frame
+    return {
+        "normal": f.normal.tolist(),
+        "origin": f.origin.tolist(),
+        "tilt_degrees": f.tilt_degrees,
+        "residual": float(plane.residual),
+    }
+
+
+def _measured_order(
+    labels: Any, depth: Any, fallback: Any, cam: Any = None, plane: Any = None
+) -> Any:
+    """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`.
+
+    Where two segments only touch (no depth step at their boundary) and one rests on the
+    other -- its lowest points at the other's top height, within the sensor's noise -- the
+    upper one is in front: it covers the lower one's top face, while the lower one hides
+    nothing of it. Other touching pairs (side by side) go to `fallback`.
+    """
+    from .occlusion import depth_occlusion
+
+    occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth)
+    front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
+    if cam is not None and plane is not None:
+        front |= _resting(labels, depth, cam, plane, occl["touching"])
+
+    def in_front(u: int, v: int) -> tuple[bool, str]:
+        if (u, v) in front:
+            return True, "depth"
+        if (v, u) in front:
+            return False, "depth"
+        return fallback(u, v)
+
+    return in_front

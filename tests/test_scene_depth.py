@@ -206,9 +206,11 @@ def test_touching_boxes_of_different_heights_split(rng):
     (a, iou_a), (b, iou_b) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
     assert a != b and min(iou_a, iou_b) > 0.8
     assert seg.n_objects == 2
-    # without the crease cue they merge: the crease is what splits them
-    merged = segment_depth(depth, CAM, creases=False)
+    # without the crease cue and the level split they merge: either one splits them (the
+    # low box's top is a level surface 8 cm below the tall one's, beside it)
+    merged = segment_depth(depth, CAM, creases=False, stacks=False)
     assert merged.n_objects == 1
+    assert segment_depth(depth, CAM, creases=False).n_objects == 2
 
 
 def test_box_on_a_box_ordered(rng):
@@ -378,3 +380,33 @@ def test_contact_is_touching_not_occlusion(rng):
     occ = depth_occlusion(np.maximum(truth, 0), depth)
     assert [(p["occluder"], p["occluded"]) for p in occ["pairs"]] == [(2, 1)]
     assert occ["objects"][1]["occluded_by"] == [2]
+
+
+@pytest.mark.parametrize("tilt", [20.0, 40.0])
+def test_box_on_a_box_with_flush_walls_two_objects(rng, tilt):
+    # the upper box's front and left walls run flush with the lower one's: no depth jump and
+    # no crease between them there; the lower top seen beside and behind the upper box is a
+    # level surface 6 cm below the upper top, so the two are split at its level
+    objs = [
+        ("box", -0.10, 0.06, -0.08, 0.08, 0.0, 0.06),
+        ("box", -0.10, -0.02, -0.08, 0.0, 0.06, 0.12),
+    ]
+    depth, truth = render(objs, tilt=tilt, rng=rng)
+    seg = segment_depth(depth, CAM)
+    (low, iou_l), (top, iou_t) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
+    assert low != top and min(iou_l, iou_t) > 0.8
+    assert seg.steps["stacked"] == 1
+    assert seg.heights[top] == pytest.approx(0.12, abs=0.006)
+    assert seg.heights[low] == pytest.approx(0.06, abs=0.006)
+    # (at 40° the creases also cut a ~200 px sliver off the lower box; not counted here)
+    # without the level split they are one region: it is what separates them
+    merged = segment_depth(depth, CAM, stacks=False)
+    assert match(merged.labels, truth, 1)[0] == match(merged.labels, truth, 2)[0]
+
+
+def test_one_box_is_not_split_by_levels(rng):
+    # a single tall box shows a top and walls but one level surface: nothing to split
+    depth, truth = render([("box", -0.06, 0.06, -0.05, 0.05, 0.0, 0.12)], tilt=45.0, rng=rng)
+    seg = segment_depth(depth, CAM)
+    assert seg.n_objects == 1 and seg.steps["stacked"] == 0
+    assert match(seg.labels, truth, 1)[1] > 0.85

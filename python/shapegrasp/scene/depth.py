@@ -3,8 +3,9 @@
 Scene layer (the integrator files this as ``scene/depth.py``). :func:`segment_depth` keeps
 the measured points standing on the support plane (:mod:`shapegrasp.scene.plane`) inside
 the table's image region, cuts them at depth discontinuities and concave surface creases
-(LCCP's convexity criterion), regrows, cleans with a minimum size taken from the geometry
-and, optionally, splits along strong colour edges. The occlusion order from depth is
+(LCCP's convexity criterion), regrows, cleans with a minimum size taken from the geometry,
+splits regions holding level tops at two heights (objects resting on others,
+:mod:`shapegrasp.scene.stacks`) and, optionally, splits along strong colour edges. The occlusion order from depth is
 :func:`shapegrasp.scene.occlusion.depth_occlusion`.
 
 Every constant comes from the sensor (:class:`shapegrasp.scene.plane.DepthNoise`) or the
@@ -34,6 +35,7 @@ from .plane import (
     _check_noise,
     _fit_plane,
 )
+from .stacks import split_stacks
 
 __all__ = ["DepthSegmentation", "segment_depth"]
 
@@ -68,7 +70,8 @@ class DepthSegmentation:
     message : str
         Empty on success; otherwise why nothing was segmented.
     steps : dict
-        Diagnostics: pixel counts of the foreground, the jump and crease cuts, regions kept.
+        Diagnostics: pixel counts of the foreground, the jump and crease cuts, regions kept,
+        objects split off by the level split (``stacked``).
     """
 
     labels: NDArray[np.int32]
@@ -201,6 +204,7 @@ def _creases(
     r: int,
     surface: NDArray[np.bool_] | None = None,
     angle: float = _CREASE_ANGLE,
+    depth: NDArray[np.float64] | None = None,
 ) -> NDArray[np.bool_]:
     """Concave creases: pixels midway between points 2r apart whose normals converge.
 
@@ -218,6 +222,13 @@ def _creases(
     fine scale; at the coarse one it also spares the V's notch but leaves slivers beside
     a crease that the wider band swallowed, spurious objects in
     ``tests/test_scene_depth.py``.)
+
+    With `depth` (the measured depth, metres), a concave pair marks not its midpoint but
+    the crease itself: the pixel on the line between its two points whose measured point
+    lies farthest behind the chord joining them (a concave surface dips behind the chord,
+    deepest at the crease; 1/z is linear along a 3-D line's image). Midpoints smear a
+    coarse crease into a band 2r wide, which swallows small objects and walls and cuts
+    flat tops beside a crease; the deepest points draw it one pixel thin where it is.
     """
     h, w = n.shape[:2]
     out = np.zeros((h, w), bool)
@@ -243,7 +254,26 @@ def _creases(
         hit = concave & sharp
         if broken is not None:
             hit &= ~broken[dy : h - dy, xm]
-        out[dy : h - dy, xm] |= hit
+        if depth is None:
+            out[dy : h - dy, xm] |= hit
+            continue
+        # the crease along the pair's line: the point farthest behind the chord
+        my, mx = np.nonzero(hit)
+        my, mx = my + dy, mx + xm.start
+        k = max(abs(dy), abs(dx))
+        sy, sx = int(np.sign(dy)), int(np.sign(dx))
+        t = np.arange(-k, k + 1)
+        ly, lx = my[:, None] + sy * t, mx[:, None] + sx * t
+        zl = depth[ly, lx]
+        z1 = ps[my - dy, mx - dx, 2]
+        z2 = ps[my + dy, mx + dx, 2]
+        f = (t + k) / (2.0 * k)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            chord = 1.0 / ((1.0 - f) / z1[:, None] + f / z2[:, None])
+            behind = np.where(np.isfinite(zl), zl - chord, -np.inf)
+        j = np.argmax(behind, axis=1)
+        cy, cx = ly[np.arange(len(j)), j], lx[np.arange(len(j)), j]
+        out[cy, cx] = True
     return out
 
 
@@ -471,6 +501,7 @@ def segment_depth(
     creases: bool = True,
     colour_split: bool = False,
     colour_merge: bool = False,
+    stacks: bool = True,
 ) -> DepthSegmentation:
     """Objects standing on the support plane, from a metric depth image.
 
@@ -481,7 +512,9 @@ def segment_depth(
     3. Cuts: depth discontinuities between neighbouring pixels (more than a 75°-slanted
        surface plus 3 σ allows at that depth) and, with `creases`, concave surface creases
        (LCCP's convexity criterion on normals from the back-projected points) at two
-       scales: sharper than 10° over about 1.5 cm, and, over 2 px between points joined by
+       scales: sharper than 10° over about 1.5 cm (cut at the pair's deepest point behind
+       its chord, where the crease is, not across the 1.5 cm between), and, over 2 px
+       between points joined by
        measured surface without a jump, sharper than the quantisation lets that small a
        support resolve (about 50° at 0.8 m: the foot of a side wall standing on another
        object, too narrow in an oblique view for the coarse scale).
@@ -490,6 +523,10 @@ def segment_depth(
        cut and smaller pieces; pixels without measurement next to an object given to it
        (one pixel: the edge's dropouts); holes filled; larger holes in the measurement
        given to the object that owns most of their rim.
+    4b. With `stacks`, objects resting on others (:func:`shapegrasp.scene.stacks.split_stacks`):
+       a region holding two level top faces, one at least 2 cm (the smallest object side)
+       above the other's plane, gives its points more than 4 σ above the lower top's plane
+       to a new object (a box on a box with flush walls: neither a jump nor a crease).
     5. Colour, only with `rgb` and only inside depth regions: `colour_merge` joins two
        regions split by a crease alone (no depth jump) whose mean colours differ by less than
        a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then splits a
@@ -520,6 +557,8 @@ def segment_depth(
         Split regions along strong colour edges (with `rgb`; default False).
     colour_merge : bool
         Join crease-split regions of one colour (with `rgb`; default False).
+    stacks : bool
+        Split regions holding level tops at two heights (default True).
 
     Returns
     -------
@@ -591,11 +630,11 @@ def segment_depth(
         lab[box] = _lab(np.asarray(img)[box])
     jump = _jumps(d, cam, noise) & fg
     cut = jump
-    n_crease = 0
+    n_crease = n_stacked = 0
     if creases:
         r = _normal_radius(cam, noise, z_ref)
         ps, nrm = _normals(p, fg & ~cut, r)
-        crease = _creases(ps, nrm, r) & fg
+        crease = _creases(ps, nrm, r, depth=d) & fg
         # the fine scale: the smallest support (2 px) and the sharpest crease it resolves
         beta = _crease_angle(cam, noise, z_ref, _FINE_RADIUS)
         if beta < math.pi / 2:
@@ -625,6 +664,10 @@ def segment_depth(
         _fill_holes(labels)
         _regrow_invalid(labels, ~valid & plane.region)
         _fill_holes(labels)
+        if stacks:
+            labels, n_stacked = split_stacks(
+                labels, height, valid, d, sig_h, cam, noise, p, fr.normal
+            )
         if lab is not None and colour_merge:
             labels = _colour_merge(labels, lab, jump)
         if lab is not None and colour_split:
@@ -644,6 +687,7 @@ def segment_depth(
         "crease_pixels": n_crease,
         "pieces": int(k),
         "regions_kept": kept,
+        "stacked": n_stacked,
     }
     labels.setflags(write=False)
     return DepthSegmentation(labels, plane, heights, "", steps)

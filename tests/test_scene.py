@@ -484,3 +484,33 @@ def test_scene_runs_on_a_tabletop_photo(tabletop_photo, toys_library_file, tmp_p
     assert d["size"] == list(read_image(tabletop_photo).shape[:2])
     with Image.open(out) as im:
         assert im.size[0] > 500
+
+
+def test_when_no_completion_fits_the_image_the_least_boundary_seen_wins():
+    # a wholly seen outline with a two-point gap: bridging the gap (2 inferred points, both
+    # where the camera saw) puts less boundary where it would have been seen than inferring
+    # most of the outline anew (70 inferred points, 56 of them where it saw), though as a
+    # share of the inferred points the first is the worse (1.0 against 0.8)
+    from shapegrasp.complete import Completion
+    from shapegrasp.scene._explain import _Explanation
+
+    t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    ring = np.column_stack([50 + 30 * np.cos(t), 50 + 30 * np.sin(t)])
+    can_hide = np.zeros((100, 100), dtype=bool)
+    bridge_hidden = np.zeros(100, dtype=bool)
+    bridge_hidden[:2] = True
+    anew_hidden = np.zeros(100, dtype=bool)
+    anew_hidden[:70] = True
+    can_hide[np.rint(ring[56:70, 1]).astype(int), np.rint(ring[56:70, 0]).astype(int)] = True
+
+    def comp(label, hidden, evidence):
+        return Completion(
+            contour=ring, hidden=hidden, log_likelihood=evidence, scale=30.0, angle=0.0,
+            translation=np.array([50.0, 50.0]), label=label, evidence=evidence,
+        )  # fmt: skip
+
+    # the one inferring most is the likelier by far: only consistency can rank it second
+    e = _Explanation([comp("anew", anew_hidden, 0.0), comp("bridge", bridge_hidden, -50.0)], 1.0)
+    ranked = e.ranked(can_hide)
+    assert [c.label for c in ranked] == ["bridge", "anew"]
+    assert ranked[0].posterior == pytest.approx(1.0)

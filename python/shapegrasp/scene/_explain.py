@@ -61,7 +61,10 @@ class _Explanation:
 
         A completion is consistent when at most 15 % of its inferred points lie where
         nothing could hide them (see :class:`_Visibility`); the others get posterior 0.
-        If none is consistent, the least inconsistent ones are kept.
+        If none is consistent, those that put the least boundary where it would have been
+        seen are kept: the fewest unexplained inferred points (a share of a share would
+        prefer a completion inferring most of a wholly seen outline, 81 % of it unexplained,
+        to one bridging a gap of two points that the camera saw).
         """
         comps = self.completions
         if can_hide is None or not any(c.hidden.any() for c in comps):
@@ -69,7 +72,8 @@ class _Explanation:
         viol = np.array([_unexplained_hidden(c, can_hide) for c in comps])
         ok = viol <= _MERGE_UNSEEN
         if not ok.any():
-            ok = viol <= viol.min() + 1e-12
+            seen = viol * np.array([np.count_nonzero(c.hidden) for c in comps])
+            ok = seen <= seen.min() + 1e-9
         ll = np.array([_score(c) for c in comps]) / self.temperature
         post = np.zeros(len(comps))
         post[ok] = np.exp(ll[ok] - ll[ok].max())

@@ -5,8 +5,8 @@ the measured points standing on the support plane (:mod:`shapegrasp.scene.plane`
 the table's image region, cuts them at depth discontinuities and concave surface creases
 (LCCP's convexity criterion), regrows, cleans with a minimum size taken from the geometry,
 splits regions holding level tops at two heights (objects resting on others,
-:mod:`shapegrasp.scene.stacks`) and, optionally, splits along strong colour edges. The occlusion order from depth is
-:func:`shapegrasp.scene.occlusion.depth_occlusion`.
+:mod:`shapegrasp.scene.stacks`) and, optionally, splits along strong colour edges. The
+occlusion order from depth is :func:`shapegrasp.scene.occlusion.depth_occlusion`.
 
 Every constant comes from the sensor (:class:`shapegrasp.scene.plane.DepthNoise`) or the
 geometry, never from sample frames; each says where it comes from.

@@ -410,3 +410,62 @@ def test_one_box_is_not_split_by_levels(rng):
     seg = segment_depth(depth, CAM)
     assert seg.n_objects == 1 and seg.steps["stacked"] == 0
     assert match(seg.labels, truth, 1)[1] > 0.85
+
+
+# ------------------------------------------------------------------------------------------
+# pieces of one top face joined (scene/fragments.py)
+# ------------------------------------------------------------------------------------------
+
+
+def _join(depth, labels):
+    """join_coplanar on given labels, with the inputs segment_depth gives it."""
+    from shapegrasp.scene.fragments import join_coplanar
+    from shapegrasp.scene.normals import _normals
+
+    plane = fit_support_plane(depth, CAM, rng=0)
+    d = np.where(depth > 0, depth, np.nan)
+    valid = np.isfinite(d)
+    p = CAM.backproject(d)
+    up = plane.frame.normal
+    off = float(-plane.frame.origin @ up)
+    sig_h = KINECT_V1.sigma(d) * off / d
+    lab = np.where(valid, labels, 0).astype(np.int32)
+    facing = _normals(p, lab > 0, 2)[1] @ up
+    return join_coplanar(lab, valid, d, sig_h, CAM, p, up, facing)
+
+
+@pytest.mark.parametrize("tilt", [20.0, 40.0])
+def test_pieces_of_one_top_face_are_joined(rng, tilt):
+    # an L-shaped prism (two boxes of one height, overlapping: one object) cut along its
+    # inner corner's crease into its two arms, as the crease cut does in clutter: one top
+    objs = [
+        ("box", -0.08, 0.06, -0.05, -0.02, 0.0, 0.06),
+        ("box", -0.08, -0.05, -0.05, 0.08, 0.0, 0.06),
+    ]
+    depth, truth = render(objs, tilt=tilt, rng=rng)
+    pieces = np.where(truth > 0, truth, 0)
+    assert len(np.unique(pieces)) == 3  # both arms seen
+    joined, n = _join(depth, pieces)
+    assert n == 1 and len(np.unique(joined[joined > 0])) == 1
+
+
+def test_objects_side_by_side_are_not_joined(rng):
+    # what must stay two, labelled by the truth: boxes of one height 5 mm apart (the table
+    # or their walls seen between), touching boxes 8 mm apart in height, a box on a box
+    scenes = [
+        [
+            ("box", -0.10, -0.005, -0.05, 0.05, 0.0, 0.06),
+            ("box", 0.0, 0.08, -0.05, 0.05, 0.0, 0.06),
+        ],
+        [("box", -0.10, 0.0, -0.05, 0.05, 0.0, 0.06), ("box", 0.0, 0.08, -0.05, 0.05, 0.0, 0.068)],
+        [
+            ("box", -0.10, 0.10, -0.08, 0.08, 0.0, 0.06),
+            ("box", -0.03, 0.03, -0.03, 0.03, 0.06, 0.12),
+        ],
+    ]
+    for objs in scenes:
+        for tilt in (0.0, 40.0):
+            depth, truth = render(objs, tilt=tilt, rng=rng)
+            joined, n = _join(depth, np.where(truth > 0, truth, 0))
+            assert n == 0, (objs, tilt)
+            assert len(np.unique(joined[joined > 0])) == 2

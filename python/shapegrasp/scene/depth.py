@@ -5,8 +5,9 @@ the measured points standing on the support plane (:mod:`shapegrasp.scene.plane`
 the table's image region, cuts them at depth discontinuities and concave surface creases
 (LCCP's convexity criterion), regrows, cleans with a minimum size taken from the geometry,
 splits regions holding level tops at two heights (objects resting on others,
-:mod:`shapegrasp.scene.stacks`) and, optionally, splits along strong colour edges. The occlusion order from depth is
-:func:`shapegrasp.scene.occlusion.depth_occlusion`.
+:mod:`shapegrasp.scene.stacks`), joins pieces whose tops are one face
+(:mod:`shapegrasp.scene.fragments`) and, optionally, splits along strong colour edges. The
+occlusion order from depth is :func:`shapegrasp.scene.occlusion.depth_occlusion`.
 
 Every constant comes from the sensor (:class:`shapegrasp.scene.plane.DepthNoise`) or the
 geometry, never from sample frames; each says where it comes from.
@@ -25,6 +26,8 @@ from scipy import ndimage as ndi
 from .._validate import as_array, check_rng
 from ..camera import Camera, as_camera
 from ..errors import InputTypeError, InvalidImageError
+from .fragments import join_coplanar
+from .normals import _normals
 from .plane import (
     _K_INLIER,
     _MIN_SIDE,
@@ -118,58 +121,6 @@ def _jumps(d: NDArray[np.float64], cam: Camera, noise: DepthNoise) -> NDArray[np
             cut[:-1] |= jump
             cut[1:] |= jump
     return cut
-
-
-def _normals(
-    p: NDArray[np.float64], mask: NDArray[np.bool_], r: int
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Smoothed points and unit normals (towards the camera) of the points under `mask`.
-
-    Points are averaged over a (2r + 1)² window of `mask` pixels only (normalised
-    convolution, so one surface does not bend another's normals); tangents are central
-    differences over ±r pixels (one-sided at the mask's edge). NaN where undefined.
-    """
-    size = 2 * r + 1
-    wgt = ndi.uniform_filter(mask.astype(np.float64), size, mode="constant")
-    q = np.where(mask[..., None], p, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ps = (
-            np.stack(
-                [ndi.uniform_filter(q[..., i], size, mode="constant") for i in range(3)], axis=-1
-            )
-            / wgt[..., None]
-        )
-    ps[~mask] = np.nan
-    tx, ty = _tangent(ps, r, 1), _tangent(ps, r, 0)
-    n = np.cross(tx, ty)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
-        flip = np.einsum("...i,...i->...", n, ps) > 0
-    n[flip] *= -1
-    return ps, n
-
-
-def _tangent(ps: NDArray[np.float64], r: int, axis: int) -> NDArray[np.float64]:
-    """Difference of points ±r pixels along `axis`, one-sided (0 to ±r) where one is missing.
-
-    One-sided differences near a cut or the foreground's edge let a crease reach them, so
-    it closes with the cut instead of stopping r pixels short.
-    """
-    n = ps.shape[axis]
-
-    def sh(k: int) -> NDArray[np.float64]:  # ps shifted by k along axis, NaN outside
-        out = np.full_like(ps, np.nan)
-        src = [slice(None)] * 3
-        dst = [slice(None)] * 3
-        src[axis] = slice(max(0, k), n + min(0, k))
-        dst[axis] = slice(max(0, -k), n - max(0, k))
-        out[tuple(dst)] = ps[tuple(src)]
-        return out
-
-    fwd, bwd = sh(r), sh(-r)
-    t = fwd - bwd
-    t = np.where(np.isnan(t), fwd - ps, t)
-    return np.where(np.isnan(t), ps - bwd, t)
 
 
 def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
@@ -502,6 +453,7 @@ def segment_depth(
     colour_split: bool = False,
     colour_merge: bool = False,
     stacks: bool = True,
+    join: bool = True,
 ) -> DepthSegmentation:
     """Objects standing on the support plane, from a metric depth image.
 
@@ -527,6 +479,10 @@ def segment_depth(
        a region holding two level top faces, one at least 2 cm (the smallest object side)
        above the other's plane, gives its points more than 4 σ above the lower top's plane
        to a new object (a box on a box with flush walls: neither a jump nor a crease).
+    4c. With `join`, touching pieces whose up-facing tops lie on one plane within the noise,
+       with nothing beneath that plane seen between them, are joined
+       (:func:`shapegrasp.scene.fragments.join_coplanar`): a prism's top face is never
+       creased (a V or L cut at its inner vertex, a hammer's head cut from its handle).
     5. Colour, only with `rgb` and only inside depth regions: `colour_merge` joins two
        regions split by a crease alone (no depth jump) whose mean colours differ by less than
        a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then splits a
@@ -559,6 +515,8 @@ def segment_depth(
         Join crease-split regions of one colour (with `rgb`; default False).
     stacks : bool
         Split regions holding level tops at two heights (default True).
+    join : bool
+        Join touching pieces whose tops are one plane (default True).
 
     Returns
     -------
@@ -630,7 +588,7 @@ def segment_depth(
         lab[box] = _lab(np.asarray(img)[box])
     jump = _jumps(d, cam, noise) & fg
     cut = jump
-    n_crease = n_stacked = 0
+    n_crease = n_stacked = n_joined = 0
     if creases:
         r = _normal_radius(cam, noise, z_ref)
         ps, nrm = _normals(p, fg & ~cut, r)
@@ -668,6 +626,9 @@ def segment_depth(
             labels, n_stacked = split_stacks(
                 labels, height, valid, d, sig_h, cam, noise, p, fr.normal
             )
+        if join:
+            facing = _normals(p, fg & ~jump, _FINE_RADIUS)[1] @ fr.normal
+            labels, n_joined = join_coplanar(labels, valid, d, sig_h, cam, p, fr.normal, facing)
         if lab is not None and colour_merge:
             labels = _colour_merge(labels, lab, jump)
         if lab is not None and colour_split:
@@ -688,6 +649,7 @@ def segment_depth(
         "pieces": int(k),
         "regions_kept": kept,
         "stacked": n_stacked,
+        "joined": n_joined,
     }
     labels.setflags(write=False)
     return DepthSegmentation(labels, plane, heights, "", steps)

@@ -1,0 +1,65 @@
+"""Surface normals of back-projected depth points (a step of the depth segmentation).
+
+Scene layer: :func:`shapegrasp.scene.depth.segment_depth` cuts at creases between these
+normals, and :mod:`shapegrasp.scene.fragments` tells top faces from walls with them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+
+__all__: list[str] = []
+
+
+def _normals(
+    p: NDArray[np.float64], mask: NDArray[np.bool_], r: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Smoothed points and unit normals (towards the camera) of the points under `mask`.
+
+    Points are averaged over a (2r + 1)² window of `mask` pixels only (normalised
+    convolution, so one surface does not bend another's normals); tangents are central
+    differences over ±r pixels (one-sided at the mask's edge). NaN where undefined.
+    """
+    size = 2 * r + 1
+    wgt = ndi.uniform_filter(mask.astype(np.float64), size, mode="constant")
+    q = np.where(mask[..., None], p, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ps = (
+            np.stack(
+                [ndi.uniform_filter(q[..., i], size, mode="constant") for i in range(3)], axis=-1
+            )
+            / wgt[..., None]
+        )
+    ps[~mask] = np.nan
+    tx, ty = _tangent(ps, r, 1), _tangent(ps, r, 0)
+    n = np.cross(tx, ty)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        flip = np.einsum("...i,...i->...", n, ps) > 0
+    n[flip] *= -1
+    return ps, n
+
+
+def _tangent(ps: NDArray[np.float64], r: int, axis: int) -> NDArray[np.float64]:
+    """Difference of points ±r pixels along `axis`, one-sided (0 to ±r) where one is missing.
+
+    One-sided differences near a cut or the foreground's edge let a crease reach them, so
+    it closes with the cut instead of stopping r pixels short.
+    """
+    n = ps.shape[axis]
+
+    def sh(k: int) -> NDArray[np.float64]:  # ps shifted by k along axis, NaN outside
+        out = np.full_like(ps, np.nan)
+        src = [slice(None)] * 3
+        dst = [slice(None)] * 3
+        src[axis] = slice(max(0, k), n + min(0, k))
+        dst[axis] = slice(max(0, -k), n - max(0, k))
+        out[tuple(dst)] = ps[tuple(src)]
+        return out
+
+    fwd, bwd = sh(r), sh(-r)
+    t = fwd - bwd
+    t = np.where(np.isnan(t), fwd - ps, t)
+    return np.where(np.isnan(t), ps - bwd, t)

@@ -97,8 +97,9 @@ def join_coplanar(
       above that plane is within 3 σ of one reading (the noise model's, or the fit's measured
       scatter when larger) plus the plane's prediction uncertainty at them, and
     * on the straight image segment between the two tops' nearest pixels, no measured point
-      of another region or the table lies more than 3 σ beneath the plane of both tops, and
-      no pixel outside the objects is unmeasured (a shadow, the table's edge).
+      (of either piece, another region or the table) lies more than 3 σ beneath the plane of
+      both tops (a gap's walls, the table), and no pixel outside the objects is unmeasured
+      (a shadow, the table's edge).
 
     Parameters
     ----------
@@ -205,14 +206,11 @@ def _one_face(
     sig_h: NDArray[np.float64],
     up: NDArray[np.float64],
 ) -> bool:
-    """Whether tops `ya` and `yb` ((N, 2) pixel rows, cols) continue into each other.
+    """Whether tops `ya` and `yb` ((N, 2) pixel rows, cols) are one face.
 
-    Where they come closest (their nearest pixels p0, p1), each top's points within the
-    smallest object side (2 cm, plane._MIN_SIDE) of its end are fitted by a plane (a patch of
-    a face, so the plane is determined across as well as along a narrow arm); each patch must
-    lie on the other's plane within 3 σ of the height noise (median distance), and on the
-    straight image segment p0-p1 no measured point outside the two pieces may lie more than
-    3 σ behind that plane, nor any pixel outside the objects be unmeasured.
+    Each top must lie on the other's plane (:meth:`_Level.holds`), and on the straight image
+    segment between their nearest pixels no measured point may lie more than 3 σ beneath the
+    plane of both, nor any pixel outside the objects be unmeasured.
     """
     from scipy.spatial import cKDTree
 
@@ -229,8 +227,7 @@ def _one_face(
     lab = labels[ry, rx]
     if ((~valid[ry, rx]) & (lab == 0)).any():
         return False  # unmeasured outside the objects: a shadow or the table's edge
-    own = (lab == labels[p0[0], p0[1]]) | (lab == labels[p1[0], p1[1]])
-    ok = valid[ry, rx] & ~own
+    ok = valid[ry, rx]
     c, n = _plane(np.vstack([qa, qb]), up)
     with np.errstate(invalid="ignore"):
         below = (points[ry[ok], rx[ok]] - c) @ n < -_K_INLIER * sig_h[ry[ok], rx[ok]]

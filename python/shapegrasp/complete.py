@@ -19,9 +19,9 @@ whatever the visible geometry says it is, and the shape's size never buys likeli
 
 **Correspondence (§V-B).** The observed segments are resampled evenly by arc length and
 laid around the model's n points with gaps of hidden ("wildcard") points between them.
-Where they sit on the model (the cyclic offset) is found for all n offsets at once by a
-partial Procrustes fit through FFT cross-correlations (the rigid, wildcard-aware version of
-COPAP: hidden points cost nothing); the best few offsets are refined by the full fit. How
+The cyclic offset is ranked at all n offsets by a rigid partial Procrustes fit (the
+wildcard-aware version of COPAP: hidden points cost nothing; in the Rust core); the best
+few offsets are refined by the full fit. How
 many points are hidden is solved self-consistently: model points are evenly spaced by arc
 length, so the observed fraction must equal the visible length over the completed
 perimeter; we iterate ``h ← 1 - L_visible / L(completed)``. With several segments, every
@@ -368,7 +368,6 @@ def complete(
     InvalidContourError
         For empty, too short, NaN or self-crossing segments.
     """
-    del rng
     from .model import ShapeModel
 
     if not isinstance(model, ShapeModel):
@@ -446,9 +445,8 @@ def _complete_segments(
     )
 
 
-#: With more modes than this (exemplar models), only the modes whose means fit the
-#: observation best rigidly are completed (chosen on a development fold of MPEG-7 at 30 %
-#: hidden: 4 and 8 ranked the true class the same).
+#: Modes completed (of exemplar models: those whose means fit best rigidly); on a development
+#: fold of MPEG-7 at 30 % hidden 4 and 8 ranked the true class the same.
 MAX_COMPLETED_MODES = 4
 
 
@@ -468,21 +466,23 @@ def _hidden_length(pts: NDArray[np.float64], hidden: NDArray[np.bool_]) -> float
     return float(seg[hidden | np.roll(hidden, -1)].sum())
 
 
-def _complete_closed(contour: NDArray[np.float64], model: ShapeModel) -> Completion:
-    """Nothing hidden: the completion is the (resampled) contour itself."""
+def _complete_closed(
+    contour: NDArray[np.float64], model: ShapeModel, log_likelihood: float | None = None
+) -> Completion:
+    """Nothing hidden: the completion is the (resampled) contour itself (and its score)."""
     from .contour import resample
     from .procrustes import similarity_fit
 
     if len(contour) < 3:
         raise InvalidContourError("a closed contour needs at least 3 points")
     pts = resample(contour, model.n_points)
-    scale, angle, _ = similarity_fit(model._main_mode().mean, pts)
-    centred = pts - pts.mean(axis=0)
+    _, angle, _ = similarity_fit(model._main_mode().mean, pts)
+    ll = model.log_likelihood(pts) if log_likelihood is None else log_likelihood
     return Completion(
         contour=pts,
         hidden=np.zeros(len(pts), dtype=bool),
-        log_likelihood=float(model.log_likelihood(pts)),
-        scale=float(np.sqrt(np.mean(np.sum(centred**2, axis=1)))),
+        log_likelihood=float(ll),
+        scale=float(np.sqrt(np.mean(np.sum((pts - pts.mean(axis=0)) ** 2, axis=1)))),
         angle=angle,
         translation=pts.mean(axis=0),
         hidden_fraction=0.0,

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
-from ..complete import Completion, _score, complete
+from ..complete import Completion, _complete_closed, _score
 from ..contour import cumulative_arc_length, cyclic_runs, resample_polyline
 from ..errors import ShapeGraspError
 from ._types import _Piece
@@ -55,6 +55,7 @@ class _Explanation:
     completions: list[Completion]  # every completed class, posterior order
     visible_length: float  # pixels
     temperature: float = 1.0  # of the library's posteriors for these completions
+    novelty: float = float("nan")  # open-world p-value of a wholly seen outline (NaN: none)
 
     def ranked(self, can_hide: NDArray[np.bool_] | None) -> list[Completion]:
         """Completions consistent with the image first, posteriors renormalised over them.
@@ -154,17 +155,21 @@ class _Explainer:
 
     def _explain_closed(self, contour: NDArray[np.float64]) -> _Explanation:
         lib = self.library
-        ll = lib.log_likelihoods([contour])[0]
+        # the class log-likelihoods and the open-world p-value from one set of distances
+        # to the exemplars; each completion keeps its class's log-likelihood
+        lls, p = lib._scores([contour], novelty=lib.unknown is not None)
+        ll = lls[0]
         post = np.exp(ll - ll.max())
         post /= post.sum()
         order = np.argsort(-ll)[: max(1, self.top)]
+        pts = np.asarray(contour, dtype=np.float64)
+        names = [str(lib.classes_[i]) for i in order]
         comps = [
-            complete(
-                [contour], lib.models_[str(lib.classes_[i])], hidden_fraction=0.0
-            ).with_posterior(str(lib.classes_[i]), float(post[i]))
-            for i in order
+            _complete_closed(pts, lib.models_[c], float(ll[i])).with_posterior(c, float(post[i]))
+            for c, i in zip(names, order, strict=True)
         ]
-        return _Explanation(comps, float(cumulative_arc_length(contour)[-1]), lib.temperature_)
+        length = float(cumulative_arc_length(contour)[-1])
+        return _Explanation(comps, length, lib.temperature_, float(p[0]))
 
     def _explain_runs(self, runs: list[NDArray[np.float64]]) -> _Explanation:
         lengths = [float(cumulative_arc_length(r, closed=False)[-1]) for r in runs]

@@ -263,7 +263,7 @@ def fit_on_table(
         best_mm = _back_to_table(ranked[0], e.completions, mapped)
         known = True
         if getattr(library, "unknown", None) is not None:
-            p = library.partial_novelty(best_mm) if partial else library.novelty([mm])[0]
+            p = library.partial_novelty(best_mm) if partial else e.novelty
             known = bool(library.is_known(p, partial))
     except ShapeGraspError:
         return None

@@ -444,3 +444,23 @@ def test_a_gripper_keeps_out_of_a_narrow_gap_between_two_boxes(lib):
 
     assert max(openings(free)) > 0.09  # without the jaws, across the length too
     assert openings(held) and max(openings(held)) < 0.07
+
+
+def test_segments_touching_without_a_step_are_ordered_by_depth_not_by_the_class_models():
+    # two segments meeting along a column, their depths 0.5 mm apart (within the noise of a
+    # step at 0.8 m): the nearer one is in front, cue "touching", and the image's model rule
+    # (the fallback) is never asked; a strong T-junction cue still decides first
+    from shapegrasp.scene.rgbd import _measured_order
+
+    labels = np.zeros((60, 80), dtype=np.int32)
+    labels[10:50, 10:40], labels[10:50, 40:70] = 1, 2
+    depth = np.full(labels.shape, 0.9)
+    depth[labels == 1], depth[labels == 2] = 0.8, 0.8005
+
+    def fallback(u, v):
+        raise AssertionError("the model rule was asked")
+
+    order = _measured_order(labels, depth, fallback, junction=lambda u, v: None)
+    assert order(1, 2) == (True, "touching") and order(2, 1) == (False, "touching")
+    order = _measured_order(labels, depth, fallback, junction=lambda u, v: u == 2)
+    assert order(1, 2) == (False, "junction")

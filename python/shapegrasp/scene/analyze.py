@@ -56,7 +56,8 @@ class SceneAnalysis:
     occlusions : list of (int, int, str)
         For every pair of adjacent segments, ``(front, behind, cue)``: the labels of the
         segment in front and of the one behind, and what decided it ("junction", "model"
-        or "tie").
+        or "tie"; with depth also "depth", a measured step or one resting on the other,
+        and "touching", the sign of a depth difference within the noise).
     """
 
     labels: NDArray[np.int32]
@@ -400,7 +401,9 @@ def analyze_scene(
     order = _DepthOrder(explainer, segments.by_label, segments.neighbours, visibility)
     decide = order.decide
     if depth_m is not None and seg is not None:
-        decide = _measured_order(labels, depth_m, order.decide, cam, seg.plane)
+        decide = _measured_order(
+            labels, depth_m, order.decide, cam, seg.plane, junction=order.junction
+        )
     occlusions = _occlusion_order(segments, decide)
     observed, front_of = occlusions.observed, occlusions.front_of
     timings["depth"] = time.perf_counter() - t0

@@ -247,12 +247,18 @@ class _DepthOrder:
             self.scores[u] = float(value)
         return self.scores[u]
 
+    def junction(self, u: int, v: int) -> bool | None:
+        """The T-junction cue alone: whether u lies in front of v, None when it is weak."""
+        d = _junction_evidence(u, v, self.explainer.pieces, self.by_label)
+        return None if d is None or abs(d) < _JUNCTION_MARGIN else bool(d > 0)
+
     def in_front(self, u: int, v: int) -> bool:
         """Whether segment u lies in front of its neighbour v (see :func:`analyze_scene`)."""
-        d = _junction_evidence(u, v, self.explainer.pieces, self.by_label)
-        if d is not None and abs(d) >= _JUNCTION_MARGIN:
+        cue = self.junction(u, v)
+        if cue is not None:
             self.decisions[(u, v)] = "junction"
-            return d > 0
+            return cue
+        d = _junction_evidence(u, v, self.explainer.pieces, self.by_label)
         su, sv = self.score(u), self.score(v)
         if su != sv:
             self.decisions[(u, v)] = "model"

@@ -98,14 +98,24 @@ def _plane_dict(plane: Any) -> dict[str, Any] | None:
 
 
 def _measured_order(
-    labels: Any, depth: Any, fallback: Any, cam: Any = None, plane: Any = None
+    labels: Any,
+    depth: Any,
+    fallback: Any,
+    cam: Any = None,
+    plane: Any = None,
+    junction: Any = None,
 ) -> Any:
     """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`.
 
     Where two segments only touch (no depth step at their boundary) and one rests on the
     other -- its lowest points at the other's top height, within the sensor's noise -- the
     upper one is in front: it covers the lower one's top face, while the lower one hides
-    nothing of it. Other touching pairs (side by side) go to `fallback`.
+    nothing of it. Other touching pairs (side by side) are ordered by `junction(u, v)`
+    (the image's T-junction cue: True, False or None when weak) and otherwise by the sign of
+    their measured depth difference at the boundary (cue "touching"): depth says they meet
+    there, and the class models' image rule would be no more than a guess at a
+    foreshortened view (and the costliest step of the order). Pairs depth says nothing
+    about (no measured boundary) go to `fallback`.
     """
     from .occlusion import depth_occlusion
 
@@ -113,12 +123,20 @@ def _measured_order(
     front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
     if cam is not None and plane is not None:
         front |= _resting(labels, depth, cam, plane, occl["touching"])
+    # z_b - z_a at the boundary of each touching pair (a, b): > 0 when a is the nearer
+    touching = {(int(t["a"]), int(t["b"])): float(t["depth_difference"]) for t in occl["touching"]}
 
     def in_front(u: int, v: int) -> tuple[bool, str]:
         if (u, v) in front:
             return True, "depth"
         if (v, u) in front:
             return False, "depth"
+        if junction is not None and ((u, v) in touching or (v, u) in touching):
+            cue = junction(u, v)
+            if cue is not None:
+                return cue, "junction"
+            dz = touching[(u, v)] if (u, v) in touching else -touching[(v, u)]
+            return dz > 0, "touching"
         return fallback(u, v)
 
     return in_front

@@ -469,3 +469,18 @@ def test_objects_side_by_side_are_not_joined(rng):
             joined, n = _join(depth, np.where(truth > 0, truth, 0))
             assert n == 0, (objs, tilt)
             assert len(np.unique(joined[joined > 0])) == 2
+
+
+def test_normals_on_the_objects_box_equal_those_on_the_whole_image():
+    from shapegrasp.scene.normals import _normals, _normals_in
+
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=(60, 80, 3)) + np.array([0.0, 0.0, 0.8])
+    mask = np.zeros((60, 80), dtype=bool)
+    mask[5:30, 50:78] = True  # near the border: the box is clipped there
+    mask[40:44, 10:12] = True
+    for r in (1, 2, 7):
+        for got, want in zip(_normals(p, mask, r), _normals_in(p, mask, r), strict=True):
+            np.testing.assert_array_equal(got, want)
+    empty = np.zeros_like(mask)
+    assert np.isnan(_normals(p, empty, 2)[1]).all()

@@ -21,7 +21,27 @@ def _normals(
     Points are averaged over a (2r + 1)² window of `mask` pixels only (normalised
     convolution, so one surface does not bend another's normals); tangents are central
     differences over ±r pixels (one-sided at the mask's edge). NaN where undefined.
+
+    Computed on the mask's bounding box widened by r (what every window of a mask pixel
+    reaches): the same values as on the whole image, in the time of the objects' extent.
     """
+    ys, xs = np.nonzero(mask)
+    ps = np.full(p.shape, np.nan)
+    n = np.full(p.shape, np.nan)
+    if len(ys):
+        h, w = mask.shape
+        box = (
+            slice(max(int(ys.min()) - r, 0), min(int(ys.max()) + r + 1, h)),
+            slice(max(int(xs.min()) - r, 0), min(int(xs.max()) + r + 1, w)),
+        )
+        ps[box], n[box] = _normals_in(p[box], mask[box], r)
+    return ps, n
+
+
+def _normals_in(
+    p: NDArray[np.float64], mask: NDArray[np.bool_], r: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_normals` on the whole of `p`."""
     size = 2 * r + 1
     wgt = ndi.uniform_filter(mask.astype(np.float64), size, mode="constant")
     q = np.where(mask[..., None], p, 0.0)

@@ -464,3 +464,39 @@ def test_segments_touching_without_a_step_are_ordered_by_depth_not_by_the_class_
     assert order(1, 2) == (True, "touching") and order(2, 1) == (False, "touching")
     order = _measured_order(labels, depth, fallback, junction=lambda u, v: u == 2)
     assert order(1, 2) == (False, "junction")
+
+
+@pytest.mark.parametrize("tilt", [0.0, 20.0, 40.0])
+def test_a_box_cut_in_two_by_one_lying_across_it_is_one_object(lib, tilt):
+    # a 16 x 10 cm box with a 5 x 14 cm box lying across its middle: its two visible ends are
+    # separate segments, each of which a class completes as a small box on its own; the
+    # occluder lies between them and one box fits both, so they are one object, completed
+    # whole on the table from both pieces' outlines. Seen from above (0°) the upper box's
+    # boundary with the lower one is all dropouts: it rests on it by the heights alone
+    prisms = [
+        Prism(_rect(0.0, 0.0, 0.16, 0.10), 0.03, name="box"),
+        Prism(_rect(0.0, 0.0, 0.05, 0.14), 0.04, on=0, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=tilt, rng=1, depth_noise=0.0)
+    a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
+    assert len(a.objects) == 2
+    (lower,) = [
+        (o, xy)
+        for o, (t, xy, _, _) in zip(a.objects, _table_frame_truth(f, a), strict=True)
+        if t.id == 0
+    ]
+    assert len(lower[0].segments) == 2 and lower[0].occluded_by
+    assert _footprint_iou(lower[1], np.asarray(f.objects[0].footprint)) > 0.85
+
+
+def test_two_boxes_behind_one_occluder_stay_two(lib):
+    # the same rule must not join two objects that merely lie behind a common occluder
+    prisms = [
+        Prism(_rect(-0.075, 0.03, 0.08, 0.05), 0.03, name="box"),
+        Prism(_rect(0.075, 0.03, 0.08, 0.05), 0.03, name="box"),
+        Prism(_rect(0.0, 0.0, 0.06, 0.04), 0.15, name="box"),
+    ]
+    for tilt in (20.0, 40.0):
+        f = render_rgbd_scene(prisms, tilt_degrees=tilt, rng=1, depth_noise=0.0)
+        a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
+        assert sorted(len(o.segments) for o in a.objects) == [1, 1, 1]

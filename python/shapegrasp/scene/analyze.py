@@ -402,7 +402,13 @@ def analyze_scene(
     decide = order.decide
     if depth_m is not None and seg is not None:
         decide = _measured_order(
-            labels, depth_m, order.decide, cam, seg.plane, junction=order.junction
+            labels,
+            depth_m,
+            order.decide,
+            cam,
+            seg.plane,
+            junction=order.junction,
+            neighbours=segments.neighbours,
         )
     occlusions = _occlusion_order(segments, decide)
     observed, front_of = occlusions.observed, occlusions.front_of
@@ -446,6 +452,13 @@ def analyze_scene(
         fronts = frozenset(set().union(*(front_of[u] for u in g)) - set(g))
         return e.ranked(visibility.mask(fronts))[:top_classes]
 
+    if tabler is not None:
+        from .table import merge_on_table
+
+        def fronts(g: tuple[int, ...]) -> set[int]:
+            return set().union(*(front_of[u] for u in g)) - set(g)
+
+        groups = merge_on_table(groups, tabler, fronts)
     explained = [(g, c) for g in groups if (c := completions(g)) is not None]
     if fragments and explained:
         absorbed = _absorb_fragments(explained, fragments, labels)

@@ -173,7 +173,7 @@ def table_outline(
     component is traced at the 0.5 level of the grid blurred by one cell
     (:data:`_OUTLINE_SMOOTH`), not along the cells' staircase. It does not depend on the
     view; what the camera could not see of the object is missing from it (the completion's
-    job).
+    job). :func:`table_outlines` gives every piece of an object seen in several.
 
     Parameters
     ----------
@@ -187,11 +187,36 @@ def table_outline(
     outline : (N, 2) ndarray of float64 or None
         Closed outline (x, y) in table coordinates, metres; None with fewer than 3 points.
     """
+    outlines = table_outlines(mask, depth, camera, table, cell=cell, largest=True)
+    return outlines[0] if outlines else None
+
+
+def table_outlines(
+    mask: NDArray[np.bool_],
+    depth: NDArray[np.float64],
+    camera: Camera,
+    table: TableFrame,
+    *,
+    cell: float = 0.002,
+    min_points: int = 3,
+    largest: bool = False,
+) -> list[NDArray[np.float64]]:
+    """The outline of each piece of the object on the table, largest first (metres).
+
+    As :func:`table_outline`, for every 8-connected component of the grid whose outline
+    has at least `min_points` points (an object cut in two by one lying across it shows
+    two); only the largest with `largest`.
+
+    Returns
+    -------
+    list of (N_k, 2) ndarray of float64
+        Closed outlines, table frame, metres; empty when nothing is measured.
+    """
     from ..contour import contour_from_mask
 
     pts, _, _ = object_points(mask, depth, camera, table)
     if len(pts) < 3:
-        return None
+        return []
     lo = pts[:, :2].min(axis=0) - 2 * cell
     ij = np.floor((pts[:, :2] - lo) / cell).astype(np.intp)
     shape = tuple(int(v) for v in ij.max(axis=0) + 3)
@@ -199,10 +224,16 @@ def table_outline(
     grid[ij[:, 1], ij[:, 0]] = True
     grid = ndi.binary_closing(grid, structure=np.ones((3, 3), bool), border_value=0)
     grid = ndi.binary_fill_holes(grid)
-    if grid.sum() < 3:
-        return None
-    try:
-        outline = contour_from_mask(grid, smooth=_OUTLINE_SMOOTH)
-    except ValueError:
-        return None
-    return np.asarray(outline * cell + lo + 0.5 * cell, dtype=np.float64)
+    pieces, k = ndi.label(grid, structure=np.ones((3, 3), bool))
+    sizes = np.bincount(pieces.ravel())[1:]
+    out = []
+    for j in np.argsort(-sizes, kind="stable")[: 1 if largest else k]:
+        if sizes[j] < 3:
+            break
+        try:
+            outline = contour_from_mask(pieces == j + 1, smooth=_OUTLINE_SMOOTH)
+        except ValueError:
+            continue
+        if len(outline) >= min_points:
+            out.append(np.asarray(outline * cell + lo + 0.5 * cell, dtype=np.float64))
+    return out

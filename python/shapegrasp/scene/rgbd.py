@@ -104,6 +104,7 @@ def _measured_order(
     cam: Any = None,
     plane: Any = None,
     junction: Any = None,
+    neighbours: dict[int, set[int]] | None = None,
 ) -> Any:
     """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`.
 
@@ -114,15 +115,23 @@ def _measured_order(
     (the image's T-junction cue: True, False or None when weak) and otherwise by the sign of
     their measured depth difference at the boundary (cue "touching"): depth says they meet
     there, and the class models' image rule would be no more than a guess at a
-    foreshortened view (and the costliest step of the order). Pairs depth says nothing
-    about (no measured boundary) go to `fallback`.
+    foreshortened view (and the costliest step of the order). Adjacent pairs (`neighbours`)
+    with no measured boundary at all (dropouts along it) are tested for resting the same
+    way; the others go to `fallback`.
     """
     from .occlusion import depth_occlusion
 
     occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth)
     front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
     if cam is not None and plane is not None:
-        front |= _resting(labels, depth, cam, plane, occl["touching"])
+        measured = {(int(t["a"]), int(t["b"])) for t in occl["touching"]} | front
+        unmeasured = [
+            {"a": u, "b": v}
+            for u, vs in (neighbours or {}).items()
+            for v in vs
+            if u < v and (u, v) not in measured and (v, u) not in measured
+        ]
+        front |= _resting(labels, depth, cam, plane, occl["touching"] + unmeasured)
     # z_b - z_a at the boundary of each touching pair (a, b): > 0 when a is the nearer
     touching = {(int(t["a"]), int(t["b"])): float(t["depth_difference"]) for t in occl["touching"]}
 

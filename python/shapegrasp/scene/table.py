@@ -24,10 +24,10 @@ from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
 from ..complete import Completion
-from ..contour import cumulative_arc_length, cyclic_runs
+from ..contour import cumulative_arc_length, cyclic_runs, resample_polyline
 from ..errors import ShapeGraspError
 from ._explain import _JUNCTION_SLACK, _Explainer, _Explanation
-from ._types import SceneObject
+from ._types import _MIN_OBJECT_LENGTH, SceneObject
 
 __all__: list[str] = []
 
@@ -239,21 +239,26 @@ def fit_on_table(
         None without a usable outline (too few measured points, no height above the
         table, or no run long enough to complete).
     """
-    from .metric import object_points, table_outline
+    from .metric import object_points, table_outlines
 
-    outline = table_outline(mask, depth, cam, frame)
-    if outline is None or len(outline) < _MIN_OUTLINE_POINTS:
+    outlines = table_outlines(mask, depth, cam, frame, min_points=_MIN_OUTLINE_POINTS)
+    if not outlines:
         return None
     pts, pixels, _ = object_points(mask, depth, cam, frame)
     height = float(np.quantile(pts[:, 2], 0.95)) if len(pts) else 0.0
     if not height > 0:
         return None
     library = explainer.library
-    observed = outline_observed(outline, pts[:, :2], pixels, hide)
-    mm = outline * _TABLE_UNIT
-    partial = not observed.all()
+    # a second piece (an object cut in two by one lying across it) is as long as the
+    # image's shortest object boundary at the object's depth; shorter ones are fragments
+    z = float(np.median(depth[mask & np.isfinite(depth)]))
+    shortest = _MIN_OBJECT_LENGTH * z / math.sqrt(cam.fx * cam.fy)
+    outlines = outlines[:1] + [o for o in outlines[1:] if cumulative_arc_length(o)[-1] >= shortest]
+    flags = [outline_observed(o, pts[:, :2], pixels, hide) for o in outlines]
+    outline, observed = outlines[0], flags[0]
+    partial = len(outlines) > 1 or not observed.all()
     try:
-        e, runs = _explain(explainer, mm, observed)
+        e, runs = _explain(explainer, [o * _TABLE_UNIT for o in outlines], flags)
         if e is None:
             return None
         mapped = [_to_image(c, height, cam, frame)[0] for c in e.completions]
@@ -347,21 +352,127 @@ def _back_to_table(
 
 
 def _explain(
-    explainer: _Explainer, mm: NDArray[np.float64], observed: NDArray[np.bool_]
+    explainer: _Explainer, mms: list[NDArray[np.float64]], observed: list[NDArray[np.bool_]]
 ) -> tuple[_Explanation | None, list[NDArray[np.float64]]]:
-    """Completions of a table outline (mm) with `observed` flags, as each class.
+    """Completions of an object's table outlines (mm, largest first) as each class.
 
-    With the observed runs they were made from (full resolution; none for a closed outline).
+    One wholly observed outline is classified as it is; otherwise the observed runs of
+    every outline (a wholly observed piece of an object seen in several pieces cut open at
+    its first point), in millimetres at full resolution, are completed together. Returns
+    the runs too (none for a closed outline).
     """
-    if observed.all():
-        return explainer._explain_closed(mm), []
-    perimeter = float(cumulative_arc_length(mm)[-1])
-    min_len = max(4.0, 0.02 * perimeter)
-    runs = [
-        mm[r]
-        for r in cyclic_runs(observed)
-        if len(r) >= 3 and cumulative_arc_length(mm[r], closed=False)[-1] >= min_len
-    ]
+    if len(mms) == 1 and observed[0].all():
+        return explainer._explain_closed(mms[0]), []
+    runs = []
+    for mm, seen in zip(mms, observed, strict=True):
+        if seen.all():
+            runs.append(mm)
+            continue
+        min_len = max(4.0, 0.02 * float(cumulative_arc_length(mm)[-1]))
+        runs += [
+            mm[r]
+            for r in cyclic_runs(seen)
+            if len(r) >= 3 and cumulative_arc_length(mm[r], closed=False)[-1] >= min_len
+        ]
     if not runs:
         return None, []
     return explainer._explain_runs(runs), runs
+
+
+#: share of a piece's outline the completion of another must cover for the two to be one
+#: object, and the misfit allowance of the joint fit over the separate ones: the image
+#: rule's (:mod:`.group`), the floor one cell of the outline's 2 mm raster
+_MERGE_COVER = 0.8
+_MERGE_RATIO = 1.5
+_MERGE_FLOOR = 2.0
+
+
+def _covered(fit: TableFit, outline: NDArray[np.float64]) -> float:
+    """Share of `outline`'s points (metres) inside `fit`'s completed outline or near it."""
+    from skimage.measure import points_in_poly
+
+    poly = np.asarray(fit.best.contour, dtype=np.float64) / _TABLE_UNIT
+    inside = points_in_poly(outline, poly)
+    near = cKDTree(resample_polyline(np.vstack([poly, poly[:1]]), 4 * len(poly))).query(outline)[0]
+    return float(np.mean(inside | (near <= _OUTLINE_REACH)))
+
+
+def merge_on_table(
+    groups: list[tuple[int, ...]], tabler: TableFitter, fronts: Any
+) -> list[tuple[int, ...]]:
+    """Pieces of one object, cut apart by an occluder, joined by their table-frame fits.
+
+    Two groups that lie behind a common occluder (``fronts(g)``: the segments in front of
+    g), each completed on the table with a hidden stretch, are one object when the
+    completion of one covers most (:data:`_MERGE_COVER`) of the other's outline (it
+    completes the other piece too) or the occluder lies between them in the image
+    (:func:`_bridged`), and the joint fit of both (:func:`fit_on_table` of
+    the union: every piece's observed runs) covers most of each, with a misfit (RMS, mm)
+    within :data:`_MERGE_RATIO` of the separate fits' pooled misfit (at least a raster
+    cell). Greedy, best joint misfit first, until no pair passes.
+    """
+    groups = list(groups)
+    rejected: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
+    while True:
+        best: tuple[float, int, int] | None = None
+        for i in range(len(groups)):
+            for j in range(i + 1, len(groups)):
+                gi, gj = groups[i], groups[j]
+                if (gi, gj) in rejected or not (fronts(gi) & fronts(gj)):
+                    continue
+                score = _joint(gi, gj, tabler, fronts)
+                if score is None:
+                    rejected.add((gi, gj))
+                elif best is None or score < best[0]:
+                    best = (score, i, j)
+        if best is None:
+            return groups
+        _, i, j = best
+        merged = tuple(sorted(groups[i] + groups[j]))
+        groups = [g for k, g in enumerate(groups) if k not in (i, j)] + [merged]
+
+
+def _bridged(gi: tuple[int, ...], gj: tuple[int, ...], fronts: Any, labels: Any) -> bool:
+    """Whether an occluder of both lies between two groups in the image.
+
+    On the straight line between their nearest pixels, most (more than half) of the pixels
+    strictly between belong to the segments in front of both: the pieces were cut apart by
+    them.
+    """
+    a, b = np.isin(labels, list(gi)), np.isin(labels, list(gj))
+    dist, (iy, ix) = ndi.distance_transform_edt(~a, return_indices=True)
+    yb, xb = np.nonzero(b)
+    k = int(np.argmin(dist[yb, xb]))
+    p, q = np.array([yb[k], xb[k]]), np.array([iy[yb[k], xb[k]], ix[yb[k], xb[k]]])
+    n = int(np.ceil(np.abs(p - q).max()))
+    if n < 2:
+        return False
+    t = np.linspace(0.0, 1.0, n + 1)[1:-1]
+    yy, xx = (
+        np.rint(p[0] + t * (q[0] - p[0])).astype(int),
+        np.rint(p[1] + t * (q[1] - p[1])).astype(int),
+    )
+    common = list(fronts(gi) & fronts(gj))
+    return bool(np.mean(np.isin(labels[yy, xx], common)) > 0.5)
+
+
+def _joint(
+    gi: tuple[int, ...], gj: tuple[int, ...], tabler: TableFitter, fronts: Any
+) -> float | None:
+    """Misfit ratio of the joint fit of two groups (smaller is better), None if rejected."""
+    fi, fj = tabler.fit(gi), tabler.fit(gj)
+    if fi is None or fj is None or not (fi.best.hidden.any() or fj.best.hidden.any()):
+        return None
+    if max(_covered(fi, fj.outline), _covered(fj, fi.outline)) < _MERGE_COVER and not _bridged(
+        gi, gj, fronts, tabler.labels
+    ):
+        return None
+    fm = tabler.fit(tuple(sorted(gi + gj)))
+    if fm is None or min(_covered(fm, fi.outline), _covered(fm, fj.outline)) < _MERGE_COVER:
+        return None
+    sizes = [max(len(f.outline), 1) for f in (fi, fj)]
+    pooled = math.sqrt((fi.best.fit_rms**2 * sizes[0] + fj.best.fit_rms**2 * sizes[1]) / sum(sizes))
+    allowed = max(_MERGE_FLOOR, _MERGE_RATIO * pooled)
+    if fm.best.fit_rms > allowed:
+        return None
+    return float(fm.best.fit_rms / allowed)

@@ -288,7 +288,10 @@ def analyze_scene(
     Candidates further apart than max(20 px, half the larger piece's extent) are not
     tried. Merges are made greedily, best first, until no candidate passes, so an object
     may be assembled from several pieces. A label of the input image made of several
-    connected pieces is taken as one object from the start.
+    connected pieces is taken as one object from the start. With depth (the table frame)
+    groups are then also joined on the table: :func:`~shapegrasp.scene.table.merge_on_table`
+    (one completion covers both, or their common occluder lies between them, and the joint
+    fit of every piece's outline passes the same cover and misfit tests).
 
     **Plan** (§VI). With a `target`: the object whose completions give the target class
     the highest posterior. If that posterior exceeds `p_threshold`, the force-closure

@@ -289,7 +289,7 @@ def analyze_scene(
     tried. Merges are made greedily, best first, until no candidate passes, so an object
     may be assembled from several pieces. A label of the input image made of several
     connected pieces is taken as one object from the start. With depth (the table frame)
-    groups are then also joined on the table: :func:`~shapegrasp.scene.table.merge_on_table`
+    groups are joined on the table instead: :func:`~shapegrasp.scene.table.merge_on_table`
     (one completion covers both, or their common occluder lies between them, and the joint
     fit of every piece's outline passes the same cover and misfit tests).
 
@@ -419,13 +419,17 @@ def analyze_scene(
 
     # 4. grouping
     t0 = time.perf_counter()
-    groups, fragments = _group_objects(segments, occlusions, explainer, visibility, merge=group)
+    # with depth the pieces are joined on the table (step 5), not by image-frame completions
+    on_table = table_frame and seg is not None and seg.plane is not None and depth_m is not None
+    groups, fragments = _group_objects(
+        segments, occlusions, explainer, visibility, merge=group and not on_table
+    )
     timings["grouping"] = time.perf_counter() - t0
 
     # 5. completion, classification and grasps per object (with depth, in the table frame)
     t0 = time.perf_counter()
     tabler = None
-    if table_frame and depth_m is not None and seg is not None and seg.plane is not None:
+    if on_table and seg is not None and seg.plane is not None and depth_m is not None:
         from .table import TableFitter
         from .topdown import table_grasps
 
@@ -455,7 +459,7 @@ def analyze_scene(
         fronts = frozenset(set().union(*(front_of[u] for u in g)) - set(g))
         return e.ranked(visibility.mask(fronts))[:top_classes]
 
-    if tabler is not None:
+    if tabler is not None and group:
         from .table import merge_on_table
 
         def fronts(g: tuple[int, ...]) -> set[int]:

@@ -24,18 +24,9 @@ from scipy import ndimage as ndi
 
 from ..camera import Camera
 from .plane import _K_INLIER, _MIN_SIDE
-from .stacks import _MAX_TOP_TILT
+from .stacks import _MAX_TOP_TILT, _plane
 
 __all__ = ["join_coplanar"]
-
-
-def _plane(
-    pts: NDArray[np.float64], up: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Centroid and unit normal (towards `up`) of the least-squares plane of `pts` (N, 3)."""
-    c = pts.mean(axis=0)
-    n = np.linalg.svd(pts - c, full_matrices=False)[2][2]
-    return c, (n if n @ up > 0 else -n)
 
 
 def _top(

@@ -7,7 +7,7 @@ consistently with the image (§V-B; "Grouping rule" in :func:`.analyze.analyze_s
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -99,6 +99,27 @@ def _group(
         size = max(float(np.ptp(a, axis=0).max()), float(np.ptp(b, axis=0).max()))
         return gap <= max(_MERGE_GAP, 0.5 * size)
 
+    def score(gi: tuple[int, ...], gj: tuple[int, ...]) -> float | None:
+        touch = any(v in neighbours[u] for u in gi for v in gj)
+        if touch or not (fronts(gi) & fronts(gj)) or not near(gi, gj):
+            return None
+        return _merge_candidate(gi, gj, explainer, labels, obs_of, best)
+
+    return greedy_merge(groups, score, keep_sorted=True)
+
+
+def greedy_merge(
+    groups: list[tuple[int, ...]],
+    score: Callable[[tuple[int, ...], tuple[int, ...]], float | None],
+    *,
+    keep_sorted: bool = False,
+) -> list[tuple[int, ...]]:
+    """Merge pairs of groups greedily, the smallest `score` first, until none passes.
+
+    ``score(gi, gj)`` is None for a pair that must not merge (never asked again). The
+    merged group (sorted labels) goes to the end of the list, or the list is kept sorted.
+    """
+    groups = list(groups)
     rejected: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
     while True:
         choice: tuple[float, int, int] | None = None
@@ -107,21 +128,18 @@ def _group(
                 gi, gj = groups[i], groups[j]
                 if (gi, gj) in rejected:
                     continue
-                touch = any(v in neighbours[u] for u in gi for v in gj)
-                if touch or not (fronts(gi) & fronts(gj)) or not near(gi, gj):
-                    rejected.add((gi, gj))
-                    continue
-                ev = _merge_candidate(gi, gj, explainer, labels, obs_of, best)
+                ev = score(gi, gj)
                 if ev is None:
                     rejected.add((gi, gj))
-                    continue
-                if choice is None or ev < choice[0]:
+                elif choice is None or ev < choice[0]:
                     choice = (ev, i, j)
         if choice is None:
             return groups
         _, i, j = choice
         merged = tuple(sorted(groups[i] + groups[j]))
-        groups = sorted([g for k, g in enumerate(groups) if k not in (i, j)] + [merged])
+        groups = [g for k, g in enumerate(groups) if k not in (i, j)] + [merged]
+        if keep_sorted:
+            groups.sort()
 
 
 def _absorb_fragments(

@@ -103,23 +103,28 @@ def _hull(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     return np.asarray(convex_hull_image(mask), dtype=bool) if mask.sum() >= 3 else mask
 
 
+def _plane(
+    pts: NDArray[np.float64], up: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Centroid and unit normal (towards `up`) of the least-squares plane of `pts` (N, 3)."""
+    c = pts.mean(axis=0)
+    n = np.linalg.svd(pts - c, full_matrices=False)[2][2]
+    return c, (n if n @ up > 0 else -n)
+
+
 def _faces_up(pts: NDArray[np.float64], up: NDArray[np.float64]) -> bool:
     """Whether the least-squares plane of `pts` (N, 3) is within 45° of level."""
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) < 3:
         return False
-    n = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][2]
-    return abs(float(n @ up)) >= math.cos(_MAX_TOP_TILT)
+    return float(_plane(pts, up)[1] @ up) >= math.cos(_MAX_TOP_TILT)
 
 
 def _above_plane(
     pts: NDArray[np.float64], top: NDArray[np.float64], up: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """Signed distance (metres, + towards `up`) of `pts` (..., 3) above the plane of `top`."""
-    top = top[np.isfinite(top).all(axis=1)]
-    c = top.mean(axis=0)
-    n = np.linalg.svd(top - c, full_matrices=False)[2][2]
-    n = n if n @ up > 0 else -n
+    c, n = _plane(top[np.isfinite(top).all(axis=1)], up)
     with np.errstate(invalid="ignore"):
         return np.asarray((pts - c) @ n)
 

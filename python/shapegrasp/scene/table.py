@@ -28,6 +28,7 @@ from ..contour import cumulative_arc_length, cyclic_runs, resample_polyline
 from ..errors import ShapeGraspError
 from ._explain import _JUNCTION_SLACK, _Explainer, _Explanation
 from ._types import _MIN_OBJECT_LENGTH, SceneObject
+from .group import greedy_merge
 
 __all__: list[str] = []
 
@@ -411,25 +412,11 @@ def merge_on_table(
     within :data:`_MERGE_RATIO` of the separate fits' pooled misfit (at least a raster
     cell). Greedy, best joint misfit first, until no pair passes.
     """
-    groups = list(groups)
-    rejected: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
-    while True:
-        best: tuple[float, int, int] | None = None
-        for i in range(len(groups)):
-            for j in range(i + 1, len(groups)):
-                gi, gj = groups[i], groups[j]
-                if (gi, gj) in rejected or not (fronts(gi) & fronts(gj)):
-                    continue
-                score = _joint(gi, gj, tabler, fronts)
-                if score is None:
-                    rejected.add((gi, gj))
-                elif best is None or score < best[0]:
-                    best = (score, i, j)
-        if best is None:
-            return groups
-        _, i, j = best
-        merged = tuple(sorted(groups[i] + groups[j]))
-        groups = [g for k, g in enumerate(groups) if k not in (i, j)] + [merged]
+
+    def score(gi: tuple[int, ...], gj: tuple[int, ...]) -> float | None:
+        return _joint(gi, gj, tabler, fronts) if fronts(gi) & fronts(gj) else None
+
+    return greedy_merge(groups, score)
 
 
 def _bridged(gi: tuple[int, ...], gj: tuple[int, ...], fronts: Any, labels: Any) -> bool:

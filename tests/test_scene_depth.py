@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import ndimage as ndi
 
 from shapegrasp.camera import Camera
 from shapegrasp.errors import InputTypeError, InvalidImageError, InvalidInputError
@@ -447,6 +448,39 @@ def test_pieces_of_one_top_face_are_joined(rng, tilt):
     assert len(np.unique(pieces)) == 3  # both arms seen
     joined, n = _join(depth, pieces)
     assert n == 1 and len(np.unique(joined[joined > 0])) == 1
+
+
+@pytest.mark.parametrize("tilt", [0.0, 40.0])
+def test_pieces_left_by_an_object_in_front_are_joined(rng, tilt):
+    # a bar resting across a box (overhanging it front and back) leaves two pieces of the
+    # box's top, which touch only the bar: they are joined, the bar stays apart
+    objs = [
+        ("box", -0.10, 0.10, -0.05, 0.05, 0.0, 0.04),
+        ("box", -0.015, 0.015, -0.08, 0.08, 0.04, 0.07),
+    ]
+    depth, truth = render(objs, tilt=tilt, rng=rng)
+    pieces, k = ndi.label(truth == 1)
+    assert k == 2  # the box is seen in two pieces
+    labels = np.where(truth == 2, 3, pieces).astype(np.int32)
+    joined, n = _join(depth, labels)
+    assert n == 1
+    box = np.unique(joined[truth == 1])
+    assert len(box) == 1 and box[0] != 3 and (joined[truth == 2] == 3).all()
+
+
+def test_objects_seen_past_one_in_front_stay_two(rng):
+    # two boxes of one height 4 cm apart, a taller one in front hiding the front of the
+    # gap: the table seen between them at the back keeps them two
+    objs = [
+        ("box", -0.10, -0.02, -0.04, 0.06, 0.0, 0.05),
+        ("box", 0.02, 0.10, -0.04, 0.06, 0.0, 0.05),
+        ("box", -0.04, 0.04, -0.10, -0.05, 0.0, 0.10),
+    ]
+    for tilt in (0.0, 40.0):
+        depth, truth = render(objs, tilt=tilt, rng=rng)
+        joined, n = _join(depth, np.where(truth > 0, truth, 0))
+        assert n == 0, tilt
+        assert len(np.unique(joined[joined > 0])) == 3
 
 
 def test_objects_side_by_side_are_not_joined(rng):

@@ -470,7 +470,8 @@ def test_segments_touching_without_a_step_are_ordered_by_depth_not_by_the_class_
 def test_a_box_cut_in_two_by_one_lying_across_it_is_one_object(lib, tilt):
     # a 16 x 10 cm box with a 5 x 14 cm box lying across its middle: its two visible ends are
     # separate segments, each of which a class completes as a small box on its own; the
-    # occluder lies between them and one box fits both, so they are one object, completed
+    # occluder lies between them and their tops are one plane (or one box fits both), so they
+    # are one object, completed
     # whole on the table from both pieces' outlines. Seen from above (0°) the upper box's
     # boundary with the lower one is all dropouts: it rests on it by the heights alone
     prisms = [
@@ -485,7 +486,11 @@ def test_a_box_cut_in_two_by_one_lying_across_it_is_one_object(lib, tilt):
         for o, (t, xy, _, _) in zip(a.objects, _table_frame_truth(f, a), strict=True)
         if t.id == 0
     ]
-    assert len(lower[0].segments) == 2 and lower[0].occluded_by
+    # both pieces are its own: joined by the depth segmentation (their tops are one plane,
+    # fragments.join_coplanar) or, where that cannot tell, on the table
+    # (one piece alone covers about half of what is seen of it; the edges' dropouts none)
+    seen = f.objects[0].visible
+    assert np.isin(a.labels[seen], lower[0].segments).mean() > 0.8 and lower[0].occluded_by
     assert _footprint_iou(lower[1], np.asarray(f.objects[0].footprint)) > 0.85
 
 

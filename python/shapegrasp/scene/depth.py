@@ -479,10 +479,11 @@ def segment_depth(
        a region holding two level top faces, one at least 2 cm (the smallest object side)
        above the other's plane, gives its points more than 4 σ above the lower top's plane
        to a new object (a box on a box with flush walls: neither a jump nor a crease).
-    4c. With `join`, touching pieces whose up-facing tops lie on one plane within the noise,
-       with nothing beneath that plane seen between them, are joined
-       (:func:`shapegrasp.scene.fragments.join_coplanar`): a prism's top face is never
-       creased (a V or L cut at its inner vertex, a hammer's head cut from its handle).
+    4c. With `join`, pieces touching each other or one third piece whose up-facing tops lie
+       on one plane within the noise, with nothing beneath that plane seen between them, are
+       joined (:func:`shapegrasp.scene.fragments.join_coplanar`): a prism's top face is never
+       creased (a V or L cut at its inner vertex, a hammer's head cut from its handle), and
+       an object in front can leave two pieces of one top behind it.
     5. Colour, only with `rgb` and only inside depth regions: `colour_merge` joins two
        regions split by a crease alone (no depth jump) whose mean colours differ by less than
        a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then splits a

@@ -11,6 +11,13 @@ different levels or the table or any surface beneath their tops' plane is seen b
 them; two objects of one height touching with neither a jump nor a crease between them are
 one region before this step and stay so.
 
+The same test joins the pieces an object in front leaves of one behind it (a book's top
+seen on both sides of a mug standing on it): pieces that both touch one third region are
+candidates too. Between them lies the object in front, whose points are above their tops'
+plane on the rays that cross it, so the segment test lets them through; where the table or
+a gap shows between the pieces they stay two. Two objects of one height whose whole gap an
+object in front hides are joined: the image does not tell them apart.
+
 Every constant comes from the sensor's noise model or the geometry; each says where.
 """
 
@@ -52,8 +59,14 @@ def _top(
     return m
 
 
-def _neighbours(labels: NDArray[np.int32], k: int) -> set[tuple[int, int]]:
-    """Pairs (a < b) of labels that touch (4-neighbours)."""
+def _neighbours(
+    labels: NDArray[np.int32], k: int, *, across: bool = False
+) -> set[tuple[int, int]]:
+    """Pairs (a < b) of labels that touch (4-neighbours).
+
+    With `across`, also the pairs that both touch one third label: the pieces an object
+    in front can leave of one behind it.
+    """
     adj: dict[int, set[int]] = {i: set() for i in range(1, k + 1)}
     for a, b in ((labels[:, :-1], labels[:, 1:]), (labels[:-1], labels[1:])):
         m = (a != b) & (a > 0) & (b > 0)
@@ -64,6 +77,9 @@ def _neighbours(labels: NDArray[np.int32], k: int) -> set[tuple[int, int]]:
     for i, nb in adj.items():
         for j in nb:
             pairs.add((min(i, j), max(i, j)))
+        if across:
+            near = sorted(nb)
+            pairs.update((x, y) for n, x in enumerate(near) for y in near[n + 1 :])
     return pairs
 
 
@@ -77,12 +93,13 @@ def join_coplanar(
     up: NDArray[np.float64],
     facing: NDArray[np.float64],
 ) -> tuple[NDArray[np.int32], int]:
-    """Join touching pieces whose tops are one plane with nothing beneath it seen between.
+    """Join pieces whose tops are one plane with nothing beneath it seen between.
 
     Every piece's top is its largest 4-connected patch of surface facing up (normal within
     45° of the support's, :data:`shapegrasp.scene.stacks._MAX_TOP_TILT`) of at least a
     2 cm x 2 cm patch at its depth (:data:`shapegrasp.scene.plane._MIN_SIDE`). Two pieces
-    that touch (4-neighbours) are one object when
+    that touch (4-neighbours), or that both touch one third piece (the pieces of an object
+    behind another), are one object when
 
     * each top lies on the other top's least-squares plane: the median height of its points
       above that plane is within 3 σ of one reading (the noise model's, or the fit's measured
@@ -140,7 +157,7 @@ def join_coplanar(
         return i
 
     n_joined = 0
-    for a, b in sorted(_neighbours(labels, k)):
+    for a, b in sorted(_neighbours(labels, k, across=True)):
         if a not in tops or b not in tops or root(a) == root(b):
             continue
         if _one_face(tops[a], tops[b], labels, valid, points, sig_h, up):

@@ -59,9 +59,7 @@ def _top(
     return m
 
 
-def _neighbours(
-    labels: NDArray[np.int32], k: int, *, across: bool = False
-) -> set[tuple[int, int]]:
+def _neighbours(labels: NDArray[np.int32], k: int, *, across: bool = False) -> set[tuple[int, int]]:
     """Pairs (a < b) of labels that touch (4-neighbours).
 
     With `across`, also the pairs that both touch one third label: the pieces an object

@@ -154,11 +154,16 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
         }
         spurious += len(seg_masks) - len(covered)
         order_ok = pairs = 0
+        order_wrong = []  # (front, back) true ids, and what the analysis said instead
         for front, back in sc.depth_order:
             if front in match and back in match:
                 pairs += 1
                 f_obj, b_obj = a.objects[match[front]], a.objects[match[back]]
-                order_ok += int(f_obj.id in b_obj.occluded_by and b_obj.id not in f_obj.occluded_by)
+                ok = f_obj.id in b_obj.occluded_by and b_obj.id not in f_obj.occluded_by
+                order_ok += int(ok)
+                if not ok:
+                    said = "reversed" if b_obj.id in f_obj.occluded_by else "no order"
+                    order_wrong.append([int(front), int(back), said])
         class_ok = sum(a.objects[j].label == sc.objects[t].name for t, j in match.items())
         tot["unknown"] += sum(not a.objects[j].known for j in match.values())
         for t, j in match.items():
@@ -183,6 +188,7 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
                 "found": len(match),
                 "found_footprint": fp_found,
                 "isolated": iso,
+                "order_wrong": order_wrong,
                 "seconds": seconds[-1],
                 "cpu_seconds": cpu[-1],
             }

@@ -267,6 +267,44 @@ def test_occlusion_box_in_front_of_box_and_border(rng):
     assert occ["objects"][front]["observed"].mean() > 0.9
 
 
+def _shadowed_pair(band: int, table_in_band: bool = False):
+    """Labels and depth: a box at 0.95 m (1) and a nearer one at 0.75 m (2) to its right,
+    `band` unmeasured pixels between them (the projector's shadow), table at 1 m."""
+    depth = np.full((60, 80), 1.0)
+    labels = np.zeros((60, 80), np.int32)
+    labels[15:45, 10:35], depth[15:45, 10:35] = 1, 0.95
+    x0 = 35 + band
+    labels[10:50, x0 : x0 + 20], depth[10:50, x0 : x0 + 20] = 2, 0.75
+    depth[15:45, 35:x0] = np.nan
+    if table_in_band:
+        depth[15:45, 35 + band // 2] = 1.0  # a column of measured table in the middle
+    return labels, depth
+
+
+def test_an_occluder_across_its_shadow_is_found():
+    # the projector's shadow of the near box's edge, 580 * 0.075 * (1/0.75 - 1/0.95) = 12 px
+    # at most, can be all there is between it and the farther box it hides
+    labels, depth = _shadowed_pair(4)
+    occ = depth_occlusion(labels, depth)
+    (pair,) = occ["pairs"]
+    assert (pair["occluder"], pair["occluded"]) == (2, 1) and pair["across_dropouts"]
+    assert abs(pair["depth_difference"] - 0.20) < 1e-9
+    ob = occ["objects"][1]
+    c = ob["contour"]
+    right = (c[:, 0] > 33.5) & (c[:, 1] > 17) & (c[:, 1] < 43)  # its right side, no corners
+    assert right.sum() > 20 and not ob["observed"][right].any()  # hidden beside the shadow
+    assert ob["observed"][ob["contour"][:, 0] < 30].all()
+    assert occ["objects"][1]["occluded_by"] == [2]
+
+
+@pytest.mark.parametrize(("band", "table"), [(20, False), (6, True)])
+def test_no_occluder_across_a_wider_gap_or_the_table(band, table):
+    # wider than the shadow can be, or with the table measured between: no order
+    labels, depth = _shadowed_pair(band, table)
+    occ = depth_occlusion(labels, depth)
+    assert occ["pairs"] == [] and occ["objects"][1]["observed"].all()
+
+
 def test_holes_without_depth_are_regrown(rng):
     objs = [("box", -0.06, 0.06, -0.05, 0.05, 0.0, 0.10)]
     depth, truth = render(objs, tilt=30.0, rng=rng)

@@ -466,6 +466,29 @@ def test_segments_touching_without_a_step_are_ordered_by_depth_not_by_the_class_
     assert order(1, 2) == (False, "junction")
 
 
+def test_an_occluder_across_a_shadow_enters_the_scene_order():
+    # a box at 0.95 m and a nearer one at 0.75 m with only 4 unmeasured pixels between them
+    # (the projector's shadow): not adjacent, yet the order carries "2 in front of 1"
+    from shapegrasp.scene.order import _occlusion_order, _segments
+    from shapegrasp.scene.rgbd import _measured_order
+
+    labels = np.zeros((60, 80), dtype=np.int32)
+    depth = np.full(labels.shape, 1.0)
+    labels[15:45, 10:35], depth[15:45, 10:35] = 1, 0.95
+    labels[10:50, 39:59], depth[10:50, 39:59] = 2, 0.75
+    depth[15:45, 35:39] = np.nan
+
+    def fallback(u, v):
+        raise AssertionError("the model rule was asked")
+
+    order = _measured_order(labels, depth, fallback)
+    assert order.across == [(2, 1)]
+    segments = _segments(labels)
+    assert 2 not in segments.neighbours[1]
+    occ = _occlusion_order(segments, order, order.across)
+    assert occ.pairs == [(2, 1, "depth")] and occ.front_of[1] == {2}
+
+
 @pytest.mark.parametrize("tilt", [0.0, 20.0, 40.0])
 def test_a_box_cut_in_two_by_one_lying_across_it_is_one_object(lib, tilt):
     # a 16 x 10 cm box with a 5 x 14 cm box lying across its middle: its two visible ends are

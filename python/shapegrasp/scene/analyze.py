@@ -413,7 +413,7 @@ def analyze_scene(
             junction=order.junction,
             neighbours=segments.neighbours,
         )
-    occlusions = _occlusion_order(segments, decide)
+    occlusions = _occlusion_order(segments, decide, getattr(decide, "across", ()))
     observed, front_of = occlusions.observed, occlusions.front_of
     timings["depth"] = time.perf_counter() - t0
 

@@ -67,6 +67,106 @@ def _boundary_evidence(
     return out
 
 
+def _shadow_width(noise: DepthNoise, z_near: float, z_far: float) -> float:
+    """Width (pixels) of the band a projector-camera sensor cannot measure beside an edge.
+
+    The projector, `baseline` metres to the camera's side, does not light the farther
+    surface for a disparity of ``focal_ir · baseline · (1 / z_near - 1 / z_far)`` pixels
+    next to the nearer one's edge (Khoshelham & Elberink 2012's triangulation, eq. 8).
+    """
+    return noise.focal_ir * noise.baseline * max(1.0 / z_near - 1.0 / z_far, 0.0)
+
+
+def _across_dropouts(
+    lab: NDArray[np.int32],
+    d: NDArray[np.float64],
+    adjacent: set[tuple[int, int]],
+    noise: DepthNoise,
+    inset: int,
+) -> list[tuple[int, int, float, int]]:
+    """Pairs of objects facing each other across a band of missing depth, nearer first.
+
+    A nearer object's edge leaves the farther surface beside it unmeasured (the
+    projector's shadow, :func:`_shadow_width`), so a farther object it hides can show no
+    shared boundary at all: the two labels are not 4-neighbours, with only unmeasured,
+    unlabelled pixels between them. For two labels touching one such band (and not
+    4-neighbours), the pixels of each next to the band that lie within the shadow's width
+    (plus a pixel each side, the regrown edge) of the other are compared: a median depth
+    step beyond 3 σ of two readings makes the nearer the occluder.
+
+    Returns (occluder, occluded, depth difference in metres, pixel count) tuples.
+    """
+    from scipy.spatial import cKDTree
+
+    band = (lab == 0) & ~np.isfinite(d)
+    comps, n = ndi.label(band, structure=np.ones((3, 3), bool))
+    if not n:
+        return []
+    h, w = lab.shape
+    rim: dict[tuple[int, int], list[NDArray[np.intp]]] = {}
+    for j, sl in enumerate(ndi.find_objects(comps), start=1):
+        if sl is None:
+            continue
+        ys = slice(max(sl[0].start - 1, 0), min(sl[0].stop + 1, h))
+        xs = slice(max(sl[1].start - 1, 0), min(sl[1].stop + 1, w))
+        c = comps[ys, xs] == j
+        near = ndi.binary_dilation(c, structure=np.ones((3, 3), bool)) & (lab[ys, xs] > 0)
+        ids = np.unique(lab[ys, xs][near])
+        if len(ids) < 2:
+            continue
+        yy, xx = np.nonzero(near)
+        yx = np.column_stack([yy + ys.start, xx + xs.start])
+        owner = lab[yx[:, 0], yx[:, 1]]
+        for i, u in enumerate(ids.tolist()):
+            for v in ids[i + 1 :].tolist():
+                if (u, v) not in adjacent:
+                    rim.setdefault((u, v), []).append(yx[(owner == u) | (owner == v)])
+    out = []
+    for (u, v), chunks in rim.items():
+        yx = np.vstack(chunks)
+        own = lab[yx[:, 0], yx[:, 1]]
+        pu, pv = yx[own == u], yx[own == v]
+        zu = _depth_in(lab, d, pu, u, inset)
+        zv = _depth_in(lab, d, pv, v, inset)
+        if not (np.isfinite(zu).any() and np.isfinite(zv).any()):
+            continue
+        z1, z2 = sorted([float(np.nanmedian(zu)), float(np.nanmedian(zv))])
+        reach = _shadow_width(noise, z1, z2) + 2.0
+        dist_u = cKDTree(pv).query(pu, distance_upper_bound=reach)[0]
+        dist_v = cKDTree(pu).query(pv, distance_upper_bound=reach)[0]
+        au, av = zu[np.isfinite(dist_u)], zv[np.isfinite(dist_v)]
+        if not (np.isfinite(au).any() and np.isfinite(av).any()):
+            continue
+        diff = float(np.nanmedian(av) - np.nanmedian(au))  # > 0: u is the nearer
+        thr = _K_INLIER * math.sqrt(2.0) * float(noise.sigma(min(z1, z2)))
+        if abs(diff) > thr:
+            occ, hid = (u, v) if diff > 0 else (v, u)
+            out.append((occ, hid, abs(diff), int(np.isfinite(dist_u).sum())))
+    return out
+
+
+def _depth_in(
+    lab: NDArray[np.int32], d: NDArray[np.float64], yx: NDArray[np.intp], own: int, inset: int
+) -> NDArray[np.float64]:
+    """Depth at pixels `yx` of label `own`, else of its nearest measured pixel.
+
+    Looked for within `inset` + 1 pixels (the pixels next to a band of dropouts are often
+    regrown over it); NaN where there is none.
+    """
+    z = d[yx[:, 0], yx[:, 1]].copy()
+    h, w = lab.shape
+    for r in range(1, inset + 2):
+        miss = ~np.isfinite(z)
+        if not miss.any():
+            break
+        for dy, dx in ((r, 0), (-r, 0), (0, r), (0, -r)):
+            y = np.clip(yx[:, 0] + dy, 0, h - 1)
+            x = np.clip(yx[:, 1] + dx, 0, w - 1)
+            take = miss & ~np.isfinite(z) & (lab[y, x] == own) & np.isfinite(d[y, x])
+            z[take] = d[y[take], x[take]]
+    return z
+
+
 def depth_occlusion(
     labels: Any, depth: Any, *, noise: DepthNoise = KINECT_V1, inset: int = 2
 ) -> dict[str, Any]:
@@ -150,11 +250,29 @@ def depth_occlusion(
             {"occluder": occ, "occluded": hid, "depth_difference": abs(med), "count": len(diffs)}
         )
         nearer.setdefault(hid, []).append(occ)
+    adjacent = {(a, b) for a, b in evidence if a > 0}
+    reach: dict[int, float] = {}  # how far past a band of dropouts its occluder may lie
+    for occ, hid, diff, count in _across_dropouts(lab, d, adjacent, noise, int(inset)):
+        pairs.append(
+            {
+                "occluder": occ,
+                "occluded": hid,
+                "depth_difference": diff,
+                "count": count,
+                "across_dropouts": True,
+            }
+        )
+        nearer.setdefault(hid, []).append(occ)
+        z = zlab.get(hid, np.nan)
+        if math.isfinite(z):
+            reach[hid] = max(reach.get(hid, 0.0), _shadow_width(noise, z - diff, z) + 2.0)
     pairs.sort(key=lambda p: -p["depth_difference"] * p["count"])
     objects: dict[int, dict[str, Any]] = {}
     if lab.max() > 0:
         for i, c in contours_from_labels(np.maximum(lab, 0)).items():
-            obs, border = _observed(c, lab, d, i, set(nearer.get(i, [])), noise, int(inset))
+            obs, border = _observed(
+                c, lab, d, i, set(nearer.get(i, [])), noise, int(inset), reach.get(i, 0.0)
+            )
             objects[i] = {
                 "contour": c,
                 "observed": obs,
@@ -173,8 +291,14 @@ def _observed(
     nearer: set[int],
     noise: DepthNoise,
     inset: int,
+    reach: float = 0.0,
 ) -> tuple[NDArray[np.bool_], bool]:
-    """Per contour point: True where the outline is seen (see :func:`depth_occlusion`)."""
+    """Per contour point: True where the outline is seen (see :func:`depth_occlusion`).
+
+    A point facing unmeasured background is hidden when a nearer object (`nearer`) lies
+    within `reach` pixels along its outward normal with only such pixels between: the
+    projector's shadow of that object's edge.
+    """
     h, w = lab.shape
     t = np.roll(contour, -1, axis=0) - np.roll(contour, 1, axis=0)
     nrm = np.column_stack([t[:, 1], -t[:, 0]])
@@ -230,5 +354,35 @@ def _observed(
             nearer_here = here & (z_in - zo > thr)
         by_object = np.isin(other, list(nearer)) if nearer else np.zeros_like(new)
         hidden |= new & (nearer_here | (by_object & ~here))
+        if reach > 0 and nearer:
+            shadow = new & (other == 0) & ~np.isfinite(d[yo, xo])
+            hidden |= shadow & _behind_shadow(contour, nrm, lab, d, s, reach, nearer, at)
         decided |= new
     return ~hidden, border
+
+
+def _behind_shadow(
+    contour: NDArray[np.float64],
+    nrm: NDArray[np.float64],
+    lab: NDArray[np.int32],
+    d: NDArray[np.float64],
+    start: int,
+    reach: float,
+    nearer: set[int],
+    at: Any,
+) -> NDArray[np.bool_]:
+    """Per contour point: whether a label of `nearer` lies past a band of dropouts.
+
+    Marching out from `start` px along the normal over unmeasured background only, one
+    must be met within `reach` px.
+    """
+    hit = np.zeros(len(contour), bool)
+    going = np.ones(len(contour), bool)
+    for s in range(start + 1, int(math.ceil(reach)) + 1):
+        xo, yo, inside = at(contour + s * nrm)
+        other = lab[yo, xo]
+        hit |= going & inside & np.isin(other, list(nearer))
+        going &= inside & (other == 0) & ~np.isfinite(d[yo, xo])
+        if not going.any():
+            break
+    return hit

@@ -11,7 +11,7 @@ argument, so another rule (measured depth) yields the same :class:`._types._Occl
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -275,12 +275,22 @@ class _DepthOrder:
 
 
 def _occlusion_order(
-    segments: _Segments, in_front: Callable[[int, int], tuple[bool, str]]
+    segments: _Segments,
+    in_front: Callable[[int, int], tuple[bool, str]],
+    extra: Sequence[tuple[int, int]] = (),
 ) -> _Occlusions:
-    """Order every adjacent pair by `in_front(u, v)` -> (u in front of v, cue); u < v."""
+    """Order every adjacent pair by `in_front(u, v)` -> (u in front of v, cue); u < v.
+
+    `extra` (front, back) pairs of segments that are not adjacent are added with cue
+    "depth" (measured across a band of dropouts).
+    """
     by_label, neighbours = segments.by_label, segments.neighbours
     behind: dict[int, set[int]] = {u: set() for u in by_label}
     pairs: list[tuple[int, int, str]] = []
+    for u, v in extra:
+        if u in by_label and v in by_label and v not in neighbours[u]:
+            behind[u].add(v)
+            pairs.append((u, v, "depth"))
     for u in sorted(by_label):
         for v in sorted(neighbours[u]):
             if u < v:

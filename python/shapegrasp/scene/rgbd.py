@@ -117,7 +117,10 @@ def _measured_order(
     there, and the class models' image rule would be no more than a guess at a
     foreshortened view (and the costliest step of the order). Adjacent pairs (`neighbours`)
     with no measured boundary at all (dropouts along it) are tested for resting the same
-    way; the others go to `fallback`.
+    way; the others go to `fallback`. Pairs that are not adjacent but face each other
+    across the projector's shadow of the nearer one's edge (``across_dropouts`` in
+    :func:`~shapegrasp.scene.occlusion.depth_occlusion`) are the returned callable's
+    `across` attribute: (occluder, occluded) labels, for the caller to add.
     """
     from .occlusion import depth_occlusion
 
@@ -148,4 +151,16 @@ def _measured_order(
             return dz > 0, "touching"
         return fallback(u, v)
 
-    return in_front
+    shadowed = [p for p in occl["pairs"] if p.get("across_dropouts")]
+    return _Order(in_front, [(int(p["occluder"]), int(p["occluded"])) for p in shadowed])
+
+
+class _Order:
+    """`in_front(u, v)` with the measured pairs no adjacency gives (`across`)."""
+
+    def __init__(self, rule: Any, across: list[tuple[int, int]]) -> None:
+        self.rule, self.across = rule, across
+
+    def __call__(self, u: int, v: int) -> tuple[bool, str]:
+        out: tuple[bool, str] = self.rule(u, v)
+        return out

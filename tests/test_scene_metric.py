@@ -85,3 +85,25 @@ def test_table_outline_is_the_footprint_whatever_the_view():
         w, h = out.max(axis=0) - out.min(axis=0)
         assert w == pytest.approx(0.10, abs=0.006) and h == pytest.approx(0.06, abs=0.006)
         assert abs(signed_area(out)) == pytest.approx(0.006, rel=0.12)
+
+
+def test_outline_points_are_denoised_on_their_surface_and_clear_of_the_table():
+    # a 10 x 6 cm box's top face with Kinect-like noise (σ 2 mm along the ray) and a ring
+    # of table pixels given to the object (as a hole fill or a regrown rim can)
+    from shapegrasp.scene.metric import _outline_points, object_points
+    from shapegrasp.scene.plane import KINECT_V1
+
+    depth, mask, table = _box_scene(tilt_deg=35.0)
+    rng = np.random.default_rng(0)
+    noisy = depth + rng.normal(0.0, 0.002, depth.shape)
+    ring = (np.roll(mask, 3, axis=1) | np.roll(mask, -3, axis=1)) & ~mask
+    raw = object_points(mask, noisy, CAM, table)[0]
+    den = _outline_points(mask | ring, noisy, CAM, table, KINECT_V1)
+    # the table's pixels are dropped: every point is the top's (5 cm up), none near 0
+    assert len(den) == mask.sum() and den[:, 2].min() > 0.04
+    # on the top face the height scatter shrinks by about the 3 x 3 window's 3
+    assert np.std(den[:, 2]) < 0.5 * np.std(raw[:, 2])
+    assert np.median(den[:, 2]) == pytest.approx(0.05, abs=0.0005)
+    # and so does the sideways scatter that widens the outline at the long sides
+    edge = np.abs(np.abs(raw[:, 1]) - 0.03) < 0.004
+    assert np.abs(den[:, 1]).max() < np.abs(raw[edge, 1]).max()

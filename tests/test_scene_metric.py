@@ -107,3 +107,21 @@ def test_outline_points_are_denoised_on_their_surface_and_clear_of_the_table():
     # and so does the sideways scatter that widens the outline at the long sides
     edge = np.abs(np.abs(raw[:, 1]) - 0.03) < 0.004
     assert np.abs(den[:, 1]).max() < np.abs(raw[edge, 1]).max()
+
+
+def test_an_edge_the_sensor_dropped_is_placed_on_the_plane_around_it():
+    # the top face's last pixel all round unmeasured (the dropouts along a depth edge) but
+    # given to the object: the outline reaches the true sides, as if it had been measured
+    from scipy import ndimage as ndi
+
+    from shapegrasp.scene.metric import table_outline
+
+    depth, mask, table = _box_scene(tilt_deg=35.0)
+    rim = mask & ~ndi.binary_erosion(mask)
+    dropped = np.where(rim, np.nan, depth)
+    full = table_outline(mask, depth, CAM, table)
+    filled = table_outline(mask, dropped, CAM, table)
+    inner = table_outline(mask & ~rim, dropped, CAM, table)
+    size = [np.ptp(o, axis=0) for o in (full, filled, inner)]
+    np.testing.assert_allclose(size[1], size[0], atol=0.0015)  # within a pixel's footprint
+    assert np.all(size[2] < size[1] - 0.0015)  # the readings alone fall about a pixel short

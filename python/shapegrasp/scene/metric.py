@@ -183,36 +183,41 @@ def _outline_points(
     seen obliquely scatters its points across the outline by the depth noise (σ ≈ 1-2 mm at
     0.8 m), and the outline, the union of the points, takes the outermost. Points less than
     4 σ above the plane (the foreground's threshold) are dropped: the table beneath the
-    object's rim. Returns (K, 3) table-frame points, metres.
+    object's rim. The object's pixels without a reading (the dropouts along its edge that
+    the segmentation gave it) are placed on the plane of the readings around them, where at
+    least a third of their 3 x 3 window is measured: the sensor loses an edge's last pixel,
+    and the outline, traced from the readings alone, fell short there. Returns (K, 3)
+    table-frame points, metres.
 
     Measured on 30 synthetic frames (65 wholly seen, well segmented objects; the raw
     readings in brackets): footprint IoU median 0.889 (0.873), at least 0.75 for 89 %
-    (85 %).
+    (85 %), at least 0.85 for 72 % (62 %).
     """
     sel = mask & np.isfinite(depth)
     if not sel.any():
         return np.zeros((0, 3))
-    ys, xs = np.nonzero(sel)
+    ys, xs = np.nonzero(mask)
     h, w = mask.shape
     box = (
         slice(max(int(ys.min()) - 1, 0), min(int(ys.max()) + 2, h)),
         slice(max(int(xs.min()) - 1, 0), min(int(xs.max()) + 2, w)),
     )
     m, z = sel[box], np.where(sel[box], depth[box], np.nan)
+    hole = mask[box] & ~m  # the object's pixels the sensor did not measure (its rim)
     v, u = np.mgrid[box[0], box[1]].astype(np.float64)
     ray = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)], -1)
-    ps, nrm = _normals_in(ray * z[..., None], m, 1)
-    sig = noise.sigma(np.where(m, z, 1.0))
+    ps, nrm = _normals_in(np.where(m[..., None], ray * z[..., None], 0.0), m, 1, also=hole)
     with np.errstate(invalid="ignore", divide="ignore"):
         rn = np.einsum("...i,...i->...", ray, nrm)
         t = np.einsum("...i,...i->...", ps, nrm) / rn
         # a plane seen more obliquely than the sensor measures (75°) does not place a ray
-        seen = np.abs(rn) >= math.cos(_MAX_SLANT) * np.linalg.norm(ray, axis=-1)
-        z = np.where(np.isfinite(t) & seen, t, z)
-    pts = table.to_table((ray * z[..., None])[m])
+        seen = np.isfinite(t) & (np.abs(rn) >= math.cos(_MAX_SLANT) * np.linalg.norm(ray, axis=-1))
+    z = np.where(seen, t, z)
+    use = m | (hole & seen)
+    pts = table.to_table((ray * z[..., None])[use])
+    zz = z[use]
     off = float(table.to_table(np.zeros((1, 3)))[0, 2])  # the camera's height above the plane
-    zz = z[m]
-    return pts[pts[:, 2] > _OUTLINE_K_HEIGHT * sig[m] * off / zz]
+    return pts[pts[:, 2] > _OUTLINE_K_HEIGHT * noise.sigma(zz) * off / zz]
 
 
 def table_outline(

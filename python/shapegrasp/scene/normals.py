@@ -39,9 +39,17 @@ def _normals(
 
 
 def _normals_in(
-    p: NDArray[np.float64], mask: NDArray[np.bool_], r: int
+    p: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    r: int,
+    also: NDArray[np.bool_] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`_normals` on the whole of `p`."""
+    """:func:`_normals` on the whole of `p`.
+
+    `also` marks pixels outside `mask` (no point of their own) that get the smoothed point
+    and normal of the `mask` points in their window too, where it holds at least a third
+    of its pixels; `mask`'s own values are unchanged by it.
+    """
     size = 2 * r + 1
     wgt = ndi.uniform_filter(mask.astype(np.float64), size, mode="constant")
     q = np.where(mask[..., None], p, 0.0)
@@ -52,7 +60,8 @@ def _normals_in(
             )
             / wgt[..., None]
         )
-    ps[~mask] = np.nan
+    keep = mask if also is None else mask | (also & (wgt >= 1.0 / 3.0 - 1e-9))
+    ps[~keep] = np.nan
     tx, ty = _tangent(ps, r, 1), _tangent(ps, r, 0)
     n = np.cross(tx, ty)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -83,7 +83,7 @@ def _across_dropouts(
     adjacent: set[tuple[int, int]],
     noise: DepthNoise,
     inset: int,
-) -> list[tuple[int, int, float, int]]:
+) -> list[tuple[int, int, float, int, float]]:
     """Pairs of objects facing each other across a band of missing depth, nearer first.
 
     A nearer object's edge leaves the farther surface beside it unmeasured (the
@@ -94,7 +94,8 @@ def _across_dropouts(
     (plus a pixel each side, the regrown edge) of the other are compared: a median depth
     step beyond 3 σ of two readings makes the nearer the occluder.
 
-    Returns (occluder, occluded, depth difference in metres, pixel count) tuples.
+    Returns (occluder, occluded, depth difference in metres, pixel count, reach in pixels)
+    tuples; the reach is the shadow's width the pair was judged within.
     """
     from scipy.spatial import cKDTree
 
@@ -141,7 +142,7 @@ def _across_dropouts(
         thr = _K_INLIER * math.sqrt(2.0) * float(noise.sigma(min(z1, z2)))
         if abs(diff) > thr:
             occ, hid = (u, v) if diff > 0 else (v, u)
-            out.append((occ, hid, abs(diff), int(np.isfinite(dist_u).sum())))
+            out.append((occ, hid, abs(diff), int(np.isfinite(dist_u).sum()), reach))
     return out
 
 
@@ -252,7 +253,7 @@ def depth_occlusion(
         nearer.setdefault(hid, []).append(occ)
     adjacent = {(a, b) for a, b in evidence if a > 0}
     reach: dict[int, float] = {}  # how far past a band of dropouts its occluder may lie
-    for occ, hid, diff, count in _across_dropouts(lab, d, adjacent, noise, int(inset)):
+    for occ, hid, diff, count, width in _across_dropouts(lab, d, adjacent, noise, int(inset)):
         pairs.append(
             {
                 "occluder": occ,
@@ -263,9 +264,7 @@ def depth_occlusion(
             }
         )
         nearer.setdefault(hid, []).append(occ)
-        z = zlab.get(hid, np.nan)
-        if math.isfinite(z):
-            reach[hid] = max(reach.get(hid, 0.0), _shadow_width(noise, z - diff, z) + 2.0)
+        reach[hid] = max(reach.get(hid, 0.0), width)
     pairs.sort(key=lambda p: -p["depth_difference"] * p["count"])
     objects: dict[int, dict[str, Any]] = {}
     if lab.max() > 0:

@@ -443,6 +443,50 @@ def test_box_on_a_box_with_flush_walls_two_objects(rng, tilt):
     assert match(merged.labels, truth, 1)[0] == match(merged.labels, truth, 2)[0]
 
 
+def test_box_across_a_box_leaves_its_top_in_pieces_that_are_one_level(rng):
+    # an 8 cm box rests across the middle of an 11 cm one, its front and back walls flush:
+    # the lower top is seen as two 1.5 cm strips, each level strip under the 2 cm x 2 cm
+    # patch a top must cover at 40°, together above it: one level, and the stack is split
+    from shapegrasp.scene import stacks
+
+    objs = [
+        ("box", -0.055, 0.055, -0.03, 0.03, 0.0, 0.06),
+        ("box", -0.04, 0.04, -0.03, 0.03, 0.06, 0.12),
+    ]
+    depth, truth = render(objs, tilt=40.0, rng=rng)
+    seg = segment_depth(depth, CAM)
+    (low, iou_l), (top, iou_t) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
+    assert low != top and min(iou_l, iou_t) > 0.8
+    assert seg.steps["stacked"] == 1
+    # the premise: the strips alone are too small, so pieces one at a time split nothing
+    orig = stacks._levels
+    try:
+        stacks._levels = lambda flat, h, s: ndi.label(flat)
+        alone = segment_depth(depth, CAM)
+    finally:
+        stacks._levels = orig
+    assert alone.steps["stacked"] == 0
+    assert match(alone.labels, truth, 1)[0] == match(alone.labels, truth, 2)[0]
+
+
+def test_levels_group_pieces_by_height_not_by_chain():
+    from shapegrasp.scene.stacks import _levels
+
+    flat = np.zeros((6, 40), bool)
+    flat[:, 0:4] = flat[:, 8:12] = flat[:, 16:20] = flat[:, 24:28] = flat[:, 32:36] = True
+    sig = np.full(flat.shape, 0.001)  # 4 sigma = 4 mm
+    height = np.zeros(flat.shape)
+    # two pieces at 60 mm (one 1 mm off), then a slope in 3 mm steps, then a top 3 cm up
+    for x, h in ((0, 0.060), (8, 0.061), (16, 0.063), (24, 0.066), (32, 0.090)):
+        height[:, x : x + 4] = h
+    labels, n = _levels(flat, height, sig)
+    got = [int(labels[0, x]) for x in (0, 8, 16, 24, 32)]
+    # 60, 61 and 63 mm are one level (within 4 mm of 60); 66 mm starts a new one though it
+    # is within 4 mm of 63 (no chaining); 90 mm is a third
+    assert n == 3 and got == [1, 1, 1, 2, 3]
+    assert (labels[~flat] == 0).all()
+
+
 def test_one_box_is_not_split_by_levels(rng):
     # a single tall box shows a top and walls but one level surface: nothing to split
     depth, truth = render([("box", -0.06, 0.06, -0.05, 0.05, 0.0, 0.12)], tilt=45.0, rng=rng)

@@ -129,6 +129,39 @@ def _above_plane(
         return np.asarray((pts - c) @ n)
 
 
+def _levels(
+    flat: NDArray[np.bool_], height: NDArray[np.float64], sig_h: NDArray[np.float64]
+) -> tuple[NDArray[np.int32], int]:
+    """Level pieces of one region grouped by their height: one label per level.
+
+    An object lying across another's top face leaves that top seen in pieces, each of them
+    smaller than the 2 cm patch a top must cover, though together they are one surface.
+    The 4-connected pieces of `flat` are taken from the lowest up, and a piece joins the
+    level of the lowest piece not yet grouped when its median height lies within 4 σ of
+    the height noise (:data:`_K_ABOVE`, the rule for resting *on* a top) of that piece's:
+    measured from the level's first piece, so a gently sloped surface does not chain
+    pieces across a stack's height.
+
+    Returns the (H, W) labels (0 = not level) and the number of levels.
+    """
+    pieces, k = ndi.label(flat)
+    if k < 2:
+        return pieces.astype(np.int32), k
+    idx = np.arange(1, k + 1)
+    lv = np.asarray(ndi.median(height, pieces, idx), dtype=np.float64)
+    sg = np.asarray(ndi.median(sig_h, pieces, idx), dtype=np.float64)
+    lut = np.zeros(k + 1, dtype=np.int32)
+    n = 0
+    base = math.nan
+    tol = 0.0
+    for j in np.argsort(lv, kind="stable"):
+        if not lv[j] - base <= tol:  # a new level (NaN base: the first)
+            n += 1
+            base, tol = float(lv[j]), _K_ABOVE * float(sg[j])
+        lut[j + 1] = n
+    return lut[pieces], n
+
+
 def split_stacks(
     labels: NDArray[np.int32],
     height: NDArray[np.float64],
@@ -143,8 +176,9 @@ def split_stacks(
     """Split each region that holds level tops at two heights at the lower top's level.
 
     For every region: its tops are the 4-connected pieces of level surface
-    (:func:`level_tops`) of at least a 2 cm x 2 cm patch at their depth (the smallest
-    object side, :data:`shapegrasp.scene.plane._MIN_SIDE`). With a top `a` and a top
+    (:func:`level_tops`), grouped by height (:func:`_levels`: one top an object lying
+    across it leaves in pieces), that cover at least a 2 cm x 2 cm patch at their depth
+    (the smallest object side, :data:`shapegrasp.scene.plane._MIN_SIDE`). With a top `a` and a top
     more than 4 σ above it, the region's pixels more than 4 σ above `a`'s level (its median
     height) rest on `a`: each 4-connected piece of them that holds a higher top becomes a
     new object, unless `a` is mostly (> 50 %) inside the convex hull of the pixels above it
@@ -183,7 +217,7 @@ def split_stacks(
         ys, xs = np.nonzero(region)
         sl = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
         reg, hgt, ok = region[sl], height[sl], fg[sl]
-        tops, k = ndi.label(flat[sl] & reg)
+        tops, k = _levels(flat[sl] & reg, hgt, sig_h[sl])
         if k < 2:
             continue
         idx = np.arange(1, k + 1)

@@ -160,32 +160,45 @@ _FitResult = tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float
 
 
 def _offset_scores(
-    y_full: NDArray[np.complex128], w: NDArray[np.float64], mean: NDArray[np.complex128]
+    y_full: NDArray[np.complex128],
+    w: NDArray[np.float64],
+    mean: NDArray[np.complex128],
+    spectra: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None = None,
 ) -> NDArray[np.float64]:
     """Residual of the best similarity fit of observed points to the mean at every offset.
 
     ``y_full`` holds the observation laid out on n slots (0 where hidden) and `w` the mask;
     for offset s, slot k is model point (k + s) mod n. All n least-squares fits come from
     FFT cross-correlations, O(n log n). `mean` may be a stack (..., n) of means; the result
-    is then (..., n).
+    is then (..., n). `spectra` is :func:`_mean_spectra` of `mean` when already computed
+    (the same numbers, once for every layout scored against the same means).
     """
     n = mean.shape[-1]
+    f_mu, f_mumu = _mean_spectra(mean) if spectra is None else spectra
+    f_w = np.conj(np.fft.fft(w))
 
-    def corr(f: NDArray[Any], g: NDArray[Any]) -> NDArray[np.complex128]:
-        # sum_k conj(f_k) g_{k+s}
-        return np.fft.ifft(np.conj(np.fft.fft(f)) * np.fft.fft(g, axis=-1), axis=-1)
+    def corr(f: NDArray[Any], g: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        # sum_k conj(f_k) g_{k+s}, from conj(fft(f)) and g = fft(g)
+        return np.fft.ifft(f * g, axis=-1)
 
     cnt = w.sum()
     sy = (y_full * w).sum()
     syy = float((np.abs(y_full) ** 2 * w).sum())
-    s_mu = corr(w, mean)  # sum_O mu_{k+s}
-    s_mumu = corr(w, np.abs(mean) ** 2).real  # sum_O |mu_{k+s}|^2
-    s_ymu = corr(y_full * w, mean)  # sum_O conj(y_k) mu_{k+s}
+    s_mu = corr(f_w, f_mu)  # sum_O mu_{k+s}
+    s_mumu = corr(f_w, f_mumu).real  # sum_O |mu_{k+s}|^2
+    s_ymu = corr(np.conj(np.fft.fft(y_full * w)), f_mu)  # sum_O conj(y_k) mu_{k+s}
     var_y = syy - abs(sy) ** 2 / cnt
     var_mu = s_mumu - np.abs(s_mu) ** 2 / cnt
     cov = s_ymu - np.conj(sy) * s_mu / cnt
     resid = var_y - np.abs(cov) ** 2 / np.maximum(var_mu, 1e-300)
     return np.maximum(resid.real, 0.0)[..., :n]
+
+
+def _mean_spectra(
+    mean: NDArray[np.complex128],
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """FFTs (..., n) of the means and of their squared moduli (:func:`_offset_scores`)."""
+    return np.fft.fft(mean, axis=-1), np.fft.fft(np.abs(mean) ** 2, axis=-1)
 
 
 def _layout(
@@ -503,6 +516,8 @@ def _score(c: Completion) -> float:
 _PREFILTER_H = (0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65)
 #: how the prefilter shares the hidden points between the gaps (see :func:`_layout`)
 _PREFILTER_GAPS = ("bridge", "equal")
+#: means scored together by :func:`_rigid_mode_scores` (a (rows, n) block of FFTs)
+_RIGID_ROWS = 256
 
 
 def _prefilter(
@@ -558,7 +573,7 @@ def _rigid_mode_scores(
         by_n.setdefault(len(mean), []).append(r)
     best = np.full(len(means), np.inf)
     for n, idx in by_n.items():
-        stack = np.stack([means[r] for r in idx])
+        layouts = []
         for refl in (False, True):
             if refl and not refl_ok[idx].any():
                 continue
@@ -566,10 +581,18 @@ def _rigid_mode_scores(
             for h, rule in itertools.product(hidden, gaps):
                 y, o, _ = _layout(obs, n, h, rule)
                 spread = float(np.sum(np.abs(y[o] - y[o].mean()) ** 2))
-                res = _offset_scores(y, o.astype(float), stack).min(axis=1) / max(spread, 1e-300)
+                layouts.append((refl, y, o.astype(float), max(spread, 1e-300)))
+        # the means in blocks of rows: every number is the same, and the FFT work arrays
+        # stay in cache (one block of 840 means took three times as long)
+        for lo in range(0, len(idx), _RIGID_ROWS):
+            rows = idx[lo : lo + _RIGID_ROWS]
+            stack = np.stack([means[r] for r in rows])
+            spectra = _mean_spectra(stack)
+            for refl, y, w, spread in layouts:
+                res = _offset_scores(y, w, stack, spectra).min(axis=1) / spread
                 if refl:
-                    res = np.where(refl_ok[idx], res, np.inf)
-                best[idx] = np.minimum(best[idx], res)
+                    res = np.where(refl_ok[rows], res, np.inf)
+                best[rows] = np.minimum(best[rows], res)
     return best
 
 

@@ -99,6 +99,7 @@ class ExemplarSet:
     counts: NDArray[np.intp]
     _heights: dict[int, NDArray[np.float64]] = field(default_factory=dict, repr=False)
     _coarse: list[NDArray[np.float64]] | None = field(default=None, repr=False)
+    _points: NDArray[np.float64] | None = field(default=None, repr=False)
 
     @classmethod
     def from_classes(cls, groups: list[NDArray[np.complex128]]) -> ExemplarSet:
@@ -109,8 +110,15 @@ class ExemplarSet:
 
     @property
     def points(self) -> NDArray[np.float64]:
-        """Exemplars as (E, n, 2) contours of unit centroid size times sqrt(n)."""
-        return to_points(self.preshapes * np.sqrt(self.preshapes.shape[-1]))
+        """Exemplars as (E, n, 2) contours of unit centroid size times sqrt(n) (read-only).
+
+        Computed once: every scored observation's batch needs them all.
+        """
+        if self._points is None:
+            pts = to_points(self.preshapes * np.sqrt(self.preshapes.shape[-1]))
+            pts.flags.writeable = False
+            self._points = pts
+        return self._points
 
     def coarse_heights(self) -> list[NDArray[np.float64]]:
         """Height descriptors of every exemplar at ``COARSE_POINTS`` points (computed once)."""

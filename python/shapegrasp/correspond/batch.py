@@ -249,7 +249,7 @@ def solve_pairs(
     remap[used] = np.arange(len(used))
     if isinstance(opt, HeightOptions):
         # aligned, C-contiguous for the core (arrays rebuilt by Dask may be neither)
-        heights = [np.require(desc["heights"][i], np.float64, ["C", "A"]) for i in used]
+        heights = [_native_heights(desc["heights"][i]) for i in used]
         weights = opt.weights(_n_points(desc))
 
         def native(p: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
@@ -279,6 +279,18 @@ def solve_pairs(
         assign = np.where(refl[:, None], m_assign, assign)
         cost = np.minimum(cost, m_cost)
     return assign, np.asarray(cost, dtype=np.float64), refl
+
+
+def _native_heights(a: Any) -> NDArray[np.float64]:
+    """`a` as an aligned, C-contiguous float64 array (what the native batch reads).
+
+    `a` itself when it is one already, the common case, checked without the cost of
+    ``np.require`` (a few microseconds for each of the thousands of descriptors of a
+    screened query); else its copy.
+    """
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.aligned:
+        return a
+    return np.require(a, np.float64, ["C", "A"])
 
 
 def _solve_block(shared: tuple[Any, ...], bounds: tuple[int, int]) -> tuple[Any, ...]:

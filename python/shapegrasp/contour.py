@@ -120,11 +120,14 @@ def orient(contour: Any) -> NDArray[np.float64]:
     return as_contour(contour)
 
 
-def _trace_outer(mask: NDArray[np.bool_], smooth: float = 0.0) -> NDArray[np.float64]:
+def _trace_outer(
+    mask: NDArray[np.bool_], smooth: float = 0.0, offset: tuple[int, int] = (0, 0)
+) -> NDArray[np.float64]:
     """Sub-pixel outer boundary of a single-component mask, canonical form.
 
     With `smooth` > 0 the 0.5 level of the mask blurred by a Gaussian of that σ (pixels) is
     traced instead; a part too thin to keep that level falls back to the plain trace.
+    `offset` (x, y), pixels, is added to the traced points (`mask` a crop of the image).
     """
     filled = ndi.binary_fill_holes(mask)
     pad = 1 + int(np.ceil(4 * smooth))  # closed curves even at the image border
@@ -138,7 +141,7 @@ def _trace_outer(mask: NDArray[np.bool_], smooth: float = 0.0) -> NDArray[np.flo
     if not curves:
         raise InvalidImageError("mask has no foreground pixel")
     outer = max(curves, key=lambda c: abs(signed_area(c)))
-    xy = np.column_stack([outer[:, 1] - pad, outer[:, 0] - pad])
+    xy = np.column_stack([outer[:, 1] - pad + offset[0], outer[:, 0] - pad + offset[1]])
     return as_contour(xy, name="traced contour")
 
 
@@ -255,12 +258,19 @@ def contour_from_mask(
         raise InvalidImageError("mask has no foreground pixel")
     cut_width = check_real(cut_width, "cut_width", minimum=0.0, maximum=1.0)
     smooth = check_real(smooth, "smooth", minimum=0.0, maximum=100.0)
+    offset = (0, 0)
+    if cut_width == 0 and smooth == 0:
+        # the mask's bounding box holds every component and hole: the same components in
+        # the same order, the same pixel trace (half-pixel points, so moved exactly)
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        m = m[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+        offset = (int(cols[0]), int(rows[0]))
     labels, sizes = _components(m)
     k = int(np.argmax(sizes))
     obj = labels == k
     if cut_width > 0:
         obj = close_cuts(obj, 0.5 * cut_width * np.sqrt(float(sizes[k])))
-    return _trace_outer(obj, smooth)
+    return _trace_outer(obj, smooth, offset)
 
 
 def contours_from_mask(

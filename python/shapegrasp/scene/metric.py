@@ -147,9 +147,17 @@ def metric_grasp(
 
 
 def object_mask(labels: NDArray[Any], segments: tuple[int, ...]) -> NDArray[np.bool_]:
-    """The pixels of an object made of label values `segments`, holes filled."""
+    """The pixels of an object made of label values `segments`, holes filled.
+
+    The holes are filled on the pixels' bounding box: a hole is background that does not
+    reach the box's edge, the same as not reaching the image's (all outside is background).
+    """
     m = np.isin(labels, np.asarray(segments))
-    return np.asarray(ndi.binary_fill_holes(m), dtype=bool)
+    rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+    if len(rows):
+        box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+        m[box] = ndi.binary_fill_holes(m[box])
+    return m
 
 
 #: Gaussian σ, in cells, of the occupancy grid whose 0.5 level is the table-frame outline.

@@ -97,9 +97,30 @@ def hiding_region(
     grown = fronts
     if reach > 0 and fronts.any():
         grown = ndi.binary_dilation(fronts, iterations=reach, mask=fronts | ~np.isfinite(depth))
-    border = np.ones_like(grown)
-    border[1:-1, 1:-1] = False
-    return np.asarray(ndi.distance_transform_edt(~(grown | border)) <= _JUNCTION_SLACK)
+    return _near_or_border(grown, _JUNCTION_SLACK)
+
+
+def _near_or_border(m: NDArray[np.bool_], reach: float) -> NDArray[np.bool_]:
+    """Pixels within `reach` (Euclidean, pixels) of `m` or of the image's outermost pixels.
+
+    The distance transform's ``<= reach`` set, as a dilation by the disc of integer offsets
+    ``dy² + dx² <= reach²`` on `m`'s bounding box (widened by the disc) and a band along
+    the border: the same pixels, without a transform of the whole image per object.
+    """
+    k = int(math.floor(reach))
+    out = np.zeros(m.shape, dtype=bool)
+    out[: k + 1], out[-k - 1 :], out[:, : k + 1], out[:, -k - 1 :] = True, True, True, True
+    rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+    if len(rows):
+        t = np.arange(-k, k + 1)
+        disc = t[:, None] ** 2 + t[None, :] ** 2 <= reach * reach
+        h, w = m.shape
+        box = (
+            slice(max(rows[0] - k, 0), min(rows[-1] + k + 1, h)),
+            slice(max(cols[0] - k, 0), min(cols[-1] + k + 1, w)),
+        )
+        out[box] |= ndi.binary_dilation(m[box], structure=disc)
+    return out
 
 
 def shadow_width(height: float, z: float, fx: float, baseline: float) -> int:

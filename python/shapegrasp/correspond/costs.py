@@ -355,9 +355,12 @@ def height_descriptors(points: Any, options: HeightOptions | None = None) -> NDA
     norm = np.hypot(t[:, 0], t[:, 1])
     norm[norm == 0] = 1.0  # a repeated point: heights along an arbitrary normal
     t /= norm[:, None]
-    normal = np.column_stack([-t[:, 1], t[:, 0]])
-    idx = (np.arange(n)[:, None] + np.arange(1, n)[None, :]) % n
-    h = np.einsum("ijk,ik->ij", pts[idx] - pts[:, None, :], normal)
+    # h[i, j - 1] = <p_{i+j} - p_i, ν_i>, ν_i = (-t_y, t_x): the rows of a sliding window
+    # over the doubled coordinates, without an (n, n - 1, 2) gather; summed as einsum sums
+    # the two products (the trailing + 0.0 is einsum's start from a zeroed output)
+    h = _relative(pts[:, 0], n) * -t[:, 1:2]
+    h += _relative(pts[:, 1], n) * t[:, 0:1]
+    h += 0.0
     edges = opt.windows(n)
     out = np.add.reduceat(h, edges[:-1], axis=1) / np.diff(edges)[None, :]
     axes = {"radius": (), "local": (0,), "local+point": (0, 1)}[opt.normalize]
@@ -365,6 +368,12 @@ def height_descriptors(points: Any, options: HeightOptions | None = None) -> NDA
         top = np.max(np.abs(out), axis=axis, keepdims=True)
         out /= np.where(top > 0, top, 1.0)  # an all-zero window (or row) stays zero
     return np.ascontiguousarray(out)
+
+
+def _relative(v: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """``v[(i + j) % n] - v[i]`` for i < n, 1 <= j < n: (n, n - 1), of one coordinate."""
+    doubled = np.concatenate([v, v])
+    return np.lib.stride_tricks.sliding_window_view(doubled[1:], n - 1)[:n] - v[:, None]
 
 
 def height_cost(

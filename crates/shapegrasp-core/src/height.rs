@@ -197,6 +197,10 @@ fn bug() -> CoreError {
 
 /// Width of the column blocks kept in registers.
 const BLOCK: usize = 8;
+/// Width of the wide column blocks (16 AVX2 registers hold 8 accumulators of 4).
+const WIDE: usize = 32;
+/// Width of the last block before the remainder (one AVX2 register).
+const QUAD: usize = 4;
 
 /// Scratch buffers of the kernel, reused over the pairs of a batch.
 #[derive(Default)]
@@ -291,6 +295,28 @@ fn kernel_body(op: Operands<'_>, row: &mut [f64], out: &mut [f64]) -> Result<(),
             *r = w * v;
         }
         let mut j0 = 0;
+        // WIDE columns at a time first: each column's sum over the windows is the same
+        // sequence of additions, but WIDE / 4 independent AVX2 accumulators hide the
+        // latency of the additions that one BLOCK's two cannot
+        while j0 + WIDE <= n_b {
+            let o: &mut [f64; WIDE] = out_row
+                .get_mut(j0..j0 + WIDE)
+                .and_then(|x| x.try_into().ok())
+                .ok_or_else(bug)?;
+            let mut acc = [0.0_f64; WIDE];
+            for (t, &x) in row.iter().enumerate() {
+                let base = t * n_b + j0;
+                let bb: &[f64; WIDE] = bt
+                    .get(base..base + WIDE)
+                    .and_then(|x| x.try_into().ok())
+                    .ok_or_else(bug)?;
+                for l in 0..WIDE {
+                    acc[l] += (x - bb[l]).abs();
+                }
+            }
+            *o = acc;
+            j0 += WIDE;
+        }
         while j0 + BLOCK <= n_b {
             let o: &mut [f64; BLOCK] = out_row
                 .get_mut(j0..j0 + BLOCK)
@@ -309,6 +335,27 @@ fn kernel_body(op: Operands<'_>, row: &mut [f64], out: &mut [f64]) -> Result<(),
             }
             *o = acc;
             j0 += BLOCK;
+        }
+        if j0 + QUAD <= n_b {
+            // four columns in one register (the tail of 100 = 3 * 32 + 4 points): an
+            // accumulator array of the remainder's length would live on the stack
+            let o: &mut [f64; QUAD] = out_row
+                .get_mut(j0..j0 + QUAD)
+                .and_then(|x| x.try_into().ok())
+                .ok_or_else(bug)?;
+            let mut acc = [0.0_f64; QUAD];
+            for (t, &x) in row.iter().enumerate() {
+                let base = t * n_b + j0;
+                let bb: &[f64; QUAD] = bt
+                    .get(base..base + QUAD)
+                    .and_then(|x| x.try_into().ok())
+                    .ok_or_else(bug)?;
+                for l in 0..QUAD {
+                    acc[l] += (x - bb[l]).abs();
+                }
+            }
+            *o = acc;
+            j0 += QUAD;
         }
         if j0 < n_b {
             let o = out_row.get_mut(j0..).ok_or_else(bug)?;
@@ -368,8 +415,17 @@ mod tests {
     #[test]
     fn matches_the_definition() {
         let mut rng = Rng(0x1234_5678_9abc_def1);
-        // sizes around the block width, a single point, a single value
-        for &(n_a, n_b, d) in &[(1, 1, 1), (3, 7, 2), (9, 8, 5), (17, 23, 11), (40, 33, 20)] {
+        // sizes around the block widths (8, 32, and the 4-wide tail), a single point, a
+        // single value
+        let sizes = [
+            (1, 1, 1),
+            (3, 7, 2),
+            (9, 8, 5),
+            (17, 23, 11),
+            (40, 33, 20),
+            (5, 100, 7),
+        ];
+        for &(n_a, n_b, d) in sizes.iter().chain(&[(4, 38, 3), (3, 45, 2), (2, 64, 4)]) {
             let a = rng.centred(n_a * d);
             let b = rng.centred(n_b * d);
             let w: Vec<f64> = (0..d).map(|t| 1.0 / (1.0 + t as f64)).collect();
@@ -430,13 +486,14 @@ mod tests {
 
     #[test]
     fn baseline_and_avx2_builds_agree() {
-        let (n_a, n_b, d) = (21, 30, 19);
-        let (a, b, w) = random_problem(0x9e37_79b9_7f4a_7c15, n_a, n_b, d);
-        let fast = height_cost(&a, n_a, &b, n_b, d, &w).unwrap();
-        crate::simd::FORCE_BASELINE.with(|f| f.set(true));
-        let base = height_cost(&a, n_a, &b, n_b, d, &w).unwrap();
-        crate::simd::FORCE_BASELINE.with(|f| f.set(false));
-        assert_eq!(bits(&fast), bits(&base));
+        for (n_a, n_b, d) in [(21, 30, 19), (7, 100, 33)] {
+            let (a, b, w) = random_problem(0x9e37_79b9_7f4a_7c15, n_a, n_b, d);
+            let fast = height_cost(&a, n_a, &b, n_b, d, &w).unwrap();
+            crate::simd::FORCE_BASELINE.with(|f| f.set(true));
+            let base = height_cost(&a, n_a, &b, n_b, d, &w).unwrap();
+            crate::simd::FORCE_BASELINE.with(|f| f.set(false));
+            assert_eq!(bits(&fast), bits(&base));
+        }
     }
 
     #[test]

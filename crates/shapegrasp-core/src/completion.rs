@@ -743,7 +743,11 @@ pub fn project(
 /// candidate inside the window are looked at, and the moduli (`hypot`, numpy's `abs`)
 /// that decide the nearest candidate are taken only for the candidates whose squared
 /// distance is within a relative `1e-10` of the smallest one (the `hypot` minimum is
-/// always among them: both are accurate to a few ulps). The result is numpy's.
+/// always among them: both are accurate to a few ulps), and not at all when only one is.
+/// The window's edges are visited nearest first, and one whose bounding box lies farther
+/// from the point than the nearest candidate so far (by a margin well above rounding) is
+/// skipped: it can hold neither the nearest candidate nor one within the `1e-10`. The
+/// result is numpy's.
 fn project_into(
     y: &[Complex],
     curve: &[Complex],
@@ -769,6 +773,31 @@ fn project_into(
     let reach = window.ceil() + 3.0;
     let all_edges = 2.0 * reach + 1.0 >= nf;
     let sq = |r: Complex| r.re * r.re + r.im * r.im;
+    // An edge whose bounding box lies farther from the point than the nearest candidate so
+    // far (with a margin far above the rounding of either distance) cannot hold the nearest
+    // candidate nor one within the cutoff below: it is skipped, which changes no result.
+    // Only for coordinates well inside the range where every square is finite.
+    let scale = curve
+        .iter()
+        .chain(y)
+        .fold(0.0_f64, |acc, c| acc.max(c.re.abs()).max(c.im.abs()));
+    let prune = scale < 1e100;
+    let slack = 1e-9 * scale;
+    let boxes: Vec<[f64; 4]> = if prune {
+        (0..n)
+            .map(|i| {
+                let (a, b) = (curve[i], curve[(i + 1) % n]);
+                [
+                    a.re.min(b.re),
+                    a.re.max(b.re),
+                    a.im.min(b.im),
+                    a.im.max(b.im),
+                ]
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let mut cands: Vec<(usize, Complex, f64)> = Vec::new(); // (edge, residual, offset)
     for ((&yk, &up), o) in y.iter().zip(u_prev).zip(out.iter_mut()) {
         // the residual vector to edge i's clamped projection, and its signed cyclic offset
@@ -780,15 +809,37 @@ fn project_into(
             (rel - d.scale(tt), off)
         };
         cands.clear();
+        let mut bound = f64::INFINITY; // squared box distance beyond which edges are skipped
         let mut visit = |i: usize| {
+            if bound < f64::INFINITY {
+                let b = &boxes[i];
+                let dx = (b[0] - yk.re).max(yk.re - b[1]).max(0.0);
+                let dy = (b[2] - yk.im).max(yk.im - b[3]).max(0.0);
+                if dx * dx + dy * dy > bound {
+                    return;
+                }
+            }
             let (r, off) = geom(i);
             // numpy: dist = where(|off| <= window, dist, inf)
             if off.abs() <= window {
                 cands.push((i, r, off));
+                if prune {
+                    let t = sq(r).sqrt() * (1.0 + 1e-8) + slack;
+                    bound = bound.min(t * t);
+                }
             }
         };
         if all_edges {
             (0..n).for_each(&mut visit);
+        } else if prune {
+            // nearest edges first, so that the far ones are skipped: the same edges
+            let nn = n as i64;
+            let centre = up.floor() as i64;
+            visit(centre.rem_euclid(nn) as usize);
+            for k in 1..=reach as i64 {
+                visit((centre + k).rem_euclid(nn) as usize);
+                visit((centre - k).rem_euclid(nn) as usize);
+            }
         } else {
             let mut i = ((up.floor() - reach) as i64).rem_euclid(n as i64) as usize;
             for _ in 0..=(2.0 * reach) as usize {
@@ -804,6 +855,14 @@ fn project_into(
         let min_sq = cands.iter().fold(f64::INFINITY, |m, c| m.min(sq(c.1)));
         let exact = min_sq > 1e-250 && min_sq < 1e250 && cands.iter().all(|c| sq(c.1).is_finite());
         let cutoff = min_sq * (1.0 + 1e-10);
+        if exact {
+            // one candidate within the cutoff is the nearest: no modulus to compare
+            let mut near = cands.iter().filter(|c| sq(c.1) <= cutoff);
+            if let (Some(&(_, _, off)), None) = (near.next(), near.next()) {
+                *o = up + off;
+                continue;
+            }
+        }
         // numpy's argmin: the first minimum in edge order; a NaN wins at once
         let mut best: Option<(f64, usize, f64)> = None;
         for &(i, r, off) in &cands {
@@ -1867,7 +1926,7 @@ mod tests {
     #[test]
     fn windowed_projection_equals_the_all_edges_reference() {
         let mut rng = Lcg(7);
-        for trial in 0..300 {
+        for trial in 0..600 {
             let n = [5, 8, 13, 30, 100, 237][trial % 6];
             // a noisy closed curve, sometimes with repeated (zero-length) edges
             let curve: Vec<Complex> = (0..n)
@@ -1882,8 +1941,20 @@ mod tests {
                 })
                 .collect();
             let k = 1 + (rng.next() * 40.0) as usize;
+            // points anywhere, or near the curve (where far edges are skipped by their
+            // boxes): on an edge or a vertex (ties between edges), or a little off it
             let y: Vec<Complex> = (0..k)
-                .map(|_| Complex::new(rng.next() - 0.5, rng.next() - 0.5).scale(150.0))
+                .map(|_| {
+                    if (trial / 6) % 2 == 0 {
+                        return Complex::new(rng.next() - 0.5, rng.next() - 0.5).scale(150.0);
+                    }
+                    let i = (rng.next() * n as f64) as usize % n;
+                    let (a, b) = (curve[i], curve[(i + 1) % n]);
+                    let t = [0.0, 0.5, rng.next()][(rng.next() * 3.0) as usize % 3];
+                    let off = [0.0, 1e-9, 1e-3, 0.5][(rng.next() * 4.0) as usize % 4];
+                    a + (b - a).scale(t)
+                        + Complex::new(rng.next() - 0.5, rng.next() - 0.5).scale(off)
+                })
                 .collect();
             // previous positions: integers (the first round), fractions, unwrapped
             let u: Vec<f64> = (0..k)

@@ -6,6 +6,8 @@ normals, and :mod:`shapegrasp.scene.fragments` tells top faces from walls with t
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
@@ -61,13 +63,13 @@ def _normals_in(
             / wgt[..., None]
         )
     keep = mask if also is None else mask | (also & (wgt >= 1.0 / 3.0 - 1e-9))
-    ps[~keep] = np.nan
+    np.copyto(ps, np.nan, where=~keep[..., None])
     tx, ty = _tangent(ps, r, 1), _tangent(ps, r, 0)
     n = np.cross(tx, ty)
     with np.errstate(invalid="ignore", divide="ignore"):
         n /= np.linalg.norm(n, axis=-1, keepdims=True)
         flip = np.einsum("...i,...i->...", n, ps) > 0
-    n[flip] *= -1
+    np.multiply(n, -1, out=n, where=flip[..., None])  # n[flip] *= -1, without the gather
     return ps, n
 
 
@@ -75,20 +77,24 @@ def _tangent(ps: NDArray[np.float64], r: int, axis: int) -> NDArray[np.float64]:
     """Difference of points ±r pixels along `axis`, one-sided (0 to ±r) where one is missing.
 
     One-sided differences near a cut or the foreground's edge let a crease reach them, so
-    it closes with the cut instead of stopping r pixels short.
+    it closes with the cut instead of stopping r pixels short. `ps` is (H, W, 3), metres;
+    the result too (NaN where no difference is defined).
     """
     n = ps.shape[axis]
 
-    def sh(k: int) -> NDArray[np.float64]:  # ps shifted by k along axis, NaN outside
-        out = np.full_like(ps, np.nan)
-        src = [slice(None)] * 3
-        dst = [slice(None)] * 3
-        src[axis] = slice(max(0, k), n + min(0, k))
-        dst[axis] = slice(max(0, -k), n - max(0, k))
-        out[tuple(dst)] = ps[tuple(src)]
-        return out
+    def part(a: NDArray[Any], lo: int, hi: int) -> NDArray[Any]:  # a[lo:hi] along axis
+        idx: list[slice] = [slice(None)] * 3
+        idx[axis] = slice(lo, hi)
+        return a[tuple(idx)]
 
-    fwd, bwd = sh(r), sh(-r)
-    t = fwd - bwd
-    t = np.where(np.isnan(t), fwd - ps, t)
-    return np.where(np.isnan(t), ps - bwd, t)
+    # central p[i + r] - p[i - r]; where that is NaN (a point missing, or off the image)
+    # the forward p[i + r] - p[i], then the backward p[i] - p[i - r]: each difference is
+    # formed only where it is used, from slices instead of shifted copies
+    t = np.full_like(ps, np.nan)
+    if n > 2 * r:
+        np.subtract(part(ps, 2 * r, n), part(ps, 0, n - 2 * r), out=part(t, r, n - r))
+    if n > r:
+        step = (part(ps, r, n), part(ps, 0, n - r))  # p[i + r], p[i] for i < n - r
+        np.subtract(*step, out=part(t, 0, n - r), where=np.isnan(part(t, 0, n - r)))
+        np.subtract(*step, out=part(t, r, n), where=np.isnan(part(t, r, n)))
+    return t

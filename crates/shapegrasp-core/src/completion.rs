@@ -833,12 +833,14 @@ fn project_into(
             (0..n).for_each(&mut visit);
         } else if prune {
             // nearest edges first, so that the far ones are skipped: the same edges
-            let nn = n as i64;
-            let centre = up.floor() as i64;
-            visit(centre.rem_euclid(nn) as usize);
-            for k in 1..=reach as i64 {
-                visit((centre + k).rem_euclid(nn) as usize);
-                visit((centre - k).rem_euclid(nn) as usize);
+            let centre = (up.floor() as i64).rem_euclid(n as i64) as usize;
+            visit(centre);
+            let (mut ahead, mut behind) = (centre, centre);
+            for _ in 0..reach as usize {
+                ahead = if ahead + 1 == n { 0 } else { ahead + 1 };
+                behind = if behind == 0 { n - 1 } else { behind - 1 };
+                visit(ahead);
+                visit(behind);
             }
         } else {
             let mut i = ((up.floor() - reach) as i64).rem_euclid(n as i64) as usize;

@@ -34,7 +34,6 @@ and positively oriented) is tried, and the most likely completion wins.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -45,7 +44,9 @@ from numpy.typing import NDArray
 from ._native import core as _core
 from ._validate import check_positive_int, check_real
 from .errors import InputTypeError, InvalidContourError, InvalidInputError, NotFittedError
-from .observation import _mirror, _orders, as_segments, order_segments
+from .observation import _layout as _layout  # re-exported: the rigid placement's helpers
+from .observation import _mirror, _orders, _rigid_mode_scores, as_segments, order_segments
+from .observation import _offset_scores as _offset_scores
 
 if TYPE_CHECKING:
     from .model import Mode, ShapeModel
@@ -157,63 +158,6 @@ class _Fit:
 
 #: a completion fit: (contour, hidden, fit, a hidden fraction, evidence)
 _FitResult = tuple[NDArray[np.complex128], NDArray[np.bool_], _Fit, float, float]
-
-
-def _offset_scores(
-    y_full: NDArray[np.complex128],
-    w: NDArray[np.float64],
-    mean: NDArray[np.complex128],
-    spectra: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None = None,
-) -> NDArray[np.float64]:
-    """Residual of the best similarity fit of observed points to the mean at every offset.
-
-    ``y_full`` holds the observation laid out on n slots (0 where hidden) and `w` the mask;
-    for offset s, slot k is model point (k + s) mod n. All n least-squares fits come from
-    FFT cross-correlations, O(n log n). `mean` may be a stack (..., n) of means; the result
-    is then (..., n). `spectra` is :func:`_mean_spectra` of `mean` when already computed
-    (the same numbers, once for every layout scored against the same means).
-    """
-    n = mean.shape[-1]
-    f_mu, f_mumu = _mean_spectra(mean) if spectra is None else spectra
-    f_w = np.conj(np.fft.fft(w))
-
-    def corr(f: NDArray[Any], g: NDArray[np.complex128]) -> NDArray[np.complex128]:
-        # sum_k conj(f_k) g_{k+s}, from conj(fft(f)) and g = fft(g)
-        return np.fft.ifft(f * g, axis=-1)
-
-    cnt = w.sum()
-    sy = (y_full * w).sum()
-    syy = float((np.abs(y_full) ** 2 * w).sum())
-    s_mu = corr(f_w, f_mu)  # sum_O mu_{k+s}
-    s_mumu = corr(f_w, f_mumu).real  # sum_O |mu_{k+s}|^2
-    s_ymu = corr(np.conj(np.fft.fft(y_full * w)), f_mu)  # sum_O conj(y_k) mu_{k+s}
-    var_y = syy - abs(sy) ** 2 / cnt
-    var_mu = s_mumu - np.abs(s_mu) ** 2 / cnt
-    cov = s_ymu - np.conj(sy) * s_mu / cnt
-    resid = var_y - np.abs(cov) ** 2 / np.maximum(var_mu, 1e-300)
-    return np.maximum(resid.real, 0.0)[..., :n]
-
-
-def _mean_spectra(
-    mean: NDArray[np.complex128],
-) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """FFTs (..., n) of the means and of their squared moduli (:func:`_offset_scores`)."""
-    return np.fft.fft(mean, axis=-1), np.fft.fft(np.abs(mean) ** 2, axis=-1)
-
-
-def _layout(
-    segs: list[NDArray[np.float64]], n: int, hidden_fraction: float, gaps: str = "bridge"
-) -> tuple[NDArray[np.complex128], NDArray[np.bool_], NDArray[np.intp]]:
-    """Observed points on n slots: segments evenly resampled, gaps ∝ their bridge length.
-
-    With ``gaps="equal"`` the hidden slots are shared equally between the gaps instead
-    (an occluder can hide a long stretch of boundary between two close ends). Returns the
-    slots (n,) complex (0 where hidden), the observed mask (n,) and the number of points
-    of each segment. Computed by the Rust kernel (``shapegrasp_core::completion::layout``),
-    the layout the fits of :func:`_fit_at` start from.
-    """
-    lay = _core.completion_layout(segs, n=n, h=hidden_fraction, gaps=gaps)
-    return lay.slots, lay.observed, lay.counts.astype(np.intp)
 
 
 def _perimeter(z: NDArray[np.complex128]) -> float:
@@ -516,8 +460,6 @@ def _score(c: Completion) -> float:
 _PREFILTER_H = (0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65)
 #: how the prefilter shares the hidden points between the gaps (see :func:`_layout`)
 _PREFILTER_GAPS = ("bridge", "equal")
-#: means scored together by :func:`_rigid_mode_scores` (a (rows, n) block of FFTs)
-_RIGID_ROWS = 256
 
 
 def _prefilter(
@@ -548,52 +490,11 @@ def _rigid_scores(
     rows = [(k, m.mean) for k, c in enumerate(names) for m in library.models_[c].modes_]
     owner = np.array([k for k, _ in rows])
     refl_ok = np.array([library.models_[names[k]].allow_reflection for k, _ in rows])
-    best = _rigid_mode_scores(segs, [mean for _, mean in rows], refl_ok)
+    means = [mean for _, mean in rows]
+    best = _rigid_mode_scores(segs, means, refl_ok, _PREFILTER_H, _PREFILTER_GAPS)
     out = np.full(len(names), np.inf)
     np.minimum.at(out, owner, best)
     return out
-
-
-def _rigid_mode_scores(
-    segs: list[NDArray[np.float64]],
-    means: list[NDArray[np.complex128]],
-    refl_ok: NDArray[np.bool_],
-    hidden: Sequence[float] = _PREFILTER_H,
-    gaps: Sequence[str] = _PREFILTER_GAPS,
-) -> NDArray[np.float64]:
-    """:func:`_rigid_scores` of each mode mean, at each of the `hidden` fractions.
-
-    Mirror images are tried for the modes where `refl_ok`, and each gap rule of
-    :func:`_layout` in `gaps` (one observed segment has one gap: the rules agree).
-    """
-    if len(segs) == 1:
-        gaps = gaps[:1]
-    by_n: dict[int, list[int]] = {}
-    for r, mean in enumerate(means):
-        by_n.setdefault(len(mean), []).append(r)
-    best = np.full(len(means), np.inf)
-    for n, idx in by_n.items():
-        layouts = []
-        for refl in (False, True):
-            if refl and not refl_ok[idx].any():
-                continue
-            obs = _mirror(segs) if refl else segs
-            for h, rule in itertools.product(hidden, gaps):
-                y, o, _ = _layout(obs, n, h, rule)
-                spread = float(np.sum(np.abs(y[o] - y[o].mean()) ** 2))
-                layouts.append((refl, y, o.astype(float), max(spread, 1e-300)))
-        # the means in blocks of rows: every number is the same, and the FFT work arrays
-        # stay in cache (one block of 840 means took three times as long)
-        for lo in range(0, len(idx), _RIGID_ROWS):
-            rows = idx[lo : lo + _RIGID_ROWS]
-            stack = np.stack([means[r] for r in rows])
-            spectra = _mean_spectra(stack)
-            for refl, y, w, spread in layouts:
-                res = _offset_scores(y, w, stack, spectra).min(axis=1) / spread
-                if refl:
-                    res = np.where(refl_ok[rows], res, np.inf)
-                best[rows] = np.minimum(best[rows], res)
-    return best
 
 
 def sample_completions(

@@ -5,6 +5,9 @@ the object. :func:`as_segments` validates them (no segment crosses itself or ano
 :func:`order_segments` lists the cyclic orders that keep the object's interior inside (the
 polygon closing them with straight bridges is simple and positive). Used by the shape
 completion (:mod:`shapegrasp.complete`) and by the scene stage that extracts the segments.
+:func:`_layout` lays an observation out on a class model's points and
+:func:`_rigid_mode_scores` scores its rigid placement on many class means at once (the
+completion's prefilter).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._native import core as _core
 from ._validate import as_polyline
 from .contour import cumulative_arc_length, resample_polyline, signed_area
 from .errors import InvalidContourError
@@ -128,3 +132,110 @@ def _orders(segs: list[NDArray[np.float64]], max_search: int = 5) -> list[tuple[
 def _mirror(segs: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
     """The mirror image of an observation, still positively oriented."""
     return [s[::-1] * np.array([1.0, -1.0]) for s in segs[::-1]]
+
+
+#: means scored together by :func:`_rigid_mode_scores` (a (rows, n) block of FFTs)
+_RIGID_ROWS = 256
+
+
+def _offset_scores(
+    y_full: NDArray[np.complex128],
+    w: NDArray[np.float64],
+    mean: NDArray[np.complex128],
+    spectra: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None = None,
+) -> NDArray[np.float64]:
+    """Residual of the best similarity fit of observed points to the mean at every offset.
+
+    ``y_full`` holds the observation laid out on n slots (0 where hidden) and `w` the mask;
+    for offset s, slot k is model point (k + s) mod n. All n least-squares fits come from
+    FFT cross-correlations, O(n log n). `mean` may be a stack (..., n) of means; the result
+    is then (..., n). `spectra` is :func:`_mean_spectra` of `mean` when already computed
+    (the same numbers, once for every layout scored against the same means).
+    """
+    n = mean.shape[-1]
+    f_mu, f_mumu = _mean_spectra(mean) if spectra is None else spectra
+    f_w = np.conj(np.fft.fft(w))
+
+    def corr(f: NDArray[Any], g: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        # sum_k conj(f_k) g_{k+s}, from conj(fft(f)) and g = fft(g)
+        return np.fft.ifft(f * g, axis=-1)
+
+    cnt = w.sum()
+    sy = (y_full * w).sum()
+    syy = float((np.abs(y_full) ** 2 * w).sum())
+    s_mu = corr(f_w, f_mu)  # sum_O mu_{k+s}
+    s_mumu = corr(f_w, f_mumu).real  # sum_O |mu_{k+s}|^2
+    s_ymu = corr(np.conj(np.fft.fft(y_full * w)), f_mu)  # sum_O conj(y_k) mu_{k+s}
+    var_y = syy - abs(sy) ** 2 / cnt
+    var_mu = s_mumu - np.abs(s_mu) ** 2 / cnt
+    cov = s_ymu - np.conj(sy) * s_mu / cnt
+    resid = var_y - np.abs(cov) ** 2 / np.maximum(var_mu, 1e-300)
+    return np.maximum(resid.real, 0.0)[..., :n]
+
+
+def _mean_spectra(
+    mean: NDArray[np.complex128],
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """FFTs (..., n) of the means and of their squared moduli (:func:`_offset_scores`)."""
+    return np.fft.fft(mean, axis=-1), np.fft.fft(np.abs(mean) ** 2, axis=-1)
+
+
+def _layout(
+    segs: list[NDArray[np.float64]], n: int, hidden_fraction: float, gaps: str = "bridge"
+) -> tuple[NDArray[np.complex128], NDArray[np.bool_], NDArray[np.intp]]:
+    """Observed points on n slots: segments evenly resampled, gaps ∝ their bridge length.
+
+    With ``gaps="equal"`` the hidden slots are shared equally between the gaps instead
+    (an occluder can hide a long stretch of boundary between two close ends). Returns the
+    slots (n,) complex (0 where hidden), the observed mask (n,) and the number of points
+    of each segment. Computed by the Rust kernel (``shapegrasp_core::completion::layout``),
+    the layout the fits of :func:`_fit_at` start from.
+    """
+    lay = _core.completion_layout(segs, n=n, h=hidden_fraction, gaps=gaps)
+    return lay.slots, lay.observed, lay.counts.astype(np.intp)
+
+
+def _rigid_mode_scores(
+    segs: list[NDArray[np.float64]],
+    means: list[NDArray[np.complex128]],
+    refl_ok: NDArray[np.bool_],
+    hidden: Sequence[float],
+    gaps: Sequence[str],
+) -> NDArray[np.float64]:
+    """Rigid placement residual of the observation on each mode mean: (len(means),).
+
+    The least residual of :func:`_offset_scores` over the offsets, at each of the `hidden`
+    fractions, relative to the observation's spread (scale-free); the prefilter of
+    :mod:`shapegrasp.complete` ranks classes by it.
+
+    Mirror images are tried for the modes where `refl_ok`, and each gap rule of
+    :func:`_layout` in `gaps` (one observed segment has one gap: the rules agree).
+    """
+    if len(segs) == 1:
+        gaps = gaps[:1]
+    by_n: dict[int, list[int]] = {}
+    for r, mean in enumerate(means):
+        by_n.setdefault(len(mean), []).append(r)
+    best = np.full(len(means), np.inf)
+    for n, idx in by_n.items():
+        layouts = []
+        for refl in (False, True):
+            if refl and not refl_ok[idx].any():
+                continue
+            obs = _mirror(segs) if refl else segs
+            for h, rule in itertools.product(hidden, gaps):
+                y, o, _ = _layout(obs, n, h, rule)
+                spread = float(np.sum(np.abs(y[o] - y[o].mean()) ** 2))
+                layouts.append((refl, y, o.astype(float), max(spread, 1e-300)))
+        # the means in blocks of rows: every number is the same, and the FFT work arrays
+        # stay in cache (one block of 840 means took three times as long)
+        for lo in range(0, len(idx), _RIGID_ROWS):
+            rows = idx[lo : lo + _RIGID_ROWS]
+            stack = np.stack([means[r] for r in rows])
+            spectra = _mean_spectra(stack)
+            for refl, y, w, spread in layouts:
+                res = _offset_scores(y, w, stack, spectra).min(axis=1) / spread
+                if refl:
+                    res = np.where(refl_ok[rows], res, np.inf)
+                best[rows] = np.minimum(best[rows], res)
+    return best

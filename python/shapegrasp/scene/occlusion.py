@@ -110,8 +110,12 @@ def _across_dropouts(
             continue
         ys = slice(max(sl[0].start - 1, 0), min(sl[0].stop + 1, h))
         xs = slice(max(sl[1].start - 1, 0), min(sl[1].stop + 1, w))
+        box = lab[ys, xs]
+        labelled = box[box > 0]
+        if len(labelled) == 0 or labelled.min() == labelled.max():
+            continue  # fewer than two labels in the box: none beside the band either
         c = comps[ys, xs] == j
-        near = ndi.binary_dilation(c, structure=np.ones((3, 3), bool)) & (lab[ys, xs] > 0)
+        near = ndi.binary_dilation(c, structure=np.ones((3, 3), bool)) & (box > 0)
         ids = np.unique(lab[ys, xs][near])
         if len(ids) < 2:
             continue

@@ -250,8 +250,8 @@ def _table_drift(
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            grid = np.nanmedian(
-                pad.reshape(gh, c, gw, c).transpose(0, 2, 1, 3).reshape(gh, gw, -1), axis=2
+            grid = _nanmedian_last(
+                pad.reshape(gh, c, gw, c).transpose(0, 2, 1, 3).reshape(gh, gw, -1)
             )
     known = np.isfinite(grid)
     if not known.any():
@@ -266,6 +266,21 @@ def _table_drift(
         grid[new] = num[new] / den[new]
         known = known | new
     return np.asarray(ndi.zoom(grid, (h / gh, w / gw), order=1, mode="nearest"))[:h, :w]
+
+
+def _nanmedian_last(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.nanmedian(a, axis=-1)`` of values without infinities, all rows sorted at once.
+
+    The same numbers (the middle value, or the mean of the middle two, of each row's
+    non-NaN values; NaN for none) without numpy's one median per row for long rows; only
+    the sign of a median that is exactly zero may differ (numpy's partition picks either).
+    """
+    s = np.sort(a, axis=-1)  # NaN last
+    k = np.count_nonzero(~np.isnan(s), axis=-1)
+    lo = np.take_along_axis(s, np.maximum(k - 1, 0)[..., None] // 2, axis=-1)[..., 0]
+    hi = np.take_along_axis(s, (k // 2)[..., None], axis=-1)[..., 0]
+    with np.errstate(invalid="ignore"):
+        return np.where(k % 2 == 1, lo, (lo + hi) / 2)
 
 
 def _min_area(cam: Camera, z: float) -> float:

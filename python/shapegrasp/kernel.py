@@ -100,6 +100,8 @@ class ExemplarSet:
     _heights: dict[int, NDArray[np.float64]] = field(default_factory=dict, repr=False)
     _coarse: list[NDArray[np.float64]] | None = field(default=None, repr=False)
     _points: NDArray[np.float64] | None = field(default=None, repr=False)
+    #: the one-class sets this one stacks, with the index of each one's first exemplar
+    _sources: list[tuple[ExemplarSet, int]] = field(default_factory=list, repr=False)
 
     @classmethod
     def from_classes(cls, groups: list[NDArray[np.complex128]]) -> ExemplarSet:
@@ -107,6 +109,18 @@ class ExemplarSet:
         owner = np.concatenate([np.full(len(g), c, dtype=np.intp) for c, g in enumerate(groups)])
         counts = np.array([len(g) for g in groups], dtype=np.intp)
         return cls(np.concatenate(groups), owner, counts)
+
+    @classmethod
+    def union(cls, sets: list[ExemplarSet]) -> ExemplarSet:
+        """The exemplars of K one-class sets, in order, sharing their descriptors.
+
+        A descriptor computed for either the union or a class's own set (the same shape,
+        the same numbers) serves both.
+        """
+        out = cls.from_classes([s.preshapes for s in sets])
+        starts = np.cumsum([0] + [len(s.preshapes) for s in sets])[:-1]
+        out._sources = [(s, int(a)) for s, a in zip(sets, starts, strict=True)]
+        return out
 
     @property
     def points(self) -> NDArray[np.float64]:
@@ -122,6 +136,8 @@ class ExemplarSet:
 
     def coarse_heights(self) -> list[NDArray[np.float64]]:
         """Height descriptors of every exemplar at ``COARSE_POINTS`` points (computed once)."""
+        if self._coarse is None and self._sources:
+            self._coarse = [d for part, _ in self._sources for d in part.coarse_heights()]
         if self._coarse is None:
             pts = self.points
             self._coarse = [
@@ -133,7 +149,15 @@ class ExemplarSet:
     def heights(self, which: NDArray[np.intp]) -> dict[int, NDArray[np.float64]]:
         """Height descriptors of exemplars `which` (each computed once, when first needed)."""
         missing = [int(i) for i in np.unique(which) if int(i) not in self._heights]
-        if missing:
+        if missing and self._sources:
+            starts = np.array([a for _, a in self._sources])
+            part_of = np.searchsorted(starts, missing, side="right") - 1
+            for k in np.unique(part_of).tolist():
+                part, a = self._sources[k]
+                local = [i - a for i, pk in zip(missing, part_of, strict=True) if pk == k]
+                known = part.heights(np.array(local, dtype=np.intp))
+                self._heights.update({a + j: known[j] for j in local})
+        elif missing:
             pts = to_points(self.preshapes[missing] * np.sqrt(self.preshapes.shape[-1]))
             for i, p in zip(missing, pts, strict=True):
                 self._heights[i] = height_descriptors(p, RETRIEVAL_HEIGHT_OPTIONS)

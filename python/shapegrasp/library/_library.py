@@ -470,9 +470,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         """All classes' training shapes, in :attr:`classes_` order (cached)."""
         cached = getattr(self, "_exemplar_cache", None)
         if cached is None or cached[0] is not self.models_:
-            ex = ExemplarSet.from_classes(
-                [self.models_[c].exemplar_set().preshapes for c in self._classes]
-            )
+            ex = ExemplarSet.union([self.models_[c].exemplar_set() for c in self._classes])
             cached = (self.models_, ex)
             self._exemplar_cache = cached
         return cached[1]

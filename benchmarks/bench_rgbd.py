@@ -32,6 +32,7 @@ Usage::
 
     python benchmarks/bench_rgbd.py --scenes 50 --out benchmarks/results/rgbd.json
     python benchmarks/bench_rgbd.py --scenes 50 --image-frame --out rgbd_image.json
+    RAYON_NUM_THREADS=1 python benchmarks/bench_rgbd.py --scenes 20 --mpeg7 62 --out rgbd_70.json
 """
 
 from __future__ import annotations
@@ -78,9 +79,33 @@ def _footprint_iou(a: np.ndarray, b: np.ndarray, cell: float = 0.0005) -> float:
     return _iou(polygon_mask((a - lo) / cell, shape), polygon_mask((b - lo) / cell, shape))
 
 
-def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = False) -> dict:
+#: MPEG-7 shapes per class added with ``--mpeg7`` (the toys have 8 to 12 each)
+MPEG7_PER_CLASS = 12
+MPEG7 = Path(__file__).resolve().parents[2] / "shared" / "data" / "mpeg7"
+
+
+def library(closed_world: bool = False, mpeg7: int = 0) -> ShapeLibrary:
+    """The toys library, with `mpeg7` MPEG-7 classes beside them (distractors for speed)."""
     contours, labels = load_toys()
-    lib = ShapeLibrary(unknown=None if closed_world else "unknown").fit(contours, labels)
+    contours, labels = list(contours), list(labels)
+    if mpeg7:
+        from shapegrasp.datasets import load_shapes
+
+        names = sorted({f.name.split("-")[0] for f in MPEG7.glob("*.gif")})[:mpeg7]
+        mc, ml = load_shapes(MPEG7, classes=names, limit_per_class=MPEG7_PER_CLASS)
+        contours += list(mc)
+        labels += ["mpeg7-" + x for x in ml]
+    return ShapeLibrary(unknown=None if closed_world else "unknown").fit(contours, labels)
+
+
+def run(
+    scenes: int,
+    seed: int,
+    table_frame: bool = True,
+    closed_world: bool = False,
+    mpeg7: int = 0,
+) -> dict:
+    lib = library(closed_world, mpeg7)
     gen = np.random.default_rng(seed)
     tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
     tot["unknown"] = 0
@@ -205,6 +230,7 @@ def run(scenes: int, seed: int, table_frame: bool = True, closed_world: bool = F
         "scenes": scenes,
         "seed": seed,
         "classified_in": "table frame" if table_frame else "image frame",
+        "classes": len(lib.classes_),
         "objects": tot["true"],
         "found": tot["found"] / max(tot["true"], 1),
         "found_against": "top face" if table_frame else "whole prism (amodal mask)",
@@ -240,9 +266,24 @@ def main() -> None:
         action="store_true",
         help="a library without the open-world test (every object gets a class)",
     )
+    ap.add_argument(
+        "--mpeg7",
+        type=int,
+        default=0,
+        metavar="K",
+        help="add the first K MPEG-7 classes (12 shapes each) to the toys: K = 62 gives the "
+        "70-class library of the speed target",
+    )
     args = ap.parse_args()
+    if args.mpeg7 and not MPEG7.is_dir():
+        print(f"{MPEG7} not found: --mpeg7 needs MPEG-7; nothing to do")
+        return
     res = run(
-        args.scenes, args.seed, table_frame=not args.image_frame, closed_world=args.closed_world
+        args.scenes,
+        args.seed,
+        table_frame=not args.image_frame,
+        closed_world=args.closed_world,
+        mpeg7=args.mpeg7,
     )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))

@@ -35,21 +35,45 @@ from shapegrasp.observation import as_segments
 from shapegrasp.synthetic import make_scene
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def class_split(
+    labels: list[str], half: str, seed: int
+) -> tuple[list[str], set[str], np.ndarray, list[int]]:
+    """The classes of one half of MPEG-7, the known half of them, 5 folds, the training shapes.
+
+    The known classes are a random half (`seed`) of the half's classes; the training shapes
+    are theirs outside fold 0.
+    """
+    classes = sorted(set(labels))[(0 if half == "development" else 1) :: 2]
+    rng = np.random.default_rng(seed)
+    known = set(rng.choice(classes, size=len(classes) // 2, replace=False).tolist())
+    folds = stratified_folds(labels, 5, rng=seed)
+    train = [i for i, c in enumerate(labels) if c in known and folds[i] != 0]
+    return classes, known, folds, train
+
+
+def split_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options that choose the split: ``--data``, ``--half``, ``--seed``."""
     ap.add_argument("--data", default="../shared/data/mpeg7")
     ap.add_argument("--half", choices=("development", "held-out"), default="development")
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
+
+
+def load_split(args: argparse.Namespace) -> tuple[list, list[str], tuple] | None:
+    """MPEG-7's contours and labels and :func:`class_split` of them, or None (said why)."""
     if not Path(args.data).is_dir():
         print(f"{args.data} not found: nothing to do")
-        return
+        return None
     contours, labels = load_shapes(args.data)
-    classes = sorted(set(labels))[(0 if args.half == "development" else 1) :: 2]
-    rng = np.random.default_rng(args.seed)
-    known = set(rng.choice(classes, size=len(classes) // 2, replace=False).tolist())
-    folds = stratified_folds(labels, 5, rng=args.seed)
-    train = [i for i, c in enumerate(labels) if c in known and folds[i] != 0]
+    return contours, labels, class_split(labels, args.half, args.seed)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    split_arguments(ap)
+    loaded = load_split(ap.parse_args())
+    if loaded is None:
+        return
+    contours, labels, (classes, known, folds, train) = loaded
     lib = ShapeLibrary(unknown=None, partial_temperature=1.0).fit(
         [contours[i] for i in train], [labels[i] for i in train]
     )

@@ -47,6 +47,7 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 from shapegrasp import complete as C  # noqa: E402
+from shapegrasp.observation import _layout  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from oracles.completion import fit_at as numpy_fit_at  # noqa: E402
@@ -113,7 +114,7 @@ def per_offset_fit_at(segs: list[np.ndarray], mode: Any, h: float, n_offsets: in
     kernel: dict[str, Any] = {**C._mode_arrays(mode), "n_offsets": 1, "iters": iters, "refine": 4}
     best = None
     for rule in C._fit_gaps(segs):
-        y, obs, _ = C._layout(segs, len(mode.mean), h, rule)
+        y, obs, _ = _layout(segs, len(mode.mean), h, rule)
         scores = C._offset_scores(y, obs.astype(np.float64), mode.mean)
         for s in np.argsort(scores, kind="stable")[:n_offsets]:
             out = core.complete_at(segs, h=h, offsets=np.array([s]), gaps=rule, **kernel)

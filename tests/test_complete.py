@@ -224,14 +224,8 @@ def test_posteriors_are_tempered_softmax_of_evidence(toy_library, tmp_path):
 
 
 def test_batched_rigid_prefilter_equals_one_class_at_a_time(toy_library):
-    from shapegrasp.complete import (
-        _PREFILTER_GAPS,
-        _PREFILTER_H,
-        _layout,
-        _mirror,
-        _offset_scores,
-        _rigid_scores,
-    )
+    from shapegrasp.complete import _PREFILTER_GAPS, _PREFILTER_H, _rigid_scores
+    from shapegrasp.observation import _layout, _mirror, _offset_scores
 
     lib, contours, labels = toy_library
     _, segs, _ = _hide(contours[labels.index("mug") + 3], 5, 0.4)
@@ -253,7 +247,7 @@ def test_batched_rigid_prefilter_equals_one_class_at_a_time(toy_library):
 
 
 def test_layout_gap_rules():
-    from shapegrasp.complete import _layout
+    from shapegrasp.observation import _layout
 
     # three segments with bridges of 5, 10 and 15 units from their ends to the next one's
     # start: the 30 hidden slots go 5 : 10 : 15, or 10 each

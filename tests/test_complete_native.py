@@ -17,6 +17,7 @@ import pytest
 from oracles import completion as oracle
 from shapegrasp import _core
 from shapegrasp import complete as C
+from shapegrasp import observation as O
 from shapegrasp.contour import resample
 from shapegrasp.errors import CompletionError, InvalidInputError
 from shapegrasp.library import ShapeLibrary
@@ -78,7 +79,7 @@ def _rust_u(segs, mode, h, n_offsets, iters, refine):
     best = None
     for rule in C._fit_gaps(segs):
         lay = _core.completion_layout(segs, n=len(mode.mean), h=h, gaps=rule)
-        scores = C._offset_scores(lay.slots, lay.observed.astype(np.float64), mode.mean)
+        scores = O._offset_scores(lay.slots, lay.observed.astype(np.float64), mode.mean)
         out = _core.complete_at(
             segs,
             h=h,

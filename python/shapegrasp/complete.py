@@ -44,9 +44,7 @@ from numpy.typing import NDArray
 from ._native import core as _core
 from ._validate import check_positive_int, check_real
 from .errors import InputTypeError, InvalidContourError, InvalidInputError, NotFittedError
-from .observation import _layout as _layout  # re-exported: the rigid placement's helpers
 from .observation import _mirror, _orders, _rigid_mode_scores, as_segments, order_segments
-from .observation import _offset_scores as _offset_scores
 
 if TYPE_CHECKING:
     from .model import Mode, ShapeModel
@@ -170,10 +168,10 @@ _CONSISTENT = 0.05
 
 
 #: how the hidden points of several segments are shared between the gaps (see
-#: :func:`_layout`) at the starts of the completion fit; the fit with the least scale-free
-#: residual wins. "equal" rescues an occluder that hides a long stretch between two close
-#: ends (MPEG-7 at 30 % hidden, development seeds 1 and 2 of the occlusion benchmark:
-#: top-1 253 -> 256 of 280, >5 % detection unchanged at 275)
+#: :func:`~shapegrasp.observation._layout`) at the starts of the completion fit; the fit
+#: with the least scale-free residual wins. "equal" rescues an occluder that hides a long
+#: stretch between two close ends (MPEG-7 at 30 % hidden, development seeds 1 and 2 of the
+#: occlusion benchmark: top-1 253 -> 256 of 280, >5 % detection unchanged at 275)
 _FIT_GAPS = ("bridge", "equal")
 
 
@@ -458,7 +456,8 @@ def _score(c: Completion) -> float:
 #: occlusion benchmark asks for: on MPEG-7 at 30 % hidden this grid ranks the true class
 #: first rigidly in 490 of 560 observations, the earlier (0.15, 0.35, 0.55) in 430)
 _PREFILTER_H = (0.05, 0.15, 0.25, 0.35, 0.45, 0.55, 0.65)
-#: how the prefilter shares the hidden points between the gaps (see :func:`_layout`)
+#: how the prefilter shares the hidden points between the gaps
+#: (see :func:`~shapegrasp.observation._layout`)
 _PREFILTER_GAPS = ("bridge", "equal")
 
 

@@ -15,15 +15,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from shapegrasp.complete import (
-    _cplx,
-    _Fit,
-    _fit_gaps,
-    _hidden_length,
-    _offset_scores,
-    _perimeter,
-)
+from shapegrasp.complete import _cplx, _Fit, _fit_gaps, _hidden_length, _perimeter
 from shapegrasp.contour import cumulative_arc_length, resample_polyline
+from shapegrasp.observation import _offset_scores
 
 if TYPE_CHECKING:
     from shapegrasp.model import Mode

@@ -89,9 +89,10 @@ def library(closed_world: bool = False, mpeg7: int = 0) -> ShapeLibrary:
     contours, labels = load_toys()
     contours, labels = list(contours), list(labels)
     if mpeg7:
-        from shapegrasp.datasets import load_shapes
+        from shapegrasp.datasets import load_shapes, parse_name
 
-        names = sorted({f.name.split("-")[0] for f in MPEG7.glob("*.gif")})[:mpeg7]
+        parsed = (parse_name(f.stem) for f in MPEG7.glob("*.gif"))
+        names = sorted({p[0] for p in parsed if p is not None})[:mpeg7]
         mc, ml = load_shapes(MPEG7, classes=names, limit_per_class=MPEG7_PER_CLASS)
         contours += list(mc)
         labels += ["mpeg7-" + x for x in ml]

@@ -202,6 +202,7 @@ def main() -> int:
             rec["cpu_seconds"] = cpu
             per[name].append(rec)
             if args.pictures and name in ("colour", DEFAULT):
+                Path(args.pictures).mkdir(parents=True, exist_ok=True)
                 tag = "colour" if name == "colour" else "depth"
                 Image.fromarray(overlay(fr["rgb"], labels, fr["points"])).save(
                     Path(args.pictures) / f"tabletop-{fr['stem']}-{tag}.png"

@@ -514,3 +514,37 @@ def test_when_no_completion_fits_the_image_the_least_boundary_seen_wins():
     ranked = e.ranked(can_hide)
     assert [c.label for c in ranked] == ["bridge", "anew"]
     assert ranked[0].posterior == pytest.approx(1.0)
+
+
+def test_a_completion_that_leaves_out_the_measured_object_ranks_after_one_that_covers_it():
+    # two completions of an outline partly hidden, both with their inferred points where
+    # they may be hidden: the likelier one cuts through what was measured of the object,
+    # so with the coverage flags it goes second; with no completion covering, the image
+    # rule alone decides
+    from shapegrasp.complete import Completion
+    from shapegrasp.scene._explain import _Explanation
+    from shapegrasp.scene.table import _MERGE_COVER, _share_covered
+
+    t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    measured = np.column_stack([0.05 + 0.03 * np.cos(t), 0.05 + 0.03 * np.sin(t)])  # metres
+    big = 1000 * np.column_stack([0.05 + 0.032 * np.cos(t), 0.05 + 0.032 * np.sin(t)])  # mm
+    half = big.copy()
+    half[:, 1] = np.minimum(half[:, 1], 50.0)  # the lower half only
+    assert _share_covered(big, measured) == pytest.approx(1.0)
+    assert _share_covered(half, measured) < _MERGE_COVER
+    hidden = np.zeros(100, dtype=bool)
+    hidden[60:80] = True
+    can_hide = np.ones((200, 200), dtype=bool)
+
+    def comp(label, contour, evidence):
+        return Completion(
+            contour=contour, hidden=hidden, log_likelihood=evidence, scale=30.0, angle=0.0,
+            translation=np.array([50.0, 50.0]), label=label, evidence=evidence,
+        )  # fmt: skip
+
+    e = _Explanation([comp("half", half, 0.0), comp("big", big, -20.0)], 1.0)
+    covers = np.array([_share_covered(c.contour, measured) >= _MERGE_COVER for c in e.completions])
+    assert [c.label for c in e.ranked(can_hide, covers)] == ["big", "half"]
+    assert e.ranked(can_hide, covers)[0].posterior == pytest.approx(1.0)
+    assert [c.label for c in e.ranked(can_hide)] == ["half", "big"]
+    assert [c.label for c in e.ranked(can_hide, np.zeros(2, bool))] == ["half", "big"]

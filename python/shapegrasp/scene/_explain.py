@@ -57,7 +57,9 @@ class _Explanation:
     temperature: float = 1.0  # of the library's posteriors for these completions
     novelty: float = float("nan")  # open-world p-value of a wholly seen outline (NaN: none)
 
-    def ranked(self, can_hide: NDArray[np.bool_] | None) -> list[Completion]:
+    def ranked(
+        self, can_hide: NDArray[np.bool_] | None, covers: NDArray[np.bool_] | None = None
+    ) -> list[Completion]:
         """Completions consistent with the image first, posteriors renormalised over them.
 
         A completion is consistent when at most 15 % of its inferred points lie where
@@ -65,7 +67,10 @@ class _Explanation:
         If none is consistent, those that put the least boundary where it would have been
         seen are kept: the fewest unexplained inferred points (a share of a share would
         prefer a completion inferring most of a wholly seen outline, 81 % of it unexplained,
-        to one bridging a gap of two points that the camera saw).
+        to one bridging a gap of two points that the camera saw). `covers` (one flag per
+        completion, optional) says which completions contain what was measured of the
+        object: of the consistent ones, those that do not are inconsistent too, unless no
+        consistent one does.
         """
         comps = self.completions
         if can_hide is None or not any(c.hidden.any() for c in comps):
@@ -75,6 +80,8 @@ class _Explanation:
         if not ok.any():
             seen = viol * np.array([np.count_nonzero(c.hidden) for c in comps])
             ok = seen <= seen.min() + 1e-9
+        if covers is not None and (ok & covers).any():
+            ok = ok & covers
         ll = np.array([_score(c) for c in comps]) / self.temperature
         post = np.zeros(len(comps))
         post[ok] = np.exp(ll[ok] - ll[ok].max())

@@ -284,8 +284,17 @@ def fit_on_table(
         if e is None:
             return None
         mapped = [_to_image(c, height, cam, frame)[0] for c in e.completions]
+        covers = None
+        if partial:
+            # a completion that leaves out what was measured of the object contradicts it
+            covers = np.array(
+                [
+                    min(_share_covered(c.contour, o) for o in outlines) >= _MERGE_COVER
+                    for c in e.completions
+                ]
+            )
         ranked = _Explanation(mapped, e.visible_length, e.temperature).ranked(
-            hide if partial else None
+            hide if partial else None, covers
         )[:top]
         best_mm = _back_to_table(ranked[0], e.completions, mapped)
         known = True
@@ -411,9 +420,17 @@ _MERGE_FLOOR = 2.0
 
 def _covered(fit: TableFit, outline: NDArray[np.float64]) -> float:
     """Share of `outline`'s points (metres) inside `fit`'s completed outline or near it."""
+    return _share_covered(fit.best.contour, outline)
+
+
+def _share_covered(contour: NDArray[np.float64], outline: NDArray[np.float64]) -> float:
+    """Share of `outline`'s points (metres) inside a completed `contour` (mm) or near it.
+
+    Near: within :data:`_OUTLINE_REACH` of it, the measured outline's own uncertainty.
+    """
     from skimage.measure import points_in_poly
 
-    poly = np.asarray(fit.best.contour, dtype=np.float64) / _TABLE_UNIT
+    poly = np.asarray(contour, dtype=np.float64) / _TABLE_UNIT
     inside = points_in_poly(outline, poly)
     near = cKDTree(resample_polyline(np.vstack([poly, poly[:1]]), 4 * len(poly))).query(outline)[0]
     return float(np.mean(inside | (near <= _OUTLINE_REACH)))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from shapegrasp.errors import InvalidInputError
+from shapegrasp.errors import InputTypeError, InvalidInputError
 from shapegrasp.library import ShapeLibrary
 from shapegrasp.scene import analyze_scene
 from shapegrasp.synthetic import Prism, render_rgbd_scene
@@ -122,6 +122,22 @@ def test_bad_rgbd_input_names_the_argument(lib, frame):
         analyze_scene(frame.rgb, lib, camera=frame.camera)
     with pytest.raises(InvalidInputError, match="depth is"):
         analyze_scene(frame.rgb, lib, depth=frame.depth[:100], camera=frame.camera)
+
+
+def test_zero_depth_is_no_measurement_everywhere(lib):
+    # a 16-bit PNG's 0 ("no reading") kept by a conversion to metres gives the analysis of
+    # NaN depth, object for object and grasp for grasp: no stage takes it for a point at the
+    # camera's centre (the table-frame stage did: points a metre above the table)
+    prisms = [Prism(_rect(-0.04, 0.0, 0.10, 0.06), 0.05, name="box")]
+    f = render_rgbd_scene(prisms, tilt_degrees=30.0, rng=1)  # noise and edge dropouts
+    assert np.isnan(f.depth).any()
+    zeros = np.nan_to_num(f.depth, nan=0.0)
+    a, b = (analyze_scene(f.rgb, lib, depth=d, camera=f.camera) for d in (f.depth, zeros))
+    da, db = a.to_dict(), b.to_dict()
+    da.pop("timings", None), db.pop("timings", None)
+    assert da == db and da["objects"]
+    with pytest.raises(InputTypeError, match="depth must be float metres"):
+        analyze_scene(f.rgb, lib, depth=(zeros * 1000).astype(np.uint16), camera=f.camera)
 
 
 def test_ready_made_masks_are_used_as_objects(lib, frame):

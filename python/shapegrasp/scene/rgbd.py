@@ -39,8 +39,12 @@ def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
         raise InvalidInputError(
             "depth needs the camera's intrinsics: camera={'fx', 'fy', 'cx', 'cy'} (or 'K')"
         )
+    from .plane import _as_depth
+
     cam = as_camera(camera)
-    d = np.asarray(depth, dtype=np.float64)
+    # metres with NaN where nothing was measured: a 0 (the 16-bit PNGs' "none", kept by a
+    # conversion to metres) is no reading, not a point at the camera's centre
+    d = _as_depth(depth)
     shape = np.shape(image)
     if d.ndim != 2 or d.shape != tuple(shape[:2]):
         raise InvalidInputError(

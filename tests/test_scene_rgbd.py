@@ -554,3 +554,18 @@ def test_two_boxes_behind_one_occluder_stay_two(lib):
         f = render_rgbd_scene(prisms, tilt_degrees=tilt, rng=1, depth_noise=0.0)
         a = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera)
         assert sorted(len(o.segments) for o in a.objects) == [1, 1, 1]
+
+
+def test_two_toys_one_joint_completion_cannot_explain_stay_two(toys_library):
+    # the first frame of benchmarks/bench_rgbd.py (seed 0): two toys behind common
+    # occluders, each partly hidden. Joined, the best completion of both leaves out what
+    # was measured of them or puts boundary where the camera saw (TableFit.consistent):
+    # they stay two. Truth: no reported object holds most of two true objects.
+    from shapegrasp.synthetic import make_rgbd_scene
+
+    sc = make_rgbd_scene(n_objects=7, rng=1367864807)
+    a = analyze_scene(sc.rgb, toys_library, depth=sc.depth, camera=sc.camera)
+    for o in a.objects:
+        m = np.isin(a.labels, o.segments)
+        held = [t.id for t in sc.objects if (m & t.visible).sum() > 0.5 * t.visible.sum()]
+        assert len(held) <= 1, (o, held)

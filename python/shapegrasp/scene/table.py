@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from ..complete import Completion
 from ..contour import cumulative_arc_length, cyclic_runs, resample_polyline
 from ..errors import ShapeGraspError
-from ._explain import _JUNCTION_SLACK, _Explainer, _Explanation
+from ._explain import _JUNCTION_SLACK, _MERGE_UNSEEN, _Explainer, _Explanation, _unexplained_hidden
 from ._types import _MIN_OBJECT_LENGTH, SceneObject
 from .group import greedy_merge
 
@@ -210,6 +210,11 @@ class TableFit:
         The object's top above the table, metres (95th percentile of its points).
     known : bool
         The library's open-world verdict on this outline (#21).
+    consistent : bool
+        Whether the best completion agrees with what the camera measured: it covers the
+        measured outline (:data:`_MERGE_COVER` of it) and puts at most
+        :data:`~._explain._MERGE_UNSEEN` of its inferred boundary where nothing could hide
+        it. False when no completion does and the best is only the least wrong.
     """
 
     ranked: list[Completion]
@@ -219,6 +224,7 @@ class TableFit:
     observed: NDArray[np.bool_]
     height: float
     known: bool
+    consistent: bool = True
 
 
 def fit_on_table(
@@ -284,18 +290,21 @@ def fit_on_table(
         if e is None:
             return None
         mapped = [_to_image(c, height, cam, frame)[0] for c in e.completions]
-        covers = None
+        explanation = _Explanation(mapped, e.visible_length, e.temperature)
+        consistent = True
         if partial:
             # a completion that leaves out what was measured of the object contradicts it
-            covers = np.array(
+            agrees = np.array(
                 [
                     min(_share_covered(c.contour, o) for o in outlines) >= _MERGE_COVER
                     for c in e.completions
                 ]
             )
-        ranked = _Explanation(mapped, e.visible_length, e.temperature).ranked(
-            hide if partial else None, covers
-        )[:top]
+            ranked = explanation.ranked(hide, agrees)[:top]
+            i = next(i for i, m in enumerate(mapped) if m.contour is ranked[0].contour)
+            consistent = bool(agrees[i]) and _unexplained_hidden(mapped[i], hide) <= _MERGE_UNSEEN
+        else:
+            ranked = explanation.ranked(None)[:top]
         best_mm = _back_to_table(ranked[0], e.completions, mapped)
         known = True
         if getattr(library, "unknown", None) is not None:
@@ -303,7 +312,7 @@ def fit_on_table(
             known = bool(library.is_known(p, partial))
     except ShapeGraspError:
         return None
-    return TableFit(ranked, best_mm, runs, outline, observed, height, known)
+    return TableFit(ranked, best_mm, runs, outline, observed, height, known, consistent)
 
 
 class TableFitter:
@@ -446,7 +455,8 @@ def merge_on_table(
     completion of one covers most (:data:`_MERGE_COVER`) of the other's outline (it
     completes the other piece too) or the occluder lies between them in the image
     (:func:`_bridged`), and the joint fit of both (:func:`fit_on_table` of
-    the union: every piece's observed runs) covers most of each, with a misfit (RMS, mm)
+    the union: every piece's observed runs) agrees with the measurement
+    (:attr:`TableFit.consistent`) and covers most of each, with a misfit (RMS, mm)
     within :data:`_MERGE_RATIO` of the separate fits' pooled misfit (at least a raster
     cell). Greedy, best joint misfit first, until no pair passes.
     """
@@ -493,7 +503,9 @@ def _joint(
     ):
         return None
     fm = tabler.fit(tuple(sorted(gi + gj)))
-    if fm is None or min(_covered(fm, fi.outline), _covered(fm, fj.outline)) < _MERGE_COVER:
+    if fm is None or not fm.consistent:
+        return None  # one object there contradicts what the camera measured
+    if min(_covered(fm, fi.outline), _covered(fm, fj.outline)) < _MERGE_COVER:
         return None
     sizes = [max(len(f.outline), 1) for f in (fi, fj)]
     pooled = math.sqrt((fi.best.fit_rms**2 * sizes[0] + fj.best.fit_rms**2 * sizes[1]) / sum(sizes))

@@ -21,12 +21,17 @@ Pipelines:
   depth: jumps            depth jumps only
   ...+split               + colour split (strong colour edges, both sides large)
   ...+merge               + colour merge (crease-only neighbours of one colour joined)
+  analysis: objects       analyze_scene(rgb, toys library, depth=, camera=): the objects a
+                          user is given, after the grouping joins segments (one run a frame;
+                          the OSD objects are no toys, so most are answered unknown)
 
 Timed: segment_depth plus depth_occlusion (the occlusion order), one thread; both wall
-seconds and the thread's CPU seconds (the machine may be shared).
+seconds and the thread's CPU seconds (the machine may be shared). The analysis row times
+the whole analysis, its CPU seconds those of this thread only (its completions run on a
+thread pool, so its wall seconds are the figure to read).
 
 Run:  python benchmarks/bench_tabletop.py [--data DIR] [--repeats 3] [--pictures /tmp]
-      [--json benchmarks/results/tabletop.json] [--no-colour]
+      [--json benchmarks/results/tabletop.json] [--no-colour] [--no-analysis]
 Without the data it prints a message and exits 0.
 """
 
@@ -50,7 +55,7 @@ from PIL import Image  # noqa: E402
 
 from shapegrasp.camera import Camera  # noqa: E402
 from shapegrasp.errors import InputTypeError, InvalidInputError  # noqa: E402
-from shapegrasp.scene import segment_image  # noqa: E402
+from shapegrasp.scene import analyze_scene, segment_image  # noqa: E402
 from shapegrasp.scene.depth import segment_depth  # noqa: E402
 from shapegrasp.scene.occlusion import depth_occlusion  # noqa: E402
 
@@ -71,6 +76,9 @@ VARIANTS: dict[str, dict[str, bool]] = {
     "depth: jumps+creases+merge+split": {"colour_merge": True, "colour_split": True},
 }
 DEFAULT = "depth: jumps+creases (default)"
+#: the whole analysis (``analyze_scene`` with depth and the toys library): its objects are
+#: what a user is given, after the grouping that joins segments into objects
+ANALYSIS = "analysis: objects (toys library)"
 
 
 def load_frames(data: Path) -> list[dict[str, Any]]:
@@ -125,6 +133,15 @@ def depth_stage(depth: np.ndarray, rgb: np.ndarray, opts: dict[str, bool]) -> tu
     return seg, depth_occlusion(seg.labels, depth)
 
 
+def objects_image(rgb: np.ndarray, depth: np.ndarray, library: Any) -> np.ndarray:
+    """The whole analysis's objects as a label image (object id + 1, 0 = none)."""
+    a = analyze_scene(rgb, library, depth=depth, camera=KINECT_V1)
+    out = np.zeros(a.labels.shape, np.int32)
+    for o in a.objects:
+        out[np.isin(a.labels, o.segments)] = o.id + 1
+    return out
+
+
 def timed(func: Any, repeats: int) -> tuple[Any, float, float]:
     """Result, median wall seconds and median CPU seconds of this thread (the CPU time is
     the one-thread cost when other processes share the cores)."""
@@ -163,6 +180,11 @@ def main() -> int:
     ap.add_argument("--pictures", default="/tmp", help="folder for the overlays ('' = none)")
     ap.add_argument("--json", default=str(OUT))
     ap.add_argument("--no-colour", action="store_true", help="skip the colour pipeline")
+    ap.add_argument(
+        "--no-analysis",
+        action="store_true",
+        help="skip the whole analysis (its toys library takes a minute or two to fit)",
+    )
     args = ap.parse_args()
     data = Path(args.data)
     if not (data / "objects.csv").is_file():
@@ -171,6 +193,12 @@ def main() -> int:
     frames = load_frames(data)
     segment_depth(np.full((60, 80), 0.8), {"fx": 525, "fy": 525, "cx": 40, "cy": 30})  # imports
     pipelines = ([] if args.no_colour else ["colour"]) + list(VARIANTS)
+    library = None
+    if not args.no_analysis:
+        from shapegrasp import ShapeLibrary, load_toys
+
+        library = ShapeLibrary(unknown="unknown").fit(*load_toys())
+        pipelines.append(ANALYSIS)
     per: dict[str, list[dict[str, Any]]] = {p: [] for p in pipelines}
     for fr in frames:
         for name in pipelines:
@@ -179,6 +207,14 @@ def main() -> int:
             rgb, depth = fr["rgb"], fr["depth"]
             if name == "colour":
                 labels, sec, cpu = timed(lambda rgb=rgb: segment_image(rgb), 1)
+            elif name == ANALYSIS:
+                try:
+                    labels, sec, cpu = timed(
+                        lambda rgb=rgb, depth=depth: objects_image(rgb, depth, library), 1
+                    )
+                except (InputTypeError, InvalidInputError) as exc:
+                    labels, sec, cpu = np.zeros(rgb.shape[:2], np.int32), float("nan"), float("nan")
+                    rec["note"] = f"refused: {exc}"
             else:
                 opts = VARIANTS[name]
                 try:
@@ -201,9 +237,9 @@ def main() -> int:
             rec["seconds"] = sec
             rec["cpu_seconds"] = cpu
             per[name].append(rec)
-            if args.pictures and name in ("colour", DEFAULT):
+            if args.pictures and name in ("colour", DEFAULT, ANALYSIS):
                 Path(args.pictures).mkdir(parents=True, exist_ok=True)
-                tag = "colour" if name == "colour" else "depth"
+                tag = {"colour": "colour", DEFAULT: "depth", ANALYSIS: "objects"}[name]
                 Image.fromarray(overlay(fr["rgb"], labels, fr["points"])).save(
                     Path(args.pictures) / f"tabletop-{fr['stem']}-{tag}.png"
                 )

@@ -143,6 +143,7 @@ def _offset_scores(
     w: NDArray[np.float64],
     mean: NDArray[np.complex128],
     spectra: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None = None,
+    masked: tuple[Any, NDArray[np.complex128], NDArray[np.float64]] | None = None,
 ) -> NDArray[np.float64]:
     """Residual of the best similarity fit of observed points to the mean at every offset.
 
@@ -150,27 +151,41 @@ def _offset_scores(
     for offset s, slot k is model point (k + s) mod n. All n least-squares fits come from
     FFT cross-correlations, O(n log n). `mean` may be a stack (..., n) of means; the result
     is then (..., n). `spectra` is :func:`_mean_spectra` of `mean` when already computed
-    (the same numbers, once for every layout scored against the same means).
+    (the same numbers, once for every layout scored against the same means), `masked`
+    :func:`_mask_terms` of `w` and those spectra (once for every layout with this mask).
     """
     n = mean.shape[-1]
     f_mu, f_mumu = _mean_spectra(mean) if spectra is None else spectra
-    f_w = np.conj(np.fft.fft(w))
-
-    def corr(f: NDArray[Any], g: NDArray[np.complex128]) -> NDArray[np.complex128]:
-        # sum_k conj(f_k) g_{k+s}, from conj(fft(f)) and g = fft(g)
-        return np.fft.ifft(f * g, axis=-1)
-
-    cnt = w.sum()
+    cnt, s_mu, var_mu = _mask_terms(w, f_mu, f_mumu) if masked is None else masked
     sy = (y_full * w).sum()
     syy = float((np.abs(y_full) ** 2 * w).sum())
-    s_mu = corr(f_w, f_mu)  # sum_O mu_{k+s}
-    s_mumu = corr(f_w, f_mumu).real  # sum_O |mu_{k+s}|^2
-    s_ymu = corr(np.conj(np.fft.fft(y_full * w)), f_mu)  # sum_O conj(y_k) mu_{k+s}
+    s_ymu = _corr(np.conj(np.fft.fft(y_full * w)), f_mu)  # sum_O conj(y_k) mu_{k+s}
     var_y = syy - abs(sy) ** 2 / cnt
-    var_mu = s_mumu - np.abs(s_mu) ** 2 / cnt
     cov = s_ymu - np.conj(sy) * s_mu / cnt
-    resid = var_y - np.abs(cov) ** 2 / np.maximum(var_mu, 1e-300)
+    resid = var_y - np.abs(cov) ** 2 / var_mu
     return np.maximum(resid.real, 0.0)[..., :n]
+
+
+def _corr(f: NDArray[Any], g: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """``sum_k conj(f_k) g_{k+s}`` for every s, from ``conj(fft(f))`` and ``fft(g)``."""
+    return np.fft.ifft(f * g, axis=-1)
+
+
+def _mask_terms(
+    w: NDArray[np.float64], f_mu: NDArray[np.complex128], f_mumu: NDArray[np.complex128]
+) -> tuple[Any, NDArray[np.complex128], NDArray[np.float64]]:
+    """What :func:`_offset_scores` needs of the mask `w` (n,) and the means' spectra alone.
+
+    The observed slot count, ``sum_O mu_{k+s}`` (..., n) and the means' spread over the
+    observed slots at each offset (floored at 1e-300): the same for every layout with this
+    mask, so :func:`_rigid_mode_scores` computes them once per mask.
+    """
+    f_w = np.conj(np.fft.fft(w))
+    cnt = w.sum()
+    s_mu = _corr(f_w, f_mu)  # sum_O mu_{k+s}
+    s_mumu = _corr(f_w, f_mumu).real  # sum_O |mu_{k+s}|^2
+    var_mu = s_mumu - np.abs(s_mu) ** 2 / cnt
+    return cnt, s_mu, np.maximum(var_mu, 1e-300)
 
 
 def _mean_spectra(
@@ -233,8 +248,12 @@ def _rigid_mode_scores(
             rows = idx[lo : lo + _RIGID_ROWS]
             stack = np.stack([means[r] for r in rows])
             spectra = _mean_spectra(stack)
+            masks: dict[bytes, tuple[Any, NDArray[np.complex128], NDArray[np.float64]]] = {}
             for refl, y, w, spread in layouts:
-                res = _offset_scores(y, w, stack, spectra).min(axis=1) / spread
+                key = w.tobytes()
+                if key not in masks:  # layouts often share a mask (the mirror of one run)
+                    masks[key] = _mask_terms(w, *spectra)
+                res = _offset_scores(y, w, stack, spectra, masks[key]).min(axis=1) / spread
                 if refl:
                     res = np.where(refl_ok[rows], res, np.inf)
                 best[rows] = np.minimum(best[rows], res)

@@ -261,6 +261,21 @@ def fit_on_table(
         None without a usable outline (too few measured points, no height above the
         table, or no run long enough to complete).
     """
+    draft = _draft_on_table(mask, depth, cam, frame, explainer, hide, top=top)
+    return None if draft is None else _finish(draft, explainer.library)
+
+
+def _draft_on_table(
+    mask: NDArray[np.bool_],
+    depth: NDArray[np.float64],
+    cam: Any,
+    frame: Any,
+    explainer: _Explainer,
+    hide: NDArray[np.bool_],
+    *,
+    top: int,
+) -> _Draft | None:
+    """:func:`fit_on_table` without the open-world test: a :class:`_Draft`, or None."""
     from .metric import object_points, table_outlines
 
     outlines = table_outlines(mask, depth, cam, frame, min_points=_MIN_OUTLINE_POINTS)
@@ -270,7 +285,6 @@ def fit_on_table(
     height = float(np.quantile(pts[:, 2], 0.95)) if len(pts) else 0.0
     if not height > 0:
         return None
-    library = explainer.library
     # a second piece (an object cut in two by one lying across it) is as long as the
     # image's shortest object boundary at the object's depth; shorter ones are fragments
     z = float(np.median(depth[mask & np.isfinite(depth)]))
@@ -288,13 +302,37 @@ def fit_on_table(
             hide if partial else None
         )[:top]
         best_mm = _back_to_table(ranked[0], e.completions, mapped)
-        known = True
-        if getattr(library, "unknown", None) is not None:
-            p = library.partial_novelty(best_mm) if partial else e.novelty
-            known = bool(library.is_known(p, partial))
     except ShapeGraspError:
         return None
-    return TableFit(ranked, best_mm, runs, outline, observed, height, known)
+    return _Draft(
+        TableFit(ranked, best_mm, runs, outline, observed, height, True), partial, e.novelty
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class _Draft:
+    """A :class:`TableFit` before the open-world test (``fit.known`` not yet decided).
+
+    `partial` says whether the outline was completed; `novelty` is the p-value of a wholly
+    observed one (computed with its classification), NaN otherwise.
+    """
+
+    fit: TableFit
+    partial: bool
+    novelty: float
+
+
+def _finish(draft: _Draft, library: Any) -> TableFit | None:
+    """The draft's fit with the library's open-world verdict (#21); None if that fails."""
+    if getattr(library, "unknown", None) is None:
+        return draft.fit
+    fit, partial = draft.fit, draft.partial
+    try:
+        p = library.partial_novelty(fit.best) if partial else draft.novelty
+        known = bool(library.is_known(p, partial))
+    except ShapeGraspError:
+        return None
+    return replace(fit, known=known)
 
 
 class TableFitter:
@@ -334,6 +372,7 @@ class TableFitter:
         self.labels, self.depth, self.cam, self.frame = labels, depth, cam, frame
         self.neighbours, self.behind, self.top = neighbours, behind, top
         self.explainer = _Explainer(library, [], top=top, prefilter=prefilter)
+        self._drafts: dict[tuple[int, ...], _Draft | None] = {}
         self._fits: dict[tuple[int, ...], TableFit | None] = {}
 
     def hiding(self, group: tuple[int, ...]) -> NDArray[np.bool_]:
@@ -345,13 +384,18 @@ class TableFitter:
         near -= {v for v in near if any((u, v) in self.behind for u in g)}
         return hiding_region(self.labels, near, self.depth, self.cam, self.frame)
 
-    def fit(self, group: tuple[int, ...]) -> TableFit | None:
-        """The table-frame fit of the object made of segments `group`, or None."""
-        if group not in self._fits:
+    def draft(self, group: tuple[int, ...]) -> TableFit | None:
+        """:meth:`fit` before the open-world test (its ``known`` undecided), or None.
+
+        The same fit otherwise, without the partial open-world score, for the candidates
+        of :func:`merge_on_table` that may never become objects; None where :meth:`fit` is
+        None, except that :meth:`fit` is also None when the open-world test fails.
+        """
+        if group not in self._drafts:
             from .metric import object_mask
 
             mask = object_mask(self.labels, group)
-            self._fits[group] = fit_on_table(
+            self._drafts[group] = _draft_on_table(
                 mask,
                 self.depth,
                 self.cam,
@@ -360,6 +404,15 @@ class TableFitter:
                 self.hiding(group),
                 top=self.top,
             )
+        d = self._drafts[group]
+        return None if d is None else d.fit
+
+    def fit(self, group: tuple[int, ...]) -> TableFit | None:
+        """The table-frame fit of the object made of segments `group`, or None."""
+        if group not in self._fits:
+            self.draft(group)
+            d = self._drafts[group]
+            self._fits[group] = None if d is None else _finish(d, self.explainer.library)
         return self._fits[group]
 
 
@@ -468,19 +521,24 @@ def _joint(
     gi: tuple[int, ...], gj: tuple[int, ...], tabler: TableFitter, fronts: Any
 ) -> float | None:
     """Misfit ratio of the joint fit of two groups (smaller is better), None if rejected."""
-    fi, fj = tabler.fit(gi), tabler.fit(gj)
+    # the fits before the open-world test (which none of this reads): a pair is accepted
+    # only when all three full fits exist, as if they had been made first
+    union = tuple(sorted(gi + gj))
+    fi, fj = tabler.draft(gi), tabler.draft(gj)
     if fi is None or fj is None or not (fi.best.hidden.any() or fj.best.hidden.any()):
         return None
     if max(_covered(fi, fj.outline), _covered(fj, fi.outline)) < _MERGE_COVER and not _bridged(
         gi, gj, fronts, tabler.labels
     ):
         return None
-    fm = tabler.fit(tuple(sorted(gi + gj)))
+    fm = tabler.draft(union)
     if fm is None or min(_covered(fm, fi.outline), _covered(fm, fj.outline)) < _MERGE_COVER:
         return None
     sizes = [max(len(f.outline), 1) for f in (fi, fj)]
     pooled = math.sqrt((fi.best.fit_rms**2 * sizes[0] + fj.best.fit_rms**2 * sizes[1]) / sum(sizes))
     allowed = max(_MERGE_FLOOR, _MERGE_RATIO * pooled)
     if fm.best.fit_rms > allowed:
+        return None
+    if any(tabler.fit(g) is None for g in (gi, gj, union)):
         return None
     return float(fm.best.fit_rms / allowed)

@@ -181,6 +181,30 @@ def _creases(
     coarse crease into a band 2r wide, which swallows small objects and walls and cuts
     flat tops beside a crease; the deepest points draw it one pixel thin where it is.
     """
+    out = np.zeros(n.shape[:2], bool)
+    # a pair with normals at both ends (NaN elsewhere: not concave) and the line between
+    # them lie in the box of the defined normals: the same pixels, on the box only
+    rows = np.flatnonzero(np.isfinite(n[..., 0]).any(axis=1))
+    if not len(rows):
+        return out
+    cols = np.flatnonzero(np.isfinite(n[rows[0] : rows[-1] + 1, :, 0]).any(axis=0))
+    box = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
+    ps, n = ps[box], n[box]
+    surface = None if surface is None else surface[box]
+    depth = None if depth is None else depth[box]
+    out[box] = _creases_in(ps, n, r, surface, angle, depth)
+    return out
+
+
+def _creases_in(
+    ps: NDArray[np.float64],
+    n: NDArray[np.float64],
+    r: int,
+    surface: NDArray[np.bool_] | None,
+    angle: float,
+    depth: NDArray[np.float64] | None,
+) -> NDArray[np.bool_]:
+    """:func:`_creases` on the whole of `n` (the box of its defined normals)."""
     h, w = n.shape[:2]
     out = np.zeros((h, w), bool)
     cos_b = math.cos(angle)
@@ -605,6 +629,9 @@ def segment_depth(
     jump = _jumps(d, cam, noise) & fg
     cut = jump
     n_crease = n_stacked = n_joined = 0
+    # the normals at the fine scale on the foreground without jumps: the fine creases' and
+    # the join's (the same pixels and radius, computed once)
+    fine: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     if creases:
         r = _normal_radius(cam, noise, z_ref)
         ps, nrm = _normals(p, fg & ~cut, r)
@@ -612,8 +639,8 @@ def segment_depth(
         # the fine scale: the smallest support (2 px) and the sharpest crease it resolves
         beta = _crease_angle(cam, noise, z_ref, _FINE_RADIUS)
         if beta < math.pi / 2:
-            ps, nrm = _normals(p, fg & ~cut, _FINE_RADIUS)
-            crease |= _creases(ps, nrm, _FINE_RADIUS, fg & ~cut, beta) & fg
+            fine = _normals(p, fg & ~jump, _FINE_RADIUS)
+            crease |= _creases(*fine, _FINE_RADIUS, fg & ~jump, beta) & fg
         n_crease = int(crease.sum())
         cut = cut | crease
     free = fg & ~cut
@@ -643,7 +670,9 @@ def segment_depth(
                 labels, height, valid, d, sig_h, cam, noise, p, fr.normal
             )
         if join:
-            facing = _normals(p, fg & ~jump, _FINE_RADIUS)[1] @ fr.normal
+            if fine is None:
+                fine = _normals(p, fg & ~jump, _FINE_RADIUS)
+            facing = fine[1] @ fr.normal
             labels, n_joined = join_coplanar(labels, valid, d, sig_h, cam, p, fr.normal, facing)
         if lab is not None and colour_merge:
             labels = _colour_merge(labels, lab, jump)

@@ -56,21 +56,33 @@ def _normals_in(
     wgt = ndi.uniform_filter(mask.astype(np.float64), size, mode="constant")
     q = np.where(mask[..., None], p, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ps = (
-            np.stack(
-                [ndi.uniform_filter(q[..., i], size, mode="constant") for i in range(3)], axis=-1
-            )
-            / wgt[..., None]
-        )
+        # the three coordinates in one call (size 1 along the last axis: each filtered as
+        # on its own, the same numbers)
+        ps = ndi.uniform_filter(q, (size, size, 1), mode="constant") / wgt[..., None]
     keep = mask if also is None else mask | (also & (wgt >= 1.0 / 3.0 - 1e-9))
     np.copyto(ps, np.nan, where=~keep[..., None])
     tx, ty = _tangent(ps, r, 1), _tangent(ps, r, 0)
-    n = np.cross(tx, ty)
+    n = _cross(tx, ty)
     with np.errstate(invalid="ignore", divide="ignore"):
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        n /= _length(n)
         flip = np.einsum("...i,...i->...", n, ps) > 0
     np.multiply(n, -1, out=n, where=flip[..., None])  # n[flip] *= -1, without the gather
     return ps, n
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.cross`` of two (..., 3) arrays: its own products and differences, in its order."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+        np.multiply(a[..., i], b[..., j], out=out[..., k])
+        out[..., k] -= a[..., j] * b[..., i]
+    return out
+
+
+def _length(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.linalg.norm(v, axis=-1, keepdims=True)`` of (..., 3) vectors, summed in its order."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.sqrt(x * x + y * y + z * z)[..., None]
 
 
 def _tangent(ps: NDArray[np.float64], r: int, axis: int) -> NDArray[np.float64]:

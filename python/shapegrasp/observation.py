@@ -161,9 +161,15 @@ def _offset_scores(
     syy = float((np.abs(y_full) ** 2 * w).sum())
     s_ymu = _corr(np.conj(np.fft.fft(y_full * w)), f_mu)  # sum_O conj(y_k) mu_{k+s}
     var_y = syy - abs(sy) ** 2 / cnt
-    cov = s_ymu - np.conj(sy) * s_mu / cnt
-    resid = var_y - np.abs(cov) ** 2 / var_mu
-    return np.maximum(resid.real, 0.0)[..., :n]
+    # cov = s_ymu - conj(sy) s_mu / cnt, resid = var_y - |cov|² / var_mu, in place
+    t = np.multiply(np.conj(sy), s_mu)
+    np.divide(t, cnt, out=t)
+    cov = np.subtract(s_ymu, t, out=s_ymu)
+    resid = np.abs(cov)
+    np.square(resid, out=resid)
+    np.divide(resid, var_mu, out=resid)
+    np.subtract(var_y, resid, out=resid)
+    return np.maximum(resid, 0.0, out=resid)[..., :n]
 
 
 def _corr(f: NDArray[Any], g: NDArray[np.complex128]) -> NDArray[np.complex128]:
@@ -184,8 +190,11 @@ def _mask_terms(
     cnt = w.sum()
     s_mu = _corr(f_w, f_mu)  # sum_O mu_{k+s}
     s_mumu = _corr(f_w, f_mumu).real  # sum_O |mu_{k+s}|^2
-    var_mu = s_mumu - np.abs(s_mu) ** 2 / cnt
-    return cnt, s_mu, np.maximum(var_mu, 1e-300)
+    var_mu = np.abs(s_mu)  # s_mumu - |s_mu|² / cnt, in place
+    np.square(var_mu, out=var_mu)
+    np.divide(var_mu, cnt, out=var_mu)
+    np.subtract(s_mumu, var_mu, out=var_mu)
+    return cnt, s_mu, np.maximum(var_mu, 1e-300, out=var_mu)
 
 
 def _mean_spectra(

@@ -179,7 +179,9 @@ def pvalues(calibration: Any, scores: NDArray[np.float64], level: float) -> NDAr
     the tail is extrapolated by a normal fit to the logarithms of the scores (their spread
     is a ratio of distances: log-normal in the libraries we measured).
     """
-    from scipy.stats import norm
+    # the normal tail from scipy.special, not scipy.stats (the same values: norm.sf(z) is
+    # ndtr(-z)), whose import costs a one-frame CLI call 1-2 s
+    from scipy.special import ndtr
 
     cal = np.asarray(calibration, dtype=np.float64)
     s = np.asarray(scores, dtype=np.float64)
@@ -191,5 +193,5 @@ def pvalues(calibration: Any, scores: NDArray[np.float64], level: float) -> NDAr
         sd = float(np.std(logs, ddof=1)) if len(cal) > 1 else 1.0
         with np.errstate(divide="ignore"):
             z = (np.log(np.maximum(s, 1e-300)) - float(np.mean(logs))) / max(sd, 1e-6)
-        p = norm.sf(z)
+        p = ndtr(-z)
     return np.where(np.isfinite(s), p, 0.0)

@@ -186,8 +186,8 @@ def analyze_scene(
     group : bool
         Merge pieces of one object cut apart by an occluder (see below).
     depth : (H, W) array_like of float, optional
-        Depth in metres aligned with the image, NaN where nothing was measured (an RGB-D
-        camera's frame; :func:`shapegrasp.io.frames.read_depth` reads PNG and ``.npy``
+        Depth in metres aligned with the image, NaN or 0 where nothing was measured (an
+        RGB-D camera's frame; :func:`shapegrasp.io.frames.read_depth` reads PNG and ``.npy``
         files). With `camera`, objects are segmented from depth
         (:func:`~shapegrasp.scene.depth.segment_depth`: what stands on the support plane, cut
         at depth jumps and creases), who occludes whom is read from the measured depth at

@@ -27,8 +27,8 @@ Pipelines:
 
 Timed: segment_depth plus depth_occlusion (the occlusion order), one thread; both wall
 seconds and the thread's CPU seconds (the machine may be shared). The analysis row times
-the whole analysis, its CPU seconds those of this thread only (its completions run on a
-thread pool, so its wall seconds are the figure to read).
+the whole analysis, its CPU seconds those of the whole process (its completions run on a
+thread pool, one thread per core unless RAYON_NUM_THREADS says otherwise).
 
 Run:  python benchmarks/bench_tabletop.py [--data DIR] [--repeats 3] [--pictures /tmp]
       [--json benchmarks/results/tabletop.json] [--no-colour] [--no-analysis]
@@ -142,15 +142,15 @@ def objects_image(rgb: np.ndarray, depth: np.ndarray, library: Any) -> np.ndarra
     return out
 
 
-def timed(func: Any, repeats: int) -> tuple[Any, float, float]:
-    """Result, median wall seconds and median CPU seconds of this thread (the CPU time is
-    the one-thread cost when other processes share the cores)."""
+def timed(func: Any, repeats: int, clock: Any = time.thread_time) -> tuple[Any, float, float]:
+    """Result, median wall seconds and median CPU seconds of `clock` (by default this
+    thread's: the one-thread cost when other processes share the cores)."""
     wall, cpu, out = [], [], None
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.thread_time()
+        t0, c0 = time.perf_counter(), clock()
         out = func()
         wall.append(time.perf_counter() - t0)
-        cpu.append(time.thread_time() - c0)
+        cpu.append(clock() - c0)
     return out, statistics.median(wall), statistics.median(cpu)
 
 
@@ -209,8 +209,11 @@ def main() -> int:
                 labels, sec, cpu = timed(lambda rgb=rgb: segment_image(rgb), 1)
             elif name == ANALYSIS:
                 try:
+                    # the whole process's CPU: the completions run on a thread pool
                     labels, sec, cpu = timed(
-                        lambda rgb=rgb, depth=depth: objects_image(rgb, depth, library), 1
+                        lambda rgb=rgb, depth=depth: objects_image(rgb, depth, library),
+                        1,
+                        time.process_time,
                     )
                 except (InputTypeError, InvalidInputError) as exc:
                     labels, sec, cpu = np.zeros(rgb.shape[:2], np.int32), float("nan"), float("nan")

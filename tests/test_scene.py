@@ -486,12 +486,21 @@ def test_scene_runs_on_a_tabletop_photo(tabletop_photo, toys_library_file, tmp_p
         assert im.size[0] > 500
 
 
+def _completion(contour, hidden, label, evidence):
+    """A Completion of `contour` with these flags and evidence (log-likelihood the same)."""
+    from shapegrasp.complete import Completion
+
+    return Completion(
+        contour=contour, hidden=hidden, log_likelihood=evidence, scale=30.0, angle=0.0,
+        translation=np.array([50.0, 50.0]), label=label, evidence=evidence,
+    )  # fmt: skip
+
+
 def test_when_no_completion_fits_the_image_the_least_boundary_seen_wins():
     # a wholly seen outline with a two-point gap: bridging the gap (2 inferred points, both
     # where the camera saw) puts less boundary where it would have been seen than inferring
     # most of the outline anew (70 inferred points, 56 of them where it saw), though as a
     # share of the inferred points the first is the worse (1.0 against 0.8)
-    from shapegrasp.complete import Completion
     from shapegrasp.scene._explain import _Explanation
 
     t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
@@ -504,10 +513,7 @@ def test_when_no_completion_fits_the_image_the_least_boundary_seen_wins():
     can_hide[np.rint(ring[56:70, 1]).astype(int), np.rint(ring[56:70, 0]).astype(int)] = True
 
     def comp(label, hidden, evidence):
-        return Completion(
-            contour=ring, hidden=hidden, log_likelihood=evidence, scale=30.0, angle=0.0,
-            translation=np.array([50.0, 50.0]), label=label, evidence=evidence,
-        )  # fmt: skip
+        return _completion(ring, hidden, label, evidence)
 
     # the one inferring most is the likelier by far: only consistency can rank it second
     e = _Explanation([comp("anew", anew_hidden, 0.0), comp("bridge", bridge_hidden, -50.0)], 1.0)
@@ -521,7 +527,6 @@ def test_a_completion_that_leaves_out_the_measured_object_ranks_after_one_that_c
     # they may be hidden: the likelier one cuts through what was measured of the object,
     # so with the coverage flags it goes second; with no completion covering, the image
     # rule alone decides
-    from shapegrasp.complete import Completion
     from shapegrasp.scene._explain import _Explanation
     from shapegrasp.scene.table import _MERGE_COVER, _share_covered
 
@@ -537,10 +542,7 @@ def test_a_completion_that_leaves_out_the_measured_object_ranks_after_one_that_c
     can_hide = np.ones((200, 200), dtype=bool)
 
     def comp(label, contour, evidence):
-        return Completion(
-            contour=contour, hidden=hidden, log_likelihood=evidence, scale=30.0, angle=0.0,
-            translation=np.array([50.0, 50.0]), label=label, evidence=evidence,
-        )  # fmt: skip
+        return _completion(contour, hidden, label, evidence)
 
     e = _Explanation([comp("half", half, 0.0), comp("big", big, -20.0)], 1.0)
     covers = np.array([_share_covered(c.contour, measured) >= _MERGE_COVER for c in e.completions])

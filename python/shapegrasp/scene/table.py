@@ -315,11 +315,13 @@ def _draft_on_table(
                 ]
             )
             ranked = explanation.ranked(hide, agrees)[:top]
-            i = next(i for i, m in enumerate(mapped) if m.contour is ranked[0].contour)
+            i = _source(ranked[0], mapped)
             consistent = bool(agrees[i]) and _unexplained_hidden(mapped[i], hide) <= _MERGE_UNSEEN
         else:
             ranked = explanation.ranked(None)[:top]
-        best_mm = _back_to_table(ranked[0], e.completions, mapped)
+            i = _source(ranked[0], mapped)
+        # the table-frame completion (mm) the chosen image-mapped one was made from
+        best_mm = e.completions[i].with_posterior(ranked[0].label, ranked[0].posterior)
     except ShapeGraspError:
         return None
     return _Draft(
@@ -436,13 +438,11 @@ class TableFitter:
         return self._fits[group]
 
 
-def _back_to_table(
-    chosen: Completion, table: list[Completion], mapped: list[Completion]
-) -> Completion:
-    """The table-frame completion (mm) that `chosen` (an image-mapped one) was made from."""
-    for t, m in zip(table, mapped, strict=True):
+def _source(chosen: Completion, mapped: list[Completion]) -> int:
+    """Index of the image-mapped completion that `chosen` (a ranked copy of one) came from."""
+    for i, m in enumerate(mapped):
         if m.label == chosen.label and m.contour is chosen.contour:
-            return t.with_posterior(chosen.label, chosen.posterior)
+            return i
     raise ShapeGraspError("internal: a ranked completion matches none of the table's")
 
 

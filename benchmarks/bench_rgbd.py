@@ -33,6 +33,7 @@ Usage::
     python benchmarks/bench_rgbd.py --scenes 50 --out benchmarks/results/rgbd.json
     python benchmarks/bench_rgbd.py --scenes 50 --image-frame --out rgbd_image.json
     RAYON_NUM_THREADS=1 python benchmarks/bench_rgbd.py --scenes 20 --mpeg7 62 --out rgbd_70.json
+    python benchmarks/bench_rgbd.py --scenes 50 --toys-per-class 48 --out rgbd_toys48.json
 """
 
 from __future__ import annotations
@@ -84,9 +85,25 @@ MPEG7_PER_CLASS = 12
 MPEG7 = Path(__file__).resolve().parents[2] / "shared" / "data" / "mpeg7"
 
 
-def library(closed_world: bool = False, mpeg7: int = 0) -> ShapeLibrary:
-    """The toys library, with `mpeg7` MPEG-7 classes beside them (distractors for speed)."""
-    contours, labels = load_toys()
+#: seed of the toys drawn with ``--toys-per-class`` (not a scene's: those come from `--seed`)
+TOYS_SEED = 12345
+
+
+def library(closed_world: bool = False, mpeg7: int = 0, toys_per_class: int = 0) -> ShapeLibrary:
+    """The toys library, with `mpeg7` MPEG-7 classes beside them (distractors for speed).
+
+    With `toys_per_class`, the toys are that many procedural silhouettes of each class
+    (:func:`shapegrasp.synthetic.toys.toy_dataset`, seed :data:`TOYS_SEED`) instead of the
+    bundled 8-12: how much the class models' training data limits the figures.
+    """
+    if toys_per_class:
+        from shapegrasp.contour import contour_from_mask
+        from shapegrasp.synthetic.toys import toy_dataset
+
+        masks, labels = toy_dataset(toys_per_class, rng=TOYS_SEED)
+        contours = [contour_from_mask(m) for m in masks]
+    else:
+        contours, labels = load_toys()
     contours, labels = list(contours), list(labels)
     if mpeg7:
         from shapegrasp.datasets import load_shapes, parse_name
@@ -105,8 +122,9 @@ def run(
     table_frame: bool = True,
     closed_world: bool = False,
     mpeg7: int = 0,
+    toys_per_class: int = 0,
 ) -> dict:
-    lib = library(closed_world, mpeg7)
+    lib = library(closed_world, mpeg7, toys_per_class)
     gen = np.random.default_rng(seed)
     tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
     tot["unknown"] = 0
@@ -232,6 +250,7 @@ def run(
         "seed": seed,
         "classified_in": "table frame" if table_frame else "image frame",
         "classes": len(lib.classes_),
+        "toys_per_class": toys_per_class or "bundled (8-12)",
         "objects": tot["true"],
         "found": tot["found"] / max(tot["true"], 1),
         "found_against": "top face" if table_frame else "whole prism (amodal mask)",
@@ -275,6 +294,13 @@ def main() -> None:
         help="add the first K MPEG-7 classes (12 shapes each) to the toys: K = 62 gives the "
         "70-class library of the speed target",
     )
+    ap.add_argument(
+        "--toys-per-class",
+        type=int,
+        default=0,
+        metavar="N",
+        help="train on N procedural toys of each class instead of the bundled 8-12",
+    )
     args = ap.parse_args()
     if args.mpeg7 and not MPEG7.is_dir():
         print(f"{MPEG7} not found: --mpeg7 needs MPEG-7; nothing to do")
@@ -285,6 +311,7 @@ def main() -> None:
         table_frame=not args.image_frame,
         closed_world=args.closed_world,
         mpeg7=args.mpeg7,
+        toys_per_class=args.toys_per_class,
     )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))

@@ -600,3 +600,19 @@ def test_normals_on_the_objects_box_equal_those_on_the_whole_image():
             np.testing.assert_array_equal(got, want)
     empty = np.zeros_like(mask)
     assert np.isnan(_normals(p, empty, 2)[1]).all()
+
+
+def test_creases_of_a_strip_narrower_than_the_pair_spacing_do_not_crash():
+    # the defined normals of a small or thin object fill a box fewer than 2r pixels high
+    # (or wide): no pair 2r apart fits in it along that axis, and none is tested (the
+    # crease test used to index the two ends with slices of different lengths and raise)
+    from shapegrasp.scene.depth import _creases
+
+    for shape in ((3, 30), (30, 3), (1, 1)):
+        n = np.full((12, 40, 3), np.nan)
+        n[4 : 4 + shape[0], 5 : 5 + shape[1]] = [0.0, 0.0, -1.0]
+        ps = np.zeros((12, 40, 3))
+        ps[..., 2] = 1.0
+        for depth in (None, np.ones((12, 40))):
+            out = _creases(ps, n, 2, depth=depth)
+            assert out.shape == (12, 40) and not out.any()  # a flat patch has no crease

@@ -182,8 +182,7 @@ def _creases(
     flat tops beside a crease; the deepest points draw it one pixel thin where it is.
     """
     out = np.zeros(n.shape[:2], bool)
-    # a pair with normals at both ends (NaN elsewhere: not concave) and the line between
-    # them lie in the box of the defined normals: the same pixels, on the box only
+    # a pair with normals at both ends, and the line between, lie in their box: work on it
     rows = np.flatnonzero(np.isfinite(n[..., 0]).any(axis=1))
     if not len(rows):
         return out
@@ -210,6 +209,8 @@ def _creases_in(
     cos_b = math.cos(angle)
     q = max(1, int(round(r / math.sqrt(2.0))))
     for dy, dx in ((0, r), (r, 0), (q, q), (q, -q)):
+        if h <= 2 * dy or w <= 2 * abs(dx):
+            continue  # no pair of pixels 2 (dy, dx) apart fits in the box
         broken = None
         if surface is not None:  # a gap or a jump on the line between the pair's points
             k = max(abs(dy), abs(dx))
@@ -629,8 +630,7 @@ def segment_depth(
     jump = _jumps(d, cam, noise) & fg
     cut = jump
     n_crease = n_stacked = n_joined = 0
-    # the normals at the fine scale on the foreground without jumps: the fine creases' and
-    # the join's (the same pixels and radius, computed once)
+    # the fine normals on the foreground without jumps, for the fine creases and the join
     fine: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     if creases:
         r = _normal_radius(cam, noise, z_ref)

@@ -14,6 +14,7 @@ from shapegrasp.kernel import (
     ExemplarSet,
     exemplar_distances,
     kernel_log_density,
+    screen_margin,
     select_bandwidth,
 )
 from shapegrasp.procrustes import from_tangent, preshape, tangent_dimension, to_points
@@ -67,6 +68,74 @@ def test_kernel_distances_are_the_retrieval_distances(toys):
     rigid = exemplar_distances(pts[:1], ex, distance="procrustes", neighbours=10)
     truth = pairwise_distances(raw, method="shift", allow_reflection=True)[0]
     np.testing.assert_allclose(np.sort(rigid[0, 0]), np.sort(np.sin(truth[1:4])), atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def toys_exact(toys):
+    """Half the toys (6 a class) resampled, and their exact all-pairs retrieval distances."""
+    contours, labels = toys
+    keep = [i for c in sorted(set(labels)) for i in np.flatnonzero(np.asarray(labels) == c)[:6]]
+    raw = [as_contour(contours[i]) for i in keep]
+    pts = np.stack([resample(c, 100) for c in raw])
+    owner = np.repeat(np.arange(len(keep) // 6), 6)
+    return pts, owner, pairwise_distances(raw, method="copap", cost="height")
+
+
+def _class_minima(d: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """(k, K) nearest distance of each row to each class's columns (+inf on the diagonal)."""
+    return np.stack([d[:, owner == c].min(axis=1) for c in np.unique(owner)], axis=1)
+
+
+def test_near_ties_are_scored_with_the_distance_itself(toys_exact):
+    # one exemplar a class by the 32-point screen: where it is not the class's nearest by
+    # the distance, the contending classes (scored minimum within the margin of the best)
+    # get every exemplar scored, and their nearest is then the exact one of all the pairs
+    pts, owner, truth = toys_exact
+    queries = np.flatnonzero(np.arange(len(owner)) % 6 == 0)
+    rest = np.setdiff1d(np.arange(len(owner)), queries)
+    ex = ExemplarSet.from_classes([preshape(pts[rest[owner[rest] == c]]) for c in range(8)])
+    exact = _class_minima(truth[np.ix_(queries, rest)], owner[rest])
+    screened = exemplar_distances(pts[queries], ex, neighbours=1)[..., 0]
+    missed = screened > exact * (1 + 1e-6)
+    assert missed.any()  # the screen under-ranks some class: the test has something to fix
+    everything = exemplar_distances(pts[queries], ex, neighbours=1, margin=1e6)[..., 0]
+    np.testing.assert_allclose(everything, exact, rtol=1e-6)
+    # a margin that makes about half the queries ambiguous: only those are scored in full
+    ratio = np.sort(screened, axis=1)
+    margin = float(np.median(ratio[:, 1] / ratio[:, 0] - 1))
+    part = exemplar_distances(pts[queries], ex, neighbours=1, margin=margin)[..., 0]
+    best = screened.min(axis=1, keepdims=True)
+    contend = screened <= (1 + margin) * best
+    contend &= contend.sum(axis=1, keepdims=True) >= 2
+    assert 0 < contend.any(axis=1).sum() < len(queries) and (missed & contend).any()
+    np.testing.assert_allclose(part, np.where(contend, exact, screened), rtol=1e-6)
+
+
+def test_the_screen_margin_covers_the_shortfalls_of_held_out_shapes(toys_exact):
+    # the margin is the quantile of (screened - exact) / best over the near classes of the
+    # held-out shapes, the exact minima from the all-pairs matrix. The classes are random
+    # sets of toys here, so that a class's nearest exemplar is often not the screen's first
+    pts, owner, truth = toys_exact
+    n = len(owner)
+    perm = np.random.default_rng(1).permutation(n)
+    pts, truth = pts[perm], truth[np.ix_(perm, perm)]
+    ex = ExemplarSet.from_classes([preshape(pts[owner == c]) for c in range(8)])
+    eye = np.eye(n, dtype=bool)
+    exact = _class_minima(np.where(eye, np.inf, truth), owner)
+    screened = exemplar_distances(pts, ex, neighbours=1, exclude=eye)[..., 0]
+    best = screened.min(axis=1, keepdims=True)
+    shortfall = ((screened - exact) / best).ravel()
+    for level in (0.9, 0.99):
+        _, margin = screen_margin(pts, ex, neighbours=1, exclude=eye, level=level)
+        assert margin == pytest.approx(max(np.quantile(shortfall, level), 0.0), rel=1e-6)
+    # covering every shortfall, the nearest class of each held-out shape is the exact one,
+    # where the screen alone gets some wrong
+    assert np.any(np.argmin(screened, axis=1) != np.argmin(exact, axis=1))
+    d, margin = screen_margin(pts, ex, neighbours=1, exclude=eye, level=1.0)
+    assert margin > 0
+    assert np.array_equal(np.argmin(d.min(axis=-1), axis=1), np.argmin(exact, axis=1))
+    # the rigid distance's screen is the distance: nothing to learn
+    assert screen_margin(pts, ex, distance="procrustes", neighbours=1, exclude=eye)[1] == 0.0
 
 
 def test_a_small_bandwidth_is_the_nearest_neighbour_rule(toys):
@@ -148,6 +217,9 @@ def test_kernel_library_round_trips_through_a_file(toys, toys_library, tmp_path)
     toys_library.save(path)
     back = ShapeLibrary.load(path)
     assert back.model == "kernel"
+    margins = {m.screen_margin_ for m in toys_library.models_.values()}
+    assert margins == {toys_library.extra_["screen_margin"]}
+    assert {m.screen_margin_ for m in back.models_.values()} == margins
     some = contours[::9]
     np.testing.assert_allclose(back.log_likelihoods(some), toys_library.log_likelihoods(some))
 

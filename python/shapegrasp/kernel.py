@@ -30,6 +30,17 @@ distance, an FFT per pair; for "height" the same COPAP on 32 points, a sixth of 
 ``neighbours`` of each of the ``NEAR_CLASSES`` nearest classes and one of every other. The
 others' terms are dropped: with a bandwidth of the order of the nearest distances they weigh
 exp(-Δ²/2h²) less, which is negligible for all but near ties.
+
+The 32-point screen ranks the classes well but a class's own exemplars poorly (on MPEG-7's
+folds the nearest exemplar of the nearest class was the screen's first in its class for
+half the shapes only, outside its 8 for 6 %), so a class's nearest scored exemplar can be
+farther than its nearest one. Where that could change the nearest class the near ties are
+settled with the distance itself: when two or more of the near classes have a scored
+minimum within ``margin`` × b of the best one b, every exemplar of those classes is scored
+(:func:`exemplar_distances`). The margin is learnt on held-out training shapes
+(:func:`screen_margin`): the ``SCREEN_LEVEL`` quantile of how far a near class's exact
+nearest distance lies below its screened one, over b. A class the screen under-ranks by no
+more than that cannot hide an exemplar nearer than the best one.
 """
 
 from __future__ import annotations
@@ -60,6 +71,7 @@ __all__ = [
     "ExemplarSet",
     "exemplar_distances",
     "kernel_log_density",
+    "screen_margin",
     "select_bandwidth",
 ]
 
@@ -68,13 +80,16 @@ KERNEL_DISTANCES = ("procrustes", "height")
 #: (the height distance at ``COARSE_POINTS`` points; the rigid distance for "procrustes").
 #: With the height distance only the ``NEAR_CLASSES`` classes nearest by the screen get
 #: this many, the others their nearest one: on MPEG-7's 5 folds (16 training shapes a
-#: class) that matched the exact 1-NN of the distance over all training shapes (98.71 %)
-#: with 140 full problems per shape, where 3 a class (210) lost 6 shapes.
+#: class) that gave 98.64 % with 140 full problems per shape, where 3 a class (210) lost 6
+#: shapes; the near ties scored in full (`margin`) then give the exact 1-NN's 98.71 %.
 DEFAULT_NEIGHBOURS = 8
 #: Classes scored with `neighbours` exemplars by the height distance (the rest with one).
 NEAR_CLASSES = 10
 #: Points of the screening problems of the height distance.
 COARSE_POINTS = 32
+#: Share of the screen's shortfalls on held-out training shapes that :func:`screen_margin`
+#: covers (the margin is their quantile at this level).
+SCREEN_LEVEL = 0.99
 _LOG_2PI = float(np.log(2.0 * np.pi))
 #: observations per block of the rigid prefilter (bounds its (block, E, n) FFT array)
 _BLOCK = 16
@@ -189,6 +204,7 @@ def exemplar_distances(
     allow_reflection: bool = True,
     neighbours: int = DEFAULT_NEIGHBOURS,
     exclude: NDArray[np.bool_] | None = None,
+    margin: float = 0.0,
 ) -> NDArray[np.float64]:
     """Kernel distances of observations to the nearest exemplars of every class.
 
@@ -205,6 +221,11 @@ def exemplar_distances(
         Exemplars per class scored (the nearest by the rigid distance).
     exclude : (k, E) ndarray of bool, optional
         Pairs never scored (e.g. an observation that is itself an exemplar).
+    margin : float
+        Height distance only: where two or more of the near classes have a scored minimum
+        within ``margin`` × the best one, every exemplar of those classes is scored and the
+        ``m`` nearest by the distance kept (:func:`screen_margin` learns it; 0: only exact
+        ties).
 
     Returns
     -------
@@ -212,12 +233,150 @@ def exemplar_distances(
         ``m = min(neighbours, max N_c)``; +inf pads classes with fewer exemplars (and
         excluded ones).
     """
+    out, chosen, near = _screened_distances(
+        points, exemplars, distance, allow_reflection, neighbours, exclude
+    )
+    margin = float(margin)
+    if not margin >= 0.0:
+        raise ValueError(f"margin must be >= 0, got {margin!r}")
+    if distance == "height" and len(points):
+        which = _contending(out, near, margin)
+        if which.any():
+            out, _ = _all_exemplars(
+                points, exemplars, out, chosen, which, exclude, allow_reflection
+            )
+    return out
+
+
+def screen_margin(
+    points: NDArray[np.float64],
+    exemplars: ExemplarSet,
+    *,
+    distance: str = "height",
+    allow_reflection: bool = True,
+    neighbours: int = DEFAULT_NEIGHBOURS,
+    exclude: NDArray[np.bool_] | None = None,
+    level: float = SCREEN_LEVEL,
+) -> tuple[NDArray[np.float64], float]:
+    """The screen's margin, learnt on held-out training shapes, and their distances.
+
+    Every exemplar of every near class of each held-out shape is scored. With S_c a class's
+    screened minimum, T_c its exact one and b the best S of that shape, the margin is the
+    `level` quantile of (S_c - T_c) / b: a class whose S_c exceeds (1 + margin) b then has
+    T_c > b, no exemplar nearer than the best scored one, for that share of the classes.
+
+    Parameters
+    ----------
+    points, exemplars, distance, allow_reflection, neighbours, exclude
+        As for :func:`exemplar_distances` (`exclude` must exclude each held-out shape
+        itself).
+    level : float
+        Quantile of the shortfalls, in (0, 1].
+
+    Returns
+    -------
+    distances : (k, K, m) ndarray of float64
+        What :func:`exemplar_distances` returns with the learnt margin (no extra problems:
+        the near classes are already scored).
+    margin : float
+        0 for the rigid distance (its screen is the distance) and when nothing is measured.
+    """
+    if not 0.0 < float(level) <= 1.0:
+        raise ValueError(f"level must be in (0, 1], got {level!r}")
+    out, chosen, near = _screened_distances(
+        points, exemplars, distance, allow_reflection, neighbours, exclude
+    )
+    if distance != "height" or not len(points):
+        return out, 0.0
+    full, exact = _all_exemplars(points, exemplars, out, chosen, near, exclude, allow_reflection)
+    screened = out.min(axis=-1)
+    best = screened.min(axis=1)
+    ok = near & np.isfinite(exact) & (best[:, None] > 0) & np.isfinite(best[:, None])
+    if not ok.any():
+        return out, 0.0
+    shortfall = ((screened - exact) / np.where(best > 0, best, 1.0)[:, None])[ok]
+    margin = float(max(np.quantile(shortfall, float(level)), 0.0))
+    which = _contending(out, near, margin)
+    return np.where(which[..., None], full, out), margin
+
+
+def _contending(
+    out: NDArray[np.float64], near: NDArray[np.bool_], margin: float
+) -> NDArray[np.bool_]:
+    """(k, K): near classes whose scored minimum is within `margin` x the best, where >= 2 are."""
+    screened = out.min(axis=-1)
+    best = screened.min(axis=1, keepdims=True)
+    within = near & np.isfinite(screened) & (screened <= (1.0 + margin) * best)
+    return within & (within.sum(axis=1, keepdims=True) >= 2)
+
+
+def _all_exemplars(
+    points: NDArray[np.float64],
+    exemplars: ExemplarSet,
+    out: NDArray[np.float64],
+    chosen: NDArray[np.intp],
+    which: NDArray[np.bool_],
+    exclude: NDArray[np.bool_] | None,
+    allow_reflection: bool,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Score every exemplar of the (observation, class) pairs `which` (k, K).
+
+    Returns `out` with those pairs' ``m`` nearest by the height distance, and each pair's
+    exact nearest distance (k, K; +inf where not in `which`).
+    """
+    k, n_classes, m = out.shape
+    if not which.any():
+        return out.copy(), np.full((k, n_classes), np.inf)
+    starts = np.concatenate([[0], np.cumsum(exemplars.counts)])
+    obs_l, ex_l, slot_l = [], [], []
+    for j, c in zip(*np.nonzero(which), strict=True):
+        members = np.arange(starts[c], starts[c + 1])
+        todo = members[~np.isin(members, chosen[j, c])]
+        if exclude is not None:
+            todo = todo[~exclude[j, todo]]
+        obs_l.append(np.full(len(todo), j))
+        ex_l.append(todo)
+        slot_l.append(np.full(len(todo), j * n_classes + c))
+    obs_idx = np.concatenate(obs_l).astype(np.intp)
+    ex_idx = np.concatenate(ex_l).astype(np.intp)
+    slot = np.concatenate(slot_l).astype(np.intp)
+    new = _height_distance(points, exemplars, obs_idx, ex_idx, allow_reflection)
+    width = m + int(exemplars.counts.max())
+    pool = np.full((k * n_classes, width), np.inf)
+    pool[:, :m] = out.reshape(k * n_classes, m)
+    # the new distances of each pair, in the columns after its scored ones
+    order = np.argsort(slot, kind="stable")
+    slot, new = slot[order], new[order]
+    first = np.searchsorted(slot, slot, side="left")
+    pool[slot, m + np.arange(len(slot)) - first] = new
+    pool = np.sort(pool, axis=1)
+    full = out.copy()
+    flat_which = which.reshape(-1)
+    full.reshape(k * n_classes, m)[flat_which] = pool[flat_which, :m]
+    exact = np.where(which, pool[:, 0].reshape(k, n_classes), np.inf)
+    return full, exact
+
+
+def _screened_distances(
+    points: NDArray[np.float64],
+    exemplars: ExemplarSet,
+    distance: str,
+    allow_reflection: bool,
+    neighbours: int,
+    exclude: NDArray[np.bool_] | None,
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.bool_]]:
+    """The distances of the screen's exemplars (k, K, m), their indices (-1: none), near classes."""
     neighbours = check_positive_int(neighbours, "neighbours")
     if distance not in KERNEL_DISTANCES:
         raise ValueError(f"distance must be one of {KERNEL_DISTANCES}, got {distance!r}")
     k, n_classes = len(points), len(exemplars.counts)
+    m = int(min(neighbours, exemplars.counts.max()))
     if k == 0:
-        return np.full((0, n_classes, int(min(neighbours, exemplars.counts.max()))), np.inf)
+        return (
+            np.full((0, n_classes, m), np.inf),
+            np.full((0, n_classes, m), -1, dtype=np.intp),
+            np.zeros((0, n_classes), dtype=bool),
+        )
     if distance == "procrustes":
         sim = _rigid_similarity(preshape(points), exemplars.preshapes, allow_reflection)
         screen = 1.0 - sim  # nearer = smaller; the same order as sin ρ
@@ -225,7 +384,6 @@ def exemplar_distances(
         screen = _coarse_height_distance(points, exemplars, allow_reflection)
     if exclude is not None:
         screen = np.where(exclude, np.inf, screen)
-    m = int(min(neighbours, exemplars.counts.max()))
     chosen = np.full((k, n_classes, m), -1, dtype=np.intp)
     starts = np.concatenate([[0], np.cumsum(exemplars.counts)])
     # the classes nearest by the screen get `neighbours` exemplars each, the others their
@@ -254,7 +412,7 @@ def exemplar_distances(
         out[valid] = np.sqrt(np.maximum(1.0 - cos**2, 0.0))  # sin ρ: the tangent length
     else:
         out[valid] = _height_distance(points, exemplars, obs_idx, ex_idx, allow_reflection)
-    return out
+    return out, chosen, near
 
 
 def _coarse_height_distance(

@@ -214,6 +214,10 @@ class ShapeModel:
     bandwidth_ : float
         The kernel bandwidth in use (``density="kernel"``). NaN for other densities, and
         with ``bandwidth="auto"`` until first needed (a library sets it at fit time).
+    screen_margin_ : float
+        Near ties of the height distance's screen scored in full
+        (:func:`shapegrasp.kernel.exemplar_distances`): 0 for a lone model, learnt on
+        held-out training shapes by a library (:func:`shapegrasp.kernel.screen_margin`).
     """
 
     def __init__(
@@ -288,6 +292,7 @@ class ShapeModel:
         self.kernel_distance = kernel_distance
         self.neighbours = check_positive_int(neighbours, "neighbours")
         self.bandwidth_ = float("nan")
+        self.screen_margin_ = 0.0
         self._exemplar_set: ExemplarSet | None = None
         self.modes_: list[Mode] = []
         self.class_mode_: Mode | None = None
@@ -377,6 +382,7 @@ class ShapeModel:
         self._exemplar_set = None
         # "auto" is worked out when first needed: a library sets one for all classes first
         self.bandwidth_ = float("nan")
+        self.screen_margin_ = 0.0
         if self.density == "kernel" and self.bandwidth != "auto":
             self.bandwidth_ = float(self.bandwidth)
         cz = pts[..., 0] + 1j * pts[..., 1]
@@ -452,6 +458,7 @@ class ShapeModel:
             allow_reflection=self.allow_reflection,
             neighbours=self.neighbours,
             exclude=exclude,
+            margin=self.screen_margin_,
         )
 
     def _own_bandwidth(self) -> float:

@@ -1,4 +1,4 @@
-"""The kernel bandwidth of a library: one for all classes, from held-out training shapes."""
+"""The kernel bandwidth and screen margin of a library, from held-out training shapes."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from .._progress import progress_bar
 from .._validate import as_contour
 from ..contour import resample
-from ..kernel import select_bandwidth
+from ..kernel import screen_margin, select_bandwidth
 
 __all__ = ["select_library_bandwidth"]
 
@@ -21,12 +21,15 @@ BANDWIDTH_QUERIES = 2
 
 def select_library_bandwidth(
     lib: Any, contours: Sequence[Any], groups: list[NDArray[np.intp]], progress: bool = False
-) -> tuple[float, float, list[dict[str, float]]]:
+) -> tuple[float, float, list[dict[str, float]], float]:
     """One kernel bandwidth for all classes, by leave-one-out on held-out training shapes.
 
     Up to ``BANDWIDTH_QUERIES`` shapes of each class are scored against every class's
-    exemplars without themselves; the bandwidth and the temperature come from their
-    scores (:func:`shapegrasp.kernel.select_bandwidth`).
+    exemplars without themselves. The screen's margin comes from their exact distances to
+    the near classes (:func:`shapegrasp.kernel.screen_margin`), then the bandwidth and the
+    temperature from their distances with that margin
+    (:func:`shapegrasp.kernel.select_bandwidth`). Returns (bandwidth, temperature, table,
+    margin).
     """
     gen = np.random.default_rng(0)
     ex = lib._exemplars()
@@ -42,13 +45,21 @@ def select_library_bandwidth(
     model = next(iter(lib.models_.values()))
     if not picks:
         h = model.bandwidth_ if np.isfinite(model.bandwidth_) else model._own_bandwidth()
-        return float(h), 1.0, []
+        return float(h), 1.0, [], 0.0
     pts = np.stack([resample(as_contour(contours[i]), lib.n_points) for i in picks])
     exclude = np.zeros((len(picks), len(ex.owner)), dtype=bool)
     exclude[np.arange(len(picks)), own] = True
     with progress_bar(
         progress, total=len(picks), desc="choose the kernel bandwidth", unit="held-out shape"
     ) as bar:
-        d = model._kernel_distances(pts, ex, exclude)
+        d, margin = screen_margin(
+            pts,
+            ex,
+            distance=model.kernel_distance,
+            allow_reflection=model.allow_reflection,
+            neighbours=model.neighbours,
+            exclude=exclude,
+        )
         bar.update(len(picks))
-    return select_bandwidth(d, np.asarray(truth), ex.counts)
+    h, t, table = select_bandwidth(d, np.asarray(truth), ex.counts)
+    return h, t, table, margin

@@ -435,16 +435,19 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
                 self.partial_temperature_ = 1.0 if partial_t is None else partial_t
         if self._kernel():
             auto_h = self.params.get("bandwidth", "auto") == "auto"
-            if auto_h or self.temperature == "auto":
-                h, t, table = select_library_bandwidth(self, contours, groups, progress)
-                if auto_h:
-                    for model in self.models_.values():
-                        model.bandwidth_ = h
-                    extra["bandwidth_selection"] = table
-                if self.temperature == "auto":
-                    # fitted on the same held-out shapes, at the bandwidth in use
-                    self.temperature_ = t if auto_h else 1.0
+            # the held-out shapes also learn the screen's margin, whatever the bandwidth
+            h, t, table, margin = select_library_bandwidth(self, contours, groups, progress)
+            for model in self.models_.values():
+                model.screen_margin_ = margin
+            if auto_h:
+                for model in self.models_.values():
+                    model.bandwidth_ = h
+                extra["bandwidth_selection"] = table
+            if self.temperature == "auto":
+                # fitted on the same held-out shapes, at the bandwidth in use
+                self.temperature_ = t if auto_h else 1.0
             extra["bandwidth"] = float(next(iter(self.models_.values())).bandwidth_)
+            extra["screen_margin"] = margin
         extra["temperature"] = self.temperature_
         extra["partial_temperature"] = self.partial_temperature_
         novelty = None

@@ -110,6 +110,7 @@ def save_library(library: Any, path: Any, *, overwrite: bool = False) -> Path:
             if not np.isfinite(model.bandwidth_):
                 model.bandwidth_ = model._own_bandwidth()
             entry["bandwidth"] = float(model.bandwidth_)
+            entry["screen_margin"] = float(model.screen_margin_)
         if not any(mode is main for mode in model.modes_):
             entry["class_mode"] = _put_mode(arrays, f"c{ci}_class", main, shared)
         entry["modes"] = [
@@ -401,6 +402,10 @@ def load_library(path: Any, library_cls: Any) -> Any:
                     model.bandwidth_ = float(entry["bandwidth"])
                     if not (np.isfinite(model.bandwidth_) and model.bandwidth_ > 0):
                         raise ModelFileError(f"{p}: class {label!r} has an invalid bandwidth")
+                    # files written before the margin was learnt: the screen alone
+                    model.screen_margin_ = float(entry.get("screen_margin", 0.0))
+                    if not (np.isfinite(model.screen_margin_) and model.screen_margin_ >= 0):
+                        raise ModelFileError(f"{p}: class {label!r} has an invalid screen margin")
                 if not (np.isfinite(model.size_) and model.size_ > 0 and np.isfinite(model.area_)):
                     raise ModelFileError(f"{p}: class {label!r} has an invalid size or area")
                 if label in models:

@@ -314,30 +314,3 @@ def test_block_task_accepts_unaligned_arrays(subset):
     got = _solve_block((bad, _unaligned(pairs), opt, DEFAULT_SKIP_COST), (0, len(pairs)))
     for g, w in zip(got, want, strict=True):
         np.testing.assert_array_equal(g, w)
-
-
-def test_run_all_runs_every_item_on_the_threads_and_raises_the_first_error():
-    from concurrent.futures import ThreadPoolExecutor
-
-    from shapegrasp._executor import run_all
-
-    seen: list[int] = []
-    lock = threading.Lock()
-
-    def record(i: int) -> None:
-        with lock:
-            seen.append(i)
-
-    with ThreadPoolExecutor(3) as pool:
-        run_all(pool, record, list(range(20)))
-        assert sorted(seen) == list(range(20))
-
-        def fail(i: int) -> None:
-            if i == 3:
-                raise ValueError("item 3")
-
-        with pytest.raises(ValueError, match="item 3"):
-            run_all(pool, fail, list(range(6)))
-    seen.clear()
-    run_all(None, record, [5, 6])  # no executor: here, in order
-    assert seen == [5, 6]

@@ -185,12 +185,6 @@ def test_cli_scene_on_the_bundled_rgbd_frame(lib, tmp_path, capsys):
     # --depth without --camera is one clear error
     assert main(argv[:4] + argv[6:]) == 2
     assert "--camera" in capsys.readouterr().err
-    # on threads (--jobs) the same answer
-    assert main([*argv, "--jobs", "2"]) == 0
-    threaded = json.loads(capsys.readouterr().out)
-    for p in (payload, threaded):
-        p.pop("timings", None)
-    assert threaded == payload
 
 
 def test_gripper_in_metres_keeps_grasps_within_its_opening(lib, frame):
@@ -575,49 +569,3 @@ def test_two_toys_one_joint_completion_cannot_explain_stay_two(toys_library):
         m = np.isin(a.labels, o.segments)
         held = [t.id for t in sc.objects if (m & t.visible).sum() > 0.5 * t.visible.sum()]
         assert len(held) <= 1, (o, held)
-
-
-def _without_timings(analysis):
-    d = analysis.to_dict()
-    d.pop("timings", None)
-    return d
-
-
-def test_objects_completed_on_threads_give_the_same_analysis(lib):
-    # the box cut in two (a join across the occluder on the table) and two boxes behind one
-    # occluder (a joint fit tried and refused): every fit made on the executor's threads,
-    # read back by the same sequential merge; the analysis is identical, the image-frame
-    # path's too
-    from concurrent.futures import ThreadPoolExecutor
-
-    cut = [
-        Prism(_rect(0.0, 0.0, 0.16, 0.10), 0.03, name="box"),
-        Prism(_rect(0.0, 0.0, 0.05, 0.14), 0.04, on=0, name="box"),
-    ]
-    apart = [
-        Prism(_rect(-0.075, 0.03, 0.08, 0.05), 0.03, name="box"),
-        Prism(_rect(0.075, 0.03, 0.08, 0.05), 0.03, name="box"),
-        Prism(_rect(0.0, 0.0, 0.06, 0.04), 0.15, name="box"),
-    ]
-    with ThreadPoolExecutor(3) as pool:
-        for prisms, table_frame, pieces in (
-            (cut, True, [1, 2]),  # the lower box's two ends joined on the table
-            (apart, True, [1, 1, 1]),
-            (apart, False, [1, 1, 1]),
-        ):
-            f = render_rgbd_scene(prisms, tilt_degrees=40.0, rng=1, depth_noise=0.0)
-            kw = {"depth": f.depth, "camera": f.camera, "table_frame": table_frame}
-            alone = analyze_scene(f.rgb, lib, **kw)
-            threaded = analyze_scene(f.rgb, lib, executor=pool, **kw)
-            assert _without_timings(threaded) == _without_timings(alone)
-            assert sorted(len(o.segments) for o in threaded.objects) == pieces
-
-
-def test_an_executor_must_run_on_threads_of_this_process(lib, frame):
-    from concurrent.futures import ProcessPoolExecutor
-
-    kw = {"depth": frame.depth, "camera": frame.camera}
-    with pytest.raises(InputTypeError, match="submit"):
-        analyze_scene(frame.rgb, lib, executor=object(), **kw)
-    with ProcessPoolExecutor(1) as pool, pytest.raises(InputTypeError, match="threads"):
-        analyze_scene(frame.rgb, lib, executor=pool, **kw)

@@ -42,8 +42,6 @@ __all__ = [
     "block_size",
     "native_ready",
     "thread_count",
-    "thread_pool",
-    "run_all",
     "DEFAULT_RETRIES",
     "MIN_BLOCK",
     "BLOCKS_PER_THREAD",
@@ -390,44 +388,3 @@ def native_ready(a: NDArray[Any]) -> NDArray[Any]:
     if a.flags.c_contiguous and a.flags.aligned:
         return a
     return np.require(a, requirements=["C", "A"])
-
-
-def thread_pool(executor: Any, name: str = "executor") -> Any:
-    """`executor` checked to run its tasks on threads of this process (None passes).
-
-    For work whose tasks fill caches that the caller then reads (a scene's object fits):
-    a ``ThreadPoolExecutor``, or any object with ``submit`` that is neither a process pool
-    nor a Dask client (their tasks would fill copies of the caches in other processes).
-    """
-    if executor is None:
-        return None
-    if not _is_executor(executor):
-        raise InputTypeError(
-            f"{name} must have a submit(fn, *args) method, like "
-            f"concurrent.futures.ThreadPoolExecutor; got {type(executor).__name__}"
-        )
-    if isinstance(executor, concurrent.futures.ProcessPoolExecutor) or _is_client(executor):
-        raise InputTypeError(
-            f"{name} must run its tasks on threads of this process (a ThreadPoolExecutor); "
-            f"got {type(executor).__name__}, whose tasks run in other processes"
-        )
-    return executor
-
-
-def run_all(executor: Any, func: Callable[[Any], Any], items: Sequence[Any]) -> None:
-    """``func(item)`` for every item, on `executor`'s threads (or here when None).
-
-    For what `func` caches: the results are dropped. Waits for all of them; the first
-    error is raised after the tasks not yet started are cancelled.
-    """
-    if executor is None or len(items) < 2:
-        for item in items:
-            func(item)
-        return
-    futures = [executor.submit(func, item) for item in items]
-    try:
-        for fut in futures:
-            fut.result()
-    finally:
-        for fut in futures:
-            fut.cancel()

@@ -479,8 +479,7 @@ def _height_distance(
         return np.zeros(0)
     known = exemplars.heights(ex_idx)
     # exemplars no pair uses are never passed to the native call: any array holds the slot
-    # (one the pairs use: the cache is shared, and iterating it races another thread's fill)
-    filler = known[int(ex_idx[0])]
+    filler = next(iter(known.values()))
     ex_h = [known.get(e, filler) for e in range(len(exemplars.preshapes))]
     batch, cost = _pair_costs(points, ex_h, obs_idx, ex_idx, allow_reflection)
     n = points.shape[1]

@@ -325,13 +325,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
     p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
-    p.add_argument(
-        "--jobs",
-        type=_count,
-        default=1,
-        help="objects completed at once on threads of this process (default 1; the same "
-        "answer, sooner on several cores)",
-    )
     _gripper_options(p)
     _common_options(p)
     return parser

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -224,36 +222,11 @@ def _grasp_probability(args: argparse.Namespace) -> float | None:
     return float(args.min_grasp_probability)
 
 
-def _analyze(
-    args: argparse.Namespace,
-    lib: Any,
-    picture: Any,
-    kind: str,
-    options: dict[str, Any],
-    plan_options: dict[str, Any],
-    rgbd: dict[str, Any],
-) -> Any:
-    """``analyze_scene`` on the frame as `scene`'s options say (labels, picture, RGB-D)."""
-    from ..errors import InvalidInputError
-    from ..scene import analyze_scene
-
-    if args.labels:
-        labels = _read_labels(args.labels)
-        if labels.shape != picture.shape[:2]:
-            raise InvalidInputError(
-                f"--labels {args.labels} is {labels.shape[1]} x {labels.shape[0]} but the image "
-                f"is {picture.shape[1]} x {picture.shape[0]}"
-            )
-        return replace(analyze_scene(labels, lib, **plan_options), image=picture)
-    if kind == "labels" and not rgbd:
-        return analyze_scene(picture.astype(np.int32), lib, **plan_options)
-    return analyze_scene(picture, lib, segment_options=options, **plan_options, **rgbd)
-
-
 def cmd_scene(args: argparse.Namespace) -> int:
     """``shapegrasp scene``: Algorithm 1 on one frame; grasp or remove."""
     from ..errors import InvalidInputError
     from ..plot import plot_scene_panels, save
+    from ..scene import analyze_scene
 
     lib = _load_library(args.library, "scene IMAGE --library L")
     if args.target is not None and args.target not in lib.classes_:
@@ -288,10 +261,18 @@ def cmd_scene(args: argparse.Namespace) -> int:
         "gripper": _gripper(args),
         "robust_grasps": args.regions == "robust",
     }
-    with contextlib.ExitStack() as stack:
-        if args.jobs > 1:  # the native completion releases the GIL: threads share the cores
-            plan_options["executor"] = stack.enter_context(ThreadPoolExecutor(args.jobs))
-        result = _analyze(args, lib, picture, kind, options, plan_options, rgbd)
+    if args.labels:
+        labels = _read_labels(args.labels)
+        if labels.shape != picture.shape[:2]:
+            raise InvalidInputError(
+                f"--labels {args.labels} is {labels.shape[1]} x {labels.shape[0]} but the image "
+                f"is {picture.shape[1]} x {picture.shape[0]}"
+            )
+        result = replace(analyze_scene(labels, lib, **plan_options), image=picture)
+    elif kind == "labels" and not rgbd:
+        result = analyze_scene(picture.astype(np.int32), lib, **plan_options)
+    else:
+        result = analyze_scene(picture, lib, segment_options=options, **plan_options, **rgbd)
     if args.labels_out:
         from ..io.frames import write_labels
 

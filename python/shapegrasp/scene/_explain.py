@@ -8,7 +8,6 @@ them, the objects at the end. :class:`_Explainer` answers it once per observatio
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -103,7 +102,6 @@ class _Explainer:
         self.prefilter = prefilter
         self.cache: dict[Any, _Explanation | None] = {}
         self.seconds = 0.0
-        self._lock = threading.Lock()  # `seconds` is summed by the threads of an executor
 
     def runs(
         self, observed: dict[int, NDArray[np.bool_]]
@@ -159,8 +157,7 @@ class _Explainer:
                 except ShapeGraspError:
                     result = None
         self.cache[key] = result
-        with self._lock:
-            self.seconds += time.perf_counter() - t0
+        self.seconds += time.perf_counter() - t0
         return result
 
     def _explain_closed(self, contour: NDArray[np.float64]) -> _Explanation:

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._executor import run_all, thread_pool
 from .._validate import check_positive_int, check_real
 from ..complete import Completion, grasp_boundary
 from ..contour import MAX_PIXELS
@@ -144,7 +143,6 @@ def analyze_scene(
     gripper: Any = None,
     robust_grasps: bool = False,
     min_grasp_probability: float | None = MIN_FORCE_CLOSURE_PROBABILITY,
-    executor: Any = None,
 ) -> SceneAnalysis:
     """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
 
@@ -241,13 +239,6 @@ def analyze_scene(
         drawn in the image on the plane of the top face. An object without a usable
         outline is analysed in the image frame. False: everything in the image frame
         (the grasps' metric contacts lifted from the image onto the object's side).
-    executor : concurrent.futures.ThreadPoolExecutor, optional
-        Threads on which the objects are completed several at once: every object's fit
-        and, on the table, the joint fit of every pair of pieces that may be one object
-        (the native completion and correspondence release the GIL). The analysis is the
-        same as without it. A process pool or a Dask client is refused (its tasks would
-        fill the frame's caches in other processes). ``timings["library"]`` then sums the
-        threads' seconds.
 
     Returns
     -------
@@ -347,7 +338,6 @@ def analyze_scene(
     top_classes = check_positive_int(top_classes, "top_classes")
     if prefilter is not None:
         prefilter = check_positive_int(prefilter, "prefilter")
-    pool = thread_pool(executor)
     options = dict(segment_options or {})
     timings: dict[str, float] = {}
     depth_m, cam = _rgbd_inputs(image_or_labels, depth, camera)
@@ -475,9 +465,7 @@ def analyze_scene(
         def fronts(g: tuple[int, ...]) -> set[int]:
             return set().union(*(front_of[u] for u in g)) - set(g)
 
-        groups = merge_on_table(groups, tabler, fronts, pool)
-    if pool is not None:  # the same fits, several at once: the list below reads the caches
-        run_all(pool, completions, groups)
+        groups = merge_on_table(groups, tabler, fronts)
     explained = [(g, c) for g in groups if (c := completions(g)) is not None]
     if fragments and explained:
         absorbed = _absorb_fragments(explained, fragments, labels)

@@ -23,7 +23,6 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
-from .._executor import run_all
 from ..complete import Completion
 from ..contour import cumulative_arc_length, cyclic_runs, resample_polyline
 from ..errors import ShapeGraspError
@@ -502,7 +501,7 @@ def _share_covered(contour: NDArray[np.float64], outline: NDArray[np.float64]) -
 
 
 def merge_on_table(
-    groups: list[tuple[int, ...]], tabler: TableFitter, fronts: Any, executor: Any = None
+    groups: list[tuple[int, ...]], tabler: TableFitter, fronts: Any
 ) -> list[tuple[int, ...]]:
     """Pieces of one object, cut apart by an occluder, joined by their table-frame fits.
 
@@ -515,24 +514,11 @@ def merge_on_table(
     (:attr:`TableFit.consistent`) and covers most of each, with a misfit (RMS, mm)
     within :data:`_MERGE_RATIO` of the separate fits' pooled misfit (at least a raster
     cell). Greedy, best joint misfit first, until no pair passes.
-
-    With an `executor` (threads, :func:`shapegrasp._executor.thread_pool`) the groups' fits
-    and the joint fits of the first round's candidate pairs are made on its threads first;
-    the merge then reads them from the cache, so it is the same.
     """
 
     def score(gi: tuple[int, ...], gj: tuple[int, ...]) -> float | None:
         return _joint(gi, gj, tabler, fronts) if fronts(gi) & fronts(gj) else None
 
-    if executor is not None:
-        run_all(executor, tabler.draft, groups)
-        pairs = [(gi, gj) for i, gi in enumerate(groups) for gj in groups[i + 1 :]]
-        unions = [
-            tuple(sorted(gi + gj))
-            for gi, gj in pairs
-            if fronts(gi) & fronts(gj) and _candidates(gi, gj, tabler, fronts)
-        ]
-        run_all(executor, tabler.draft, unions)
     return greedy_merge(groups, score)
 
 
@@ -560,31 +546,20 @@ def _bridged(gi: tuple[int, ...], gj: tuple[int, ...], fronts: Any, labels: Any)
     return bool(np.mean(np.isin(labels[yy, xx], common)) > 0.5)
 
 
-def _candidates(gi: tuple[int, ...], gj: tuple[int, ...], tabler: TableFitter, fronts: Any) -> bool:
-    """Whether two groups behind a common occluder are worth a joint fit (:func:`_joint`).
-
-    Both have a fit, one of them with a hidden stretch, and the completion of one covers
-    most of the other's outline or the occluder lies between them (:func:`_bridged`).
-    """
-    fi, fj = tabler.draft(gi), tabler.draft(gj)
-    if fi is None or fj is None or not (fi.best.hidden.any() or fj.best.hidden.any()):
-        return False
-    if max(_covered(fi, fj.outline), _covered(fj, fi.outline)) >= _MERGE_COVER:
-        return True
-    return _bridged(gi, gj, fronts, tabler.labels)
-
-
 def _joint(
     gi: tuple[int, ...], gj: tuple[int, ...], tabler: TableFitter, fronts: Any
 ) -> float | None:
     """Misfit ratio of the joint fit of two groups (smaller is better), None if rejected."""
     # the fits before the open-world test (which none of this reads): a pair is accepted
     # only when all three full fits exist, as if they had been made first
-    if not _candidates(gi, gj, tabler, fronts):
-        return None
-    fi, fj = tabler.draft(gi), tabler.draft(gj)
-    assert fi is not None and fj is not None
     union = tuple(sorted(gi + gj))
+    fi, fj = tabler.draft(gi), tabler.draft(gj)
+    if fi is None or fj is None or not (fi.best.hidden.any() or fj.best.hidden.any()):
+        return None
+    if max(_covered(fi, fj.outline), _covered(fj, fi.outline)) < _MERGE_COVER and not _bridged(
+        gi, gj, fronts, tabler.labels
+    ):
+        return None
     fm = tabler.draft(union)
     if fm is None or not fm.consistent:
         return None  # one object there contradicts what the camera measured

@@ -233,12 +233,12 @@ def exemplar_distances(
         ``m = min(neighbours, max N_c)``; +inf pads classes with fewer exemplars (and
         excluded ones).
     """
-    out, chosen, near = _screened_distances(
-        points, exemplars, distance, allow_reflection, neighbours, exclude
-    )
     margin = float(margin)
     if not margin >= 0.0:
         raise ValueError(f"margin must be >= 0, got {margin!r}")
+    out, chosen, near = _screened_distances(
+        points, exemplars, distance, allow_reflection, neighbours, exclude
+    )
     if distance == "height" and len(points):
         which = _contending(out, near, margin)
         if which.any():

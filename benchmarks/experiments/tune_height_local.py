@@ -93,7 +93,8 @@ def run(contours: list[np.ndarray], labels: np.ndarray, cfg: dict) -> dict:
         for shift, tgt in ((count, pts), (2 * count, [mirror(q) for q in pts])):
             p = pairs.copy()
             p[:, 1] += shift
-            a, c = _core.height_correspond_many(every, p, w, skip)
+            res = _core.height_correspond_many(every, p, w, skip)
+            a, c = res.assignment, res.cost
             if weights:
                 b = CorrespondenceBatch(pairs, a, c, np.zeros(len(c), dtype=bool))
                 dp = matched_distance(np.stack(pts)[iu], np.stack(tgt)[ju], b, skip_cost=skip)

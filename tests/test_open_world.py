@@ -212,3 +212,121 @@ def test_the_calibration_tail_equals_a_search_of_every_shape(toys):
     assert np.sort(own)[-1] > brute[-1] + 1e-6  # the test means something: own class differs
     np.testing.assert_allclose(cal["scores"][-tail:], brute[-tail:], rtol=1e-12)
     assert np.all(np.asarray(cal["scores"]) >= brute - 1e-12)  # the rest: upper bounds
+
+
+def _measured(contours, seed, sigma=1.0):
+    """Outlines as a sensor gives them: resampled, each point off by N(0, sigma²) pixels."""
+    from shapegrasp.contour import resample
+
+    g = np.random.default_rng(seed)
+    return [resample(c, 200) + g.normal(0.0, sigma, (200, 2)) for c in contours]
+
+
+def test_calibrating_on_measured_outlines_restores_the_level_for_them(split):
+    import copy
+
+    from shapegrasp.library import calibrate_open_world
+
+    lib, contours, labels, *_ = split
+    known = [c for c, lab in zip(contours, labels, strict=True) if lab in KNOWN]  # 48 toys
+    lib = copy.deepcopy(lib)
+    lib.novelty_level = 0.05  # 48 scores: a conformal p-value reaches 0.05 without the tail fit
+    calibration, test = _measured(known, 1), _measured(known, 2)
+    refused_before = np.mean(~lib.is_known(lib.novelty(test)))
+    assert calibrate_open_world(lib, calibration) is lib
+    assert lib.extra_["novelty"]["source"] == "measured"
+    assert len(lib.extra_["novelty"]["scores"]) == len(calibration)
+    refused = np.mean(~lib.is_known(lib.novelty(test)))
+    # exchangeable with the calibration: P(p < α) <= α; 48 draws of a 5 % event exceed 6
+    # with probability under 2 % (binomial), so 6 of 48 bounds the guarantee's noise
+    assert refused <= 6 / 48
+    # the clean silhouettes' calibration refused many more of them (the issue it fixes)
+    assert refused_before >= 0.3 > refused
+
+
+def test_the_measured_calibration_is_invariant_to_similarity_and_survives_a_file(split, tmp_path):
+    import copy
+
+    from shapegrasp.library import calibrate_open_world
+
+    lib, contours, labels, *_ = split
+    outlines = _measured([c for c, lab in zip(contours, labels, strict=True) if lab in KNOWN], 3)
+    a = calibrate_open_world(copy.deepcopy(lib), outlines)
+    rot = np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
+    moved = [3.5 * o @ rot.T + [250.0, -40.0] for o in outlines]
+    b = calibrate_open_world(copy.deepcopy(lib), moved)
+    np.testing.assert_allclose(
+        b.extra_["novelty"]["scores"], a.extra_["novelty"]["scores"], rtol=1e-6
+    )
+    path = tmp_path / "measured.npz"
+    a.save(path)
+    back = ShapeLibrary.load(path)
+    assert back.extra_["novelty"]["source"] == "measured"
+    np.testing.assert_allclose(back.novelty(outlines[:5]), a.novelty(outlines[:5]))
+
+
+def test_calibrating_the_open_world_test_refuses_what_it_cannot_use(split, toys):
+    import copy
+
+    from shapegrasp.library import calibrate_open_world
+
+    lib, contours, *_ = split
+    lib = copy.deepcopy(lib)
+    with pytest.raises(errors.InvalidInputError, match="at least 2"):
+        calibrate_open_world(lib, [contours[0]])
+    with pytest.raises(errors.InvalidInputError, match="one array"):
+        calibrate_open_world(lib, contours[0])
+    with pytest.raises(errors.InvalidInputError, match=r"outlines\[1\]"):
+        calibrate_open_world(lib, [contours[0], np.zeros((2, 2))])
+    with pytest.raises(errors.InputTypeError, match="ShapeLibrary"):
+        calibrate_open_world("toys.npz", contours[:3])
+    with pytest.raises(errors.NotFittedError):
+        calibrate_open_world(ShapeLibrary(), contours[:3])
+    closed = copy.deepcopy(lib)
+    closed.unknown = None
+    with pytest.raises(errors.InvalidInputError, match="closed-world"):
+        calibrate_open_world(closed, contours[:3])
+    c, lab = toys
+    few = [i for i, v in enumerate(lab) if v in KNOWN[:2]]
+    paper = ShapeLibrary(model="paper").fit([c[i] for i in few], [lab[i] for i in few])
+    with pytest.raises(errors.InvalidInputError, match="single Gaussian"):
+        calibrate_open_world(paper, contours[:3])
+    assert lib.extra_["novelty"].get("source") is None  # nothing was changed by the refusals
+
+
+def test_calibrate_command_reads_the_seen_objects_of_scene_files(split, tmp_path, capsys):
+    from shapegrasp.cli import main
+    from shapegrasp.library import calibrate_open_world
+
+    lib, contours, labels, *_ = split
+    lib_path = tmp_path / "lib.npz"
+    lib.save(lib_path)
+    outlines = _measured([c for c, lab in zip(contours, labels, strict=True) if lab in KNOWN], 4)
+    objects = [
+        {"contour": o.tolist(), "hidden": [False] * len(o), "occluded_by": []} for o in outlines
+    ]
+    objects[0]["occluded_by"] = [1]  # partly hidden: its contour is partly the model's
+    objects[1]["hidden"][5] = True
+    # with depth the outline in the table frame (metres) is the measured one, not `contour`
+    objects[2] = {"contour": _circle().tolist(), "contour_table": (outlines[2] * 1e-3).tolist()}
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"objects": objects}))
+    out = tmp_path / "measured.npz"
+    assert main(["calibrate", str(lib_path), str(scene), "-o", str(out), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert (payload["outlines"], payload["skipped"]) == (len(outlines) - 2, 2)
+    want = calibrate_open_world(ShapeLibrary.load(lib_path), outlines[2:])
+    np.testing.assert_allclose(
+        ShapeLibrary.load(out).extra_["novelty"]["scores"], want.extra_["novelty"]["scores"]
+    )
+    # bad input: exit 2 with one line naming the file
+    assert main(["calibrate", str(lib_path), str(scene), "-o", str(out)]) == 2  # exists
+    assert "--force" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"plan": {}}')
+    assert main(["calibrate", str(lib_path), str(bad), "-o", str(tmp_path / "x.npz")]) == 2
+    assert "no 'objects' list" in capsys.readouterr().err
+    hidden = tmp_path / "hidden.json"
+    hidden.write_text(json.dumps({"objects": objects[:2]}))
+    assert main(["calibrate", str(lib_path), str(hidden), "-o", str(tmp_path / "y.npz")]) == 2
+    assert "at least 2" in capsys.readouterr().err

@@ -11,7 +11,11 @@ outlines would do:
    (:func:`shapegrasp.synthetic.make_rgbd_scene` with that silhouette, its own random tilt,
    size and sensor noise), analysed, and its measured table outline scored against the
    other training shapes (itself excluded, as the library's own calibration does);
-2. the library's complete-contour scores are replaced by those, and the 50 synthetic frames
+2. the library's complete-contour scores are replaced by those; and, the same through the
+   library's API (:func:`shapegrasp.library.calibrate_open_world`), by the measured
+   outlines of as many *new* toys (``make_rgbd_scene``'s own random instances of random
+   classes, seed :data:`SEED` + 1, none a training shape, so nothing is left out). The 50
+   synthetic frames
    of ``bench_rgbd.py`` (every object a toy of the library) and the 5 OSD frames with depth
    (no object a toy) are analysed again: which share of the found toys, and of the OSD
    objects, is answered unknown.
@@ -38,6 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import bench_open_world  # noqa: E402
 import bench_rgbd  # noqa: E402
 from shapegrasp import load_toys  # noqa: E402
+from shapegrasp.library import calibrate_open_world  # noqa: E402
 from shapegrasp.procrustes import preshape  # noqa: E402
 from shapegrasp.scene import analyze_scene  # noqa: E402
 from shapegrasp.synthetic import make_rgbd_scene  # noqa: E402
@@ -83,6 +88,26 @@ def measured_scores(lib: Any, seed: int = SEED) -> tuple[list[float], int]:
     return sorted(scores), skipped
 
 
+def contours_of(lib: Any) -> list[Any]:
+    """The library's training shapes (one per exemplar)."""
+    return list(lib._exemplars().preshapes)
+
+
+def new_toy_outlines(lib: Any, count: int, seed: int = SEED + 1) -> tuple[list[Any], int]:
+    """Measured table outlines of `count` new toys, each rendered alone (and renders skipped)."""
+    gen = np.random.default_rng(seed)
+    outlines, skipped = [], 0
+    while len(outlines) < count:
+        sc = make_rgbd_scene(n_objects=1, rng=int(gen.integers(2**31)))
+        a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera)
+        seen = [o for o in a.to_dict()["objects"] if o.get("contour_table")]
+        if len(seen) != 1:
+            skipped += 1
+            continue
+        outlines.append(np.asarray(seen[0]["contour_table"], dtype=np.float64))
+    return outlines, skipped
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=50)
@@ -108,7 +133,14 @@ def main() -> None:
     }
     measured_lib = copy.copy(lib)
     measured_lib.extra_ = {**lib.extra_, "novelty": {**lib.extra_["novelty"], "scores": measured}}
-    for name, library in (("clean", lib), ("measured", measured_lib)):
+    new, new_skipped = new_toy_outlines(lib, len(contours_of(lib)))
+    api_lib = calibrate_open_world(copy.deepcopy(lib), new)
+    api_scores = api_lib.extra_["novelty"]["scores"]
+    out["api_quantiles"] = dict(zip(map(str, q), np.quantile(api_scores, q).tolist(), strict=True))
+    out["api_skipped"] = new_skipped
+    print(f"new toys, through calibrate_open_world: {np.round(np.quantile(api_scores, q), 3)}")
+    libraries = (("clean", lib), ("measured", measured_lib), ("api_new_toys", api_lib))
+    for name, library in libraries:
         bench_rgbd.library = lambda *a, _lib=library, **k: _lib
         res = bench_rgbd.run(args.scenes, 0)
         osd = bench_open_world.tabletop(library)

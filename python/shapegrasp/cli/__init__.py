@@ -16,13 +16,21 @@ from ..errors import ShapeGraspError
 from ._common import UsageError
 from .parser import build_parser
 from .scene import cmd_complete, cmd_grasp, cmd_scene
-from .shapes import cmd_classify, cmd_demo, cmd_evaluate, cmd_retrieve, cmd_train
+from .shapes import (
+    cmd_calibrate,
+    cmd_classify,
+    cmd_demo,
+    cmd_evaluate,
+    cmd_retrieve,
+    cmd_train,
+)
 
 __all__ = ["main", "build_parser", "UsageError"]
 
 COMMANDS = {
     "demo": cmd_demo,
     "train": cmd_train,
+    "calibrate": cmd_calibrate,
     "classify": cmd_classify,
     "evaluate": cmd_evaluate,
     "retrieve": cmd_retrieve,

@@ -143,6 +143,20 @@ def build_parser() -> argparse.ArgumentParser:
     _cut_width_option(p)
     _library_options(p)
 
+    p = sub.add_parser(
+        "calibrate",
+        help="calibrate a library's open-world test on outlines measured in scenes",
+        description="Recalibrate the complete-contour open-world test of LIBRARY on the "
+        "wholly seen objects of scene analyses (`shapegrasp scene --json` output of frames "
+        "of known objects): their table outlines (contour_table) with depth, else their "
+        "image contours. Write the recalibrated library to -o.",
+    )
+    p.add_argument("library", help="library file (.npz)")
+    p.add_argument("scenes", nargs="+", help="scene JSON files (`shapegrasp scene --json`)")
+    p.add_argument("-o", "--output", required=True, help="library file to write (.npz)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing library file")
+    _common_options(p)
+
     p = sub.add_parser("classify", help="class posteriors of silhouette images")
     p.add_argument("library", help="library file (.npz)")
     p.add_argument("files", nargs="+", help="silhouette images (mask or binary image)")

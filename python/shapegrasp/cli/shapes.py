@@ -21,7 +21,14 @@ from ._common import (
     _progress,
 )
 
-__all__ = ["cmd_train", "cmd_classify", "cmd_evaluate", "cmd_retrieve", "cmd_demo"]
+__all__ = [
+    "cmd_train",
+    "cmd_calibrate",
+    "cmd_classify",
+    "cmd_evaluate",
+    "cmd_retrieve",
+    "cmd_demo",
+]
 
 
 def _check_output(path: Path, force: bool, flag: str) -> None:
@@ -62,6 +69,70 @@ def cmd_train(args: argparse.Namespace) -> int:
         args,
         payload,
         f"wrote {out}: {_plural(len(lib.classes_), 'class')} from {_plural(len(labels), 'shape')}",
+    )
+    return 0
+
+
+def _seen_outlines(path: str) -> tuple[list[Any], int]:
+    """The wholly seen objects' outlines of one scene JSON, and how many others it has."""
+    import json
+
+    try:
+        doc = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UsageError(f"{path}: not a scene JSON file ({exc})") from None
+    objects = doc.get("objects") if isinstance(doc, dict) else None
+    if not isinstance(objects, list):
+        raise UsageError(f"{path}: no 'objects' list: not `shapegrasp scene --json` output")
+    outlines, others = [], 0
+    for obj in objects:
+        contour = obj.get("contour_table") or obj.get("contour") if isinstance(obj, dict) else None
+        seen = (
+            isinstance(obj, dict)
+            and not obj.get("occluded_by")
+            and not any(obj.get("hidden") or [])
+        )
+        if seen and contour:
+            outlines.append(np.asarray(contour, dtype=np.float64))
+        else:
+            others += 1
+    return outlines, others
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """``shapegrasp calibrate``: the open-world test calibrated on measured outlines."""
+    from ..library import calibrate_open_world
+
+    out = Path(args.output)
+    _check_output(out, args.force, "-o")
+    lib = _load_library(args.library, "shapegrasp calibrate LIBRARY SCENE.json ... -o OUT")
+    outlines, skipped = [], 0
+    for path in args.scenes:
+        seen, others = _seen_outlines(path)
+        outlines += seen
+        skipped += others
+    if len(outlines) < 2:
+        raise UsageError(
+            f"{_plural(len(outlines), 'wholly seen object')} in {_plural(len(args.scenes), 'file')}"
+            f" ({skipped} occluded or without an outline): at least 2 are needed"
+        )
+    calibrate_open_world(lib, outlines)
+    lib.save(out, overwrite=args.force)
+    scores = lib.extra_["novelty"]["scores"]
+    payload = {
+        "library": str(out),
+        "outlines": len(outlines),
+        "skipped": skipped,
+        "score_quantiles": dict(
+            zip(("0.5", "0.9", "0.99"), np.quantile(scores, [0.5, 0.9, 0.99]).tolist(), strict=True)
+        ),
+        "novelty_level": lib.novelty_level,
+    }
+    _emit(
+        args,
+        payload,
+        f"wrote {out}: the open-world test calibrated on "
+        f"{_plural(len(outlines), 'measured outline')} ({skipped} occluded objects skipped)",
     )
     return 0
 

@@ -8,6 +8,7 @@ stages.
 from ._library import ShapeLibrary, complete_with_library
 from .calibrate import calibrate_temperature, partial_scores, stratified_folds
 from .modelfile import FORMAT, VERSION, load_library, save_library
+from .novelty import calibrate_open_world
 
 __all__ = [
     "ShapeLibrary",
@@ -15,6 +16,7 @@ __all__ = [
     "stratified_folds",
     "calibrate_temperature",
     "partial_scores",
+    "calibrate_open_world",
     "save_library",
     "load_library",
     "FORMAT",

@@ -38,11 +38,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validate import as_contour, as_sequence
+from ..contour import resample
+from ..errors import InputTypeError, InvalidInputError
 from ..procrustes import to_points
 
 __all__ = [
     "NOVELTY_LEVEL",
     "calibrate_complete",
+    "calibrate_open_world",
     "complete_scores",
     "partial_rule",
     "partial_score",
@@ -105,6 +109,92 @@ def calibrate_complete(library: Any) -> dict[str, Any] | None:
     if not len(scores):
         return None
     return {"score": "nearest", "scores": sorted(float(v) for v in scores)}
+
+
+def calibrate_open_world(library: Any, outlines: Any) -> Any:
+    """Calibrate a library's complete-contour open-world test on outlines as measured.
+
+    The calibration :meth:`~shapegrasp.library.ShapeLibrary.fit` makes scores the clean
+    training silhouettes against each other. A robot's test sees outlines measured through
+    its sensor instead (a depth camera's table-frame outlines, a segmenter's masks), which
+    lie farther from every training shape, so the test refuses more of the library's own
+    classes than its level promises: on the synthetic RGB-D frames of ``bench_rgbd.py``
+    the toys library answered unknown for 30 % of the toys it found, at a level of 1 %
+    (``benchmarks/experiments/open_world_measured.md``). Recalibrated on outlines measured
+    like the test's, the guarantee holds again for them.
+
+    Each outline's score is its kernel distance to the nearest training shape of any class,
+    as an observation's is (:func:`complete_scores`); nothing is left out. So measure
+    objects the way the robot will meet them: the very objects the library was trained on
+    if those are what it will see, other instances of the classes if it will meet new
+    ones. Every outline must be of a class the library knows, wholly seen (an occluded
+    object's completion is partly the model's). The price: a shape of no known class is
+    then judged against measured known ones, so fewer of them are refused (the record
+    above: 45 % instead of 68 % of the real frames' objects, none of them a toy).
+
+    Only the complete-contour test changes; partial observations keep theirs.
+
+    Parameters
+    ----------
+    library : ShapeLibrary
+        Fitted with exemplars (``model="kernel"`` or ``"exemplars"``) and an ``unknown``
+        label (the open-world test on). It is changed in place.
+    outlines : sequence of (N_i, 2) array_like
+        At least 2 closed outlines, any units, start point and orientation (the distance is
+        invariant to similarity transforms). For a conformal p-value without the tail's
+        log-normal fit, give at least ``2 / novelty_level - 1`` (199 at the default 0.01).
+
+    Returns
+    -------
+    library : ShapeLibrary
+        The same object, its ``extra_["novelty"]`` replaced (``"source": "measured"``);
+        :meth:`~shapegrasp.library.ShapeLibrary.save` keeps it.
+
+    Raises
+    ------
+    NotFittedError
+        The library is not fitted.
+    InvalidInputError
+        A library without the complete-contour test (the paper's Gaussian, a closed-world
+        library), fewer than 2 outlines, or an outline that is not a contour.
+    """
+    if not callable(getattr(library, "_check_fitted", None)):
+        raise InputTypeError(f"library must be a ShapeLibrary, got {type(library).__name__}")
+    library._check_fitted()
+    if library.unknown is None:
+        raise InvalidInputError(
+            "the library is closed-world (unknown=None): it has no open-world test to calibrate"
+        )
+    if library.extra_.get("novelty") is None:
+        raise InvalidInputError(
+            "the library has no complete-contour open-world test to calibrate (the paper's "
+            "single Gaussian keeps no training shapes to compare with)"
+        )
+    if isinstance(outlines, np.ndarray) and outlines.ndim == 2:
+        raise InvalidInputError("outlines must be a sequence of (N, 2) arrays, got one array")
+    outlines = as_sequence(outlines, "outlines")
+    if len(outlines) < 2:
+        raise InvalidInputError(
+            f"outlines: at least 2 are needed to calibrate the test, got {len(outlines)}"
+        )
+    pts = np.stack(
+        [
+            resample(as_contour(c, name=f"outlines[{i}]"), library.n_points)
+            for i, c in enumerate(outlines)
+        ]
+    )
+    model = library.models_[library._classes[0]]
+    d = model._kernel_distances(pts, library._exemplars())
+    scores = np.asarray(d.min(axis=(1, 2)), dtype=np.float64)
+    library.extra_ = {
+        **library.extra_,
+        "novelty": {
+            "score": "nearest",
+            "scores": sorted(float(v) for v in scores),
+            "source": "measured",
+        },
+    }
+    return library
 
 
 def complete_scores(

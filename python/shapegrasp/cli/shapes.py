@@ -132,7 +132,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         args,
         payload,
         f"wrote {out}: the open-world test calibrated on "
-        f"{_plural(len(outlines), 'measured outline')} ({skipped} occluded objects skipped)",
+        f"{_plural(len(outlines), 'measured outline')} ({skipped} skipped: occluded or "
+        "without an outline)",
     )
     return 0
 

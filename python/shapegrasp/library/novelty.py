@@ -129,8 +129,8 @@ def calibrate_open_world(library: Any, outlines: Any) -> Any:
     if those are what it will see, other instances of the classes if it will meet new
     ones. Every outline must be of a class the library knows, wholly seen (an occluded
     object's completion is partly the model's). The price: a shape of no known class is
-    then judged against measured known ones, so fewer of them are refused (the record
-    above: 45 % instead of 68 % of the real frames' objects, none of them a toy).
+    then judged against measured known ones, so fewer of them are refused (in the same
+    record, 45 % instead of 68 % of the real frames' objects, none of them a toy).
 
     Only the complete-contour test changes; partial observations keep theirs.
 

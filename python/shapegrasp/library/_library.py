@@ -526,14 +526,14 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         """
         return self._scores(contours)[0]
 
-    def _resampled(self, contours: Sequence[Any]) -> NDArray[np.float64]:
+    def _resampled(self, contours: Sequence[Any], name: str = "contours") -> NDArray[np.float64]:
         self._check_fitted()
         if isinstance(contours, np.ndarray) and contours.ndim == 2:
-            raise InvalidInputError("contours must be a sequence of (N, 2) arrays, got one array")
-        contours = as_sequence(contours, "contours")
+            raise InvalidInputError(f"{name} must be a sequence of (N, 2) arrays, got one array")
+        contours = as_sequence(contours, name)
         pts = np.empty((len(contours), self.n_points, 2))
         for i, c in enumerate(contours):
-            pts[i] = resample(as_contour(c, name=f"contours[{i}]"), self.n_points)
+            pts[i] = resample(as_contour(c, name=f"{name}[{i}]"), self.n_points)
         return pts
 
     def _scores(

@@ -38,8 +38,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_contour, as_sequence
-from ..contour import resample
 from ..errors import InputTypeError, InvalidInputError
 from ..procrustes import to_points
 
@@ -170,19 +168,11 @@ def calibrate_open_world(library: Any, outlines: Any) -> Any:
             "the library has no complete-contour open-world test to calibrate (the paper's "
             "single Gaussian keeps no training shapes to compare with)"
         )
-    if isinstance(outlines, np.ndarray) and outlines.ndim == 2:
-        raise InvalidInputError("outlines must be a sequence of (N, 2) arrays, got one array")
-    outlines = as_sequence(outlines, "outlines")
-    if len(outlines) < 2:
+    pts = library._resampled(outlines, "outlines")  # as every observation is
+    if len(pts) < 2:
         raise InvalidInputError(
-            f"outlines: at least 2 are needed to calibrate the test, got {len(outlines)}"
+            f"outlines: at least 2 are needed to calibrate the test, got {len(pts)}"
         )
-    pts = np.stack(
-        [
-            resample(as_contour(c, name=f"outlines[{i}]"), library.n_points)
-            for i, c in enumerate(outlines)
-        ]
-    )
     model = library.models_[library._classes[0]]
     d = model._kernel_distances(pts, library._exemplars())
     scores = np.asarray(d.min(axis=(1, 2)), dtype=np.float64)

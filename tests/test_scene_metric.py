@@ -125,3 +125,54 @@ def test_an_edge_the_sensor_dropped_is_placed_on_the_plane_around_it():
     size = [np.ptp(o, axis=0) for o in (full, filled, inner)]
     np.testing.assert_allclose(size[1], size[0], atol=0.0015)  # within a pixel's footprint
     assert np.all(size[2] < size[1] - 0.0015)  # the readings alone fall about a pixel short
+
+
+def _near_side_error(seed, depth_noise):
+    """Mean signed distance (mm, + outside) to the true sides of the outline's stretches
+    that face the camera (a wall's), and the footprint IoU, of an 8 x 5 x 5 cm box seen
+    alone at 40° (``make_rgbd_scene``: its true visible mask and footprint)."""
+    from scipy.spatial import cKDTree
+    from skimage.measure import points_in_poly
+
+    from shapegrasp.contour import polygon_mask
+    from shapegrasp.scene.metric import table_outline
+    from shapegrasp.synthetic import make_rgbd_scene
+
+    box = np.array([[0, 0], [80, 0], [80, 50], [0, 50]], float)
+    sc = make_rgbd_scene(
+        silhouettes=[box], n_objects=1, tilt_degrees=40.0, camera_height=0.8,
+        object_size=0.08, object_height=0.05, rng=seed, depth_noise=depth_noise,
+    )  # fmt: skip
+    o = sc.objects[0]
+    out = table_outline(o.visible, sc.depth.astype(float), sc.camera, sc.table)
+    fp = np.asarray(o.footprint)
+    tangent = np.roll(out, -1, 0) - np.roll(out, 1, 0)
+    normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])  # outward: positive area
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    to_cam = sc.table.to_table(np.zeros((1, 3)))[0, :2] - out
+    to_cam /= np.linalg.norm(to_cam, axis=1, keepdims=True)
+    near = np.sum(normal * to_cam, axis=1) > 0.7
+    ring = np.vstack([fp, fp[:1]])
+    t = np.linspace(0.0, 1.0, 400, endpoint=False)[:, None]
+    sides = np.concatenate([a + t * (b - a) for a, b in zip(ring[:-1], ring[1:], strict=True)])
+    dist = cKDTree(sides).query(out)[0]
+    signed = np.where(points_in_poly(out, fp), -dist, dist)
+    lo = np.minimum(out.min(0), fp.min(0)) - 0.002
+    hi = np.maximum(out.max(0), fp.max(0))
+    shape = tuple(int(v) for v in np.ceil((hi - lo) / 5e-4)[::-1] + 2)
+    a, b = (polygon_mask((p - lo) / 5e-4, shape) for p in (out, fp))
+    return 1000 * float(signed[near].mean()), float((a & b).sum() / (a | b).sum())
+
+
+def test_a_walls_outline_stops_on_its_line():
+    # the near wall is seen from the side: its points fall on the footprint's edge, and the
+    # outline, drawn from each point's pixel footprint seen from above (none for a wall),
+    # stops there. Without sensor noise (the 1 mm quantisation only) within a third of a
+    # pixel's footprint (1.5 mm at 0.8 m); a raster of the points' cells overshot it by
+    # half a 2 mm cell whatever the surface (1.0 mm on these four renders)
+    errors = [_near_side_error(seed, 0.0) for seed in range(4)]
+    assert np.mean([e for e, _ in errors]) < 0.5
+    assert min(iou for _, iou in errors) > 0.92
+    # with the sensor's noise (σ 1-2 mm along the rays) the box is still traced closely
+    noisy = [_near_side_error(seed, None) for seed in range(4)]
+    assert np.mean([e for e, _ in noisy]) < 1.2 and min(iou for _, iou in noisy) > 0.9

@@ -160,19 +160,44 @@ def object_mask(labels: NDArray[Any], segments: tuple[int, ...]) -> NDArray[np.b
     return m
 
 
-#: Gaussian σ, in cells, of the occupancy grid whose 0.5 level is the table-frame outline.
-#: The pixel trace of a 2 mm grid is a staircase of one-cell steps, which a 50 mm object
-#: carries as 4 % shape noise; σ = 1 cell takes out the steps (their 2-cell period keeps
-#: under 1 % of its amplitude) and keeps the 10 mm features a finger meets (45 %). The
-#: measured boundary itself is known to about a cell: the pixel footprint at 0.8 m is
-#: 1.5 mm and the depth noise (~0.9 mm) moves a point of an oblique top by about as much.
+#: Gaussian σ, in cells of `cell` (2 mm by default), of the occupancy grid whose 0.5 level
+#: is the table-frame outline. The trace of a raster is a staircase of one-cell steps; σ = 2
+#: mm takes out the steps and keeps the 10 mm features a finger meets (45 %). The measured
+#: boundary itself is known to about that: the pixel footprint at 0.8 m is 1.5 mm and the
+#: depth noise (~0.9 mm) moves a point of an oblique top by about as much.
 _OUTLINE_SMOOTH = 1.0
+
+#: Sub-cells per `cell` of the raster the points' footprints are drawn on (0.5 mm at the
+#: default 2 mm, a third of a pixel's footprint at 0.8 m): traced along its cells' edges,
+#: the outline lies half a sub-cell outside the footprints on average (0.25 mm).
+_OUTLINE_SUBCELLS = 4
+
+#: Samples across each axis of a point's footprint when it is drawn on the raster: a
+#: quarter of a footprint apart (under a sub-cell across the ray at 0.8 m; the closing
+#: bridges what a footprint stretched along an oblique ray leaves between them).
+_FOOTPRINT_SAMPLES = 5
 
 
 #: Height above the plane (in σ of a reading carried onto its normal) of the points an
 #: outline is traced from: the foreground's own threshold (``scene.depth._K_HEIGHT``), so
 #: the table's pixels a hole fill or a regrown rim gave the object do not widen it.
 _OUTLINE_K_HEIGHT = 4.0
+
+
+@dataclass(frozen=True)
+class _OutlineSamples:
+    """The object's points for its outline and what each one's pixel covers on the table.
+
+    ``points`` (K, 3) table frame, metres; ``depth`` (K,) camera z, metres; ``upright``
+    (K,) |n · up| of the surface under each point (1 on a top, 0 on a wall; 1 where no
+    normal is defined); ``grazing`` (K,) |cos| of the angle between the point's ray and
+    the plane's normal.
+    """
+
+    points: NDArray[np.float64]
+    depth: NDArray[np.float64]
+    upright: NDArray[np.float64]
+    grazing: NDArray[np.float64]
 
 
 def _outline_points(
@@ -182,6 +207,17 @@ def _outline_points(
     table: TableFrame,
     noise: DepthNoise,
 ) -> NDArray[np.float64]:
+    """The object's points for its outline (K, 3), metres: :func:`_outline_samples`' points."""
+    return _outline_samples(mask, depth, camera, table, noise).points
+
+
+def _outline_samples(
+    mask: NDArray[np.bool_],
+    depth: NDArray[np.float64],
+    camera: Camera,
+    table: TableFrame,
+    noise: DepthNoise,
+) -> _OutlineSamples:
     """The object's points for its outline: denoised on its surface, clear of the table.
 
     Each measured pixel's reading is moved along its ray onto the least-squares plane of
@@ -194,16 +230,16 @@ def _outline_points(
     object's rim. The object's pixels without a reading (the dropouts along its edge that
     the segmentation gave it) are placed on the plane of the readings around them, where at
     least a third of their 3 x 3 window is measured: the sensor loses an edge's last pixel,
-    and the outline, traced from the readings alone, fell short there. Returns (K, 3)
-    table-frame points, metres.
+    and the outline, traced from the readings alone, fell short there.
 
     Measured on 30 synthetic frames (65 wholly seen, well segmented objects; the raw
     readings in brackets): footprint IoU median 0.889 (0.873), at least 0.75 for 89 %
-    (85 %), at least 0.85 for 72 % (62 %).
+    (85 %), at least 0.85 for 72 % (62 %), with the outline of 2 mm cells of the time.
     """
+    empty = np.zeros(0)
     sel = mask & np.isfinite(depth)
     if not sel.any():
-        return np.zeros((0, 3))
+        return _OutlineSamples(np.zeros((0, 3)), empty, empty, empty)
     ys, xs = np.nonzero(mask)
     h, w = mask.shape
     box = (
@@ -224,8 +260,41 @@ def _outline_points(
     use = m | (hole & seen)
     pts = table.to_table((ray * z[..., None])[use])
     zz = z[use]
+    up = np.abs(nrm[use] @ table.normal)
+    up = np.where(np.isfinite(up), np.minimum(up, 1.0), 1.0)
+    r = ray[use]
+    grazing = np.abs(r @ table.normal) / np.linalg.norm(r, axis=-1)
     off = float(table.to_table(np.zeros((1, 3)))[0, 2])  # the camera's height above the plane
-    return pts[pts[:, 2] > _OUTLINE_K_HEIGHT * noise.sigma(zz) * off / zz]
+    keep = pts[:, 2] > _OUTLINE_K_HEIGHT * noise.sigma(zz) * off / zz
+    return _OutlineSamples(pts[keep], zz[keep], up[keep], grazing[keep])
+
+
+def _footprint_samples(
+    samples: _OutlineSamples, camera: Camera, table: TableFrame
+) -> NDArray[np.float64]:
+    """Points (M, 2) covering what each sample's pixel covers, seen from above (metres).
+
+    A pixel at depth z spans z / f across its ray; on a horizontal face it spans z / (f c)
+    along the ray's direction on the table (c the cosine between the ray and the plane's
+    normal), and a face tilted from the horizontal covers |n · up| of that from above, down
+    to nothing on a wall, whose points fall on its line. The outline, the union of such
+    footprints, then reaches the true side of a top face (its pixels' centres lie half a
+    footprint inside it) and stops on a wall's line, where a raster of the centres alone
+    overshot by half a cell whatever the surface (on 30 synthetic frames the near walls'
+    outline lay 1.4-2.0 mm outside the truth; drawn as footprints, 0.6-1.5 mm).
+    """
+    pts = samples.points[:, :2]
+    f = math.sqrt(camera.fx * camera.fy)
+    foot = table.to_table(np.zeros((1, 3)))[0, :2]  # below the camera
+    along = pts - foot
+    along /= np.maximum(np.linalg.norm(along, axis=1, keepdims=True), 1e-12)
+    across = np.column_stack([-along[:, 1], along[:, 0]])
+    half = 0.5 * samples.depth / f * samples.upright
+    half_along = half / np.maximum(samples.grazing, math.cos(_MAX_SLANT))
+    s = np.linspace(-1.0, 1.0, _FOOTPRINT_SAMPLES)
+    a, b = (g.reshape(-1, 1, 1) for g in np.meshgrid(s, s))
+    out = pts + a * (half_along[:, None] * along) + b * (half[:, None] * across)
+    return np.asarray(out.reshape(-1, 2), dtype=np.float64)
 
 
 def table_outline(
@@ -240,20 +309,21 @@ def table_outline(
     """The object's top-down outline on the support plane (metres, table frame).
 
     The object's measured points, each moved onto its local surface and clear of the table
-    (:func:`_outline_points`), are projected onto the plane, rasterised on a grid of
-    `cell` metres (a pixel at 0.8 m spans about 1.5 mm on a Kinect-class camera, so 2 mm
-    cells are filled without gaps after one closing), and the outline of the largest
-    component is traced at the 0.5 level of the grid blurred by one cell
-    (:data:`_OUTLINE_SMOOTH`), not along the cells' staircase. It does not depend on the
-    view; what the camera could not see of the object is missing from it (the completion's
-    job). :func:`table_outlines` gives every piece of an object seen in several.
+    (:func:`_outline_samples`), are projected onto the plane, each drawn as what its pixel
+    covers seen from above (:func:`_footprint_samples`: its footprint on a top, a point on
+    a wall) on a raster of a quarter of `cell`, closed over a pixel's footprint (a pixel at
+    0.8 m spans about 1.5 mm on a Kinect-class camera) and filled, and the outline of the
+    largest component is traced at the 0.5 level of the raster blurred by `cell`
+    (:data:`_OUTLINE_SMOOTH`), about one point a `cell`. It does not depend on the view;
+    what the camera could not see of the object is missing from it (the completion's job).
+    :func:`table_outlines` gives every piece of an object seen in several.
 
     Parameters
     ----------
     mask, depth, camera, table
         As for :func:`metric_grasp`.
     cell : float
-        Grid step in metres.
+        Metres: the outline's point spacing and smoothing (its raster is a quarter of it).
     noise : DepthNoise
         The sensor's noise model (default Kinect v1), for the denoising and the height test.
 
@@ -288,28 +358,37 @@ def table_outlines(
     list of (N_k, 2) ndarray of float64
         Closed outlines, table frame, metres; empty when nothing is measured.
     """
-    from ..contour import contour_from_mask
+    from ..contour import contour_from_mask, cumulative_arc_length, resample
 
-    pts = _outline_points(mask, depth, camera, table, noise)
-    if len(pts) < 3:
+    samples = _outline_samples(mask, depth, camera, table, noise)
+    if len(samples.points) < 3:
         return []
-    lo = pts[:, :2].min(axis=0) - 2 * cell
-    ij = np.floor((pts[:, :2] - lo) / cell).astype(np.intp)
-    shape = tuple(int(v) for v in ij.max(axis=0) + 3)
+    xy = _footprint_samples(samples, camera, table)
+    fine = cell / _OUTLINE_SUBCELLS
+    # the closing bridges the gaps between a wall's points: a pixel's footprint apart
+    f = math.sqrt(camera.fx * camera.fy)
+    rad = max(1, math.ceil(float(np.median(samples.depth)) / (f * fine)))
+    lo = xy.min(axis=0) - (rad + 2) * fine
+    ij = np.floor((xy - lo) / fine).astype(np.intp)
+    shape = tuple(int(v) for v in ij.max(axis=0) + rad + 3)
     grid = np.zeros(shape[::-1], dtype=bool)  # rows = table y, columns = table x
     grid[ij[:, 1], ij[:, 0]] = True
-    grid = ndi.binary_closing(grid, structure=np.ones((3, 3), bool), border_value=0)
+    yy, xx = np.mgrid[-rad : rad + 1, -rad : rad + 1]
+    grid = ndi.binary_closing(grid, structure=xx**2 + yy**2 <= rad**2, border_value=0)
     grid = ndi.binary_fill_holes(grid)
     pieces, k = ndi.label(grid, structure=np.ones((3, 3), bool))
     sizes = np.bincount(pieces.ravel())[1:]
     out = []
     for j in np.argsort(-sizes, kind="stable")[: 1 if largest else k]:
-        if sizes[j] < 3:
+        if sizes[j] < 3 * _OUTLINE_SUBCELLS**2:  # under 3 cells
             break
         try:
-            outline = contour_from_mask(pieces == j + 1, smooth=_OUTLINE_SMOOTH)
+            traced = contour_from_mask(pieces == j + 1, smooth=_OUTLINE_SMOOTH * _OUTLINE_SUBCELLS)
         except ValueError:
             continue
-        if len(outline) >= min_points:
-            out.append(np.asarray(outline * cell + lo + 0.5 * cell, dtype=np.float64))
+        traced = traced * fine + lo + 0.5 * fine
+        # about one point a cell, as a trace of `cell` itself would have
+        count = int(round(float(cumulative_arc_length(traced)[-1]) / cell))
+        if count >= max(min_points, 3):
+            out.append(np.asarray(resample(traced, count), dtype=np.float64))
     return out

@@ -249,3 +249,18 @@ def test_close_cuts_bridges_slits_not_the_narrow_ends_of_wedges():
     assert closing[wedge].sum() > 10 and closing[slit].mean() > 0.95
     assert bridged[slit].mean() > 0.95 and not bridged[wedge].any()  # the slit only
     assert np.all(bridged[mask])
+
+
+def test_fill_holes_is_scipys():
+    # the labelling shortcut against scipy.ndimage.binary_fill_holes, on random masks with
+    # holes, specks and foreground on the border
+    from scipy import ndimage as ndi
+
+    from shapegrasp.contour import _fill_holes
+
+    rng = np.random.default_rng(0)
+    for shape, p in (((1, 1), 0.5), ((7, 3), 0.5), ((40, 60), 0.35), ((64, 64), 0.6)):
+        for _ in range(20):
+            m = rng.random(shape) < p
+            np.testing.assert_array_equal(_fill_holes(m), ndi.binary_fill_holes(m))
+    assert _fill_holes(np.zeros((0, 5), bool)).shape == (0, 5)

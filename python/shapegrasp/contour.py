@@ -120,6 +120,22 @@ def orient(contour: Any) -> NDArray[np.float64]:
     return as_contour(contour)
 
 
+def _fill_holes(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``scipy.ndimage.binary_fill_holes(mask)`` by one labelling of the background.
+
+    The same pixels (background not 4-connected to the border is filled) in a fraction of
+    the time its iterated dilation takes on a large raster.
+    """
+    m = np.asarray(mask, dtype=bool)
+    if m.size == 0:
+        return m.copy()
+    background, _ = ndi.label(~m)
+    edge = np.unique(
+        np.concatenate([background[0], background[-1], background[:, 0], background[:, -1]])
+    )
+    return m | ~np.isin(background, edge[edge > 0]) & (background > 0)
+
+
 def _trace_outer(
     mask: NDArray[np.bool_], smooth: float = 0.0, offset: tuple[int, int] = (0, 0)
 ) -> NDArray[np.float64]:
@@ -129,7 +145,7 @@ def _trace_outer(
     traced instead; a part too thin to keep that level falls back to the plain trace.
     `offset` (x, y), pixels, is added to the traced points (`mask` a crop of the image).
     """
-    filled = ndi.binary_fill_holes(mask)
+    filled = _fill_holes(mask)
     pad = 1 + int(np.ceil(4 * smooth))  # closed curves even at the image border
     padded = np.pad(filled, pad).astype(np.float64)
     curves = []

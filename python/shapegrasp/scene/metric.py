@@ -358,7 +358,7 @@ def table_outlines(
     list of (N_k, 2) ndarray of float64
         Closed outlines, table frame, metres; empty when nothing is measured.
     """
-    from ..contour import contour_from_mask, cumulative_arc_length, resample
+    from ..contour import _fill_holes, contour_from_mask, cumulative_arc_length, resample
 
     samples = _outline_samples(mask, depth, camera, table, noise)
     if len(samples.points) < 3:
@@ -373,9 +373,10 @@ def table_outlines(
     shape = tuple(int(v) for v in ij.max(axis=0) + rad + 3)
     grid = np.zeros(shape[::-1], dtype=bool)  # rows = table y, columns = table x
     grid[ij[:, 1], ij[:, 0]] = True
-    yy, xx = np.mgrid[-rad : rad + 1, -rad : rad + 1]
-    grid = ndi.binary_closing(grid, structure=xx**2 + yy**2 <= rad**2, border_value=0)
-    grid = ndi.binary_fill_holes(grid)
+    # a closing by a square (separable: a max, then a min filter), its holes filled
+    size = 2 * rad + 1
+    grown = ndi.maximum_filter(grid.view(np.uint8), size=size, mode="constant")
+    grid = _fill_holes(ndi.minimum_filter(grown, size=size, mode="constant").view(bool))
     pieces, k = ndi.label(grid, structure=np.ones((3, 3), bool))
     sizes = np.bincount(pieces.ravel())[1:]
     out = []

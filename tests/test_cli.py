@@ -6,6 +6,8 @@ from PIL import Image
 
 from shapegrasp.cli import main
 from shapegrasp.datasets import toys_path
+from shapegrasp.demo import demo_calibration_outlines, demo_calibration_path, demo_rgbd_path
+from shapegrasp.errors import InvalidInputError, MissingFileError, ShapeGraspError
 
 
 def test_demo_writes_picture_and_json(tmp_path, capsys, reuse_toys_fit):
@@ -16,10 +18,108 @@ def test_demo_writes_picture_and_json(tmp_path, capsys, reuse_toys_fit):
     summary = json.loads(capsys.readouterr().out)
     assert reuse_toys_fit == [True]
     assert summary["accuracy"] > 0.8
+    # the RGB-D frame is judged by the measured calibration, the rest by the clean one
+    n = len(demo_calibration_outlines())
+    assert summary["rgbd"]["open_world_calibration"] == {"source": "measured", "outlines": n}
     for f in summary["files"]:
         assert (tmp_path / "demo" / f.split("/")[-1]).stat().st_size > 0
     with Image.open(out / "models.png") as im:
         assert im.size[0] > 300
+
+
+def test_bundled_calibration_outlines_are_closed_toys_in_metres():
+    outlines = demo_calibration_outlines()
+    # 2 / 0.01 - 1 = 199: a conformal p-value at the default level without the tail fit
+    assert len(outlines) >= 199
+    assert demo_calibration_path().stat().st_size < 250_000
+    for o in outlines:
+        assert o.dtype == np.float64 and o.ndim == 2 and o.shape[1] == 2 and len(o) >= 20
+        assert np.all(np.isfinite(o))
+        # closed: no repeated closing point, and the closing edge is an edge like the others
+        edges = np.linalg.norm(np.diff(o, axis=0, append=o[:1]), axis=1)
+        assert np.all(edges > 0) and edges[-1] <= 2 * edges[:-1].max()
+        x, y = o.T
+        area = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+        # toys are 5 to 20 cm across: a metric outline of 1 to 40 cm, with an area
+        diameter = np.linalg.norm(o[:, None] - o[None], axis=2).max()
+        assert 0.01 < diameter < 0.40 and area > 1e-5
+
+
+def _bad_npz(path, **arrays):
+    np.savez_compressed(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["missing", "not a zip", "one array", "no offsets", "version", "offsets", "count", "nan"],
+)
+def test_calibration_loader_refuses_a_malformed_file(case, tmp_path):
+    good = {
+        "outlines": np.array([[0, 0], [0.1, 0], [0, 0.1], [0.2, 0.2], [0.3, 0.2], [0.2, 0.3]]),
+        "offsets": np.array([0, 3, 6]),
+        "header": np.array(
+            json.dumps({"format": "shapegrasp-demo-calibration", "version": 1, "count": 2})
+        ),
+    }
+    assert len(demo_calibration_outlines(_bad_npz(tmp_path / "good.npz", **good))) == 2
+    path = tmp_path / "bad.npz"
+    if case == "missing":
+        with pytest.raises(MissingFileError, match="bad.npz"):
+            demo_calibration_outlines(path)
+        return
+    if case == "not a zip":
+        path.write_bytes(b"PK\x03\x04 truncated")
+    elif case == "one array":
+        np.save(path.with_suffix(".npy"), good["outlines"])
+        path.with_suffix(".npy").rename(path)
+    elif case == "no offsets":
+        _bad_npz(path, outlines=good["outlines"], header=good["header"])
+    elif case == "version":
+        header = json.dumps({"format": "shapegrasp-demo-calibration", "version": 99, "count": 2})
+        _bad_npz(path, **{**good, "header": np.array(header)})
+    elif case == "offsets":
+        _bad_npz(path, **{**good, "offsets": np.array([0, 2, 7])})
+    elif case == "count":
+        _bad_npz(path, **{**good, "offsets": np.array([0, 6])})
+    elif case == "nan":
+        _bad_npz(path, **{**good, "outlines": np.where(good["outlines"] > 0.25, np.nan, 0.1)})
+    with pytest.raises(InvalidInputError, match="bad.npz") as info:
+        demo_calibration_outlines(path)
+    assert isinstance(info.value, ShapeGraspError)
+
+
+def test_measured_calibration_knows_the_demo_frames_wholly_seen_toys(toys_library):
+    # truth independent of the analysis: the generator's masks. The clean calibration
+    # answers unknown for 3 of the 8 objects reported here (a mug and a wrench seen whole,
+    # one part of a teddy half hidden by the mug on it); the measured one must know every
+    # object that is a toy seen whole, and refuse no more objects than the clean one
+    import copy
+
+    from shapegrasp.demo import _read_rgbd_frame
+    from shapegrasp.library import calibrate_open_world
+    from shapegrasp.scene import analyze_scene
+    from shapegrasp.synthetic.rgbd import load_rgbd_scene
+
+    f = load_rgbd_scene(demo_rgbd_path())
+    picture, depth, camera = _read_rgbd_frame()  # the demo's input, read as it reads it
+    measured = calibrate_open_world(copy.deepcopy(toys_library), demo_calibration_outlines())
+    assert toys_library.extra_["novelty"].get("source") != "measured"  # a copy was changed
+    whole = [t for t in f.objects if t.visible.sum() >= 0.95 * t.amodal.sum()]
+    assert len(whole) >= 3
+    refused = {}
+    for name, lib in (("clean", toys_library), ("measured", measured)):
+        a = analyze_scene(picture, lib, depth=depth, camera=camera)
+        refused[name] = sum(not o.known for o in a.objects)
+        if name == "clean":
+            continue
+        for t in whole:
+            # the reported object holding most of the true toy's visible region
+            o = max(a.objects, key=lambda o: (np.isin(a.labels, o.segments) & t.visible).sum())
+            seg = np.isin(a.labels, o.segments)
+            assert (seg & t.visible).sum() > 0.5 * t.visible.sum(), (t.name, "not found")
+            assert o.known, (t.name, o.id, o.completion.label)
+    assert refused["measured"] <= refused["clean"]
 
 
 def test_train_writes_json_refuses_to_overwrite_and_plots(shapes_dir, tmp_path, capsys):

@@ -10,7 +10,9 @@ Writes ``rgb.png``, ``depth.png`` (16-bit millimetres, 0 = no measurement), ``ca
 with :func:`shapegrasp.synthetic.rgbd.make_rgbd_scene` from the fixed seed :data:`SEED`: toy
 objects on a table seen from 0.8 m at 30 degrees, one resting on another and some hiding
 parts of others. ``--check`` compares the arrays and the truth, not the bytes (a zip archive
-stores the time it was written).
+stores the time it was written). The folder's ``calibration.npz`` (the demo library's
+measured outlines, ``tools/make_demo_calibration.py``; it does not depend on this frame) is
+kept as it is.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 FOLDER = ROOT / "python" / "shapegrasp" / "data" / "demo_rgbd"
 SEED = 10
+#: files of the folder that this script does not write, kept when it rewrites the folder
+KEEP = ("calibration.npz",)
 #: the frame's settings (all else is drawn from the seed)
 SETTINGS = {
     "n_objects": 7,
@@ -83,9 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         for name in bad:
             print(f"out of date: {FOLDER} ({name})", file=sys.stderr)
         return 1 if bad else 0
+    kept = {n: (FOLDER / n).read_bytes() for n in KEEP if (FOLDER / n).is_file()}
     if FOLDER.exists():
         shutil.rmtree(FOLDER)
     scene.save(FOLDER)
+    for name, data in kept.items():
+        (FOLDER / name).write_bytes(data)
     total = sum(p.stat().st_size for p in FOLDER.iterdir())
     names = ", ".join(
         f"{o.name}{'' if o.support is None else f' on {o.support}'}" for o in scene.objects

@@ -7,7 +7,10 @@ held-out predictions and a JSON summary. Then it runs the whole pipeline (Algori
 small pile of toys whose target (a mug) is partly covered by a hammer, like the paper's
 Fig. 7, and writes the Fig. 7/8-style picture ``scene.png`` and ``scene.json``. The toys
 in the scene are held-out instances (``tools/make_demo_scene.py`` renders it), so the
-library never saw them.
+library never saw them. Last, it analyses the bundled synthetic RGB-D frame
+``data/demo_rgbd/`` (objects from depth, grasps in metres) with the open-world test
+calibrated on measured outlines of toys (:func:`demo_calibration_outlines`): the clean
+silhouettes' calibration refuses toys measured through the sensor.
 """
 
 from __future__ import annotations
@@ -17,11 +20,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["run_demo", "demo_scene_path", "demo_rgbd_path", "DEMO_TARGET"]
+__all__ = [
+    "run_demo",
+    "demo_scene_path",
+    "demo_rgbd_path",
+    "demo_calibration_path",
+    "demo_calibration_outlines",
+    "demo_split",
+    "fit_demo_library",
+    "DEMO_TARGET",
+    "DEMO_CALIBRATION_VERSION",
+]
 
 #: The class the demo retrieves from the bundled scene.
 DEMO_TARGET = "mug"
+
+#: Format version of the bundled calibration outlines (``demo_rgbd/calibration.npz``).
+DEMO_CALIBRATION_VERSION = 1
+#: The ``format`` its header names.
+DEMO_CALIBRATION_FORMAT = "shapegrasp-demo-calibration"
 
 
 def demo_scene_path(labels: bool = False) -> Path:
@@ -39,17 +58,103 @@ def demo_rgbd_path() -> Path:
     return Path(__file__).resolve().parent / "data" / "demo_rgbd"
 
 
-def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
-    """Run the demo, writing into `out`; returns the JSON summary (also written there)."""
-    from matplotlib.figure import Figure
+def demo_calibration_path() -> Path:
+    """The bundled calibration outlines of the RGB-D frame (``demo_rgbd/calibration.npz``)."""
+    return demo_rgbd_path() / "calibration.npz"
 
-    from ._files import atomic_write
+
+def demo_calibration_outlines(path: Path | str | None = None) -> list[NDArray[np.float64]]:
+    """Measured table-frame outlines of toys, each seen alone: the RGB-D frame's calibration.
+
+    ``tools/make_demo_calibration.py`` renders new random toys one at a time on the table
+    (:func:`shapegrasp.synthetic.make_rgbd_scene`, its default random viewpoint and sensor
+    noise), analyses each with the demo's library (:func:`fit_demo_library`) and keeps the
+    table-frame outline of every frame where exactly one object was reported, wholly seen.
+    The demo calibrates the RGB-D frame's open-world test on them
+    (:func:`shapegrasp.library.calibrate_open_world`).
+
+    The file holds plain arrays only: ``outlines`` (P, 2) float32, metres, every outline
+    one after the other; ``offsets`` (n + 1,) int, outline i being
+    ``outlines[offsets[i]:offsets[i + 1]]``; and ``header``, a JSON string (format,
+    version, seed, count, renders skipped).
+
+    Parameters
+    ----------
+    path : path-like, optional
+        The file (default :func:`demo_calibration_path`).
+
+    Returns
+    -------
+    outlines : list of (N_i, 2) ndarray of float64
+        Closed outlines in metres, table frame, without a repeated closing point.
+
+    Raises
+    ------
+    MissingFileError
+        The file does not exist.
+    InvalidInputError
+        It is not such a file: unreadable, another format or version, or inconsistent.
+    """
+    import io
+    import json
+    import zipfile
+
+    from .errors import InvalidInputError, MissingFileError
+
+    p = Path(demo_calibration_path() if path is None else path)
+    if not p.is_file():
+        raise MissingFileError(f"{p}: no such calibration file (tools/make_demo_calibration.py)")
+
+    def bad(why: str) -> InvalidInputError:
+        return InvalidInputError(f"{p}: not a {DEMO_CALIBRATION_FORMAT} file ({why})")
+
+    try:
+        # from memory: a file that is no zip archive leaves no handle open
+        loaded = np.load(io.BytesIO(p.read_bytes()), allow_pickle=False)
+        if not hasattr(loaded, "files"):
+            raise ValueError("one .npy array, not an .npz archive")
+        with loaded as z:
+            arrays = {k: z[k] for k in z.files}
+        missing = sorted({"header", "outlines", "offsets"} - set(arrays))
+        header = json.loads(str(arrays["header"][()])) if "header" in arrays else None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise bad(f"unreadable: {exc}") from None
+    if missing:
+        raise bad(f"no {', '.join(missing)}")
+    points, offsets = arrays["outlines"], arrays["offsets"]
+    if not isinstance(header, dict) or header.get("format") != DEMO_CALIBRATION_FORMAT:
+        raise bad("its header names another format")
+    if header.get("version") != DEMO_CALIBRATION_VERSION:
+        raise bad(f"unknown version {header.get('version')!r}")
+    if points.ndim != 2 or points.shape[1] != 2 or points.dtype.kind != "f":
+        raise bad(f"outlines must be (P, 2) floats, got {points.dtype} {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise bad("outlines hold NaN or infinity")
+    if offsets.ndim != 1 or offsets.dtype.kind not in "iu" or len(offsets) < 2:
+        raise bad("offsets must be a 1-D integer array of at least 2 entries")
+    sizes = np.diff(offsets.astype(np.int64))
+    if offsets[0] != 0 or offsets[-1] != len(points) or np.any(sizes < 3):
+        raise bad("offsets do not split the outlines into pieces of at least 3 points")
+    if header.get("count") != len(sizes):
+        raise bad(f"the header counts {header.get('count')!r} outlines, the file has {len(sizes)}")
+    return [
+        np.asarray(points[a:b], dtype=np.float64)
+        for a, b in zip(offsets[:-1].tolist(), offsets[1:].tolist(), strict=True)
+    ]
+
+
+def demo_split() -> tuple[
+    list[NDArray[np.float64]], list[str], list[NDArray[np.float64]], list[str]
+]:
+    """The bundled toys as the demo splits them: every third shape of each class held out.
+
+    Returns
+    -------
+    train_contours, train_labels, test_contours, test_labels
+        Contours (N_i, 2) in pixels of the toy silhouettes, and their class names.
+    """
     from .datasets import load_toys
-    from .evaluate import summarize_predictions
-    from .library import ShapeLibrary
-    from .plot import plot_contour, plot_model_modes, save
 
-    out.mkdir(parents=True, exist_ok=True)
     contours, labels = load_toys()
     test = np.zeros(len(labels), dtype=bool)
     test[2::3] = True  # every third shape of each class is held out
@@ -57,7 +162,42 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
     train_l = [c for c, t in zip(labels, test, strict=True) if not t]
     test_c = [c for c, t in zip(contours, test, strict=True) if t]
     test_l = [c for c, t in zip(labels, test, strict=True) if t]
-    lib = ShapeLibrary(allow_reflection=True, rng=seed).fit(train_c, train_l)
+    return train_c, train_l, test_c, test_l
+
+
+def fit_demo_library(seed: int = 0, *, split: Any = None) -> Any:
+    """The demo's library: fitted on the training part of :func:`demo_split`.
+
+    Parameters
+    ----------
+    seed : int
+        The library's ``rng`` (:func:`run_demo`'s `seed`).
+    split : tuple, optional
+        :func:`demo_split`'s result, if already loaded.
+
+    Returns
+    -------
+    ShapeLibrary
+        ``ShapeLibrary(allow_reflection=True, rng=seed)``, fitted.
+    """
+    from .library import ShapeLibrary
+
+    train_c, train_l, _, _ = demo_split() if split is None else split
+    return ShapeLibrary(allow_reflection=True, rng=seed).fit(train_c, train_l)
+
+
+def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
+    """Run the demo, writing into `out`; returns the JSON summary (also written there)."""
+    from matplotlib.figure import Figure
+
+    from ._files import atomic_write
+    from .evaluate import summarize_predictions
+    from .plot import plot_contour, plot_model_modes, save
+
+    out.mkdir(parents=True, exist_ok=True)
+    split = demo_split()
+    _, train_l, test_c, test_l = split
+    lib = fit_demo_library(seed, split=split)
     lib.save(out / "library.npz", overwrite=True)
     proba = lib.predict_proba(test_c)
     summary = summarize_predictions(proba, test_l, lib.classes_.tolist())
@@ -155,19 +295,34 @@ def _run_scene(lib: Any, out: Path) -> dict[str, Any]:
     }
 
 
-def _run_rgbd(lib: Any, out: Path) -> dict[str, Any]:
-    """Algorithm 1 on the bundled RGB-D frame (objects from depth, grasps in metres)."""
-    from ._files import atomic_write
+def _read_rgbd_frame() -> tuple[NDArray[Any], NDArray[np.float64], Any]:
+    """The bundled RGB-D frame as the demo reads it: (H, W, 3) picture, (H, W) metres, camera."""
     from .datasets import read_image
     from .io.frames import read_camera, read_depth
-    from .plot import plot_scene_panels, save
-    from .scene import analyze_scene
 
     folder = demo_rgbd_path()
     picture = read_image(folder / "rgb.png")
     depth = read_depth(folder / "depth.png", shape=picture.shape[:2])
-    camera = read_camera(folder / "camera.json")
-    analysis = analyze_scene(picture, lib, depth=depth, camera=camera)
+    return picture, depth, read_camera(folder / "camera.json")
+
+
+def _run_rgbd(lib: Any, out: Path) -> dict[str, Any]:
+    """Algorithm 1 on the bundled RGB-D frame (objects from depth, grasps in metres).
+
+    The frame is analysed with a copy of `lib` whose open-world test is calibrated on the
+    bundled measured outlines (:func:`demo_calibration_outlines`); `lib` is not changed.
+    """
+    import copy
+
+    from ._files import atomic_write
+    from .library import calibrate_open_world
+    from .plot import plot_scene_panels, save
+    from .scene import analyze_scene
+
+    picture, depth, camera = _read_rgbd_frame()
+    outlines = demo_calibration_outlines()
+    measured = calibrate_open_world(copy.deepcopy(lib), outlines)
+    analysis = analyze_scene(picture, measured, depth=depth, camera=camera)
     png, js = out / "rgbd_scene.png", out / "rgbd_scene.json"
     save(plot_scene_panels(analysis), png)
     payload = analysis.to_dict()
@@ -184,6 +339,10 @@ def _run_rgbd(lib: Any, out: Path) -> dict[str, Any]:
         "action": analysis.plan["action"],
         "object": analysis.plan["object"],
         "reason": analysis.plan["reason"],
+        "open_world_calibration": {
+            "source": measured.extra_["novelty"]["source"],
+            "outlines": len(outlines),
+        },
         "seconds": analysis.timings.get("total"),
         "files": [str(png), str(js)],
     }

@@ -10,9 +10,10 @@
 //!
 //! # Interruption
 //!
-//! The `*_with_stop` variants take an optional `should_stop` callback. It is polled before
-//! the first item and then before every [`STOP_CHECK_INTERVAL`]-th item (by input index),
-//! possibly from several worker threads at once, so it must be `Sync` and cheap. Once it has
+//! The `*_with_stop` variants take an optional `should_stop` callback. It is polled once on
+//! the calling thread before any item starts, and then before every further
+//! [`STOP_CHECK_INTERVAL`]-th item (by input index), possibly from several worker threads
+//! at once, so it must be `Sync` and cheap. Once it has
 //! returned `true`, every item not yet started yields [`CoreError::Interrupted`]; items
 //! already running finish normally. With PyO3, note that `PyErr_CheckSignals` only sees
 //! signals on the main thread: release the GIL, run the batch, and let the callback read an
@@ -162,13 +163,15 @@ where
     W: Default,
     F: Fn(&mut W, &T) -> Result<Assignment, CoreError> + Sync,
 {
-    let stopped = AtomicBool::new(false);
+    // item 0's poll, made before any item starts, on the calling thread: in parallel item 0
+    // may start after others, which then ran although the batch was stopped from the start
+    let stopped = AtomicBool::new(should_stop.is_some_and(|stop| stop()));
     let step = |ws: &mut W, (idx, item): (usize, &T)| {
         if stopped.load(Ordering::Relaxed) {
             return Err(CoreError::Interrupted);
         }
         if let Some(stop) = should_stop {
-            if idx % STOP_CHECK_INTERVAL == 0 && stop() {
+            if idx % STOP_CHECK_INTERVAL == 0 && idx > 0 && stop() {
                 stopped.store(true, Ordering::Relaxed);
                 return Err(CoreError::Interrupted);
             }

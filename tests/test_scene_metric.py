@@ -90,7 +90,7 @@ def test_table_outline_is_the_footprint_whatever_the_view():
 def test_outline_points_are_denoised_on_their_surface_and_clear_of_the_table():
     # a 10 x 6 cm box's top face with Kinect-like noise (σ 2 mm along the ray) and a ring
     # of table pixels given to the object (as a hole fill or a regrown rim can)
-    from shapegrasp.scene.metric import _outline_points, object_points
+    from shapegrasp.scene.metric import _outline_samples, object_points
     from shapegrasp.scene.plane import KINECT_V1
 
     depth, mask, table = _box_scene(tilt_deg=35.0)
@@ -98,7 +98,7 @@ def test_outline_points_are_denoised_on_their_surface_and_clear_of_the_table():
     noisy = depth + rng.normal(0.0, 0.002, depth.shape)
     ring = (np.roll(mask, 3, axis=1) | np.roll(mask, -3, axis=1)) & ~mask
     raw = object_points(mask, noisy, CAM, table)[0]
-    den = _outline_points(mask | ring, noisy, CAM, table, KINECT_V1)
+    den = _outline_samples(mask | ring, noisy, CAM, table, KINECT_V1).points
     # the table's pixels are dropped: every point is the top's (5 cm up), none near 0
     assert len(den) == mask.sum() and den[:, 2].min() > 0.04
     # on the top face the height scatter shrinks by about the 3 x 3 window's 3

@@ -211,7 +211,7 @@ def close_cuts(mask: Any, radius: float, *, elongation: float = 3.0) -> NDArray[
     padded = np.pad(m, pad)
     # closing = erosion of the dilation, both by a disc, through exact Euclidean distances
     dilated = ndi.distance_transform_edt(~padded) <= r
-    closed = ndi.binary_fill_holes((ndi.distance_transform_edt(dilated) > r) | padded)
+    closed = _fill_holes((ndi.distance_transform_edt(dilated) > r) | padded)
     if elongation > 0:
         added = closed & ~padded
         pieces, count = ndi.label(added, structure=np.ones((3, 3), dtype=bool))
@@ -221,7 +221,7 @@ def close_cuts(mask: Any, radius: float, *, elongation: float = 3.0) -> NDArray[
             thickness = 2.0 * ndi.maximum(ndi.distance_transform_edt(added), pieces, index)
             slit = np.concatenate([[False], area >= elongation * thickness**2])
             # dropping a piece can reopen a hole that bridged slits enclose
-            closed = ndi.binary_fill_holes(padded | slit[pieces])
+            closed = _fill_holes(padded | slit[pieces])
     return np.asarray(closed[pad:-pad, pad:-pad], dtype=bool)
 
 

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
 from ..camera import Camera, TableFrame
+from ..contour import _fill_holes
 from .depth import _MAX_SLANT
 from .normals import _normals_in
 from .plane import KINECT_V1, DepthNoise
@@ -156,7 +157,7 @@ def object_mask(labels: NDArray[Any], segments: tuple[int, ...]) -> NDArray[np.b
     rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
     if len(rows):
         box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-        m[box] = ndi.binary_fill_holes(m[box])
+        m[box] = _fill_holes(m[box])
     return m
 
 
@@ -198,17 +199,6 @@ class _OutlineSamples:
     depth: NDArray[np.float64]
     upright: NDArray[np.float64]
     grazing: NDArray[np.float64]
-
-
-def _outline_points(
-    mask: NDArray[np.bool_],
-    depth: NDArray[np.float64],
-    camera: Camera,
-    table: TableFrame,
-    noise: DepthNoise,
-) -> NDArray[np.float64]:
-    """The object's points for its outline (K, 3), metres: :func:`_outline_samples`' points."""
-    return _outline_samples(mask, depth, camera, table, noise).points
 
 
 def _outline_samples(
@@ -358,7 +348,7 @@ def table_outlines(
     list of (N_k, 2) ndarray of float64
         Closed outlines, table frame, metres; empty when nothing is measured.
     """
-    from ..contour import _fill_holes, contour_from_mask, cumulative_arc_length, resample
+    from ..contour import contour_from_mask, cumulative_arc_length, resample
 
     samples = _outline_samples(mask, depth, camera, table, noise)
     if len(samples.points) < 3:

@@ -362,8 +362,17 @@ def test_analyze_scene_rejects_bad_input(library):
     with pytest.raises(InvalidInputError):
         analyze_scene(labels, library, p_threshold=1.5)
     empty = analyze_scene(np.zeros((30, 30), dtype=np.int32), library)
-    assert empty.objects == [] and empty.plan["action"] == "remove"
-    assert empty.plan["object"] is None
+    # nothing to act on: "none", as for a depth image without a support plane
+    assert empty.objects == [] and empty.plan["action"] == "none"
+    assert empty.plan["object"] is None and empty.plan["reason"] == "no object found"
+
+
+def test_cli_scene_says_plainly_when_no_object_is_found(toys_library_file, tmp_path, capsys):
+    path = tmp_path / "empty.png"
+    Image.fromarray(np.zeros((30, 30), dtype=np.uint8)).save(path)
+    assert main(["scene", str(path), "--input", "labels", "--library", str(toys_library_file)]) == 0
+    out = capsys.readouterr().out
+    assert "plan: none: no object found" in out and "object None" not in out
 
 
 # -- command line --------------------------------------------------------------------------------

@@ -297,7 +297,10 @@ def cmd_scene(args: argparse.Namespace) -> int:
     ]
     if result.rgbd is not None and result.rgbd.get("support_plane") is None:
         lines.append("no support plane found in the depth image")
-    lines.append(f"plan: {plan['action']} object {plan['object']}: {plan['reason']}")
+    if plan["object"] is None:
+        lines.append(f"plan: {plan['action']}: {plan['reason']}")
+    else:
+        lines.append(f"plan: {plan['action']} object {plan['object']}: {plan['reason']}")
     if plan.get("target_grasp_probability") is not None:
         lines.append(
             f"target grasp force-closure probability: {plan['target_grasp_probability']:.2f}"

@@ -41,8 +41,9 @@ class SceneAnalysis:
     objects : list of SceneObject
         The objects found, by id.
     plan : dict
-        ``{"action": "grasp" | "remove", "object": id or None, "grasp": Grasp or None,
-        "reason": str}``.
+        ``{"action": "grasp" | "remove" | "none", "object": id or None, "grasp": Grasp or
+        None, "reason": str}``; ``"none"`` (object None) when there is nothing to act on:
+        no object found, or no support plane in the depth image.
     target : str or None
         The class that was asked for.
     image : ndarray or None

@@ -55,7 +55,7 @@ def _plan(
     """The plan dict; with `probability`, a target's grasp must reach `min_probability`."""
     if not objects:
         return _with_probability(
-            {"action": "remove", "object": None, "grasp": None, "reason": "no object found"}
+            {"action": "none", "object": None, "grasp": None, "reason": "no object found"}
         )
     if target is None:
         free = [o for o in objects if not o.occluded_by and o.grasps]

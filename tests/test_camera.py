@@ -1,7 +1,9 @@
+import math
+
 import numpy as np
 import pytest
 
-from shapegrasp.camera import Camera, TableFrame, as_camera
+from shapegrasp.camera import MAX_FIELD_OF_VIEW, Camera, TableFrame, as_camera
 from shapegrasp.errors import InputTypeError, InvalidInputError
 
 CAM = Camera(fx=525.0, fy=520.0, cx=319.5, cy=239.5, width=640, height=480)
@@ -38,6 +40,22 @@ def test_as_camera_reads_both_forms_and_checks_sizes():
     CAM.check_image((480, 640, 3))
     with pytest.raises(InvalidInputError, match="640x480"):
         CAM.check_image((240, 320))
+
+
+def test_a_focal_length_not_in_pixels_is_refused_by_its_field_of_view():
+    # Kinect v1 (fx = 525 px on 640 px): 2 atan(320 / 525) = 62.7 degrees, accepted; the
+    # same lens given in millimetres (fx = 2.9) spans 179 degrees, no depth camera's view
+    assert math.degrees(2 * math.atan(320 / 525)) < MAX_FIELD_OF_VIEW
+    CAM.check_image((480, 640))
+    with pytest.raises(InvalidInputError, match=r"fx = 2.9 .* 179.0 degrees.* in pixels"):
+        Camera(2.9, 520.0, 319.5, 239.5).check_image((480, 640))
+    with pytest.raises(InvalidInputError, match="fy"):
+        Camera(525.0, 0.0029, 319.5, 239.5).check_image((480, 640))
+    # the bound itself: a camera just inside it passes, just outside it does not
+    f_edge = 319.5 / math.tan(math.radians(MAX_FIELD_OF_VIEW / 2))
+    Camera(f_edge * 1.001, f_edge * 1.001, 319.5, 319.5).check_image((640, 640))
+    with pytest.raises(InvalidInputError, match="field of view"):
+        Camera(f_edge * 0.999, f_edge * 0.999, 319.5, 319.5).check_image((640, 640))
 
 
 @pytest.mark.parametrize(

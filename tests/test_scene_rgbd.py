@@ -1,9 +1,11 @@
 """analyze_scene on RGB-D frames: objects from depth, order from depth, grasps in metres."""
 
+import json
+
 import numpy as np
 import pytest
 
-from shapegrasp.errors import InputTypeError, InvalidInputError
+from shapegrasp.errors import InputTypeError, InvalidImageError, InvalidInputError
 from shapegrasp.library import ShapeLibrary
 from shapegrasp.scene import analyze_scene
 from shapegrasp.synthetic import Prism, render_rgbd_scene
@@ -122,6 +124,73 @@ def test_bad_rgbd_input_names_the_argument(lib, frame):
         analyze_scene(frame.rgb, lib, camera=frame.camera)
     with pytest.raises(InvalidInputError, match="depth is"):
         analyze_scene(frame.rgb, lib, depth=frame.depth[:100], camera=frame.camera)
+
+
+def test_a_bad_picture_beside_depth_is_refused_as_without_it(lib, frame):
+    # the colour path refuses these; with depth the picture was taken as it came
+    for bad, match in (
+        (np.full(frame.rgb.shape, np.nan), "NaN"),
+        (-frame.rgb.astype(float), "negative"),
+    ):
+        with pytest.raises(InvalidImageError, match=match):
+            analyze_scene(bad, lib, depth=frame.depth, camera=frame.camera)
+
+
+@pytest.fixture(scope="module")
+def demo_frame():
+    """The bundled RGB-D frame (8 toys at 0.8 m): picture, depth (metres) and camera."""
+    from shapegrasp.datasets import read_image
+    from shapegrasp.demo import demo_rgbd_path
+    from shapegrasp.io.frames import read_camera, read_depth
+
+    folder = demo_rgbd_path()
+    picture = read_image(folder / "rgb.png")
+    depth = read_depth(folder / "depth.png", shape=picture.shape[:2])
+    return picture, depth, read_camera(folder / "camera.json")
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1e6], ids=["micrometres", "kilometres"])
+def test_depth_in_a_wrong_unit_gives_an_answer_not_a_crash(lib, demo_frame, scale):
+    # depth a million times too small once asked numpy for petabytes (the table's 5 cm
+    # drift cells, wider than the image); nothing here is a tabletop, but the analysis must
+    # still answer (objects or none), not raise MemoryError
+    picture, depth, camera = demo_frame
+    a = analyze_scene(picture, lib, depth=depth * scale, camera=camera)
+    assert a.plan["action"] in ("grasp", "remove", "none")
+    json.dumps(a.to_dict())
+
+
+def test_focal_lengths_not_in_pixels_are_refused(lib, demo_frame, tmp_path, capsys):
+    # a datasheet's 1.88 mm lens: a 179-degree view, which made 1985 objects of the frame
+    picture, depth, camera = demo_frame
+    mm = {"fx": 1.88, "fy": 1.88, "cx": camera.cx, "cy": camera.cy}
+    with pytest.raises(InvalidInputError, match="in pixels"):
+        analyze_scene(picture, lib, depth=depth, camera=mm)
+    from shapegrasp.cli import main
+    from shapegrasp.demo import demo_rgbd_path
+
+    (tmp_path / "cam.json").write_text(json.dumps(mm))
+    lib.save(tmp_path / "lib.npz")
+    folder = demo_rgbd_path()
+    args = ["scene", str(folder / "rgb.png"), "--depth", str(folder / "depth.png")]
+    args += ["--camera", str(tmp_path / "cam.json"), "--library", str(tmp_path / "lib.npz")]
+    assert main(args) == 2
+    assert "camera fx = 1.88" in capsys.readouterr().err
+
+
+def test_a_plane_is_not_fitted_through_two_points():
+    # two one-pixel tops (a wide view far away): no plane through them, so not one face
+    # (this raised IndexError in the plane fit)
+    from shapegrasp.scene.fragments import _one_face
+
+    labels = np.zeros((5, 5), np.int32)
+    labels[2, 0], labels[2, 4] = 1, 2
+    pts = np.zeros((5, 5, 3))
+    pts[..., 0], pts[..., 2] = np.arange(5.0)[None, :], 1.0
+    ya, yb = np.array([[2, 0]]), np.array([[2, 4]])
+    sig = np.full((5, 5), 1e-3)
+    up = np.array([0.0, 0.0, -1.0])
+    assert _one_face(ya, yb, labels, np.ones((5, 5), bool), pts, sig, up) is False
 
 
 def test_zero_depth_is_no_measurement_everywhere(lib):

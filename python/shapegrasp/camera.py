@@ -28,6 +28,12 @@ from .errors import InputTypeError, InvalidInputError
 
 __all__ = ["Camera", "TableFrame", "as_camera"]
 
+#: Widest field of view (degrees, across the image along either axis) a camera given here
+#: may have: wider than any depth camera's pinhole mode (Kinect v1 57°, RealSense D4xx up
+#: to 87°, Azure Kinect up to 120°), below the pinhole model's 180°. Focal lengths in
+#: millimetres or metres instead of pixels give 170° and more.
+MAX_FIELD_OF_VIEW = 160.0
+
 
 def _positive(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -93,7 +99,11 @@ class Camera:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     def check_image(self, shape: tuple[int, ...], name: str = "image") -> None:
-        """Raise InvalidInputError when an image of `shape` (H, W, ...) is not this camera's."""
+        """Raise InvalidInputError when an image of `shape` (H, W, ...) is not this camera's.
+
+        Not its size (when the camera has one), or a field of view across it wider than
+        :data:`MAX_FIELD_OF_VIEW` (focal lengths not in pixels).
+        """
         h, w = int(shape[0]), int(shape[1])
         if (self.width is not None and self.width != w) or (
             self.height is not None and self.height != h
@@ -101,6 +111,14 @@ class Camera:
             raise InvalidInputError(
                 f"{name} is {w}x{h} pixels but the camera is {self.width}x{self.height}"
             )
+        for f, c, n, axis in ((self.fx, self.cx, w, "fx"), (self.fy, self.cy, h, "fy")):
+            fov = math.degrees(abs(math.atan((n - 1 - c) / f) - math.atan(-c / f)))
+            if fov > MAX_FIELD_OF_VIEW:
+                raise InvalidInputError(
+                    f"camera {axis} = {f:g} gives the {w}x{h} {name} a field of view of "
+                    f"{fov:.1f} degrees, more than any depth camera's ({MAX_FIELD_OF_VIEW:g}): "
+                    "focal lengths are in pixels (not millimetres or metres)"
+                )
 
     def backproject_points(self, pixels: ArrayLike, depth: ArrayLike) -> NDArray[np.float64]:
         """Camera-frame points of pixels at given depths.

@@ -25,7 +25,7 @@ from .group import _absorb_fragments, _group_objects
 from .order import _DepthOrder, _object_occluders, _occlusion_order, _segments
 from .probability import SAMPLES, choose_grasp, sample_boundaries
 from .rgbd import _gripper_for, _measured_order, _plane_dict, _rgbd_inputs
-from .segment import _as_labels, segment_image
+from .segment import _as_image, _as_labels, segment_image
 
 __all__ = ["analyze_scene", "SceneAnalysis", "SceneObject"]
 
@@ -351,6 +351,9 @@ def analyze_scene(
     seg = None
     if depth_m is not None and cam is not None:
         from .depth import segment_depth
+
+        if arr is not None:  # the picture beside the depth: checked as the colour path does
+            _as_image(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
 
         colour = arr if arr is not None and arr.ndim == 3 else None
         seg = segment_depth(depth_m, cam, rgb=colour)

@@ -265,8 +265,8 @@ def _table_drift(
     removes it. Cells are 5 cm on the table at its median depth `z` (the distortion varies
     over tens of centimetres); cells under objects take their neighbours' level.
     """
-    c = max(4, int(round(0.05 * cam.fx / z)))
     h, w = height.shape
+    c = max(4, min(int(round(0.05 * cam.fx / z)), h, w))  # at most the image: one cell
     gh, gw = -(-h // c), -(-w // c)
     pad = np.full((gh * c, gw * c), np.nan)
     pad[:h, :w] = np.where(inliers, height, np.nan)

@@ -234,7 +234,11 @@ def _one_face(
     if ((~valid[ry, rx]) & (lab == 0)).any():
         return False  # unmeasured outside the objects: a shadow or the table's edge
     ok = valid[ry, rx]
-    c, n = _plane(np.vstack([qa, qb]), up)
+    both = np.vstack([qa, qb])
+    both = both[np.isfinite(both).all(axis=1)]
+    if len(both) < 3:
+        return False  # no plane through fewer than three points
+    c, n = _plane(both, up)
     with np.errstate(invalid="ignore"):
         below = (points[ry[ok], rx[ok]] - c) @ n < -_K_INLIER * sig_h[ry[ok], rx[ok]]
     return not bool(below.any())

@@ -177,6 +177,10 @@ _OUTLINE_SUBCELLS = 4
 #: quarter of a footprint apart (under a sub-cell across the ray at 0.8 m; the closing
 #: bridges what a footprint stretched along an oblique ray leaves between them).
 _FOOTPRINT_SAMPLES = 5
+#: Most raster cells along a side (2 m at 0.5 mm: more than any tabletop object). A larger
+#: extent, from intrinsics or depth in the wrong unit, coarsens the raster to fit rather
+#: than asking for terabytes.
+_MAX_RASTER_SIDE = 4096
 
 
 #: Height above the plane (in σ of a reading carried onto its normal) of the points an
@@ -354,7 +358,8 @@ def table_outlines(
     if len(samples.points) < 3:
         return []
     xy = _footprint_samples(samples, camera, table)
-    fine = cell / _OUTLINE_SUBCELLS
+    extent = float(np.max(xy.max(axis=0) - xy.min(axis=0)))
+    fine = max(cell / _OUTLINE_SUBCELLS, extent / _MAX_RASTER_SIDE)
     # the closing bridges the gaps between a wall's points: a pixel's footprint apart
     f = math.sqrt(camera.fx * camera.fy)
     rad = max(1, math.ceil(float(np.median(samples.depth)) / (f * fine)))
@@ -379,7 +384,7 @@ def table_outlines(
             continue
         traced = traced * fine + lo + 0.5 * fine
         # about one point a cell, as a trace of `cell` itself would have
-        count = int(round(float(cumulative_arc_length(traced)[-1]) / cell))
+        count = int(round(float(cumulative_arc_length(traced)[-1]) / (fine * _OUTLINE_SUBCELLS)))
         if count >= max(min_points, 3):
             out.append(np.asarray(resample(traced, count), dtype=np.float64))
     return out

@@ -1,8 +1,9 @@
 """The RGB-D pipeline on synthetic tabletop frames with ground truth (issue 20, "Measure").
 
 Each frame comes from :func:`shapegrasp.synthetic.make_rgbd_scene` (a Kinect-class camera
-0.7-0.9 m above a table, tilted 0-45 degrees, 2-8 toy-shaped prisms, some resting on others,
-textured, shaded, with depth noise, quantisation and dropouts) and is analysed with
+0.7-0.9 m above a table, tilted 0-45 degrees, 2-8 toy-shaped prisms (``--objects``), some
+resting on others, textured, shaded, with depth noise, quantisation and dropouts) and is
+analysed with
 ``analyze_scene(rgb, library, depth=, camera=)`` against a library trained on the bundled
 top-down toy silhouettes. Figures, per frame and in total:
 
@@ -33,6 +34,8 @@ Usage::
     python benchmarks/bench_rgbd.py --scenes 50 --out benchmarks/results/rgbd.json
     python benchmarks/bench_rgbd.py --scenes 50 --image-frame --out rgbd_image.json
     RAYON_NUM_THREADS=1 python benchmarks/bench_rgbd.py --scenes 20 --mpeg7 62 --out rgbd_70.json
+    RAYON_NUM_THREADS=1 python benchmarks/bench_rgbd.py --scenes 20 --mpeg7 62 --objects 2 15 \
+        --out rgbd_70_15.json
     python benchmarks/bench_rgbd.py --scenes 50 --toys-per-class 48 --out rgbd_toys48.json
 """
 
@@ -40,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -123,9 +127,11 @@ def run(
     closed_world: bool = False,
     mpeg7: int = 0,
     toys_per_class: int = 0,
+    objects: tuple[int, int] = (2, 8),
 ) -> dict:
     lib = library(closed_world, mpeg7, toys_per_class)
     gen = np.random.default_rng(seed)
+    load_before = os.getloadavg()
     tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
     tot["unknown"] = 0
     tot["found_footprint"] = 0
@@ -135,7 +141,8 @@ def run(
     spurious = 0
     frames = []
     for k in range(scenes):
-        sc = make_rgbd_scene(n_objects=int(gen.integers(2, 9)), rng=int(gen.integers(2**31)))
+        n_objects = int(gen.integers(objects[0], objects[1] + 1))
+        sc = make_rgbd_scene(n_objects=n_objects, rng=int(gen.integers(2**31)))
         t0, c0 = time.perf_counter(), time.process_time()
         a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, table_frame=table_frame)
         seconds.append(time.perf_counter() - t0)
@@ -227,6 +234,7 @@ def run(
         frames.append(
             {
                 "tilt": sc.tilt_degrees,
+                "placed": len(sc.objects),
                 "true": len(truth),
                 "reported": len(a.objects),
                 "found": len(match),
@@ -248,6 +256,10 @@ def run(
     return {
         "scenes": scenes,
         "seed": seed,
+        "objects_per_frame": list(objects),
+        # the CPU seconds of one frame grow with the machine's load (two shared cores: the
+        # same code measured 0.8 s at load 1 and 1.4 s at load 2-3), so the load goes along
+        "load_average_before_after": [list(load_before), list(os.getloadavg())],
         "classified_in": "table frame" if table_frame else "image frame",
         "classes": len(lib.classes_),
         "toys_per_class": toys_per_class or "bundled (8-12)",
@@ -301,7 +313,18 @@ def main() -> None:
         metavar="N",
         help="train on N procedural toys of each class instead of the bundled 8-12",
     )
+    ap.add_argument(
+        "--objects",
+        type=int,
+        nargs=2,
+        default=(2, 8),
+        metavar=("LO", "HI"),
+        help="objects drawn per frame, uniformly LO-HI (default 2 8; the speed target's "
+        "frames hold up to 15)",
+    )
     args = ap.parse_args()
+    if not 1 <= args.objects[0] <= args.objects[1] <= 64:
+        ap.error(f"--objects needs 1 <= LO <= HI <= 64, got {args.objects}")
     if args.mpeg7 and not MPEG7.is_dir():
         print(f"{MPEG7} not found: --mpeg7 needs MPEG-7; nothing to do")
         return
@@ -312,6 +335,7 @@ def main() -> None:
         closed_world=args.closed_world,
         mpeg7=args.mpeg7,
         toys_per_class=args.toys_per_class,
+        objects=tuple(args.objects),
     )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))

@@ -6,7 +6,12 @@ from PIL import Image
 
 from shapegrasp.cli import main
 from shapegrasp.datasets import toys_path
-from shapegrasp.demo import demo_calibration_outlines, demo_calibration_path, demo_rgbd_path
+from shapegrasp.demo import (
+    DEMO_GRIPPER,
+    demo_calibration_outlines,
+    demo_calibration_path,
+    demo_rgbd_path,
+)
 from shapegrasp.errors import InvalidInputError, MissingFileError, ShapeGraspError
 
 
@@ -21,6 +26,15 @@ def test_demo_writes_picture_and_json(tmp_path, capsys, reuse_toys_fit):
     # the RGB-D frame is judged by the measured calibration, the rest by the clean one
     n = len(demo_calibration_outlines())
     assert summary["rgbd"]["open_world_calibration"] == {"source": "measured", "outlines": n}
+    # the frame's grasps are planned for the demo's gripper: each fits its jaws (the contacts
+    # at most the opening less the clearance on both sides apart)
+    g = summary["rgbd"]["gripper_m"]
+    assert g == DEMO_GRIPPER and summary["rgbd"]["openings_m"]
+    assert max(summary["rgbd"]["openings_m"]) <= g["max_opening"] - 2 * g["clearance"] + 1e-9
+    assert (
+        len(summary["rgbd"]["openings_m"]) + summary["rgbd"]["objects_without_grasp"]
+        == (summary["rgbd"]["objects"])
+    )
     for f in summary["files"]:
         assert (tmp_path / "demo" / f.split("/")[-1]).stat().st_size > 0
     with Image.open(out / "models.png") as im:

@@ -10,7 +10,9 @@ in the scene are held-out instances (``tools/make_demo_scene.py`` renders it), s
 library never saw them. Last, it analyses the bundled synthetic RGB-D frame
 ``data/demo_rgbd/`` (objects from depth, grasps in metres) with the open-world test
 calibrated on measured outlines of toys (:func:`demo_calibration_outlines`): the clean
-silhouettes' calibration refuses toys measured through the sensor.
+silhouettes' calibration refuses toys measured through the sensor. Its grasps are planned
+for a real parallel gripper (:data:`DEMO_GRIPPER`), so each fits the jaws and keeps the
+fingers off the other objects.
 """
 
 from __future__ import annotations
@@ -31,11 +33,17 @@ __all__ = [
     "demo_split",
     "fit_demo_library",
     "DEMO_TARGET",
+    "DEMO_GRIPPER",
     "DEMO_CALIBRATION_VERSION",
 ]
 
 #: The class the demo retrieves from the bundled scene.
 DEMO_TARGET = "mug"
+#: The gripper the RGB-D frame's grasps are planned for (metres; the
+#: :class:`~shapegrasp.grasp.ParallelGripper` fields): jaws opening to 80 mm, the stroke of
+#: common tabletop parallel grippers (Franka Hand 80 mm, Robotiq 2F-85 85 mm), with 20 mm
+#: wide, 10 mm thick fingers that stop 5 mm short of each contact before closing.
+DEMO_GRIPPER = {"finger_width": 0.02, "finger_depth": 0.01, "max_opening": 0.08, "clearance": 0.005}
 
 #: Format version of the bundled calibration outlines (``demo_rgbd/calibration.npz``).
 DEMO_CALIBRATION_VERSION = 1
@@ -315,6 +323,7 @@ def _run_rgbd(lib: Any, out: Path) -> dict[str, Any]:
     import copy
 
     from ._files import atomic_write
+    from .grasp import ParallelGripper
     from .library import calibrate_open_world
     from .plot import plot_scene_panels, save
     from .scene import analyze_scene
@@ -322,7 +331,8 @@ def _run_rgbd(lib: Any, out: Path) -> dict[str, Any]:
     picture, depth, camera = _read_rgbd_frame()
     outlines = demo_calibration_outlines()
     measured = calibrate_open_world(copy.deepcopy(lib), outlines)
-    analysis = analyze_scene(picture, measured, depth=depth, camera=camera)
+    gripper = ParallelGripper(**DEMO_GRIPPER)
+    analysis = analyze_scene(picture, measured, depth=depth, camera=camera, gripper=gripper)
     png, js = out / "rgbd_scene.png", out / "rgbd_scene.json"
     save(plot_scene_panels(analysis), png)
     payload = analysis.to_dict()
@@ -336,6 +346,8 @@ def _run_rgbd(lib: Any, out: Path) -> dict[str, Any]:
         "objects": len(analysis.objects),
         "support_plane": payload.get("support_plane"),
         "openings_m": openings,
+        "gripper_m": dict(DEMO_GRIPPER),
+        "objects_without_grasp": sum(not o["grasps"] for o in payload["objects"]),
         "action": analysis.plan["action"],
         "object": analysis.plan["object"],
         "reason": analysis.plan["reason"],

@@ -420,7 +420,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             f"{(summary['rgbd']['support_plane'] or {}).get('tilt_degrees', float('nan')):.0f}"
             f" degrees; best grasps open "
             + ", ".join(f"{1000 * w:.0f}" for w in summary["rgbd"]["openings_m"])
-            + " mm"
+            + f" mm (jaws open to {1000 * summary['rgbd']['gripper_m']['max_opening']:.0f} mm; "
+            f"no grasp fits {summary['rgbd']['objects_without_grasp']} objects)"
         ]
     )
     _emit(args, summary, text)

@@ -287,6 +287,22 @@ def test_cli_gripper_flags_go_together(tmp_path, capsys):
     assert "--finger-width" in capsys.readouterr().err
 
 
+def test_cli_flags_that_go_together_are_checked_before_any_file_is_read(tmp_path, capsys):
+    from shapegrasp.cli import main
+    from shapegrasp.demo import demo_rgbd_path
+
+    folder = demo_rgbd_path()
+    rgb, depth, cam = (str(folder / n) for n in ("rgb.png", "depth.png", "camera.json"))
+    lib = str(tmp_path / "missing.npz")  # never read: the flags are checked first
+    assert main(["scene", rgb, "--library", lib, "--depth", depth]) == 2
+    assert "--depth needs --camera" in capsys.readouterr().err
+    assert main(["scene", rgb, "--library", lib, "--camera", cam]) == 2
+    assert "--camera goes with --depth" in capsys.readouterr().err
+    argv = ["scene", rgb, "--library", lib, "--depth", depth, "--camera", cam]
+    assert main(argv + ["--max-opening", "0.08"]) == 2
+    assert "the gripper needs" in capsys.readouterr().err
+
+
 def test_the_picture_gives_the_metric_opening(lib, frame):
     from shapegrasp.plot import plot_scene_panels
 

@@ -228,6 +228,12 @@ def cmd_scene(args: argparse.Namespace) -> int:
     from ..plot import plot_scene_panels, save
     from ..scene import analyze_scene
 
+    # flags that go together are checked before any file is read
+    if args.depth and not args.camera:
+        raise InvalidInputError("--depth needs --camera (the intrinsics JSON)")
+    if args.camera and not args.depth:
+        raise InvalidInputError("--camera goes with --depth")
+    gripper = _gripper(args)
     lib = _load_library(args.library, "scene IMAGE --library L")
     if args.target is not None and args.target not in lib.classes_:
         raise InvalidInputError(
@@ -242,12 +248,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
         picture = picture.astype(np.float64) / float(np.iinfo(picture.dtype).max)
     rgbd: dict[str, Any] = {}
     if args.depth:
-        if not args.camera:
-            raise InvalidInputError("--depth needs --camera (the intrinsics JSON)")
         rgbd["depth"] = read_depth(args.depth, scale=args.depth_scale, shape=picture.shape[:2])
         rgbd["camera"] = read_camera(args.camera)
-    elif args.camera:
-        raise InvalidInputError("--camera goes with --depth")
     if args.masks:
         rgbd["masks"], rgbd["mask_scores"] = read_masks(args.masks, picture.shape[:2])
     options = {} if args.scale is None else {"scale": args.scale}
@@ -258,7 +260,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
         "min_grasp_probability": _grasp_probability(args),
         "friction": args.friction,
         "max_width": args.max_width,
-        "gripper": _gripper(args),
+        "gripper": gripper,
         "robust_grasps": args.regions == "robust",
     }
     if args.labels:

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InputTypeError, InvalidInputError
 
-__all__ = ["Camera", "TableFrame", "as_camera"]
+__all__ = ["Camera", "TableFrame", "as_camera", "MAX_FIELD_OF_VIEW"]
 
 #: Widest field of view (degrees, across the image along either axis) a camera given here
 #: may have: wider than any depth camera's pinhole mode (Kinect v1 57°, RealSense D4xx up

@@ -87,6 +87,26 @@ def test_table_outline_is_the_footprint_whatever_the_view():
         assert abs(signed_area(out)) == pytest.approx(0.006, rel=0.12)
 
 
+def test_an_outline_metres_wide_is_traced_on_a_bounded_raster():
+    # a wide lens (fx = 60 px, 158 degrees) 3 m above a table, a "box" 30 cm tall and
+    # 27.5 x 20 m across: at 0.5 mm the raster would be 55000 x 40000 cells (gigabytes); it
+    # is coarsened to 4096 a side (the outline's points must clear the noise at 3 m)
+    from shapegrasp.scene.metric import _MAX_RASTER_SIDE, table_outlines
+
+    cam = Camera(fx=60.0, fy=60.0, cx=319.5, cy=239.5, width=640, height=480)
+    table = TableFrame.from_plane(np.array([0.0, 0.0, 3.05]), np.array([0.0, 0.0, -1.0]))
+    depth = np.full((480, 640), 3.05)
+    mask = np.zeros((480, 640), bool)
+    mask[20:460, 20:620] = True
+    depth[mask] = 2.75
+    out = table_outlines(mask, depth, cam, table)
+    assert len(out) == 1
+    w, h = out[0].max(axis=0) - out[0].min(axis=0)
+    # the rectangle's pixel footprints: 600 x 440 pixels of 2.75 / 60 m
+    assert w == pytest.approx(27.5, rel=0.02) and h == pytest.approx(20.17, rel=0.02)
+    assert _MAX_RASTER_SIDE * 0.0005 < 20.0  # the bound did bind here
+
+
 def test_outline_points_are_denoised_on_their_surface_and_clear_of_the_table():
     # a 10 x 6 cm box's top face with Kinect-like noise (σ 2 mm along the ray) and a ring
     # of table pixels given to the object (as a hole fill or a regrown rim can)

@@ -149,13 +149,21 @@ def demo_frame():
     return picture, depth, read_camera(folder / "camera.json")
 
 
-@pytest.mark.parametrize("scale", [1e-6, 1e6], ids=["micrometres", "kilometres"])
-def test_depth_in_a_wrong_unit_gives_an_answer_not_a_crash(lib, demo_frame, scale):
-    # depth a million times too small once asked numpy for petabytes (the table's 5 cm
-    # drift cells, wider than the image); nothing here is a tabletop, but the analysis must
-    # still answer (objects or none), not raise MemoryError
+@pytest.mark.parametrize("scale", [1e-6, 1e-3, 1e3], ids=["x1e-6", "metres-as-km", "mm-as-metres"])
+def test_depth_in_a_wrong_unit_is_refused_naming_the_unit(lib, demo_frame, scale):
+    # 0.8 um (x 1e-6, which once asked numpy for petabytes), metres read as kilometres
+    # (0.8 mm) and millimetres as metres (800 m): refused, never a silent "no object"
     picture, depth, camera = demo_frame
-    a = analyze_scene(picture, lib, depth=depth * scale, camera=camera)
+    with pytest.raises(InvalidImageError, match="median depth .* convert millimetres"):
+        analyze_scene(picture, lib, depth=depth * scale, camera=camera)
+
+
+def test_a_telephoto_camera_gives_an_answer_not_a_crash(lib, demo_frame):
+    # fx = 1e12 px (a narrow view, not refused): the table's 5 cm drift cells were wider
+    # than the image and asked numpy for more than it can allocate; now at most the image
+    picture, depth, camera = demo_frame
+    cam = {"fx": 1e12, "fy": 1e12, "cx": camera.cx, "cy": camera.cy}
+    a = analyze_scene(picture, lib, depth=depth, camera=cam)
     assert a.plan["action"] in ("grasp", "remove", "none")
     json.dumps(a.to_dict())
 

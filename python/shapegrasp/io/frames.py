@@ -39,6 +39,7 @@ from ..errors import (
     InvalidInputError,
     MissingFileError,
 )
+from ..scene.plane import _DEPTH_RANGE
 from .coco import decode_rle, encode_rle, read_coco_masks
 
 __all__ = [
@@ -53,10 +54,6 @@ __all__ = [
     "decode_rle",
 ]
 
-#: Median depths (metres) outside which a depth file is surely in other units than assumed:
-#: RGB-D sensors measure from ~0.1 m (structured light, stereo) to a few tens of metres
-#: (time of flight); a tabletop is 0.3–2 m away.
-_DEPTH_RANGE = (0.01, 100.0)
 
 #: Most masks a file may hold: no segmenter reports thousands of objects in one frame, and
 #: the bound keeps a file's declared (N, H, W) from allocating without limit.

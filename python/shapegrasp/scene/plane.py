@@ -126,6 +126,13 @@ class SupportPlane:
 # ------------------------------------------------------------------------------------------
 
 
+#: Median depths (metres) outside which a depth image is surely in other units than
+#: metres: RGB-D sensors measure from ~0.1 m (structured light, stereo) to a few tens of
+#: metres (time of flight); a tabletop is 0.3–2 m away. Depth files are read with the same
+#: bounds (:func:`shapegrasp.io.frames.read_depth`).
+_DEPTH_RANGE = (0.01, 100.0)
+
+
 def _as_depth(depth: Any, name: str = "depth") -> NDArray[np.float64]:
     """Depth as float64 metres with NaN where missing, or a clear error naming `name`."""
     if depth is None or isinstance(depth, (str, bytes)):
@@ -147,6 +154,14 @@ def _as_depth(depth: Any, name: str = "depth") -> NDArray[np.float64]:
         d[~np.isfinite(d) | (d <= 0)] = np.nan
     if np.isnan(d).all():
         raise InvalidImageError(f"{name} has no measurement (all zero or NaN)")
+    # the median of every 4th pixel each way: ample for bounds four orders of magnitude apart
+    sub = d[::4, ::4][np.isfinite(d[::4, ::4])]
+    med, (lo, hi) = float(np.median(sub) if sub.size else np.nanmedian(d)), _DEPTH_RANGE
+    if not lo <= med <= hi:
+        raise InvalidImageError(
+            f"{name}: median depth {med:.4g} m is outside what an RGB-D camera measures "
+            f"({lo}–{hi} m); depth is metres: convert millimetres with depth * 0.001"
+        )
     return d
 
 

@@ -27,7 +27,9 @@ top-down toy silhouettes. Figures, per frame and in total:
 * **contact error**: for every metric grasp contact of a found object, the distance (mm)
   in the table plane to the true footprint's outline (the side the finger should touch);
 * **seconds** per frame (wall, the whole analysis), and CPU seconds (`time.process_time`,
-  all threads of this process: on a shared machine the figure that does not grow with the load).
+  all threads of this process), also in units of :func:`reference_cpu` timed before each
+  frame: on a shared machine the host's speed varies by up to 2x within the hour, which
+  neither wall time nor the load average shows.
 
 Usage::
 
@@ -120,6 +122,33 @@ def library(closed_world: bool = False, mpeg7: int = 0, toys_per_class: int = 0)
     return ShapeLibrary(unknown=None if closed_world else "unknown").fit(contours, labels)
 
 
+def reference_cpu() -> float:
+    """CPU seconds of a fixed workload of the analysis's kinds: 60 COPAP solves of 100 x 100
+    costs (Rust) and 10 rounds of a 640-point FFT and a 7 x 7 box filter on a 480 x 640
+    image (numpy, scipy), one thread.
+
+    The same code and frames took 0.8 and 1.5 CPU s a frame on the shared development
+    machine an hour apart, its load average at 1 both times: the host's speed varies, and
+    the load does not show it. Timed before each frame, this workload does (0.09 s at the
+    fast moments, 0.13-0.15 s at the slow ones), so frame / reference compares runs made at
+    different times or on different machines.
+    """
+    from scipy import ndimage as ndi
+
+    from shapegrasp.correspond.solver import copap
+
+    rng = np.random.default_rng(12345)
+    costs = [rng.random((100, 100)) for _ in range(60)]
+    img = rng.random((480, 640))
+    c0 = time.process_time()
+    for c in costs:
+        copap(c, skip_cost=0.5)
+    for _ in range(10):
+        np.fft.ifft(np.fft.fft(img, axis=1), axis=1)
+        ndi.uniform_filter(img, 7)
+    return time.process_time() - c0
+
+
 def run(
     scenes: int,
     seed: int,
@@ -138,11 +167,13 @@ def run(
     errors: list[float] = []
     seconds: list[float] = []
     cpu: list[float] = []
+    refs: list[float] = []
     spurious = 0
     frames = []
     for k in range(scenes):
         n_objects = int(gen.integers(objects[0], objects[1] + 1))
         sc = make_rgbd_scene(n_objects=n_objects, rng=int(gen.integers(2**31)))
+        refs.append(reference_cpu())
         t0, c0 = time.perf_counter(), time.process_time()
         a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, table_frame=table_frame)
         seconds.append(time.perf_counter() - t0)
@@ -243,6 +274,7 @@ def run(
                 "order_wrong": order_wrong,
                 "seconds": seconds[-1],
                 "cpu_seconds": cpu[-1],
+                "reference_cpu_seconds": refs[-1],
             }
         )
         print(
@@ -257,8 +289,7 @@ def run(
         "scenes": scenes,
         "seed": seed,
         "objects_per_frame": list(objects),
-        # the CPU seconds of one frame grow with the machine's load (two shared cores: the
-        # same code measured 0.8 s at load 1 and 1.4 s at load 2-3), so the load goes along
+        # the load goes along, though the host's speed (reference_cpu) varies without it
         "load_average_before_after": [list(load_before), list(os.getloadavg())],
         "classified_in": "table frame" if table_frame else "image frame",
         "classes": len(lib.classes_),
@@ -279,6 +310,9 @@ def run(
         "contacts": int(len(err)),
         "seconds_median": float(np.median(seconds)),
         "cpu_seconds_median": float(np.median(cpu)),
+        # the machine's speed at each frame (reference_cpu) and the frames in its units
+        "reference_cpu_seconds_median": float(np.median(refs)),
+        "cpu_in_references_median": float(np.median(np.asarray(cpu) / np.asarray(refs))),
         "frames": frames,
     }
 

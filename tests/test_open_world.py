@@ -319,6 +319,11 @@ def test_calibrate_command_reads_the_seen_objects_of_scene_files(split, tmp_path
     np.testing.assert_allclose(
         ShapeLibrary.load(out).extra_["novelty"]["scores"], want.extra_["novelty"]["scores"]
     )
+    # so few outlines cannot give a conformal p-value at the level (2 / 0.01 - 1 = 199):
+    # the user is told the tail is extrapolated
+    assert payload["outlines_for_a_conformal_p_value"] == round(2 / lib.novelty_level - 1)
+    assert main(["calibrate", str(lib_path), str(scene), "-o", str(out), "--force"]) == 0
+    assert "log-normal fit" in capsys.readouterr().out
     # bad input: exit 2 with one line naming the file
     assert main(["calibrate", str(lib_path), str(scene), "-o", str(out)]) == 2  # exists
     assert "--force" in capsys.readouterr().err

@@ -128,12 +128,22 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         ),
         "novelty_level": lib.novelty_level,
     }
+    # a conformal p-value at the level needs 2 / level - 1 scores; fewer are extrapolated
+    need = int(np.ceil(2.0 / lib.novelty_level - 1.0 - 1e-9))
+    payload["outlines_for_a_conformal_p_value"] = need
+    few = (
+        f"; fewer than the {need} a conformal p-value at level {lib.novelty_level:g} needs: "
+        "the test's tail is a log-normal fit to them (calibrate on more frames to judge by "
+        "the outlines themselves)"
+        if len(outlines) < need
+        else ""
+    )
     _emit(
         args,
         payload,
         f"wrote {out}: the open-world test calibrated on "
         f"{_plural(len(outlines), 'measured outline')} ({skipped} skipped: occluded or "
-        "without an outline)",
+        f"without an outline){few}",
     )
     return 0
 

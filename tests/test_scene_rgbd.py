@@ -138,15 +138,10 @@ def test_a_bad_picture_beside_depth_is_refused_as_without_it(lib, frame):
 
 @pytest.fixture(scope="module")
 def demo_frame():
-    """The bundled RGB-D frame (8 toys at 0.8 m): picture, depth (metres) and camera."""
-    from shapegrasp.datasets import read_image
-    from shapegrasp.demo import demo_rgbd_path
-    from shapegrasp.io.frames import read_camera, read_depth
+    """The bundled RGB-D frame (8 toys at 0.8 m) as the demo reads it: picture, metres, camera."""
+    from shapegrasp.demo import _read_rgbd_frame
 
-    folder = demo_rgbd_path()
-    picture = read_image(folder / "rgb.png")
-    depth = read_depth(folder / "depth.png", shape=picture.shape[:2])
-    return picture, depth, read_camera(folder / "camera.json")
+    return _read_rgbd_frame()
 
 
 @pytest.mark.parametrize("scale", [1e-6, 1e-3, 1e3], ids=["x1e-6", "metres-as-km", "mm-as-metres"])

@@ -24,6 +24,9 @@ top-down toy silhouettes. Figures, per frame and in total:
 * **order**: for pairs of found objects that the truth says overlap in the image, whether
   the analysis puts the right one in front;
 * **class**: top class of found objects against the true class;
+* **plan consistency**: frames whose plan grasps or removes an object (a reported object
+  mostly on one true object) that the truth has nothing in front of or on, or says "none"
+  for a frame without objects;
 * **contact error**: for every metric grasp contact of a found object, the distance (mm)
   in the table plane to the true footprint's outline (the side the finger should touch);
 * **seconds** per frame (wall, the whole analysis), and CPU seconds (`time.process_time`,
@@ -162,7 +165,7 @@ def run(
     gen = np.random.default_rng(seed)
     load_before = os.getloadavg()
     tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
-    tot["unknown"] = 0
+    tot["unknown"] = tot["plan_ok"] = 0
     tot["found_footprint"] = 0
     errors: list[float] = []
     seconds: list[float] = []
@@ -246,6 +249,19 @@ def run(
                 if not ok:
                     said = "reversed" if b_obj.id in f_obj.occluded_by else "no order"
                     order_wrong.append([int(front), int(back), said])
+        # the plan acts on an object the truth has nothing in front of or on (Algorithm 1
+        # grasps a free object or removes one from the top of the pile)
+        plan_true = None
+        if a.plan["object"] is not None:
+            m = seg_masks[a.plan["object"]]
+            owners = [u for u in sc.objects if np.logical_and(m, u.visible).sum() > 0.5 * m.sum()]
+            plan_true = owners[0] if owners else None
+        plan_ok = (
+            plan_true is not None and not plan_true.occluded_by
+            if a.plan["action"] in ("grasp", "remove")
+            else not truth
+        )
+        tot["plan_ok"] += int(plan_ok)
         class_ok = sum(a.objects[j].label == sc.objects[t].name for t, j in match.items())
         tot["unknown"] += sum(not a.objects[j].known for j in match.values())
         for t, j in match.items():
@@ -272,6 +288,8 @@ def run(
                 "found_footprint": fp_found,
                 "isolated": iso,
                 "order_wrong": order_wrong,
+                "plan": [a.plan["action"], None if plan_true is None else int(plan_true.id)],
+                "plan_consistent": bool(plan_ok),
                 "seconds": seconds[-1],
                 "cpu_seconds": cpu[-1],
                 "reference_cpu_seconds": refs[-1],
@@ -303,6 +321,7 @@ def run(
         "order_accuracy": tot["order_ok"] / max(tot["pairs"], 1),
         "order_pairs": tot["pairs"],
         "class_accuracy_of_found": tot["class_ok"] / max(tot["found"], 1),
+        "plan_consistency": tot["plan_ok"] / max(scenes, 1),
         # every object is a toy of the library: "unknown" is a wrong answer here
         "unknown_of_found": tot["unknown"] / max(tot["found"], 1),
         "contact_error_mm_median": float(np.median(err)) if len(err) else None,

@@ -32,7 +32,8 @@ top-down toy silhouettes. Figures, per frame and in total:
 * **seconds** per frame (wall, the whole analysis), and CPU seconds (`time.process_time`,
   all threads of this process), also in units of :func:`reference_cpu` timed before each
   frame: on a shared machine the host's speed varies by up to 2x within the hour, which
-  neither wall time nor the load average shows.
+  neither wall time nor the load average shows. With ``RAYON_NUM_THREADS=1`` numpy's BLAS
+  runs on one thread too (the speed target is one thread's).
 
 Usage::
 
@@ -52,13 +53,19 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
+if os.environ.get("RAYON_NUM_THREADS") == "1":
+    # one thread means numpy's BLAS too (as bench_tabletop.py and bench_completion.py do):
+    # an idle OpenBLAS worker is otherwise woken by each large matrix-vector product
+    for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_v, "1")
 
-from shapegrasp import ShapeLibrary, load_toys
-from shapegrasp.camera import TableFrame
-from shapegrasp.contour import polygon_mask
-from shapegrasp.scene import analyze_scene
-from shapegrasp.synthetic import make_rgbd_scene
+import numpy as np  # noqa: E402
+
+from shapegrasp import ShapeLibrary, load_toys  # noqa: E402
+from shapegrasp.camera import TableFrame  # noqa: E402
+from shapegrasp.contour import polygon_mask  # noqa: E402
+from shapegrasp.scene import analyze_scene  # noqa: E402
+from shapegrasp.synthetic import make_rgbd_scene  # noqa: E402
 
 
 def _segment_distance(p: np.ndarray, poly: np.ndarray) -> float:

@@ -173,6 +173,64 @@ def test_table_preferred_over_a_back_wall(rng):
     assert math.degrees(math.acos(float(plane.frame.normal @ true_normal(50.0)))) < 1.0
 
 
+def _plane_with_region(region: np.ndarray):
+    from shapegrasp.camera import TableFrame
+    from shapegrasp.scene.plane import SupportPlane
+
+    frame = TableFrame.from_plane([0.0, 0.0, 1.0], [0.0, -0.6, -0.8])
+    return SupportPlane(frame, region.copy(), region, 0.001)
+
+
+def test_beyond_region_is_half_the_smallest_side_at_the_segments_depth():
+    # the region is the image below row 100; a strip of rows 100-103 reaches 4 px into it
+    # (the distance to the nearest pixel outside), a 40 x 40 block 40 px
+    region = np.zeros((H, W), bool)
+    region[100:] = True
+    plane = _plane_with_region(region)
+    labels = np.zeros((H, W), np.int32)
+    labels[100:104, 50:150] = 1
+    labels[150:190, 200:240] = 2
+    # at 1 m, 1 cm is F / 100 = 4.5 px: the strip (4 px) is beyond, the block is not
+    assert plane.beyond_region(labels, np.full((H, W), 1.0), CAM).tolist() == [False, True, False]
+    # at 2 m, 1 cm is 2.25 px: the same strip reaches farther than that
+    assert plane.beyond_region(labels, np.full((H, W), 2.0), CAM).tolist() == [False] * 3
+    # the image border is no edge of the region: a strip along it is kept
+    labels[:] = 0
+    labels[H - 2 :, 50:150] = 1
+    assert plane.beyond_region(labels, np.full((H, W), 1.0), CAM).tolist() == [False, False]
+    # a segment without any measurement has no depth to judge by: kept
+    labels[:] = 0
+    labels[100:102, 50:150] = 1
+    assert plane.beyond_region(labels, np.full((H, W), np.nan), CAM).tolist() == [False, False]
+    assert plane.beyond_region(np.zeros((H, W), int), np.ones((H, W)), CAM).tolist() == [False]
+
+
+def test_beyond_region_bad_input():
+    plane = _plane_with_region(np.ones((H, W), bool))
+    with pytest.raises(InvalidImageError, match="region's shape"):
+        plane.beyond_region(np.zeros((H, W + 1), int), np.ones((H, W)), CAM)
+    with pytest.raises(InvalidImageError, match="region's shape"):
+        plane.beyond_region(np.zeros((H, W), int), np.ones((H - 1, W)), CAM)
+    with pytest.raises(InvalidInputError, match="non-negative integers"):
+        plane.beyond_region(np.full((H, W), -1), np.ones((H, W)), CAM)
+    with pytest.raises(InvalidInputError, match="non-negative integers"):
+        plane.beyond_region(np.full((H, W), 0.5), np.ones((H, W)), CAM)
+
+
+def test_the_foot_of_the_wall_behind_the_table_is_no_object():
+    # a synthetic frame (bench_rgbd's frame 17) whose far table edge meets a wall: its
+    # lowest rows, inside the table region's hull and above the plane, were an "object"
+    # of 2 x 30 pixels at 1.7 m, and the plan grasped it
+    from shapegrasp.synthetic import make_rgbd_scene
+
+    sc = make_rgbd_scene(n_objects=2, rng=1162779116)
+    seg = segment_depth(sc.depth, sc.camera, rgb=sc.rgb)
+    assert seg.n_objects == 2
+    for i in range(1, seg.n_objects + 1):
+        m = seg.labels == i
+        assert any((m & o.visible).sum() > 0.5 * m.sum() for o in sc.objects), i
+
+
 # ------------------------------------------------------------------------------------------
 # objects
 # ------------------------------------------------------------------------------------------

@@ -506,10 +506,10 @@ def segment_depth(
        (LCCP's convexity criterion on normals from the back-projected points) at two
        scales: sharper than 10° over about 1.5 cm (cut at the pair's deepest point behind
        its chord, where the crease is, not across the 1.5 cm between), and, over 2 px
-       between points joined by
-       measured surface without a jump, sharper than the quantisation lets that small a
-       support resolve (about 50° at 0.8 m: the foot of a side wall standing on another
-       object, too narrow in an oblique view for the coarse scale).
+       between points joined by measured surface without a jump, sharper than the
+       quantisation lets that small a support resolve (about 50° at 0.8 m: the foot of a
+       side wall standing on another object, too narrow in an oblique view for the coarse
+       scale).
     4. Regions: 4-connected pieces of the cut foreground with at least the pixel area of a
        2 cm x 2 cm patch at their depth, regrown (watershed on the depth gradient) over the
        cut and smaller pieces; pixels without measurement next to an object given to it
@@ -525,13 +525,13 @@ def segment_depth(
        creased (a V or L cut at its inner vertex, a hammer's head cut from its handle), and
        an object in front can leave two pieces of one top behind it.
     5. Colour, only with `rgb` and only inside depth regions: `colour_merge` joins two
-       regions split by a crease alone (no depth jump) whose mean colours differ by less than
-       a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then splits a
-       region along strong colour edges when each side holds a quarter of it and a 2 cm
-       patch. Both are off by default: measured on the 5 OSD frames
-       (``benchmarks/bench_tabletop.py``), creases buy +17 of 44 objects isolated, while
-       the colour split adds spurious objects and isolates none more, and the merge removes
-       0.2 spurious objects per frame but merges one more pair.
+       regions split by a crease alone (no depth jump) whose mean colours differ by less
+       than a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then
+       splits a region along strong colour edges when each side holds a quarter of it and a
+       2 cm patch. Both are off: on the OSD frames (``benchmarks/bench_tabletop.py``)
+       neither isolates more, the split adds spurious objects.
+    6. Segments reaching under 1 cm (half the smallest object side) into the table's image
+       region are dropped: a wall's foot (:meth:`SupportPlane.beyond_region`).
 
     Parameters
     ----------
@@ -681,7 +681,7 @@ def segment_depth(
             zmed = ndi.median(np.where(valid, d, 0.0), labels, idx)
             mins = np.concatenate([[0.0], _min_area(cam, 1.0) / np.maximum(zmed, 1e-6) ** 2])
             labels = _colour_split(labels, lab, mins)
-        labels = _relabel(labels)
+        labels = _relabel(np.where(plane.beyond_region(labels, d, cam)[labels], 0, labels))
     heights: dict[int, float] = {}
     for i, sl in enumerate(ndi.find_objects(labels), start=1):
         if sl is not None:

@@ -120,6 +120,55 @@ class SupportPlane:
     residual: float
     candidates: tuple[dict[str, Any], ...] = ()
 
+    def beyond_region(self, labels: Any, depth: Any, camera: Any) -> NDArray[np.bool_]:
+        """Which segments stand beyond the table's image region rather than on it.
+
+        A segment is beyond when it reaches less than half the smallest object side
+        (:data:`_MIN_SIDE` / 2 = 1 cm, in pixels at the segment's mean depth) into
+        :attr:`region`: an object at least 2 cm across whose centre lies in the region
+        reaches that far, so what reaches less is the rim of something whose centre lies
+        beyond the region's edge. On the synthetic frames of :mod:`shapegrasp.synthetic`
+        that is the foot of the wall behind the table: its lowest rows fall inside the
+        region's convex hull, above the plane. The image border is not an edge of the
+        region (objects it cuts are kept).
+
+        Parameters
+        ----------
+        labels : (H, W) array_like of int
+            Segments 1..K, 0 = none (:attr:`DepthSegmentation.labels`).
+        depth : (H, W) array_like of float
+            Metres, NaN where nothing was measured.
+        camera : Camera or mapping
+
+        Returns
+        -------
+        beyond : (K + 1,) ndarray of bool
+            Per label; label 0 is False.
+        """
+        lab = np.asarray(labels)
+        d = np.asarray(depth, dtype=np.float64)
+        cam = as_camera(camera)
+        if lab.shape != self.region.shape or d.shape != self.region.shape:
+            raise InvalidImageError(
+                f"labels {lab.shape} and depth {d.shape} must have the region's shape "
+                f"{self.region.shape}"
+            )
+        if not np.issubdtype(lab.dtype, np.integer) or (lab < 0).any():
+            raise InvalidInputError("labels must be non-negative integers")
+        n = int(lab.max(initial=0))
+        out = np.zeros(n + 1, dtype=bool)
+        if n == 0:
+            return out
+        pad = np.pad(self.region, 1, constant_values=True)  # the image border is no edge
+        reach = ndi.distance_transform_edt(pad)[1:-1, 1:-1]
+        deepest = np.asarray(ndi.maximum(reach, lab, np.arange(1, n + 1)), dtype=np.float64)
+        ok = np.isfinite(d) & (lab > 0)
+        count = np.bincount(lab[ok], minlength=n + 1)[1:]
+        z = np.bincount(lab[ok], weights=d[ok], minlength=n + 1)[1:] / np.maximum(count, 1)
+        half = 0.5 * _MIN_SIDE * math.sqrt(cam.fx * cam.fy) / np.where(count > 0, z, np.inf)
+        out[1:] = deepest < half
+        return out
+
 
 # ------------------------------------------------------------------------------------------
 # validation

@@ -159,14 +159,24 @@ class SupportPlane:
         out = np.zeros(n + 1, dtype=bool)
         if n == 0:
             return out
-        pad = np.pad(self.region, 1, constant_values=True)  # the image border is no edge
-        reach = ndi.distance_transform_edt(pad)[1:-1, 1:-1]
-        deepest = np.asarray(ndi.maximum(reach, lab, np.arange(1, n + 1)), dtype=np.float64)
         ok = np.isfinite(d) & (lab > 0)
         count = np.bincount(lab[ok], minlength=n + 1)[1:]
         z = np.bincount(lab[ok], weights=d[ok], minlength=n + 1)[1:] / np.maximum(count, 1)
         half = 0.5 * _MIN_SIDE * math.sqrt(cam.fx * cam.fy) / np.where(count > 0, z, np.inf)
-        out[1:] = deepest < half
+        if not (half > 0).any():
+            return out
+        # distances below `half` only matter: those of the segments' box grown by the
+        # largest are exact within it (the image border and the box's own are no edge)
+        m = int(math.ceil(half.max())) + 1
+        ys, xs = np.nonzero(lab)
+        box = (
+            slice(max(int(ys.min()) - m, 0), int(ys.max()) + m + 1),
+            slice(max(int(xs.min()) - m, 0), int(xs.max()) + m + 1),
+        )
+        reach = ndi.distance_transform_edt(np.pad(self.region[box], 1, constant_values=True))
+        sub = lab[box]
+        deepest = ndi.maximum(reach[1:-1, 1:-1], sub, np.arange(1, n + 1))
+        out[1:] = np.asarray(deepest, dtype=np.float64) < half
         return out
 
 

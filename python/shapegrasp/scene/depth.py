@@ -30,13 +30,13 @@ from .fragments import join_coplanar
 from .normals import _normals
 from .plane import (
     _K_INLIER,
-    _MIN_SIDE,
     KINECT_V1,
     DepthNoise,
     SupportPlane,
     _as_depth,
     _check_noise,
     _fit_plane,
+    _min_area,
 )
 from .stacks import split_stacks
 
@@ -306,11 +306,6 @@ def _nanmedian_last(a: NDArray[np.float64]) -> NDArray[np.float64]:
     hi = np.take_along_axis(s, (k // 2)[..., None], axis=-1)[..., 0]
     with np.errstate(invalid="ignore"):
         return np.where(k % 2 == 1, lo, (lo + hi) / 2)
-
-
-def _min_area(cam: Camera, z: float) -> float:
-    """Pixel area of a fronto-parallel 2 cm x 2 cm patch at depth `z` metres."""
-    return (_MIN_SIDE * cam.fx / z) * (_MIN_SIDE * cam.fy / z)
 
 
 def _regrow_invalid(labels: NDArray[np.int32], invalid: NDArray[np.bool_]) -> None:

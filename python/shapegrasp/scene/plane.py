@@ -39,6 +39,11 @@ __all__ = ["KINECT_V1", "DepthNoise", "SupportPlane", "fit_support_plane"]
 _MIN_SIDE = 0.02
 
 
+def _min_area(cam: Camera, z: Any) -> Any:
+    """Pixel area of a fronto-parallel 2 cm x 2 cm patch at depth `z` metres (or an array)."""
+    return (_MIN_SIDE * cam.fx / z) * (_MIN_SIDE * cam.fy / z)
+
+
 @dataclass(frozen=True)
 class DepthNoise:
     """A depth sensor's noise model: standard deviation of a depth reading at depth z.
@@ -162,7 +167,7 @@ class SupportPlane:
         ok = np.isfinite(d) & (lab > 0)
         count = np.bincount(lab[ok], minlength=n + 1)[1:]
         z = np.bincount(lab[ok], weights=d[ok], minlength=n + 1)[1:] / np.maximum(count, 1)
-        half = 0.5 * _MIN_SIDE * math.sqrt(cam.fx * cam.fy) / np.where(count > 0, z, np.inf)
+        half = 0.5 * np.sqrt(_min_area(cam, np.where(count > 0, z, np.inf)))
         if not (half > 0).any():
             return out
         # distances below `half` only matter: those of the segments' box grown by the
@@ -469,7 +474,7 @@ def _table_region(inliers: NDArray[np.bool_], cam: Camera, dist: float) -> NDArr
         return inliers.copy()
     sizes = np.bincount(lab.ravel(), minlength=n + 1)
     sizes[0] = 0
-    min_px = (_MIN_SIDE * cam.fx / dist) * (_MIN_SIDE * cam.fy / dist)
+    min_px = _min_area(cam, dist)
     # a component of the table: at least a 2 cm patch and 1 % of the largest piece
     keep = sizes >= max(min_px, 0.01 * sizes.max())
     keep[0] = False

@@ -146,6 +146,29 @@ def test_an_unknown_object_is_an_obstacle_never_the_target(split):
     assert res.objects[1].probability("fish") == 0.0
     assert res.plan["object"] != 1 or res.plan["action"] == "remove"
     json.dumps(d)  # the answer is plain JSON
+    # the text names the class a posterior belongs to: an unknown object's is its closest's
+    fish, blob = res.objects
+    assert fish.class_text == f"fish (p={fish.posterior:.2f})"
+    closest = by_id[1]["closest_class"]
+    assert closest != "unknown"
+    assert blob.class_text == f"unknown (closest: {closest}, p={blob.posterior:.2f})"
+    assert f"1: unknown (closest: {closest}," in repr(res)
+
+
+def test_the_scene_command_says_whose_posterior_an_unknown_object_has(split, tmp_path, capsys):
+    from PIL import Image
+
+    from shapegrasp.cli import main
+
+    path, libfile = tmp_path / "labels.png", tmp_path / "open.npz"
+    Image.fromarray(_fish_and_blob(split, np.uint8)).save(path)
+    split[0].save(libfile)
+    assert main(["scene", str(path), "--library", str(libfile), "--input", "labels"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    blob = next(line for line in lines if line.startswith("object 1: "))
+    assert blob.startswith("object 1: unknown (closest: ") and "p=" in blob
+    fish = next(line for line in lines if line.startswith("object 0: "))
+    assert fish.startswith("object 0: fish (p=")
 
 
 def test_complete_and_grasp_commands_answer_unknown(split, tmp_path, capsys):

@@ -293,7 +293,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
         f"read {args.image} as {reading}" + (" (--input to choose)" if args.input == "auto" else "")
     ]
     lines += [
-        f"object {o.id}: {o.label} (p={o.posterior:.2f}), {o.visible_fraction:.0%} visible"
+        f"object {o.id}: {o.class_text}, {o.visible_fraction:.0%} visible"
         + (f", under {', '.join(map(str, o.occluded_by))}" if o.occluded_by else "")
         for o in result.objects
     ]

@@ -125,6 +125,18 @@ class SceneObject:
         )
 
     @property
+    def class_text(self) -> str:
+        """Its class as a person reads it: ``"mug (p=0.93)"``.
+
+        For an unknown object (:attr:`known` False) the posterior belongs to the closest
+        class, not to the answer, so it is named with it:
+        ``"unknown (closest: mug, p=0.93)"``.
+        """
+        if self.known:
+            return f"{self.label} (p={self.posterior:.2f})"
+        return f"{self.label} (closest: {self.completion.label}, p={self.posterior:.2f})"
+
+    @property
     def best_grasp(self) -> Grasp | None:
         """The best grasp, or None."""
         return self.grasps[0] if self.grasps else None

@@ -73,7 +73,7 @@ class SceneAnalysis:
     def __repr__(self) -> str:
         """A summary a person reads: the objects, the plan, the size and the time."""
         h, w = self.labels.shape
-        objs = ", ".join(f"{o.id}: {o.label} {o.posterior:.2f}" for o in self.objects)
+        objs = ", ".join(f"{o.id}: {o.class_text}" for o in self.objects)
         secs = self.timings.get("total")
         when = f", {secs:.2f} s" if secs is not None else ""
         return (

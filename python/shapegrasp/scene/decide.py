@@ -24,7 +24,7 @@ def plan_text(plan: dict[str, Any], objects: list[SceneObject]) -> str:
     if obj is None:
         return f"{plan['action']}: nothing ({plan.get('reason', '')})"
     o = objects[obj]
-    return f"{plan['action']} object {obj} ({o.label} {o.posterior:.2f}): {plan.get('reason', '')}"
+    return f"{plan['action']} object {obj}, {o.class_text}: {plan.get('reason', '')}"
 
 
 def _grasp_quality(obj: SceneObject) -> float:
@@ -66,7 +66,7 @@ def _plan(
                     "action": "grasp",
                     "object": o.id,
                     "grasp": o.best_grasp,
-                    "reason": f"best unoccluded object ({o.label}, p={o.posterior:.2f})",
+                    "reason": f"best unoccluded object, {o.class_text}",
                 }
             )
         k = _top_of_pile(objects)

@@ -231,6 +231,119 @@ def test_the_foot_of_the_wall_behind_the_table_is_no_object():
         assert any((m & o.visible).sum() > 0.5 * m.sum() for o in sc.objects), i
 
 
+def test_the_region_is_the_table_not_a_surface_crossing_its_height_beyond_the_floor():
+    from shapegrasp.scene.plane import _table_region
+
+    # inlier components: the table (rows 120-239) and a band across the image at rows 20-29
+    inliers = np.zeros((H, W), bool)
+    inliers[120:, 40:280] = True
+    inliers[20:30, :] = True
+    # between them the floor, seen below the plane: the band is a wall at the table's height
+    below = np.zeros((H, W), bool)
+    below[30:120] = True
+    region = _table_region(inliers, CAM, 1.0, below)
+    assert not region[:110].any() and region[120:, 40:280].all()
+    # without what lies below, the band's hull with the table takes in the floor (the rule
+    # before): the table's hull alone is what the camera sees of it
+    assert _table_region(inliers, CAM, 1.0)[30:120].any()
+    # a piece of the table cut off by an object (above the plane, not below) is the table's
+    inliers[100:120, 40:280] = False  # the object's pixels are no inliers
+    below[:] = False
+    below[0:5] = True  # the floor seen elsewhere
+    region = _table_region(inliers, CAM, 1.0, below)
+    assert region[20:30, 40:280].all() and region[30:120, 40:280].all()
+
+
+def test_the_region_of_a_synthetic_frame_leaves_out_the_floor_behind_the_table():
+    # bench_rgbd's frame 17: the wall behind the table crosses the table's height in a band
+    # across the image; the region (its hull with the table) took in the floor between, 60 k
+    # pixels that are neither table nor object
+    from shapegrasp.synthetic import make_rgbd_scene
+
+    sc = make_rgbd_scene(n_objects=2, rng=1162779116)
+    plane = fit_support_plane(sc.depth, sc.camera)
+    assert plane is not None
+    objects = np.logical_or.reduce([o.amodal for o in sc.objects])
+    assert (plane.region & ~sc.table_mask & ~objects).sum() < 0.005 * sc.table_mask.sum()
+    assert (plane.region & sc.table_mask).sum() > 0.99 * sc.table_mask.sum()
+
+
+def _true_plane(tilt: float, height: float = 0.8, region=None):
+    from shapegrasp.camera import TableFrame
+    from shapegrasp.scene.plane import SupportPlane
+
+    rot = _axes(tilt)
+    frame = TableFrame.from_plane(rot @ -np.array([0.0, 0.0, height]), true_normal(tilt))
+    reg = np.ones((H, W), bool) if region is None else region
+    return SupportPlane(frame, reg.copy(), reg, 0.001), rot
+
+
+def test_feet_are_the_points_moved_down_onto_the_plane():
+    tilt, height = 35.0, 0.8
+    plane, rot = _true_plane(tilt, height)
+    centre = np.array([0.0, 0.0, height])
+    rng = np.random.default_rng(0)
+    world = np.column_stack([rng.uniform(-0.2, 0.2, 50), rng.uniform(0.3, 0.8, 50), np.zeros(50)])
+    tops = world + np.column_stack([np.zeros((50, 2)), rng.uniform(0.0, 0.3, 50)])
+    # world -> camera: the rows of `rot` are the camera's axes
+    got = plane.feet((tops - centre) @ rot.T, CAM)
+    want = CAM.project((world - centre) @ rot.T)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert got.shape == (50, 2) and plane.feet(np.zeros((4, 5, 3)), CAM).shape == (4, 5, 2)
+    with pytest.raises(InvalidInputError, match=r"\(\.\.\., 3\)"):
+        plane.feet(np.zeros((5, 2)), CAM)
+
+
+def test_over_region_is_a_foot_at_least_1cm_inside_the_region():
+    tilt, height = 35.0, 0.8
+    region = np.zeros((H, W), bool)
+    region[100:] = True
+    plane, rot = _true_plane(tilt, height, region)
+    centre = np.array([0.0, 0.0, height])
+    # points 5-25 cm above world points at several distances beyond the look-at point; the
+    # other pixels hold no point
+    pts = np.full((H, W, 3), np.nan)
+    look = height * math.tan(math.radians(tilt))
+    cases = {}  # pixel -> expected
+    for dy, up in [(0.10, 0.2), (-0.25, 0.2), (0.0, 0.05), (0.30, 0.25)]:
+        foot = np.array([0.0, look + dy, 0.0])
+        cam_pt = (foot + [0, 0, up] - centre) @ rot.T
+        u, v = np.rint(CAM.project(cam_pt[None])[0]).astype(int)
+        fv = CAM.project(((foot - centre) @ rot.T)[None])[0, 1]
+        inside = np.rint(fv) - 99  # the foot pixel's distance to the first row outside
+        pts[v, u] = cam_pt
+        cases[(v, u)] = inside >= 0.5 * math.sqrt(CAM.fx * CAM.fy) * 0.02 / cam_pt[2]
+    over = plane.over_region(pts, CAM)
+    assert {p: bool(over[p]) for p in cases} == cases
+    assert any(cases.values()) and not all(cases.values())
+    assert over.sum() == sum(cases.values())  # NaN points are not over anything
+    only = np.zeros((H, W), bool)
+    assert not plane.over_region(pts, CAM, where=only).any()
+    with pytest.raises(InvalidImageError, match="points must be"):
+        plane.over_region(pts[:, :-1], CAM)
+    with pytest.raises(InvalidInputError, match="where must be"):
+        plane.over_region(pts, CAM, where=np.ones((H, W)))
+
+
+def test_an_object_resting_on_another_seen_past_the_tables_far_edge_is_whole():
+    # bench_rgbd's frame 14: a banana resting on a mug near the table's far edge rises past
+    # it in the image, over the floor and the wall behind; those pixels stand over the table
+    # (their feet lie on the mug's top) and are the banana's. Cut at the region's edge, its
+    # segment held 68 % of what is seen of it, and the outline on the table was a sliver.
+    from shapegrasp.synthetic import make_rgbd_scene
+
+    sc = make_rgbd_scene(n_objects=7, rng=1566923139)
+    banana = sc.objects[3]
+    assert banana.name == "banana" and banana.support == 0
+    seg = segment_depth(sc.depth, sc.camera, rgb=sc.rgb)
+    assert (banana.visible & ~seg.plane.region).sum() > 0.2 * banana.visible.sum()
+    labels = seg.labels[banana.visible]
+    best = np.bincount(labels[labels > 0]).argmax()
+    assert (labels == best).mean() > 0.9
+    m = seg.labels == best
+    assert (m & banana.visible).sum() > 0.95 * m.sum()
+
+
 # ------------------------------------------------------------------------------------------
 # objects
 # ------------------------------------------------------------------------------------------

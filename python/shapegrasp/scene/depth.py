@@ -494,8 +494,9 @@ def segment_depth(
 
     1. The support plane (:func:`fit_support_plane`, unless `plane` is given). None found:
        the result says so (``plane is None``, `message`), all labels 0.
-    2. Foreground: measured points inside the table's image region more than 4 σ of the
-       noise model above the plane (and below 0.6 m, a tabletop object's reach).
+    2. Foreground: measured points more than 4 σ of the noise model above the plane (and
+       below 0.6 m, a tabletop object's reach), inside the table's image region or standing
+       over it (:meth:`SupportPlane.over_region`: a tall object seen past the far edge).
     3. Cuts: depth discontinuities between neighbouring pixels (more than a 75°-slanted
        surface plus 3 σ allows at that depth) and, with `creases`, concave surface creases
        (LCCP's convexity criterion on normals from the back-projected points) at two
@@ -615,7 +616,8 @@ def segment_depth(
         height = (p - fr.origin) @ fr.normal
         height -= _table_drift(height, plane.inliers, cam, float(np.nanmedian(d[plane.inliers])))
         sig_h = noise.sigma(d) * off / d  # depth noise carried onto the normal
-        fg = valid & plane.region & (height > _K_HEIGHT * sig_h) & (height < _MAX_HEIGHT)
+        fg = valid & (height > _K_HEIGHT * sig_h) & (height < _MAX_HEIGHT)
+        fg &= plane.region | plane.over_region(p, cam, where=fg & ~plane.region)
     z_ref = float(np.median(d[plane.inliers])) if plane.inliers.any() else float(np.nanmedian(d))
     if want_colour and fg.any():  # CIELAB of the foreground's bounding box only (speed)
         ys, xs = np.nonzero(fg)

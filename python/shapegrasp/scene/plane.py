@@ -125,6 +125,96 @@ class SupportPlane:
     residual: float
     candidates: tuple[dict[str, Any], ...] = ()
 
+    def feet(self, points: Any, camera: Any) -> NDArray[np.float64]:
+        """Pixel (x, y) of each point's foot: the point moved along the normal onto the plane.
+
+        Parameters
+        ----------
+        points : (..., 3) array_like of float
+            Camera frame, metres.
+        camera : Camera or mapping
+
+        Returns
+        -------
+        pixels : (..., 2) ndarray of float64
+            Where the camera sees the plane beneath each point; NaN for NaN points and feet
+            behind the camera.
+        """
+        cam = as_camera(camera)
+        q = np.asarray(points, dtype=np.float64)
+        if q.shape[-1:] != (3,):
+            raise InvalidInputError(f"points must be (..., 3), got shape {q.shape}")
+        n = self.frame.normal
+        foot = q - ((q - self.frame.origin) @ n)[..., None] * n
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z = np.where(foot[..., 2] > 0, foot[..., 2], np.nan)
+            return np.stack(
+                [cam.fx * foot[..., 0] / z + cam.cx, cam.fy * foot[..., 1] / z + cam.cy], -1
+            )
+
+    def over_region(self, points: Any, camera: Any, where: Any = None) -> NDArray[np.bool_]:
+        """Which pixels' points stand over the table: their :meth:`feet` lie in :attr:`region`.
+
+        The region is where the camera sees the table; a tall object near its far edge, or
+        one resting on another there, rises past that edge in the image, over the wall or
+        floor behind, yet stands on the table. A foot counts when it lies at least half the
+        smallest object side (1 cm, in pixels at the point's depth) inside the region, the
+        bound of :meth:`beyond_region`: a wall behind or beside a table stands on its edge,
+        and the depth noise scatters the feet of its points across that edge by about so
+        much (σ ≈ 5 mm at 1.7 m). What of a wall passes all the same does not reach into
+        the region itself, and :meth:`beyond_region` drops it.
+
+        Parameters
+        ----------
+        points : (H, W, 3) array_like of float
+            Camera frame, metres (:meth:`~shapegrasp.camera.Camera.backproject`).
+        camera : Camera or mapping
+        where : (H, W) array_like of bool, optional
+            The pixels to test (default: every finite point); the others are False.
+
+        Returns
+        -------
+        over : (H, W) ndarray of bool
+        """
+        cam = as_camera(camera)
+        q = np.asarray(points, dtype=np.float64)
+        if q.shape != (*self.region.shape, 3):
+            raise InvalidImageError(
+                f"points must be {(*self.region.shape, 3)} (the region's pixels), got {q.shape}"
+            )
+        todo = np.isfinite(q).all(axis=-1)
+        if where is not None:
+            w = np.asarray(where)
+            if w.shape != self.region.shape or w.dtype != np.bool_:
+                raise InvalidInputError(f"where must be a {self.region.shape} boolean mask")
+            todo &= w
+        out = np.zeros(self.region.shape, dtype=bool)
+        if todo.any():
+            half = 0.5 * np.sqrt(_min_area(cam, q[todo][:, 2]))
+            out[todo] = self._reach(self.feet(q[todo], cam), float(half.max())) >= half
+        return out
+
+    def _reach(self, pixels: NDArray[np.float64], upto: float) -> NDArray[np.float64]:
+        """Distance (pixels) of each (x, y) position to the region's edge, 0 outside it.
+
+        Off the image: 0. Exact up to `upto`: the distance transform of the positions' box
+        grown by that much (the image border and the box's own are no edge).
+        """
+        h, w = self.region.shape
+        out = np.zeros(len(pixels))
+        with np.errstate(invalid="ignore"):
+            x, y = np.rint(pixels[:, 0]), np.rint(pixels[:, 1])
+            on = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        if not on.any():
+            return out
+        xi, yi = x[on].astype(np.intp), y[on].astype(np.intp)
+        m = int(math.ceil(upto)) + 1
+        y0, x0 = max(int(yi.min()) - m, 0), max(int(xi.min()) - m, 0)
+        box = (slice(y0, int(yi.max()) + m + 1), slice(x0, int(xi.max()) + m + 1))
+        reach = ndi.distance_transform_edt(np.pad(self.region[box], 1, constant_values=True))
+        out[on] = reach[yi - y0 + 1, xi - x0 + 1]
+        return out
+
     def beyond_region(self, labels: Any, depth: Any, camera: Any) -> NDArray[np.bool_]:
         """Which segments stand beyond the table's image region rather than on it.
 
@@ -454,20 +544,35 @@ def _fit_plane(
     with np.errstate(invalid="ignore"):
         dist = np.abs(p @ n + off)
         inliers = valid & (dist <= _K_INLIER * noise.sigma(d) / d * off)
+        below = valid & (p @ n + off < -_K_BELOW * noise.sigma(d) / d * off)
     resid = dist[inliers]
     mad = float(np.median(np.abs(resid - np.median(resid)))) if len(resid) else 0.0
-    region = _table_region(inliers, cam, off)
+    region = _table_region(inliers, cam, off, below)
     frame = TableFrame.from_plane(-off * n, n)
     inliers.setflags(write=False)
     region.setflags(write=False)
     return SupportPlane(frame, inliers, region, 1.4826 * mad, tuple(candidates))
 
 
-def _table_region(inliers: NDArray[np.bool_], cam: Camera, dist: float) -> NDArray[np.bool_]:
-    """Filled convex hull of the plane's large inlier components.
+#: Points more than this many σ of the noise model below the plane are surely not on it.
+_K_BELOW = 4.0
+
+
+def _table_region(
+    inliers: NDArray[np.bool_],
+    cam: Camera,
+    dist: float,
+    below: NDArray[np.bool_] | None = None,
+) -> NDArray[np.bool_]:
+    """Filled convex hull of the plane's large inlier components that are the table.
 
     Specks of other surfaces that happen to lie on the plane, smaller than a 2 cm patch at
-    the plane's distance, are left out.
+    the plane's distance, are left out. So is a component whose hull with the others would
+    take in points measured below the plane (`below`, more than a 2 cm patch of them): the
+    camera sees nothing below the table through it, so those pixels are seen past its
+    edge, and the component is another surface crossing the plane's height there (a wall
+    behind the table, across the image at the table's height, with the floor between).
+    The largest component is the table's; the others are tried largest first.
     """
     lab, n = ndi.label(inliers)
     if n == 0:
@@ -478,4 +583,17 @@ def _table_region(inliers: NDArray[np.bool_], cam: Camera, dist: float) -> NDArr
     # a component of the table: at least a 2 cm patch and 1 % of the largest piece
     keep = sizes >= max(min_px, 0.01 * sizes.max())
     keep[0] = False
-    return _hull_region(keep[lab])
+    if below is None or not below.any() or keep.sum() < 2:
+        return _hull_region(keep[lab])
+    order = [int(c) for c in np.argsort(-sizes, kind="stable") if keep[c]]
+    chosen = np.zeros(n + 1, dtype=bool)
+    chosen[order[0]] = True
+    region = _hull_region(chosen[lab])
+    for c in order[1:]:
+        chosen[c] = True
+        grown = _hull_region(chosen[lab])
+        if np.count_nonzero(grown & below & ~region) > min_px:
+            chosen[c] = False
+        else:
+            region = grown
+    return region

@@ -544,7 +544,7 @@ def _fit_plane(
     with np.errstate(invalid="ignore"):
         dist = np.abs(p @ n + off)
         inliers = valid & (dist <= _K_INLIER * noise.sigma(d) / d * off)
-        below = valid & (p @ n + off < -_K_BELOW * noise.sigma(d) / d * off)
+        below = valid & (p @ n + off < -_BELOW_TABLE)
     resid = dist[inliers]
     mad = float(np.median(np.abs(resid - np.median(resid)))) if len(resid) else 0.0
     region = _table_region(inliers, cam, off, below)
@@ -554,8 +554,12 @@ def _fit_plane(
     return SupportPlane(frame, inliers, region, 1.4826 * mad, tuple(candidates))
 
 
-#: Points more than this many σ of the noise model below the plane are surely not on it.
-_K_BELOW = 4.0
+#: Metres below the plane beyond which a measured point is seen past the table's edge (the
+#: floor behind a table lies some 0.7 m below it): a table top's thickness and well over what
+#: a Kinect-class sensor's systematic depth error and a real table's warp put the table
+#: itself below its fitted plane (up to 1.7 cm on the OSD frames at 1.2-1.5 m; 4 σ of the
+#: random error there is under 1 cm).
+_BELOW_TABLE = 0.05
 
 
 def _table_region(
@@ -568,7 +572,8 @@ def _table_region(
 
     Specks of other surfaces that happen to lie on the plane, smaller than a 2 cm patch at
     the plane's distance, are left out. So is a component whose hull with the others would
-    take in points measured below the plane (`below`, more than a 2 cm patch of them): the
+    take in points measured below the plane (`below`: more than :data:`_BELOW_TABLE` below
+    it, and more than a 2 cm patch of them): the
     camera sees nothing below the table through it, so those pixels are seen past its
     edge, and the component is another surface crossing the plane's height there (a wall
     behind the table, across the image at the table's height, with the floor between).

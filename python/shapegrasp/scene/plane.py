@@ -573,11 +573,11 @@ def _table_region(
     Specks of other surfaces that happen to lie on the plane, smaller than a 2 cm patch at
     the plane's distance, are left out. So is a component whose hull with the others would
     take in points measured below the plane (`below`: more than :data:`_BELOW_TABLE` below
-    it, and more than a 2 cm patch of them): the
-    camera sees nothing below the table through it, so those pixels are seen past its
-    edge, and the component is another surface crossing the plane's height there (a wall
-    behind the table, across the image at the table's height, with the floor between).
-    The largest component is the table's; the others are tried largest first.
+    it, and more than a 2 cm patch of them): the camera sees nothing below the table
+    through it, so those pixels are seen past its edge, and the component is another
+    surface crossing the plane's height there (a wall behind the table, across the image at
+    the table's height, with the floor between). The largest component is the table's; the
+    others are tried largest first.
     """
     lab, n = ndi.label(inliers)
     if n == 0:

@@ -111,7 +111,8 @@ class SupportPlane:
     inliers : (H, W) ndarray of bool
         Pixels whose points lie on the plane within the noise model (3 σ).
     region : (H, W) ndarray of bool
-        The table's image region: the filled convex hull of its main inlier components.
+        The table's image region: the filled convex hull of its main inlier components,
+        without those of other surfaces crossing the plane's height beyond its edge.
     residual : float
         Robust RMS distance of the inliers from the plane (1.4826 · MAD), metres.
     candidates : tuple of dict

@@ -23,9 +23,8 @@ from scipy import ndimage as ndi
 
 from ..camera import Camera, TableFrame
 from ..contour import _fill_holes
-from .depth import _MAX_SLANT
 from .normals import _normals_in
-from .plane import KINECT_V1, DepthNoise
+from .plane import _MAX_SLANT, KINECT_V1, DepthNoise
 
 __all__ = ["MetricGrasp", "metric_grasp", "object_points"]
 
@@ -217,7 +216,7 @@ def _outline_samples(
     Each measured pixel's reading is moved along its ray onto the least-squares plane of
     its 3 x 3 neighbourhood of the object's own measured points (the finest support with a
     plane; :func:`shapegrasp.scene.normals._normals_in`), unless that plane is seen more
-    obliquely than the sensor measures (75° to the ray, ``scene.depth._MAX_SLANT``): a wall
+    obliquely than the sensor measures (75° to the ray, ``scene.plane._MAX_SLANT``): a wall
     seen obliquely scatters its points across the outline by the depth noise (σ ≈ 1-2 mm at
     0.8 m), and the outline, the union of the points, takes the outermost. Points less than
     4 σ above the plane (the foreground's threshold) are dropped: the table beneath the

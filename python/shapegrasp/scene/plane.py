@@ -37,6 +37,10 @@ __all__ = ["KINECT_V1", "DepthNoise", "SupportPlane", "fit_support_plane"]
 #: Smallest object side, metres: a 2 cm x 2 cm patch (the smallest graspable item). Specks
 #: of other surfaces smaller than this that happen to lie on the plane are not the table.
 _MIN_SIDE = 0.02
+#: Steepest surface (to the viewing ray) whose neighbouring pixels are still one surface:
+#: structured-light sensors lose the pattern beyond ~75° (Khoshelham & Elberink 2012, sec. 5),
+#: so a larger step between neighbours is a discontinuity.
+_MAX_SLANT = math.radians(75.0)
 
 
 def _min_area(cam: Camera, z: Any) -> Any:
@@ -87,6 +91,17 @@ class DepthNoise:
         if self.subpixel > 0 and math.isfinite(self.subpixel):
             var = var + (z2 / (self.subpixel * self.focal_ir * self.baseline)) ** 2 / 12.0
         return np.sqrt(var)
+
+    def surface_step(self, z: Any, f: float) -> NDArray[np.float64]:
+        """Largest depth difference (metres) of neighbouring pixels on one surface.
+
+        What a surface at the steepest measurable slant (75° to the ray, :data:`_MAX_SLANT`)
+        gives over one pixel at depth `z` (metres, any shape) and focal length `f` (pixels),
+        z · tan 75° / f, plus 3 σ of the difference of two readings (√2 σ(z)). A larger
+        step between neighbours is a depth discontinuity.
+        """
+        z = np.asarray(z, dtype=np.float64)
+        return z * math.tan(_MAX_SLANT) / f + _K_INLIER * math.sqrt(2) * self.sigma(z)
 
 
 KINECT_V1 = DepthNoise()

@@ -11,7 +11,7 @@ classification). Each true object at least a third visible is
 * ``fragmented``: no segment covers half of it; ``lost``: most of it is in no segment.
 
 ``spurious`` counts segments more than half of which lie on no true object.
-``--no-join`` / ``--no-stacks`` / ``--no-creases`` switch those steps off, ``--colour-split``
+``--no-join`` / ``--no-stacks`` / ``--no-creases`` / ``--no-parts`` switch those steps off, ``--colour-split``
 switches the colour split on.
 
     python benchmarks/experiments/segmentation_failures.py [--scenes 50] [--list]
@@ -37,11 +37,13 @@ def main() -> None:
     ap.add_argument("--no-join", action="store_true")
     ap.add_argument("--no-stacks", action="store_true")
     ap.add_argument("--no-creases", action="store_true")
+    ap.add_argument("--no-parts", action="store_true")
     ap.add_argument("--colour-split", action="store_true", help="segment_depth's colour split")
     ap.add_argument("--list", action="store_true", help="print every failure")
     args = ap.parse_args()
     opts = {"join": not args.no_join, "stacks": not args.no_stacks}
     opts["creases"] = not args.no_creases
+    opts["parts"] = not args.no_parts
     opts["colour_split"] = args.colour_split
     gen = np.random.default_rng(args.seed)
     tally: collections.Counter[str] = collections.Counter()

@@ -28,8 +28,8 @@ from ..camera import Camera, as_camera
 from ..errors import InputTypeError, InvalidImageError
 from .fragments import join_coplanar
 from .normals import _normals
+from .parts import join_hanging
 from .plane import (
-    _K_INLIER,
     KINECT_V1,
     DepthNoise,
     SupportPlane,
@@ -45,10 +45,6 @@ __all__ = ["DepthSegmentation", "segment_depth"]
 #: Height above the plane that counts as an object: 4 σ (a false positive per ~30 000 table
 #: pixels, one 640 x 480 frame holds ~100 000 of them, and the size cleanup removes those).
 _K_HEIGHT = 4.0
-#: Steepest surface (to the viewing ray) whose neighbouring pixels are still one surface:
-#: structured-light sensors lose the pattern beyond ~75° (Khoshelham & Elberink 2012, sec. 5),
-#: so a larger step between neighbours is a discontinuity.
-_MAX_SLANT = math.radians(75.0)
 #: LCCP's concavity tolerance (Stein et al., CVPR 2014, β_thresh = 10°).
 _CREASE_ANGLE = math.radians(10.0)
 #: A graspable tabletop object is below this height (a reach bound, not a frame property).
@@ -102,18 +98,15 @@ class DepthSegmentation:
 def _jumps(d: NDArray[np.float64], cam: Camera, noise: DepthNoise) -> NDArray[np.bool_]:
     """Pixels on either side of a depth discontinuity (4-neighbours).
 
-    Neighbours are one surface when their depths differ by at most what a surface at the
-    steepest measurable slant (75° to the ray) gives over one pixel, z · tan 75° / f, plus
-    3 σ of the difference of two readings (√2 σ(z)).
+    Neighbours are one surface when their depths differ by at most
+    :meth:`DepthNoise.surface_step` at the nearer one's depth.
     """
     cut = np.zeros(d.shape, bool)
     for axis, f in ((1, cam.fx), (0, cam.fy)):
         a = d[:, :-1] if axis == 1 else d[:-1]
         b = d[:, 1:] if axis == 1 else d[1:]
         with np.errstate(invalid="ignore"):
-            z = np.fmin(a, b)
-            allowed = z * math.tan(_MAX_SLANT) / f + _K_INLIER * math.sqrt(2) * noise.sigma(z)
-            jump = np.abs(a - b) > allowed
+            jump = np.abs(a - b) > noise.surface_step(np.fmin(a, b), f)
         if axis == 1:
             cut[:, :-1] |= jump
             cut[:, 1:] |= jump
@@ -489,6 +482,7 @@ def segment_depth(
     colour_merge: bool = False,
     stacks: bool = True,
     join: bool = True,
+    parts: bool = True,
 ) -> DepthSegmentation:
     """Objects standing on the support plane, from a metric depth image.
 
@@ -520,12 +514,13 @@ def segment_depth(
        joined (:func:`shapegrasp.scene.fragments.join_coplanar`): a prism's top face is never
        creased (a V or L cut at its inner vertex, a hammer's head cut from its handle), and
        an object in front can leave two pieces of one top behind it.
+    4d. With `parts`, a piece that neither stands nor rests on anything (bare table seen
+       beneath it) joins what holds it (:func:`~shapegrasp.scene.parts.join_hanging`).
     5. Colour, only with `rgb` and only inside depth regions: `colour_merge` joins two
        regions split by a crease alone (no depth jump) whose mean colours differ by less
        than a strong edge (ΔE*ab < 10: a mug's handle, a lid's rim); `colour_split` then
        splits a region along strong colour edges when each side holds a quarter of it and a
-       2 cm patch. Both are off: on the OSD frames (``benchmarks/bench_tabletop.py``)
-       neither isolates more, the split adds spurious objects.
+       2 cm patch. Both are off: on the OSD frames neither isolates more.
     6. Segments reaching under 1 cm (half the smallest object side) into the table's image
        region are dropped: a wall's foot (:meth:`SupportPlane.beyond_region`).
 
@@ -554,6 +549,8 @@ def segment_depth(
         Split regions holding level tops at two heights (default True).
     join : bool
         Join touching pieces whose tops are one plane (default True).
+    parts : bool
+        Join hanging parts (a mug's handle, a bowl's rim) to what holds them (default True).
 
     Returns
     -------
@@ -618,6 +615,7 @@ def segment_depth(
         sig_h = noise.sigma(d) * off / d  # depth noise carried onto the normal
         fg = valid & (height > _K_HEIGHT * sig_h) & (height < _MAX_HEIGHT)
         fg &= plane.region | plane.over_region(p, cam, where=fg & ~plane.region)
+        level = valid & plane.region & (np.abs(height) <= _K_HEIGHT * sig_h)  # bare if no piece
     z_ref = float(np.median(d[plane.inliers])) if plane.inliers.any() else float(np.nanmedian(d))
     if want_colour and fg.any():  # CIELAB of the foreground's bounding box only (speed)
         ys, xs = np.nonzero(fg)
@@ -626,7 +624,7 @@ def segment_depth(
         lab[box] = _lab(np.asarray(img)[box])
     jump = _jumps(d, cam, noise) & fg
     cut = jump
-    n_crease = n_stacked = n_joined = 0
+    n_crease = n_stacked = n_joined = n_parts = 0
     # the fine normals on the foreground without jumps, for the fine creases and the join
     fine: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     if creases:
@@ -671,6 +669,10 @@ def segment_depth(
                 fine = _normals(p, fg & ~jump, _FINE_RADIUS)
             facing = fine[1] @ fr.normal
             labels, n_joined = join_coplanar(labels, valid, d, sig_h, cam, p, fr.normal, facing)
+        if parts:
+            labels, n_parts = join_hanging(
+                labels, d, height, level & (labels == 0), cam, p, fr, noise
+            )
         if lab is not None and colour_merge:
             labels = _colour_merge(labels, lab, jump)
         if lab is not None and colour_split:
@@ -692,6 +694,7 @@ def segment_depth(
         "regions_kept": kept,
         "stacked": n_stacked,
         "joined": n_joined,
+        "parts": n_parts,
     }
     labels.setflags(write=False)
     return DepthSegmentation(labels, plane, heights, "", steps)

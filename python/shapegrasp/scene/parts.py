@@ -1,0 +1,201 @@
+"""Parts that hang from an object (a mug's handle, a bowl's rim), joined to what holds them.
+
+Scene layer, a step of :func:`shapegrasp.scene.depth.segment_depth`. The depth cuts follow
+real surface breaks, and some run inside one object: a mug's handle meets the body at a
+concave crease and in front of it with a depth jump, a bowl's outer wall is seen apart from
+its inside across the near rim's jump. Each such part is a piece of its own, and nothing
+holds it up in the segmentation: it does not stand on the table and does not rest on
+anything. A physical object is supported; a piece that is not must be attached to a piece
+it touches on one surface.
+
+A piece *hangs* (:func:`join_hanging`) when
+
+* nowhere does it meet the table on one surface: fewer than a 1 cm run of its boundary (half
+  the smallest object side, :data:`shapegrasp.scene.plane._MIN_SIDE`) steps to a bare table
+  pixel by less than :meth:`~shapegrasp.scene.plane.DepthNoise.surface_step` (an object
+  standing on the table meets it along its base), and
+* the table straight beneath its lowest points is seen bare: the feet on the support plane
+  of its lowest tenth of points (by height) fall mostly (more than half) on bare table
+  pixels. An object whose base is hidden by another in front fails this (its feet fall on
+  the occluder); so does one resting on another (its feet fall on the supporter).
+
+It is joined to the neighbour that is not hanging itself with which it shares most
+boundary on one surface (neighbouring pixels within the surface step), when that neighbour
+reaches at least 1 cm higher than the part's lowest points: what holds a part rises beside
+it, while an object resting on another meets it at the supporter's top, at its own bottom.
+
+Every constant comes from the sensor's noise model or the geometry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage as ndi
+
+from ..camera import Camera, TableFrame
+from .plane import _MIN_SIDE, DepthNoise
+
+__all__ = ["join_hanging"]
+
+#: Height (metres) by which what holds a part must rise above the part's lowest points, and
+#: the run of boundary on one surface with the table that makes a piece stand on it: half
+#: the smallest object side, as for a wall's foot (``SupportPlane.beyond_region``).
+_HOLD = 0.5 * _MIN_SIDE
+#: Share of a piece's points that are its lowest, whose feet must be seen on bare table.
+_LOWEST = 0.10
+#: Where beneath a point the table must be seen: its foot and a quarter, half and three
+#: quarters of the way up (fractions of its height above the plane)
+_BENEATH = (0.0, 0.25, 0.5, 0.75)
+
+
+def _surface_pairs(
+    labels: NDArray[np.int32], depth: NDArray[np.float64], cam: Camera, noise: DepthNoise
+) -> dict[tuple[int, int], int]:
+    """4-neighbour pixel pairs of two pieces on one surface, ``{(a, b): count}`` (a < b)."""
+    k = int(labels.max(initial=0))
+    pairs: dict[tuple[int, int], int] = {}
+    for f, sl_a, sl_b in (
+        (cam.fx, np.s_[:, :-1], np.s_[:, 1:]),
+        (cam.fy, np.s_[:-1, :], np.s_[1:, :]),
+    ):
+        a, b = labels[sl_a], labels[sl_b]
+        da, db = depth[sl_a], depth[sl_b]
+        with np.errstate(invalid="ignore"):
+            one = np.abs(da - db) <= noise.surface_step(np.fmin(da, db), f)
+        m = one & (a != b) & (a > 0) & (b > 0)
+        lo, hi = np.minimum(a[m], b[m]), np.maximum(a[m], b[m])
+        keys, counts = np.unique(lo.astype(np.int64) * (k + 1) + hi, return_counts=True)
+        for key, c in zip(keys.tolist(), counts.tolist(), strict=True):
+            pr = (key // (k + 1), key % (k + 1))
+            pairs[pr] = pairs.get(pr, 0) + c
+    return pairs
+
+
+def _stands(
+    piece: NDArray[np.bool_],
+    height: NDArray[np.float64],
+    points: NDArray[np.float64],
+    up: NDArray[np.float64],
+) -> bool:
+    """Whether a piece's base is seen on the table.
+
+    Its largest 4-connected patch of points within :data:`_HOLD` of the plane spans at least
+    the smallest object side (:data:`~shapegrasp.scene.plane._MIN_SIDE`) along the plane: a
+    speck of table-level readings regrown into a handle's end does not.
+    """
+    with np.errstate(invalid="ignore"):
+        near, n = ndi.label(piece & (height <= _HOLD))
+    if not n:
+        return False
+    sizes = np.bincount(near.ravel(), minlength=n + 1)[1:]
+    pts = points[near == int(np.argmax(sizes)) + 1]
+    flat = pts - np.outer(pts @ up, up)
+    if len(flat) < 2:
+        return False
+    spread = np.linalg.svd(flat - flat.mean(axis=0), compute_uv=False)[0] / np.sqrt(len(flat))
+    return bool(np.sqrt(12.0) * spread >= _MIN_SIDE)  # a uniform run's length from its spread
+
+
+def _beneath_bare(
+    pts: NDArray[np.float64],
+    table: NDArray[np.bool_],
+    cam: Camera,
+    origin: NDArray[np.float64],
+    up: NDArray[np.float64],
+) -> NDArray[np.bool_]:
+    """Whether the camera sees bare table through the space beneath each point (N, 3).
+
+    The point's foot on the plane and the points a quarter, half and three quarters of the
+    way up to it (:data:`_BENEATH`) fall on bare table pixels: nothing stands under it. A
+    face whose lower part is merely unmeasured or another piece fails (the pixels between).
+    """
+    h, w = table.shape
+    above = (pts - origin) @ up
+    seen = np.ones(len(pts), bool)
+    for f in _BENEATH:
+        uv = cam.project(pts - np.outer((1.0 - f) * above, up))
+        with np.errstate(invalid="ignore"):
+            u, v = np.rint(uv[:, 0]), np.rint(uv[:, 1])
+            inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        hit = np.zeros(len(pts), bool)
+        hit[inside] = table[v[inside].astype(np.intp), u[inside].astype(np.intp)]
+        seen &= hit
+    return seen
+
+
+def join_hanging(
+    labels: NDArray[np.int32],
+    depth: NDArray[np.float64],
+    height: NDArray[np.float64],
+    table: NDArray[np.bool_],
+    cam: Camera,
+    points: NDArray[np.float64],
+    frame: TableFrame,
+    noise: DepthNoise,
+) -> tuple[NDArray[np.int32], int]:
+    """Join each piece that hangs to the piece that holds it (the module's rule).
+
+    Parameters
+    ----------
+    labels : (H, W) ndarray of int32
+        Pieces 1..K (0 = none); not changed.
+    depth : (H, W) ndarray of float
+        Metres along the optical axis, NaN where unmeasured.
+    height : (H, W) ndarray of float
+        Height of each pixel's point above the support plane, metres (NaN where unmeasured).
+    table : (H, W) ndarray of bool
+        Bare table: measured pixels of no piece inside the table's region, within the noise
+        of the plane.
+    cam : Camera
+    points : (H, W, 3) ndarray of float
+        Back-projected points, metres (camera frame).
+    frame : TableFrame
+        The support plane's frame (its origin and unit normal towards the camera).
+    noise : DepthNoise
+        The sensor's noise model (the surface step between neighbouring pixels).
+
+    Returns
+    -------
+    labels : (H, W) ndarray of int32
+        Joined parts carry their holder's label (gaps in 1..K remain).
+    n_joined : int
+        How many parts were joined.
+    """
+    k = int(labels.max(initial=0))
+    if k < 2:
+        return labels.copy(), 0
+    origin, up = np.asarray(frame.origin, np.float64), np.asarray(frame.normal, np.float64)
+    measured = np.isfinite(depth) & np.isfinite(height)
+    low = np.full(k + 1, np.nan)
+    top = np.full(k + 1, np.nan)
+    hanging = np.zeros(k + 1, bool)
+    for i, sl in enumerate(ndi.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        m = (labels[sl] == i) & measured[sl]
+        if m.sum() < 3:
+            continue
+        hv = height[sl][m]
+        low[i] = float(np.quantile(hv, _LOWEST))
+        top[i] = float(np.quantile(hv, 0.95))
+        if low[i] < _HOLD or _stands(m, height[sl], points[sl], up):
+            continue
+        pts = points[sl][m][hv <= low[i]]
+        hanging[i] = bool(_beneath_bare(pts, table, cam, origin, up).mean() > 0.5)
+    if not hanging.any():
+        return labels.copy(), 0
+    pairs = _surface_pairs(labels, depth, cam, noise)
+    lut = np.arange(k + 1, dtype=np.int32)
+    n_joined = 0
+    for i in np.flatnonzero(hanging).tolist():
+        holders = [
+            (c, j)
+            for (a, b), c in pairs.items()
+            for j in ((b,) if a == i else (a,) if b == i else ())
+            if not hanging[j] and top[j] >= low[i] + _HOLD and low[j] < low[i]
+        ]
+        if holders:
+            lut[i] = max(holders)[1]
+            n_joined += 1
+    return (lut[labels] if n_joined else labels.copy()), n_joined

@@ -11,8 +11,8 @@ classification). Each true object at least a third visible is
 * ``fragmented``: no segment covers half of it; ``lost``: most of it is in no segment.
 
 ``spurious`` counts segments more than half of which lie on no true object.
-``--no-join`` / ``--no-stacks`` / ``--no-creases`` / ``--no-parts`` switch those steps off, ``--colour-split``
-switches the colour split on.
+``--no-join`` / ``--no-stacks`` / ``--no-creases`` / ``--no-parts`` switch those steps off,
+``--colour-split`` switches the colour split on.
 
     python benchmarks/experiments/segmentation_failures.py [--scenes 50] [--list]
 

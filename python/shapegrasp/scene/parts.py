@@ -10,19 +10,24 @@ it touches on one surface.
 
 A piece *hangs* (:func:`join_hanging`) when
 
-* nowhere does it meet the table on one surface: fewer than a 1 cm run of its boundary (half
-  the smallest object side, :data:`shapegrasp.scene.plane._MIN_SIDE`) steps to a bare table
-  pixel by less than :meth:`~shapegrasp.scene.plane.DepthNoise.surface_step` (an object
-  standing on the table meets it along its base), and
-* the table straight beneath its lowest points is seen bare: the feet on the support plane
-  of its lowest tenth of points (by height) fall mostly (more than half) on bare table
-  pixels. An object whose base is hidden by another in front fails this (its feet fall on
-  the occluder); so does one resting on another (its feet fall on the supporter).
+* its base is not seen on the table: no 4-connected patch of its points within 1 cm of the
+  plane (half the smallest object side, :data:`shapegrasp.scene.plane._MIN_SIDE`) spans
+  the smallest object side along it, and no more than a tenth of its points lie within
+  1 cm of the plane (an object standing on the table meets it along a base at least 2 cm long; a speck of
+  table-level readings regrown into a handle's end is no base), and
+* the camera sees bare table through the space beneath its lowest tenth of points: for
+  more than half of them, the foot on the plane and the points a quarter, half and three
+  quarters of the way up fall on bare table pixels. An object whose base is hidden by
+  another in front fails this (the column beneath shows the occluder); so does one
+  resting on another (it shows the supporter), and a face whose lower part is merely
+  unmeasured (the pixels between).
 
-It is joined to the neighbour that is not hanging itself with which it shares most
-boundary on one surface (neighbouring pixels within the surface step), when that neighbour
-reaches at least 1 cm higher than the part's lowest points: what holds a part rises beside
-it, while an object resting on another meets it at the supporter's top, at its own bottom.
+It is joined to the neighbour that does not hang itself with which it shares most boundary
+on one surface (neighbouring pixels within
+:meth:`~shapegrasp.scene.plane.DepthNoise.surface_step`, the jump cut's own rule), when that
+neighbour rises at least 1 cm above the part's lowest points and reaches lower than they
+do: what holds a part stands beside it, while an object resting on another meets it at its
+own bottom and one carried on top of it reaches no lower.
 
 Every constant comes from the sensor's noise model or the geometry.
 """
@@ -38,9 +43,9 @@ from .plane import _MIN_SIDE, DepthNoise
 
 __all__ = ["join_hanging"]
 
-#: Height (metres) by which what holds a part must rise above the part's lowest points, and
-#: the run of boundary on one surface with the table that makes a piece stand on it: half
-#: the smallest object side, as for a wall's foot (``SupportPlane.beyond_region``).
+#: Metres: the band above the plane that holds a piece's base, how high a part's lowest
+#: points must be, and how far what holds it must rise above them: half the smallest object
+#: side, as for a wall's foot (``SupportPlane.beyond_region``).
 _HOLD = 0.5 * _MIN_SIDE
 #: Share of a piece's points that are its lowest, whose feet must be seen on bare table.
 _LOWEST = 0.10

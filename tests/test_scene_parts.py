@@ -30,11 +30,16 @@ def _union_label(labels, truth, ids):
     return best, float((got & m).sum() / (got | m).sum())
 
 
+#: the same body with a lug on its side facing the camera, 2.4 cm wide, 3.5 cm out
+MUG_FRONT = [MUG[0], ("box", -0.012, 0.012, -0.07, -0.035, 0.03, 0.075)]
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_a_handle_hanging_from_a_mug_is_part_of_it(seed):
-    # at 25 degrees the lug's junction with the body is cut (a crease, and a jump where it
-    # stands in front); steeper views see too little of the gap for a cut at this size
-    depth, truth = render(MUG, tilt=25.0, rng=np.random.default_rng(seed))
+@pytest.mark.parametrize(("mug", "tilt"), [(MUG, 25.0), (MUG_FRONT, 30.0), (MUG_FRONT, 40.0)])
+def test_a_handle_hanging_from_a_mug_is_part_of_it(seed, mug, tilt):
+    # at these views the lug's junction with the body is cut (a crease, and a jump where it
+    # stands in front); others see too little of the gap for a cut at this size
+    depth, truth = render(mug, tilt=tilt, rng=np.random.default_rng(seed))
     apart = segment_depth(depth, CAM, parts=False)
     body, lug = match(apart.labels, truth, 1)[0], match(apart.labels, truth, 2)[0]
     assert body and lug and body != lug  # cut off first, or the test would test nothing

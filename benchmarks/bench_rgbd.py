@@ -167,6 +167,7 @@ def run(
     mpeg7: int = 0,
     toys_per_class: int = 0,
     objects: tuple[int, int] = (2, 8),
+    prefilter: int = 5,
 ) -> dict:
     lib = library(closed_world, mpeg7, toys_per_class)
     gen = np.random.default_rng(seed)
@@ -185,7 +186,14 @@ def run(
         sc = make_rgbd_scene(n_objects=n_objects, rng=int(gen.integers(2**31)))
         refs.append(reference_cpu())
         t0, c0 = time.perf_counter(), time.process_time()
-        a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, table_frame=table_frame)
+        a = analyze_scene(
+            sc.rgb,
+            lib,
+            depth=sc.depth,
+            camera=sc.camera,
+            table_frame=table_frame,
+            prefilter=prefilter,
+        )
         seconds.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
         d = a.to_dict()
@@ -314,6 +322,7 @@ def run(
         "scenes": scenes,
         "seed": seed,
         "objects_per_frame": list(objects),
+        "prefilter": prefilter,
         # the load goes along, though the host's speed (reference_cpu) varies without it
         "load_average_before_after": [list(load_before), list(os.getloadavg())],
         "classified_in": "table frame" if table_frame else "image frame",
@@ -382,7 +391,16 @@ def main() -> None:
         help="objects drawn per frame, uniformly LO-HI (default 2 8; the speed target's "
         "frames hold up to 15)",
     )
+    ap.add_argument(
+        "--prefilter",
+        type=int,
+        default=5,
+        metavar="K",
+        help="classes completed per observation (analyze_scene's prefilter; default 5)",
+    )
     args = ap.parse_args()
+    if args.prefilter < 1:
+        ap.error(f"--prefilter needs K >= 1, got {args.prefilter}")
     if not 1 <= args.objects[0] <= args.objects[1] <= 64:
         ap.error(f"--objects needs 1 <= LO <= HI <= 64, got {args.objects}")
     if args.mpeg7 and not MPEG7.is_dir():
@@ -396,6 +414,7 @@ def main() -> None:
         mpeg7=args.mpeg7,
         toys_per_class=args.toys_per_class,
         objects=tuple(args.objects),
+        prefilter=args.prefilter,
     )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))

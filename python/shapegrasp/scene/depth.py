@@ -69,8 +69,8 @@ class DepthSegmentation:
     message : str
         Empty on success; otherwise why nothing was segmented.
     steps : dict
-        Diagnostics: pixel counts of the foreground, the jump and crease cuts, regions kept,
-        objects split off by the level split (``stacked``).
+        Diagnostics: pixel counts of the foreground and the cuts, regions kept, and what the
+        later steps split off or joined (``stacked``, ``joined``, ``parts``).
     """
 
     labels: NDArray[np.int32]

@@ -13,8 +13,8 @@ A piece *hangs* (:func:`join_hanging`) when
 * its base is not seen on the table: no 4-connected patch of its points within 1 cm of the
   plane (half the smallest object side, :data:`shapegrasp.scene.plane._MIN_SIDE`) spans
   the smallest object side along it, and no more than a tenth of its points lie within
-  1 cm of the plane (an object standing on the table meets it along a base at least 2 cm long; a speck of
-  table-level readings regrown into a handle's end is no base), and
+  1 cm of the plane (an object standing on the table meets it along a base at least 2 cm
+  long; a speck of table-level readings regrown into a handle's end is no base), and
 * the camera sees bare table through the space beneath its lowest tenth of points: for
   more than half of them, the foot on the plane and the points a quarter, half and three
   quarters of the way up fall on bare table pixels. An object whose base is hidden by

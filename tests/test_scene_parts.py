@@ -49,6 +49,14 @@ def test_a_handle_hanging_from_a_mug_is_part_of_it(seed, mug, tilt):
     assert iou > 0.85
 
 
+def _two_apart(seg, truth):
+    """Assert truth objects 1 and 2 are two segments (IoU > 0.8), no part joined; object 2's."""
+    (a, iou_a), (b, iou_b) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
+    assert a != b and min(iou_a, iou_b) > 0.8
+    assert seg.steps["parts"] == 0
+    return b
+
+
 @pytest.mark.parametrize(
     "objs",
     [
@@ -68,11 +76,9 @@ def test_an_object_resting_across_another_stays_apart(rng, objs):
     # block's top) and rises no higher beside it, so nothing holds it as a part
     depth, truth = render(objs, tilt=30.0, rng=rng)
     seg = segment_depth(depth, CAM)
-    (a, iou_a), (b, iou_b) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
-    assert a != b and min(iou_a, iou_b) > 0.8
-    assert seg.steps["parts"] == 0
-    low = seg.labels == b
-    pts = CAM.backproject(depth)[low]
+    b = _two_apart(seg, truth)
+    plank = seg.labels == b
+    pts = CAM.backproject(depth)[plank]
     frame = seg.plane.frame
     above = (pts - frame.origin) @ frame.normal
     lowest = pts[above <= np.quantile(above, 0.1)]
@@ -88,10 +94,7 @@ def test_an_object_standing_behind_another_stays_apart(rng):
         ("box", -0.05, 0.05, -0.03, 0.03, 0.0, 0.15),
     ]
     depth, truth = render(objs, tilt=40.0, rng=rng)
-    seg = segment_depth(depth, CAM)
-    (a, iou_a), (b, iou_b) = match(seg.labels, truth, 1), match(seg.labels, truth, 2)
-    assert a != b and min(iou_a, iou_b) > 0.8
-    assert seg.steps["parts"] == 0
+    _two_apart(segment_depth(depth, CAM), truth)
 
 
 def test_beneath_bare_is_the_column_under_a_point():

@@ -37,6 +37,7 @@ from .plane import (
     _check_noise,
     _fit_plane,
     _min_area,
+    _neighbour_steps,
 )
 from .stacks import split_stacks
 
@@ -102,17 +103,11 @@ def _jumps(d: NDArray[np.float64], cam: Camera, noise: DepthNoise) -> NDArray[np
     :meth:`DepthNoise.surface_step` at the nearer one's depth.
     """
     cut = np.zeros(d.shape, bool)
-    for axis, f in ((1, cam.fx), (0, cam.fy)):
-        a = d[:, :-1] if axis == 1 else d[:-1]
-        b = d[:, 1:] if axis == 1 else d[1:]
+    for a, b, excess in _neighbour_steps(d, cam, noise):
         with np.errstate(invalid="ignore"):
-            jump = np.abs(a - b) > noise.surface_step(np.fmin(a, b), f)
-        if axis == 1:
-            cut[:, :-1] |= jump
-            cut[:, 1:] |= jump
-        else:
-            cut[:-1] |= jump
-            cut[1:] |= jump
+            jump = excess > 0
+        cut[a] |= jump
+        cut[b] |= jump
     return cut
 
 
@@ -615,7 +610,6 @@ def segment_depth(
         sig_h = noise.sigma(d) * off / d  # depth noise carried onto the normal
         fg = valid & (height > _K_HEIGHT * sig_h) & (height < _MAX_HEIGHT)
         fg &= plane.region | plane.over_region(p, cam, where=fg & ~plane.region)
-        level = valid & plane.region & (np.abs(height) <= _K_HEIGHT * sig_h)  # bare if no piece
     z_ref = float(np.median(d[plane.inliers])) if plane.inliers.any() else float(np.nanmedian(d))
     if want_colour and fg.any():  # CIELAB of the foreground's bounding box only (speed)
         ys, xs = np.nonzero(fg)
@@ -670,9 +664,9 @@ def segment_depth(
             facing = fine[1] @ fr.normal
             labels, n_joined = join_coplanar(labels, valid, d, sig_h, cam, p, fr.normal, facing)
         if parts:
-            labels, n_parts = join_hanging(
-                labels, d, height, level & (labels == 0), cam, p, fr, noise
-            )
+            with np.errstate(invalid="ignore"):  # bare table: level, in the region, no piece
+                bare = valid & plane.region & (labels == 0) & (abs(height) <= _K_HEIGHT * sig_h)
+            labels, n_parts = join_hanging(labels, d, height, bare, cam, p, fr, noise)
         if lab is not None and colour_merge:
             labels = _colour_merge(labels, lab, jump)
         if lab is not None and colour_split:

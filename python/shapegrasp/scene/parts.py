@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
 from ..camera import Camera, TableFrame
-from .plane import _MIN_SIDE, DepthNoise
+from .plane import _MIN_SIDE, DepthNoise, _neighbour_steps
 
 __all__ = ["join_hanging"]
 
@@ -60,15 +60,10 @@ def _surface_pairs(
     """4-neighbour pixel pairs of two pieces on one surface, ``{(a, b): count}`` (a < b)."""
     k = int(labels.max(initial=0))
     pairs: dict[tuple[int, int], int] = {}
-    for f, sl_a, sl_b in (
-        (cam.fx, np.s_[:, :-1], np.s_[:, 1:]),
-        (cam.fy, np.s_[:-1, :], np.s_[1:, :]),
-    ):
+    for sl_a, sl_b, excess in _neighbour_steps(depth, cam, noise):
         a, b = labels[sl_a], labels[sl_b]
-        da, db = depth[sl_a], depth[sl_b]
         with np.errstate(invalid="ignore"):
-            one = np.abs(da - db) <= noise.surface_step(np.fmin(da, db), f)
-        m = one & (a != b) & (a > 0) & (b > 0)
+            m = (excess <= 0) & (a != b) & (a > 0) & (b > 0)
         lo, hi = np.minimum(a[m], b[m]), np.maximum(a[m], b[m])
         keys, counts = np.unique(lo.astype(np.int64) * (k + 1) + hi, return_counts=True)
         for key, c in zip(keys.tolist(), counts.tolist(), strict=True):

@@ -21,6 +21,7 @@ defaults are a Kinect-class structured-light camera:
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -105,6 +106,23 @@ class DepthNoise:
 
 
 KINECT_V1 = DepthNoise()
+
+
+def _neighbour_steps(
+    depth: NDArray[np.float64], camera: Camera, noise: DepthNoise
+) -> Iterator[tuple[Any, Any, NDArray[np.float64]]]:
+    """Each image axis's 4-neighbour pairs and how far their step exceeds one surface's.
+
+    Yields ``(a, b, excess)``: the slices of the pairs' first and second pixels and
+    ``|z_a - z_b|`` minus :meth:`DepthNoise.surface_step` at the nearer depth (the axis's
+    focal length), metres; positive at a discontinuity, NaN where either is unmeasured.
+    """
+    for f, a, b in ((camera.fx, np.s_[:, :-1], np.s_[:, 1:]), (camera.fy, np.s_[:-1], np.s_[1:])):
+        za, zb = depth[a], depth[b]
+        with np.errstate(invalid="ignore"):
+            excess = np.abs(za - zb) - noise.surface_step(np.fmin(za, zb), f)
+        yield a, b, excess
+
 
 #: Gaussian quantile for "consistent with noise": 3 σ keeps 99.7 % of a plane's points.
 _K_INLIER = 3.0

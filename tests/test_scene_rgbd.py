@@ -247,13 +247,20 @@ def test_cli_scene_on_the_bundled_rgbd_frame(lib, tmp_path, capsys):
         "--quiet",
     ]
     assert main(argv) == 0
-    payload = json.loads(capsys.readouterr().out)
+    told = capsys.readouterr()
+    payload = json.loads(told.out)
+    assert told.err == ""  # --quiet
     assert payload["support_plane"]["tilt_degrees"] == pytest.approx(30.0, abs=1.0)
     ids = np.asarray(Image.open(out))
     assert ids.dtype == np.uint16
     assert set(np.unique(ids)) == {0} | {o["id"] + 1 for o in payload["objects"]}
     grasped = [g for o in payload["objects"] for g in o["grasps"] if g.get("contacts_3d")]
     assert grasped and all(0 < g["opening"] < 0.3 for g in grasped)
+    # without --quiet the long steps are reported on stderr; stdout stays one JSON document
+    assert main(argv[:-1]) == 0
+    told = capsys.readouterr()
+    assert json.loads(told.out)["objects"] == payload["objects"]
+    assert "shapegrasp: complete objects" in told.err and told.err.count("done in") == 2
     # --depth without --camera is one clear error
     assert main(argv[:4] + argv[6:]) == 2
     assert "--camera" in capsys.readouterr().err
@@ -657,3 +664,22 @@ def test_two_toys_one_joint_completion_cannot_explain_stay_two(toys_library):
         m = np.isin(a.labels, o.segments)
         held = [t.id for t in sc.objects if (m & t.visible).sum() > 0.5 * t.visible.sum()]
         assert len(held) <= 1, (o, held)
+
+
+def test_progress_reports_the_two_long_steps_and_changes_nothing(lib, frame, capsys):
+    quiet = analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera)
+    assert capsys.readouterr().err == ""
+    told = analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera, progress=True)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "shapegrasp: segment the depth frame ..."
+    assert err[1].startswith("shapegrasp: segment the depth frame done in ")
+    assert err[2] == "shapegrasp: complete objects 2 groups ..."
+    assert err[3].startswith("shapegrasp: complete objects done in ") and len(err) == 4
+    a, b = quiet.to_dict(), told.to_dict()
+    a.pop("timings"), b.pop("timings")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    # without depth: the image's segmentation and its groups
+    analyze_scene(frame.rgb, lib, progress=True)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "shapegrasp: segment the image ..."
+    assert err[2].startswith("shapegrasp: complete objects ") and len(err) == 4

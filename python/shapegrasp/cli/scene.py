@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ._common import _emit, _gripper, _load_library
+from ._common import _emit, _gripper, _load_library, _progress
 
 __all__ = ["cmd_complete", "cmd_grasp", "cmd_scene"]
 
@@ -262,6 +262,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
         "max_width": args.max_width,
         "gripper": gripper,
         "robust_grasps": args.regions == "robust",
+        "progress": _progress(args),
     }
     if args.labels:
         labels = _read_labels(args.labels)

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._progress import progress_bar, step
 from .._validate import check_positive_int, check_real
 from ..complete import Completion, grasp_boundary
 from ..contour import MAX_PIXELS
@@ -144,6 +145,7 @@ def analyze_scene(
     gripper: Any = None,
     robust_grasps: bool = False,
     min_grasp_probability: float | None = MIN_FORCE_CLOSURE_PROBABILITY,
+    progress: bool = False,
 ) -> SceneAnalysis:
     """Algorithm 1 of the paper on one image, and the grasp-or-remove decision of §VI.
 
@@ -240,6 +242,10 @@ def analyze_scene(
         drawn in the image on the plane of the top face. An object without a usable
         outline is analysed in the image frame. False: everything in the image frame
         (the grasps' metric contacts lifted from the image onto the object's side).
+    progress : bool
+        Report the two long steps on stderr: the segmentation, and the completion of the
+        objects, counted group by group (a bar on a terminal, otherwise a line when each
+        step starts and one when it ends). Default False.
 
     Returns
     -------
@@ -356,7 +362,8 @@ def analyze_scene(
             _as_image(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
 
         colour = arr if arr is not None and arr.ndim == 3 else None
-        seg = segment_depth(depth_m, cam, rgb=colour)
+        with step(progress, "segment the depth frame"):
+            seg = segment_depth(depth_m, cam, rgb=colour)
         rgbd = {"support_plane": _plane_dict(seg.plane), "message": seg.message}
     if masks is not None:
         from .masks import labels_from_masks
@@ -392,7 +399,8 @@ def analyze_scene(
         labels = _as_labels(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
     else:
         picture = np.asarray(image_or_labels)
-        labels = segment_image(image_or_labels, **options)
+        with step(progress, "segment the image"):
+            labels = segment_image(image_or_labels, **options)
     timings["segmentation"] = time.perf_counter() - t0
 
     # 2. contours and who borders whom
@@ -450,8 +458,14 @@ def analyze_scene(
             prefilter=prefilter,
         )
 
+    def seen_of(g: tuple[int, ...]) -> dict[Any, Any]:
+        return {p: f for u in g for p, f in observed[u].items()}
+
+    def long_enough(g: tuple[int, ...]) -> bool:
+        return bool(explainer.visible_length(seen_of(g)) >= _MIN_OBJECT_LENGTH)
+
     def completions(g: tuple[int, ...]) -> list[Completion] | None:
-        obs = {p: f for u in g for p, f in observed[u].items()}
+        obs = seen_of(g)
         if explainer.visible_length(obs) < _MIN_OBJECT_LENGTH:
             return None
         fit = tabler.fit(g) if tabler is not None else None
@@ -463,14 +477,27 @@ def analyze_scene(
         fronts = frozenset(set().union(*(front_of[u] for u in g)) - set(g))
         return e.ranked(visibility.mask(fronts))[:top_classes]
 
-    if tabler is not None and group:
-        from .table import merge_on_table
+    with progress_bar(progress, total=len(groups), desc="complete objects", unit="group") as bar:
+        if tabler is not None and group:
+            from .table import merge_on_table
 
-        def fronts(g: tuple[int, ...]) -> set[int]:
-            return set().union(*(front_of[u] for u in g)) - set(g)
+            def fronts(g: tuple[int, ...]) -> set[int]:
+                return set().union(*(front_of[u] for u in g)) - set(g)
 
-        groups = merge_on_table(groups, tabler, fronts)
-    explained = [(g, c) for g in groups if (c := completions(g)) is not None]
+            # each group's own fit first, counted: the join reuses them (cached), and a
+            # group it leaves alone is fitted anyway, so this adds no work
+            for g in groups:
+                if long_enough(g):
+                    tabler.draft(g)
+                bar.update()
+            groups = merge_on_table(groups, tabler, fronts)
+            explained = [(g, c) for g in groups if (c := completions(g)) is not None]
+        else:
+            explained = []
+            for g in groups:
+                if (c := completions(g)) is not None:
+                    explained.append((g, c))
+                bar.update()
     if fragments and explained:
         absorbed = _absorb_fragments(explained, fragments, labels)
         explained = [
@@ -509,7 +536,7 @@ def analyze_scene(
         if best.hidden.any():
             # plan on the observed boundary at full resolution (its own normals), with the
             # completion only where it is hidden; keep the completion if the runs won't do
-            runs, _ = explainer.runs({p: f for u in g for p, f in observed[u].items()})
+            runs, _ = explainer.runs(seen_of(g))
             try:
                 if runs:
                     boundary, seen = grasp_boundary(best, runs)

@@ -683,3 +683,41 @@ def test_progress_reports_the_two_long_steps_and_changes_nothing(lib, frame, cap
     err = capsys.readouterr().err.splitlines()
     assert err[0] == "shapegrasp: segment the image ..."
     assert err[2].startswith("shapegrasp: complete objects ") and len(err) == 4
+
+
+def test_the_depth_field_is_the_rectangle_the_sensor_measures():
+    from shapegrasp.scene.rgbd import depth_field
+
+    h, w = 480, 640
+    d = np.full((h, w), 0.8)
+    d[:48] = np.nan  # a Kinect v1 frame registered to its colour camera
+    rows = np.arange(h)
+    for i in range(9):  # a ragged edge: columns 570-578 hold 90 % down to 10 %
+        d[(rows * 7919) % 100 >= 90 - 10 * i, 570 + i] = np.nan
+    d[:, 579:] = 0.0  # a 16-bit PNG's "none", as read
+    # half-way down the ragged edge is column 574, the last measured 578: the field ends
+    # as far inside the half-way column as that lies outside it
+    assert depth_field(d) == (48, h - 1, 0, 570)
+    assert depth_field(np.full((h, w), 0.8)) == (0, h - 1, 0, w - 1)
+    assert depth_field(np.full((h, w), np.nan)) == (0, h - 1, 0, w - 1)
+
+
+def test_an_outline_cut_by_the_depth_fields_edge_is_hidden_there_not_grasped(lib):
+    box = Prism(_rect(0.17, 0.0, 0.10, 0.06), 0.05, name="box")
+    disc = Prism(_ellipse(-0.09, 0.02, 0.035, 0.035), 0.08, name="disc")
+    fr = render_rgbd_scene([box, disc], tilt_degrees=30.0, rng=1, depth_noise=0.0)
+    ys, xs = np.nonzero(fr.labels == 1)
+    cut = (xs.min() + xs.max()) // 2  # the depth camera sees the box's left half only
+    depth = fr.depth.copy()
+    depth[:, cut:] = np.nan
+    whole = analyze_scene(fr.rgb, lib, depth=fr.depth, camera=fr.camera)
+    assert all(not o.completion.hidden.any() for o in whole.objects)  # nothing is cut
+    a = analyze_scene(fr.rgb, lib, depth=depth, camera=fr.camera)
+    (o,) = [o for o in a.objects if o.completion.contour[:, 0].max() > cut - 5]
+    c, hidden = o.completion.contour, o.completion.hidden
+    # the true box goes on past the cut: its outline there is inferred (the completion
+    # carries it on), none of what is claimed seen lies past the cut, and no finger is
+    # put where the sensor saw nothing
+    assert hidden.any() and (c[:, 0] > cut + 2).any()
+    assert np.all(c[~hidden, 0] <= cut + 2)
+    assert o.grasps and all(p[0] < cut - 3 for g in o.grasps for p in g.contacts)

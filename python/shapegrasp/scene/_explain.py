@@ -32,18 +32,25 @@ class _Visibility:
 
     ``mask(fronts)`` marks the pixels of the segments `fronts` and of the fragments (too
     small to be objects, so unexplained), widened by a few pixels for junctions and
-    blurred edges. Inferred boundary anywhere else inside the image would have been seen.
+    blurred edges. Inferred boundary anywhere else inside the image would have been seen,
+    except outside `field` (rows r0..r1, columns c0..c1): what a depth camera does not see
+    (:func:`~shapegrasp.scene.rgbd.depth_field`) hides as the image's frame does.
     """
 
-    def __init__(self, labels: NDArray[np.int32]):
+    def __init__(self, labels: NDArray[np.int32], field: tuple[int, int, int, int] | None = None):
         self.labels = labels
         self.fragments: frozenset[int] = frozenset()
         self._cache: dict[tuple[frozenset[int], frozenset[int]], NDArray[np.bool_]] = {}
+        self._outside = np.zeros(labels.shape, dtype=bool)
+        if field is not None:
+            r0, r1, c0, c1 = field
+            self._outside[:r0], self._outside[r1 + 1 :] = True, True
+            self._outside[:, :c0], self._outside[:, c1 + 1 :] = True, True
 
     def mask(self, fronts: frozenset[int]) -> NDArray[np.bool_]:
         key = (fronts, self.fragments)
         if key not in self._cache:
-            m = np.isin(self.labels, list(fronts | self.fragments))
+            m = np.isin(self.labels, list(fronts | self.fragments)) | self._outside
             self._cache[key] = ndi.distance_transform_edt(~m) <= _JUNCTION_SLACK if m.any() else m
         return self._cache[key]
 

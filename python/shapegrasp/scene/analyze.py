@@ -19,13 +19,20 @@ from ..complete import Completion, grasp_boundary
 from ..contour import MAX_PIXELS
 from ..errors import InputTypeError, InvalidInputError, ShapeGraspError
 from ..grasp import MIN_FORCE_CLOSURE_PROBABILITY, plan_grasps
-from ._explain import _Explainer, _Visibility
+from ._explain import _JUNCTION_SLACK, _Explainer, _Visibility
 from ._types import _MIN_OBJECT_LENGTH, SceneObject
 from .decide import _plan
 from .group import _absorb_fragments, _group_objects
 from .order import _DepthOrder, _object_occluders, _occlusion_order, _segments
 from .probability import SAMPLES, choose_grasp, sample_boundaries
-from .rgbd import _gripper_for, _measured_order, _plane_dict, _rgbd_inputs
+from .rgbd import (
+    _field_border,
+    _gripper_for,
+    _measured_order,
+    _plane_dict,
+    _rgbd_inputs,
+    depth_field,
+)
 from .segment import _as_image, _as_labels, segment_image
 
 __all__ = ["analyze_scene", "SceneAnalysis", "SceneObject"]
@@ -255,7 +262,9 @@ def analyze_scene(
     -----
     **Observed boundary.** A contour point is observed when the label just outside it is
     the background or a segment that lies behind this one; it is hidden when it borders a
-    segment in front or the image border. The observation of an object is the list of its
+    segment in front or the image border (with depth, also the edge of what the depth
+    camera sees: :func:`~shapegrasp.scene.rgbd.depth_field`, the band a registered frame
+    leaves unmeasured). The observation of an object is the list of its
     maximal runs of observed points (open polylines of at least 2 points and at least
     max(4 px, 2 % of the piece's perimeter)), in contour order.
 
@@ -407,9 +416,14 @@ def analyze_scene(
     t0 = time.perf_counter()
     segments = _segments(labels)
     labels = segments.labels
+    field = None
+    if depth_m is not None:
+        # an outline cut by the edge of what the depth camera sees is cut as by the frame
+        field = depth_field(depth_m)
+        _field_border(segments.pieces, field, labels.shape, _JUNCTION_SLACK)
     timings["contours"] = time.perf_counter() - t0
     explainer = _Explainer(library, segments.pieces, top=top_classes, prefilter=prefilter)
-    visibility = _Visibility(labels)
+    visibility = _Visibility(labels, field)
 
     # 3. depth order between adjacent segments; each one's observed boundary
     t0 = time.perf_counter()

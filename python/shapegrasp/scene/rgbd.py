@@ -1,8 +1,9 @@
 """RGB-D helpers of :func:`~shapegrasp.scene.analyze_scene`: inputs, gripper scale, depth order.
 
 Scene stage (issue 20): the depth image and the camera checked against the image and each
-other, a gripper in metres scaled to an object's pixels, and the pairwise occlusion order
-read from measured depth (a nearer object at a shared boundary, or one resting on another).
+other, the part of the image the depth sensor sees (:func:`depth_field`), a gripper in
+metres scaled to an object's pixels, and the pairwise occlusion order read from measured
+depth (a nearer object at a shared boundary, or one resting on another).
 """
 
 from __future__ import annotations
@@ -14,7 +15,85 @@ import numpy as np
 
 from ..errors import InvalidInputError
 
-__all__: list[str] = []
+__all__ = ["depth_field"]
+
+#: The measured share of a row or column, as a part of the typical (median) share, at which
+#: the depth field's edge is put: half way down the drop of a ragged registration border
+_FIELD_EDGE = 0.5
+
+
+def depth_field(depth: Any) -> tuple[int, int, int, int]:
+    """The rectangle of the image the depth sensor measures: rows r0..r1, columns c0..c1.
+
+    A depth image registered to its colour camera has no measurement where the depth
+    camera does not see: a Kinect v1 frame of 640 x 480 has none in its top 48 rows and
+    right 63 columns (every frame of the shared OSD set). An object's outline there is
+    cut by that field's edge, not its own, and is as unknown as at the image border.
+
+    The edge is ragged (the registration shifts each pixel by its own depth: the OSD
+    frames' columns 567-576 hold 90 % down to 13 % measured pixels). Its half-way point is
+    the outermost row (column) whose share of measured pixels reaches half the median share
+    of those holding any; the field ends as far inside that point as the outermost measured
+    row (column) lies outside it, where the ragged band begins. The whole image when every
+    side is measured, or when nothing is.
+
+    Parameters
+    ----------
+    depth : (H, W) array_like of float
+        Metres, NaN (or 0) where nothing was measured.
+
+    Returns
+    -------
+    (r0, r1, c0, c1) : tuple of int
+        Inclusive bounds, pixels.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    h, w = valid.shape
+    bounds: list[int] = []
+    for share, n in ((valid.mean(axis=1), h), (valid.mean(axis=0), w)):
+        held = np.flatnonzero(share > 0)
+        if not len(held):
+            bounds += [0, n - 1]
+            continue
+        half = np.flatnonzero(share >= _FIELD_EDGE * float(np.median(share[held])))
+        lo, hi = 2 * int(half[0]) - int(held[0]), 2 * int(half[-1]) - int(held[-1])
+        bounds += [lo, hi] if lo <= hi else [int(half[0]), int(half[-1])]
+    r0, r1, c0, c1 = bounds
+    return r0, r1, c0, c1
+
+
+def _field_border(
+    pieces: Any, field: tuple[int, int, int, int], shape: tuple[int, int], reach: float
+) -> int:
+    """Mark as :data:`BORDER` the background points of the pieces' contours at the field's edge.
+
+    A contour point within `reach` pixels of an edge of the depth field that lies inside
+    the image (an (H, W) `shape`), or beyond it, whose outside is the background borders
+    what the sensor does not see: a hidden gap, as at the image border (where the
+    contours' own probes already say so). Changes the pieces' ``nbr`` in place; returns
+    the number of points marked.
+    """
+    from ._types import BORDER
+
+    r0, r1, c0, c1 = field
+    h, w = shape
+    marked = 0
+    for piece in pieces:
+        x, y = piece.contour[:, 0], piece.contour[:, 1]
+        edge = np.zeros(len(x), dtype=bool)
+        for trimmed, near in (
+            (c0 > 0, x <= c0 + reach),
+            (c1 < w - 1, x >= c1 - reach),
+            (r0 > 0, y <= r0 + reach),
+            (r1 < h - 1, y >= r1 - reach),
+        ):
+            if trimmed:
+                edge |= near
+        at = edge & (piece.nbr == 0)
+        piece.nbr[at] = BORDER
+        marked += int(at.sum())
+    return marked
 
 
 def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> Any:

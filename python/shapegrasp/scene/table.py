@@ -71,7 +71,12 @@ def metric_objects(
 
 
 def hiding_region(
-    labels: NDArray[np.int32], segments: set[int], depth: NDArray[np.float64], cam: Any, frame: Any
+    labels: NDArray[np.int32],
+    segments: set[int],
+    depth: NDArray[np.float64],
+    cam: Any,
+    frame: Any,
+    field: tuple[int, int, int, int] | None = None,
 ) -> NDArray[np.bool_]:
     """Where an object's boundary can be hidden from the camera, as an (H, W) mask.
 
@@ -79,9 +84,11 @@ def hiding_region(
     measured in front of), with the unmeasured pixels within the projector shadow's
     width of them through unmeasured pixels (a nearer object's dropped edge and its shadow
     hide as much as the object itself; :func:`shadow_width` of their height and depth),
-    widened by the junction slack; and a band of that width along the image border (an
-    object cut by the frame). The reach is bounded so that the dropouts along the object's
-    own edges, which hide nothing, are not taken in through a chain of unmeasured pixels.
+    widened by the junction slack; and a band of that width along the border of the depth
+    field and everything outside it (an object cut by the frame, or by the edge of what the
+    depth camera sees: :func:`~shapegrasp.scene.rgbd.depth_field`, computed from `depth`
+    unless given). The reach is bounded so that the dropouts along the object's own edges,
+    which hide nothing, are not taken in through a chain of unmeasured pixels.
     """
     from .metric import object_points
     from .plane import KINECT_V1
@@ -97,19 +104,29 @@ def hiding_region(
     grown = fronts
     if reach > 0 and fronts.any():
         grown = ndi.binary_dilation(fronts, iterations=reach, mask=fronts | ~np.isfinite(depth))
-    return _near_or_border(grown, _JUNCTION_SLACK)
+    if field is None:
+        from .rgbd import depth_field
+
+        field = depth_field(depth)
+    return _near_or_border(grown, _JUNCTION_SLACK, field)
 
 
-def _near_or_border(m: NDArray[np.bool_], reach: float) -> NDArray[np.bool_]:
-    """Pixels within `reach` (Euclidean, pixels) of `m` or of the image's outermost pixels.
+def _near_or_border(
+    m: NDArray[np.bool_], reach: float, field: tuple[int, int, int, int] | None = None
+) -> NDArray[np.bool_]:
+    """Pixels within `reach` (Euclidean, pixels) of `m` or of the border of `field`.
 
-    The distance transform's ``<= reach`` set, as a dilation by the disc of integer offsets
-    ``dy² + dx² <= reach²`` on `m`'s bounding box (widened by the disc) and a band along
-    the border: the same pixels, without a transform of the whole image per object.
+    `field` is the rectangle ``(r0, r1, c0, c1)`` (inclusive) bordered, the whole image by
+    default; everything outside it is taken too. The distance transform's ``<= reach`` set,
+    as a dilation by the disc of integer offsets ``dy² + dx² <= reach²`` on `m`'s bounding
+    box (widened by the disc) and a band along the border: the same pixels, without a
+    transform of the whole image per object.
     """
     k = int(math.floor(reach))
     out = np.zeros(m.shape, dtype=bool)
-    out[: k + 1], out[-k - 1 :], out[:, : k + 1], out[:, -k - 1 :] = True, True, True, True
+    r0, r1, c0, c1 = (0, m.shape[0] - 1, 0, m.shape[1] - 1) if field is None else field
+    out[: r0 + k + 1], out[max(r1 - k, 0) :] = True, True
+    out[:, : c0 + k + 1], out[:, max(c1 - k, 0) :] = True, True
     rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
     if len(rows):
         t = np.arange(-k, k + 1)
@@ -393,6 +410,9 @@ class TableFitter:
     ):
         self.labels, self.depth, self.cam, self.frame = labels, depth, cam, frame
         self.neighbours, self.behind, self.top = neighbours, behind, top
+        from .rgbd import depth_field
+
+        self.field = depth_field(depth)
         self.explainer = _Explainer(library, [], top=top, prefilter=prefilter)
         self._drafts: dict[tuple[int, ...], _Draft | None] = {}
         self._fits: dict[tuple[int, ...], TableFit | None] = {}
@@ -404,7 +424,7 @@ class TableFitter:
         # touching one may be another piece of it, cut at a crease
         near = {v for u in g for v in self.neighbours.get(u, ()) if v not in g}
         near -= {v for v in near if any((u, v) in self.behind for u in g)}
-        return hiding_region(self.labels, near, self.depth, self.cam, self.frame)
+        return hiding_region(self.labels, near, self.depth, self.cam, self.frame, self.field)
 
     def draft(self, group: tuple[int, ...]) -> TableFit | None:
         """:meth:`fit` before the open-world test (its ``known`` undecided), or None.

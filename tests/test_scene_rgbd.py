@@ -698,6 +698,12 @@ def test_the_depth_field_is_the_rectangle_the_sensor_measures():
     # half-way down the ragged edge is column 574, the last measured 578: the field ends
     # as far inside the half-way column as that lies outside it
     assert depth_field(d) == (48, h - 1, 0, 570)
+    # a ramp wider on its inner side (a stereo camera's band of depth-dependent width):
+    # the field starts at the first column measured as fully as the rest, not inside it
+    d = np.full((h, w), 0.8)
+    for c in range(80):
+        d[(rows * 7919) % 100 >= 100 * (c / 80) ** 2, c] = np.nan
+    assert depth_field(d) == (0, h - 1, 80, w - 1)
     assert depth_field(np.full((h, w), 0.8)) == (0, h - 1, 0, w - 1)
     assert depth_field(np.full((h, w), np.nan)) == (0, h - 1, 0, w - 1)
 

@@ -34,8 +34,10 @@ def depth_field(depth: Any) -> tuple[int, int, int, int]:
     frames' columns 567-576 hold 90 % down to 13 % measured pixels). Its half-way point is
     the outermost row (column) whose share of measured pixels reaches half the median share
     of those holding any; the field ends as far inside that point as the outermost measured
-    row (column) lies outside it, where the ragged band begins. The whole image when every
-    side is measured, or when nothing is.
+    row (column) lies outside it, where the ragged band begins, or at the first row
+    (column) measured as fully as the median one if that comes sooner (a ramp wider on
+    its inner side, as a stereo camera's invalid band of depth-dependent width). The whole
+    image when every side is measured, or when nothing is.
 
     Parameters
     ----------
@@ -56,8 +58,12 @@ def depth_field(depth: Any) -> tuple[int, int, int, int]:
         if not len(held):
             bounds += [0, n - 1]
             continue
-        half = np.flatnonzero(share >= _FIELD_EDGE * float(np.median(share[held])))
-        lo, hi = 2 * int(half[0]) - int(held[0]), 2 * int(half[-1]) - int(held[-1])
+        typical = float(np.median(share[held]))
+        half = np.flatnonzero(share >= _FIELD_EDGE * typical)
+        full = np.flatnonzero(share >= typical)
+        # the reflection, but never inside the first row (column) measured as the rest are
+        lo = min(2 * int(half[0]) - int(held[0]), int(full[0]))
+        hi = max(2 * int(half[-1]) - int(held[-1]), int(full[-1]))
         bounds += [lo, hi] if lo <= hi else [int(half[0]), int(half[-1])]
     r0, r1, c0, c1 = bounds
     return r0, r1, c0, c1

@@ -727,3 +727,13 @@ def test_an_outline_cut_by_the_depth_fields_edge_is_hidden_there_not_grasped(lib
     assert hidden.any() and (c[:, 0] > cut + 2).any()
     assert np.all(c[~hidden, 0] <= cut + 2)
     assert o.grasps and all(p[0] < cut - 3 for g in o.grasps for p in g.contacts)
+    # the same in the image frame
+    a = analyze_scene(fr.rgb, lib, depth=depth, camera=fr.camera, table_frame=False)
+    (o,) = [o for o in a.objects if o.completion.contour[:, 0].max() > cut - 5]
+    assert o.completion.hidden.any()
+    assert all(p[0] < cut - 3 for g in o.grasps for p in g.contacts)
+    # a segmenter's masks are drawn on the colour image, which sees the whole box
+    masks = np.stack([fr.labels == 1, fr.labels == 2])
+    a = analyze_scene(fr.rgb, lib, depth=depth, camera=fr.camera, masks=masks, table_frame=False)
+    (o,) = [o for o in a.objects if o.completion.contour[:, 0].max() > cut + 5]
+    assert not o.completion.hidden.any()

@@ -262,9 +262,9 @@ def analyze_scene(
     -----
     **Observed boundary.** A contour point is observed when the label just outside it is
     the background or a segment that lies behind this one; it is hidden when it borders a
-    segment in front or the image border (with depth, also the edge of what the depth
-    camera sees: :func:`~shapegrasp.scene.rgbd.depth_field`, the band a registered frame
-    leaves unmeasured). The observation of an object is the list of its
+    segment in front or the image border (for objects segmented from depth, also the edge
+    of what the depth camera sees: :func:`~shapegrasp.scene.rgbd.depth_field`, the band a
+    registered frame leaves unmeasured). The observation of an object is the list of its
     maximal runs of observed points (open polylines of at least 2 points and at least
     max(4 px, 2 % of the piece's perimeter)), in contour order.
 
@@ -417,8 +417,9 @@ def analyze_scene(
     segments = _segments(labels)
     labels = segments.labels
     field = None
-    if depth_m is not None:
+    if seg is not None and masks is None:
         # an outline cut by the edge of what the depth camera sees is cut as by the frame
+        # (a segmenter's masks are drawn on the colour image, which sees past that edge)
         field = depth_field(depth_m)
         _field_border(segments.pieces, field, labels.shape, _JUNCTION_SLACK)
     timings["contours"] = time.perf_counter() - t0

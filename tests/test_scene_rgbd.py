@@ -719,6 +719,9 @@ def test_an_outline_cut_by_the_depth_fields_edge_is_hidden_there_not_grasped(lib
     whole = analyze_scene(fr.rgb, lib, depth=fr.depth, camera=fr.camera)
     assert all(not o.completion.hidden.any() for o in whole.objects)  # nothing is cut
     a = analyze_scene(fr.rgb, lib, depth=depth, camera=fr.camera)
+    h, w = depth.shape
+    assert whole.to_dict()["depth_field"] == [0, h - 1, 0, w - 1]
+    assert a.to_dict()["depth_field"] == [0, h - 1, 0, cut - 1]
     (o,) = [o for o in a.objects if o.completion.contour[:, 0].max() > cut - 5]
     c, hidden = o.completion.contour, o.completion.hidden
     # the true box goes on past the cut: its outline there is inferred (the completion
@@ -727,6 +730,12 @@ def test_an_outline_cut_by_the_depth_fields_edge_is_hidden_there_not_grasped(lib
     assert hidden.any() and (c[:, 0] > cut + 2).any()
     assert np.all(c[~hidden, 0] <= cut + 2)
     assert o.grasps and all(p[0] < cut - 3 for g in o.grasps for p in g.contacts)
+    # the picture draws the field's edge where it lies inside the image
+    from shapegrasp.plot import plot_scene_panels
+
+    edge = "dashed: edge of the depth field"
+    assert edge in plot_scene_panels(a).axes[1].get_title()
+    assert edge not in plot_scene_panels(whole).axes[1].get_title()
     # the same in the image frame
     a = analyze_scene(fr.rgb, lib, depth=depth, camera=fr.camera, table_frame=False)
     (o,) = [o for o in a.objects if o.completion.contour[:, 0].max() > cut - 5]

@@ -89,8 +89,9 @@ def plot_scene_panels(analysis: SceneAnalysis) -> Any:
     axes[0].set_title("(a) image", fontsize=9)
     axes[1].imshow(_scene_label_colours(analysis), interpolation="nearest")
     source = "from depth, " if analysis.rgbd is not None else ""
+    edge = _depth_field_edge(analysis, axes[1])
     axes[1].set_title(
-        f"(b) segmentation ({source}{int(analysis.labels.max())} segments)", fontsize=9
+        f"(b) segmentation ({source}{int(analysis.labels.max())} segments{edge})", fontsize=9
     )
     axes[2].imshow(np.full((h, w, 3), 1.0))
     table = _scene_colour_table(int(analysis.labels.max()) + 1)
@@ -113,6 +114,26 @@ def plot_scene_panels(analysis: SceneAnalysis) -> Any:
         _wrap(plan_text(analysis.plan, analysis.objects) + _metric_text(analysis), 110), fontsize=9
     )
     return fig
+
+
+def _depth_field_edge(analysis: SceneAnalysis, ax: Any) -> str:
+    """Draw the edge of what the depth camera sees, dashed, where it lies inside the image.
+
+    Returns the title's note of it ("" when the depth field is the whole image).
+    """
+    field = (analysis.rgbd or {}).get("depth_field")
+    h, w = analysis.labels.shape
+    if field is None or tuple(field) == (0, h - 1, 0, w - 1):
+        return ""
+    r0, r1, c0, c1 = field
+    ax.plot(
+        [c0 - 0.5, c1 + 0.5, c1 + 0.5, c0 - 0.5, c0 - 0.5],
+        [r0 - 0.5, r0 - 0.5, r1 + 0.5, r1 + 0.5, r0 - 0.5],
+        color="0.3",
+        lw=0.8,
+        ls="--",
+    )
+    return "; dashed: edge of the depth field"
 
 
 def _metric_text(analysis: SceneAnalysis) -> str:

@@ -126,6 +126,9 @@ class SceneAnalysis:
         }
         if self.rgbd is not None:
             out["support_plane"] = self.rgbd.get("support_plane")
+            if self.rgbd.get("depth_field") is not None:
+                # rows r0..r1, columns c0..c1 (inclusive) the depth camera measures
+                out["depth_field"] = list(self.rgbd["depth_field"])
             if self.rgbd.get("message"):
                 out["message"] = self.rgbd["message"]
         return out
@@ -374,6 +377,7 @@ def analyze_scene(
         with step(progress, "segment the depth frame"):
             seg = segment_depth(depth_m, cam, rgb=colour)
         rgbd = {"support_plane": _plane_dict(seg.plane), "message": seg.message}
+        rgbd["depth_field"] = list(depth_field(depth_m))
     if masks is not None:
         from .masks import labels_from_masks
 
@@ -416,15 +420,15 @@ def analyze_scene(
     t0 = time.perf_counter()
     segments = _segments(labels)
     labels = segments.labels
-    field = None
-    if seg is not None and masks is None:
+    seen_field = None
+    if rgbd is not None and masks is None:
         # an outline cut by the edge of what the depth camera sees is cut as by the frame
         # (a segmenter's masks are drawn on the colour image, which sees past that edge)
-        field = depth_field(depth_m)
-        _field_border(segments.pieces, field, labels.shape, _JUNCTION_SLACK)
+        seen_field = rgbd["depth_field"]
+        _field_border(segments.pieces, seen_field, labels.shape, _JUNCTION_SLACK)
     timings["contours"] = time.perf_counter() - t0
     explainer = _Explainer(library, segments.pieces, top=top_classes, prefilter=prefilter)
-    visibility = _Visibility(labels, field)
+    visibility = _Visibility(labels, seen_field)
 
     # 3. depth order between adjacent segments; each one's observed boundary
     t0 = time.perf_counter()
@@ -471,6 +475,7 @@ def analyze_scene(
             behind,
             top=top_classes,
             prefilter=prefilter,
+            field=rgbd["depth_field"] if rgbd is not None else None,
         )
 
     def seen_of(g: tuple[int, ...]) -> dict[Any, Any]:

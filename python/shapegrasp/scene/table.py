@@ -393,6 +393,9 @@ class TableFitter:
         boundary is not hidden by a segment it is measured in front of.
     top, prefilter
         As for :func:`~shapegrasp.scene.analyze_scene`.
+    field : (r0, r1, c0, c1), optional
+        The depth field (:func:`~shapegrasp.scene.rgbd.depth_field`; computed from `depth`
+        if not given).
     """
 
     def __init__(
@@ -407,12 +410,16 @@ class TableFitter:
         *,
         top: int,
         prefilter: int | None,
+        field: tuple[int, int, int, int] | None = None,
     ):
         self.labels, self.depth, self.cam, self.frame = labels, depth, cam, frame
         self.neighbours, self.behind, self.top = neighbours, behind, top
-        from .rgbd import depth_field
+        if field is None:
+            from .rgbd import depth_field
 
-        self.field = depth_field(depth)
+            field = depth_field(depth)
+        r0, r1, c0, c1 = field
+        self.field = (int(r0), int(r1), int(c0), int(c1))
         self.explainer = _Explainer(library, [], top=top, prefilter=prefilter)
         self._drafts: dict[tuple[int, ...], _Draft | None] = {}
         self._fits: dict[tuple[int, ...], TableFit | None] = {}

@@ -485,13 +485,12 @@ def analyze_scene(
         return bool(explainer.visible_length(seen_of(g)) >= _MIN_OBJECT_LENGTH)
 
     def completions(g: tuple[int, ...]) -> list[Completion] | None:
-        obs = seen_of(g)
-        if explainer.visible_length(obs) < _MIN_OBJECT_LENGTH:
+        if not long_enough(g):
             return None
         fit = tabler.fit(g) if tabler is not None else None
         if fit is not None:
             return fit.ranked
-        e = explainer.explain(obs)
+        e = explainer.explain(seen_of(g))
         if e is None:
             return None
         fronts = frozenset(set().union(*(front_of[u] for u in g)) - set(g))

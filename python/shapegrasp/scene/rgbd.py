@@ -71,20 +71,18 @@ def depth_field(depth: Any) -> tuple[int, int, int, int]:
 
 def _field_border(
     pieces: Any, field: tuple[int, int, int, int], shape: tuple[int, int], reach: float
-) -> int:
+) -> None:
     """Mark as :data:`BORDER` the background points of the pieces' contours at the field's edge.
 
     A contour point within `reach` pixels of an edge of the depth field that lies inside
     the image (an (H, W) `shape`), or beyond it, whose outside is the background borders
     what the sensor does not see: a hidden gap, as at the image border (where the
-    contours' own probes already say so). Changes the pieces' ``nbr`` in place; returns
-    the number of points marked.
+    contours' own probes already say so). Changes the pieces' ``nbr`` in place.
     """
     from ._types import BORDER
 
     r0, r1, c0, c1 = field
     h, w = shape
-    marked = 0
     for piece in pieces:
         x, y = piece.contour[:, 0], piece.contour[:, 1]
         edge = np.zeros(len(x), dtype=bool)
@@ -96,10 +94,7 @@ def _field_border(
         ):
             if trimmed:
                 edge |= near
-        at = edge & (piece.nbr == 0)
-        piece.nbr[at] = BORDER
-        marked += int(at.sum())
-    return marked
+        piece.nbr[edge & (piece.nbr == 0)] = BORDER
 
 
 def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> Any:

@@ -509,6 +509,21 @@ def test_firm_readings_are_those_whose_window_lost_less_than_a_row():
     assert DepthNoise().firm(np.ones((6, 7), bool)).all()
 
 
+def test_shadow_width_is_where_the_projector_ray_past_an_edge_lands():
+    # ray geometry: the projector sits `baseline` along the camera's x axis; its ray grazing
+    # an edge at depth z_near lands on the surface at z_far, and the camera sees that point
+    # so many pixels from the edge: the band between is lit by nothing
+    for noise in (KINECT_V1, DepthNoise(focal_ir=600.0, baseline=0.05)):
+        for z_near, z_far, u in ((0.7, 0.8, 200.0), (0.5, 1.2, 40.0), (1.9, 2.0, 600.0)):
+            f, cx = noise.focal_ir, 320.0
+            edge = np.array([(u - cx) * z_near / f, 0.0, z_near])
+            proj = np.array([noise.baseline, 0.0, 0.0])
+            land = proj + (edge - proj) * (z_far / z_near)  # the ray past the edge at z_far
+            width = abs(cx + f * land[0] / land[2] - u)
+            assert noise.shadow(z_near, z_far) == pytest.approx(width, rel=1e-9)
+    assert KINECT_V1.shadow(0.8, 0.7) == 0.0  # nothing is shadowed nearer than the edge
+
+
 def test_a_table_leaning_along_a_void_is_no_object(rng):
     # The far edge of a table at 1.9 m meets a void (a black bin absorbs the pattern): the
     # readings of the rows along it were matched on cut windows and lean toward the nearer

@@ -67,16 +67,6 @@ def _boundary_evidence(
     return out
 
 
-def _shadow_width(noise: DepthNoise, z_near: float, z_far: float) -> float:
-    """Width (pixels) of the band a projector-camera sensor cannot measure beside an edge.
-
-    The projector, `baseline` metres to the camera's side, does not light the farther
-    surface for a disparity of ``focal_ir · baseline · (1 / z_near - 1 / z_far)`` pixels
-    next to the nearer one's edge (Khoshelham & Elberink 2012's triangulation, eq. 8).
-    """
-    return noise.focal_ir * noise.baseline * max(1.0 / z_near - 1.0 / z_far, 0.0)
-
-
 def _across_dropouts(
     lab: NDArray[np.int32],
     d: NDArray[np.float64],
@@ -87,7 +77,7 @@ def _across_dropouts(
     """Pairs of objects facing each other across a band of missing depth, nearer first.
 
     A nearer object's edge leaves the farther surface beside it unmeasured (the
-    projector's shadow, :func:`_shadow_width`), so a farther object it hides can show no
+    projector's shadow, :meth:`DepthNoise.shadow`), so a farther object it hides can show no
     shared boundary at all: the two labels are not 4-neighbours, with only unmeasured,
     unlabelled pixels between them. For two labels touching one such band (and not
     4-neighbours), the pixels of each next to the band that lie within the shadow's width
@@ -136,7 +126,7 @@ def _across_dropouts(
         if not (np.isfinite(zu).any() and np.isfinite(zv).any()):
             continue
         z1, z2 = sorted([float(np.nanmedian(zu)), float(np.nanmedian(zv))])
-        reach = _shadow_width(noise, z1, z2) + 2.0
+        reach = noise.shadow(z1, z2) + 2.0
         dist_u = cKDTree(pv).query(pu, distance_upper_bound=reach)[0]
         dist_v = cKDTree(pu).query(pv, distance_upper_bound=reach)[0]
         au, av = zu[np.isfinite(dist_u)], zv[np.isfinite(dist_v)]

@@ -100,6 +100,16 @@ class DepthNoise:
             var = var + (z2 / (self.subpixel * self.focal_ir * self.baseline)) ** 2 / 12.0
         return np.sqrt(var)
 
+    def shadow(self, z_near: float, z_far: float) -> float:
+        """Width (pixels) of the band the sensor cannot measure beside a nearer edge.
+
+        The projector, `baseline` metres to the camera's side, does not light the farther
+        surface (at `z_far` metres) for a disparity of ``focal_ir · baseline · (1 / z_near -
+        1 / z_far)`` pixels next to the nearer one's edge (at `z_near`; Khoshelham &
+        Elberink 2012's triangulation, eq. 8). 0 when `z_far` is not farther.
+        """
+        return self.focal_ir * self.baseline * max(1.0 / z_near - 1.0 / z_far, 0.0)
+
     def firm(self, valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """The readings matched on a whole window: (H, W) bool, a subset of `valid`.
 

@@ -11,7 +11,7 @@ saved as a model file (arrays and a JSON header), which both workers load: the s
 library for both, whatever their fitting code.
 
     RAYON_NUM_THREADS=1 python benchmarks/bench_paired.py OLD_CHECKOUT NEW_CHECKOUT \
-        [--scenes 20] [--rounds 2] [--mpeg7 62] [--json OUT]
+        [--scenes 20] [--rounds 2] [--mpeg7 62] [--objects 2 8] [--json OUT]
 
 A checkout is a folder with ``python/shapegrasp`` and its built ``_core`` module (e.g. a
 ``git worktree add --detach /tmp/old <commit>`` with the ``.so`` copied in). The answers are
@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 
-def worker(library: str, scenes: int) -> None:
+def worker(library: str, scenes: int, lo: int = 2, hi: int = 8) -> None:
     """Analyse the frames named on stdin, one per line; print each one's CPU seconds."""
     import numpy as np
 
@@ -42,7 +42,7 @@ def worker(library: str, scenes: int) -> None:
     lib = ShapeLibrary.load(library)
     gen = np.random.default_rng(0)
     frames = [
-        make_rgbd_scene(n_objects=int(gen.integers(2, 9)), rng=int(gen.integers(2**31)))
+        make_rgbd_scene(n_objects=int(gen.integers(lo, hi + 1)), rng=int(gen.integers(2**31)))
         for _ in range(scenes)
     ]
     analyze_scene(frames[0].rgb, lib, depth=frames[0].depth, camera=frames[0].camera)  # imports
@@ -56,7 +56,7 @@ def worker(library: str, scenes: int) -> None:
 
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--worker":
-        worker(sys.argv[2], int(sys.argv[3]))
+        worker(sys.argv[2], *map(int, sys.argv[3:6]))
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("old", type=Path, help="checkout of the baseline code")
@@ -64,6 +64,14 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=20)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--mpeg7", type=int, default=62, help="as bench_rgbd.py (0: the toys only)")
+    ap.add_argument(
+        "--objects",
+        type=int,
+        nargs=2,
+        default=(2, 8),
+        metavar=("LO", "HI"),
+        help="objects drawn per frame, as bench_rgbd.py (the speed target's frames: 2 15)",
+    )
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     for d in (args.old, args.new):
@@ -83,6 +91,7 @@ def main() -> None:
             env = dict(os.environ, PYTHONPATH=str(d.resolve() / "python"))
             env.setdefault("RAYON_NUM_THREADS", "1")
             cmd = [sys.executable, __file__, "--worker", path, str(args.scenes)]
+            cmd += [str(x) for x in args.objects]
             procs[key] = subprocess.Popen(
                 cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env
             )
@@ -110,6 +119,7 @@ def main() -> None:
         "scenes": args.scenes,
         "rounds": args.rounds,
         "mpeg7_classes": args.mpeg7,
+        "objects": list(args.objects),
         "old_cpu_seconds_median": statistics.median(old),
         "new_cpu_seconds_median": statistics.median(new),
         "ratio_median": statistics.median(n / o for o, n in zip(old, new, strict=True)),

@@ -311,6 +311,11 @@ def test_cli_flags_that_go_together_are_checked_before_any_file_is_read(tmp_path
     argv = ["scene", rgb, "--library", lib, "--depth", depth, "--camera", cam]
     assert main(argv + ["--max-opening", "0.08"]) == 2
     assert "the gripper needs" in capsys.readouterr().err
+    # the depth's scale is named as the flag (not as `scale`, which --scale also is)
+    for bad in ("-1", "0", "nan", "mm"):
+        assert main(argv + ["--depth-scale", bad]) == 2
+        err = capsys.readouterr().err
+        assert "argument --depth-scale" in err and bad in err, err
 
 
 def test_the_picture_gives_the_metric_opening(lib, frame):

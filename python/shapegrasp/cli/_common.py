@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,17 @@ def _whole(text: str, minimum: int, why: str) -> int:
 def _count(text: str) -> int:
     """An argparse type: a whole number >= 1."""
     return _whole(text, 1, "must be at least 1")
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
 
 
 def _plural(n: int, word: str) -> str:

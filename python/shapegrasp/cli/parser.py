@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ._common import _count, _version, _whole
+from ._common import _count, _positive, _version, _whole
 
 __all__ = ["build_parser"]
 
@@ -290,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--depth-scale",
-        type=float,
+        type=_positive,
         default=0.001,
         help="metres per unit of a PNG depth image (default 0.001: millimetres)",
     )

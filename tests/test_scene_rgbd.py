@@ -219,6 +219,24 @@ def test_ready_made_masks_are_used_as_objects(lib, frame):
     assert {o.label for o in a.objects} == {"box", "disc"}
 
 
+def test_masks_of_another_size_or_all_empty_are_refused(lib, frame):
+    # as the CLI refuses them: never an analysis of a 10 x 10 "image" or of nothing
+    masks = np.stack([o.visible for o in frame.objects])
+    h, w = masks.shape[1:]
+    with pytest.raises(
+        InvalidImageError, match=f"masks are {h}x{w} pixels but the image is {w}x{h}"
+    ):
+        analyze_scene(frame.rgb, lib, masks=masks.transpose(0, 2, 1))
+    with pytest.raises(InvalidImageError, match="all 2 masks are empty"):
+        analyze_scene(frame.rgb, lib, masks=np.zeros_like(masks))
+    with pytest.raises(InvalidImageError, match="all 1 masks are empty"):
+        analyze_scene(
+            frame.rgb, lib, masks=np.zeros((h, w), bool), depth=frame.depth, camera=frame.camera
+        )
+    with pytest.raises(InputTypeError, match="read files with"):
+        analyze_scene("frame.png", lib, masks=masks)
+
+
 def test_cli_scene_on_the_bundled_rgbd_frame(lib, tmp_path, capsys):
     import json
     from pathlib import Path

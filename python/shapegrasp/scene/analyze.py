@@ -214,7 +214,8 @@ def analyze_scene(
     masks : (N, H, W) array_like of bool, optional
         Ready-made masks from a segmenter (SAM, Mask R-CNN, ...) used instead of segmenting;
         overlaps are resolved by :func:`~shapegrasp.scene.masks.labels_from_masks` (nearer
-        depth wins when `depth` is given, else the higher of `mask_scores`).
+        depth wins when `depth` is given, else the higher of `mask_scores`). Of the image's
+        size, and not all empty.
     mask_scores : (N,) array_like of float, optional
         Confidence of each mask.
     gripper : ParallelGripper, optional
@@ -379,9 +380,11 @@ def analyze_scene(
         rgbd = {"support_plane": _plane_dict(seg.plane), "message": seg.message}
         rgbd["depth_field"] = list(depth_field(depth_m))
     if masks is not None:
-        from .masks import labels_from_masks
+        from .masks import check_masks, labels_from_masks
 
         picture = None if arr is None or arr.ndim == 2 else arr
+        # of the image's size (a file name is refused, as the colour path refuses it)
+        masks = check_masks(masks, (_as_image(image_or_labels) if arr is None else arr).shape)
         labels_in, _ = labels_from_masks(masks, scores=mask_scores, depth=depth_m)
         labels = _as_labels(labels_in, max_pixels=options.get("max_pixels", MAX_PIXELS))
     elif seg is not None:

@@ -47,6 +47,33 @@ def _as_masks(masks: Any) -> NDArray[np.bool_]:
     return m
 
 
+def check_masks(masks: Any, shape: Any) -> NDArray[np.bool_]:
+    """`masks` as an (N, H, W) boolean stack of the image's size, not all empty.
+
+    Parameters
+    ----------
+    masks : (N, H, W) array_like of bool (or 0/1)
+        An (H, W) mask is a stack of one.
+    shape : tuple
+        The image's shape, (H, W) or (H, W, C).
+
+    Raises
+    ------
+    InvalidImageError
+        Not such a stack, of another size than the image, or every mask empty.
+    """
+    m = _as_masks(masks)
+    h, w = (int(x) for x in tuple(shape)[:2])
+    if m.shape[1:] != (h, w):
+        raise InvalidImageError(
+            f"masks are {m.shape[2]}x{m.shape[1]} pixels but the image is {w}x{h} "
+            "(width x height): they must be the same frame"
+        )
+    if not m.any():
+        raise InvalidImageError(f"masks: all {len(m)} masks are empty")
+    return m
+
+
 def mask_order(masks: Any, *, scores: Any = None, depth: Any = None) -> NDArray[np.intp]:
     """The masks' indices, the one that wins overlaps first (the module's rule).
 

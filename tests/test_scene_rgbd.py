@@ -115,6 +115,11 @@ def test_no_support_plane_is_said_not_papered_over(lib, frame):
     d = a.to_dict()
     assert d["objects"] == [] and d["support_plane"] is None
     assert d["plan"]["action"] == "none" and "no support plane" in d["plan"]["reason"]
+    # the picture says it too, once (the plan's reason, not a second note beside it)
+    from shapegrasp.plot import plot_scene_panels
+
+    title = plot_scene_panels(a)._suptitle.get_text().replace("\n", " ")
+    assert title.count("no support plane") == 1 and "covers 10 %" in title
 
 
 def test_bad_rgbd_input_names_the_argument(lib, frame):

@@ -298,8 +298,6 @@ def cmd_scene(args: argparse.Namespace) -> int:
         + (f", under {', '.join(map(str, o.occluded_by))}" if o.occluded_by else "")
         for o in result.objects
     ]
-    if result.rgbd is not None and result.rgbd.get("support_plane") is None:
-        lines.append("no support plane found in the depth image")
     if plan["object"] is None:
         lines.append(f"plan: {plan['action']}: {plan['reason']}")
     else:

@@ -141,7 +141,7 @@ def _metric_text(analysis: SceneAnalysis) -> str:
     if analysis.rgbd is None:
         return ""
     if analysis.rgbd.get("support_plane") is None:
-        return "; no support plane found in the depth image"
+        return ""  # the plan's reason says so ("no support plane found: ...")
     k = analysis.plan.get("object")
     info = (analysis.rgbd.get("objects") or {}).get(k) if k is not None else None
     metric = (info or {}).get("grasps") or []

@@ -394,7 +394,7 @@ def analyze_scene(
                 "action": "none",
                 "object": None,
                 "grasp": None,
-                "reason": f"no support plane found in the depth image: {seg.message}",
+                "reason": seg.message,  # "no support plane found: <why>; nothing segmented"
             }
             timings["segmentation"] = timings["total"] = time.perf_counter() - t_start
             return SceneAnalysis(

@@ -389,7 +389,7 @@ def test_masks_coco_image_id(tmp_path):
         (
             lambda p: _npz(p, other=np.ones((2, H, W), bool)),
             errors.InvalidImageError,
-            "no array named 'masks'",
+            r"no array named 'masks' in the .npz \(it holds 'other'",
         ),
         (lambda p: _npz(p, masks=np.full((1, H, W), 3)), errors.InvalidImageError, "boolean"),
         (

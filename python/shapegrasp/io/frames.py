@@ -354,7 +354,13 @@ def read_masks(
         else:
             arr = _load_npy(p, "masks", "masks", check)
             if arr is None:
-                raise InvalidImageError(f"{what}: no array named 'masks' in the .npz")
+                with zipfile.ZipFile(p) as zf:
+                    held = sorted(n.removesuffix(".npy") for n in zf.namelist())
+                raise InvalidImageError(
+                    f"{what}: no array named 'masks' in the .npz (it holds "
+                    + (", ".join(repr(n) for n in held) or "none")
+                    + "; save the stack as np.savez(path, masks=stack))"
+                )
 
             def check_scores(sh: tuple[int, ...], dt: np.dtype[Any]) -> None:
                 if len(sh) != 1 or dt.kind not in "iuf":

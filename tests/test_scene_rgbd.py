@@ -308,6 +308,29 @@ def test_gripper_in_metres_keeps_grasps_within_its_opening(lib, frame):
     assert max(g.width for g in grasps) > 80
 
 
+def test_a_gripper_in_millimetres_beside_a_camera_is_refused_naming_the_unit(
+    lib, frame, tmp_path, capsys
+):
+    # with a camera the gripper is in metres: 80 "metres" of opening is a unit mistake, and
+    # it had the obstacle raster ask for 45 GiB (a MemoryError)
+    from shapegrasp.cli import main
+    from shapegrasp.demo import demo_rgbd_path
+    from shapegrasp.grasp import ParallelGripper
+
+    mm = ParallelGripper(finger_width=10, finger_depth=20, max_opening=80)
+    with pytest.raises(InvalidInputError, match=r"max_opening = 80 m: .* 80 mm is 0.08 m"):
+        analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera, gripper=mm)
+    with pytest.raises(InputTypeError, match="gripper must be a ParallelGripper"):
+        analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera, gripper=(1, 2, 3))
+    lib.save(tmp_path / "lib.npz")
+    folder = demo_rgbd_path()
+    argv = ["scene", str(folder / "rgb.png"), "--depth", str(folder / "depth.png")]
+    argv += ["--camera", str(folder / "camera.json"), "--library", str(tmp_path / "lib.npz")]
+    argv += ["--quiet", "--max-opening", "80", "--finger-width", "10", "--finger-depth", "20"]
+    assert main(argv) == 2
+    assert "80 mm is 0.08 m" in capsys.readouterr().err
+
+
 def test_cli_gripper_flags_go_together(tmp_path, capsys):
     from shapegrasp.cli import main
     from shapegrasp.demo import demo_scene_path

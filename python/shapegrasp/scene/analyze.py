@@ -29,6 +29,7 @@ from .rgbd import (
     _field_border,
     _gripper_for,
     _measured_order,
+    _metric_gripper,
     _plane_dict,
     _rgbd_inputs,
     depth_field,
@@ -361,6 +362,8 @@ def analyze_scene(
     options = dict(segment_options or {})
     timings: dict[str, float] = {}
     depth_m, cam = _rgbd_inputs(image_or_labels, depth, camera)
+    if cam is not None:
+        gripper = _metric_gripper(gripper)
     rgbd: dict[str, Any] | None = None
 
     # 1. segmentation (or the given label image, masks, or depth)

@@ -97,6 +97,28 @@ def _field_border(
         piece.nbr[edge & (piece.nbr == 0)] = BORDER
 
 
+#: the largest gripper dimension (metres) taken as metres: parallel grippers open a few
+#: centimetres to a few decimetres; 80 "metres" is 80 millimetres in the wrong unit
+_MAX_GRIPPER_M = 1.0
+
+
+def _metric_gripper(gripper: Any) -> Any:
+    """`gripper` (metres, beside a camera) checked for the unit: None or a ParallelGripper."""
+    if gripper is None:
+        return None
+    from ..grasp.gripper import _as_gripper
+
+    g = _as_gripper(gripper)
+    for name in ("max_opening", "finger_width", "finger_depth", "clearance"):
+        v = float(getattr(g, name))
+        if v > _MAX_GRIPPER_M:
+            raise InvalidInputError(
+                f"gripper {name} = {v:g} m: with a camera the gripper is in metres (at most "
+                f"{_MAX_GRIPPER_M:g} m); {v:g} mm is {v / 1000:g} m"
+            )
+    return g
+
+
 def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> Any:
     """The gripper in pixels for an object: as given, or scaled from metres at its depth."""
     if gripper is None or depth is None or cam is None:

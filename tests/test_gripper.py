@@ -96,6 +96,30 @@ def test_the_image_border_is_an_obstacle():
     assert plan_grasps(contour, gripper=GRIPPER, obstacles=np.zeros(m.shape, bool)) == []
 
 
+def test_a_finger_larger_than_the_image_leaves_it_without_being_sampled():
+    # a finger 10^9 px wide (a unit mistake) leaves any image; sampling its area every half
+    # pixel asked for 30 GiB. The answer is the same as for a finger just past the border.
+    free = plan_grasps(CONTOUR, gripper=GRIPPER, obstacles=np.zeros(SHAPE, bool), top=1)[0]
+    empty = np.zeros(SHAPE, bool)
+    for huge in (
+        ParallelGripper(finger_width=1e9, finger_depth=4.0, max_opening=30.0),
+        ParallelGripper(finger_width=6.0, finger_depth=1e9, max_opening=30.0),
+    ):
+        assert finger_collides(free, huge, empty)
+        assert plan_grasps(CONTOUR, gripper=huge, obstacles=empty) == []
+    # the corners decide exactly where the samples would: a finger whose swept area ends
+    # at y = -0.5 (rounded to pixel row 0) fits, one that ends just beyond it does not (the
+    # image is taller below, so that only the upper finger can leave it)
+    tall = np.zeros((2 * SHAPE[0], SHAPE[1]), bool)
+    top = free.contacts[np.argmin(free.contacts[:, 1]), 1]
+    fits = top - GRIPPER.clearance + 0.5  # the depth that reaches y = -0.5
+    for depth, leaves in ((fits, False), (fits + 1e-6, True)):
+        g = ParallelGripper(6.0, depth, 30.0, 3.0)
+        assert finger_collides(free, g, tall) is leaves
+        ys = np.concatenate(swept_areas(free.contacts, g))[:, 1]
+        assert bool(ys.min() < -0.5) is leaves and ys.max() < tall.shape[0] - 1  # its extent
+
+
 def test_gripper_errors():
     with pytest.raises(InvalidInputError, match="finger_width"):
         ParallelGripper(0.0, 4.0, 30.0)

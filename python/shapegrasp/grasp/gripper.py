@@ -160,17 +160,26 @@ def _rectangle_points(corners: NDArray[np.float64]) -> NDArray[np.float64]:
     return (a + ta[:, None, None] * (b - a) + tb[None, :, None] * (d - a)).reshape(-1, 2)
 
 
+def _outside(q: NDArray[np.float64], h: int, w: int) -> bool:
+    """Whether any point (x, y), rounded to its pixel, lies outside an (h, w) image."""
+    x, y = np.rint(q[:, 0]), np.rint(q[:, 1])
+    return bool(np.any((x < 0) | (y < 0) | (x > w - 1) | (y > h - 1)))
+
+
 def _collides(
     contacts: NDArray[np.float64], gripper: ParallelGripper, mask: NDArray[np.bool_]
 ) -> bool:
     h, w = mask.shape
     for corners in swept_areas(contacts, gripper):
-        q = _rectangle_points(corners)
-        x = np.rint(q[:, 0])
-        y = np.rint(q[:, 1])
-        if np.any((x < 0) | (y < 0) | (x > w - 1) | (y > h - 1)):
+        # the samples' extremes are the four corners as _rectangle_points computes them
+        # (a + ta (b - a) + tb (d - a) is monotone in ta and tb): a finger that leaves the
+        # image is known before its area is sampled, however large it is
+        a, b, _, d = corners
+        extremes = np.array([a, a + (b - a), a + (d - a), a + (b - a) + (d - a)])
+        if _outside(extremes, h, w):
             return True  # the finger leaves the image: what lies there is unknown
-        if np.any(mask[y.astype(np.intp), x.astype(np.intp)]):
+        q = np.rint(_rectangle_points(corners)).astype(np.intp)  # inside the image, all
+        if np.any(mask[q[:, 1], q[:, 0]]):
             return True
     return False
 

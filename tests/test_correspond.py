@@ -84,6 +84,42 @@ def test_copap_errors():
         copap(np.zeros((9, 9)), skip_cost=1, solver="brute_force")
 
 
+def test_problems_too_large_for_memory_are_refused_before_the_core_allocates():
+    # 200000 points a side asked the native core for 320 GB, whose failed allocation
+    # aborted the Python process (no exception to catch)
+    from shapegrasp.correspond import MAX_COPAP_POINTS, align_many, height_cost
+    from shapegrasp.model import ShapeModel
+
+    big = MAX_COPAP_POINTS + 1
+    t = np.linspace(0, 2 * np.pi, big, endpoint=False)
+    ring = np.column_stack([np.cos(t), np.sin(t)]) * 100
+    small = ring[:: big // 50][:50]
+    too_large = f"of {big} and {big} points: at most {MAX_COPAP_POINTS} each"
+    with pytest.raises(errors.InvalidInputError, match=too_large):
+        correspond(ring, 1.1 * ring, n_points=None)
+    for cost in ("plsd", "height"):  # resampled to more points than the cap: its bound
+        with pytest.raises(
+            errors.InvalidInputError, match=f"n_points must be <= {MAX_COPAP_POINTS}"
+        ):
+            correspond(small, small, n_points=big, cost=cost)
+    with pytest.raises(errors.InvalidInputError, match=too_large):
+        plsd_cost(ring, ring)
+    with pytest.raises(errors.InvalidInputError, match=too_large):
+        height_cost(ring, ring)
+    with pytest.raises(errors.InvalidInputError, match=f"of {big} and 3 points"):
+        copap(np.zeros((big, 3)), skip_cost=1)
+    with pytest.raises(errors.InvalidInputError, match=f"n_points must be <= {MAX_COPAP_POINTS}"):
+        correspond_many([small, small], n_points=big)
+    with pytest.raises(errors.InvalidInputError, match=f"n_points must be <= {MAX_COPAP_POINTS}"):
+        ShapeModel(n_points=big)
+    z = (ring[:, 0] + 1j * ring[:, 1])[None]
+    with pytest.raises(errors.InvalidInputError, match=too_large):
+        align_many(ring[None], z[0], method="copap")
+    # at most the cap a side is solved: a 3 x cap problem (cheap) has its optimum
+    res = copap(np.ones((3, MAX_COPAP_POINTS)), skip_cost=0.4)
+    assert np.isclose(res.cost, 0.4 * (3 + MAX_COPAP_POINTS))  # skipping beats matching at 1
+
+
 def test_plsd_descriptors_are_preshapes_and_invariant():
     s = blob(np.random.default_rng(3))
     d = plsd_descriptors(s)

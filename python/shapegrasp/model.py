@@ -44,7 +44,7 @@ from ._validate import (
     check_rng,
 )
 from .contour import resample, signed_area
-from .correspond import align_many
+from .correspond import MAX_COPAP_POINTS, align_many
 from .errors import InputTypeError, InvalidInputError, NotFittedError
 from .kernel import (
     DEFAULT_NEIGHBOURS,
@@ -239,7 +239,9 @@ class ShapeModel:
         kernel_distance: str = "height",
         neighbours: int = DEFAULT_NEIGHBOURS,
     ) -> None:
-        self.n_points = check_positive_int(n_points, "n_points", minimum=8, maximum=MAX_POINTS)
+        self.n_points = check_positive_int(
+            n_points, "n_points", minimum=8, maximum=MAX_COPAP_POINTS, why="COPAP's memory"
+        )
         # q principal directions of the (2n - 4)-dimensional tangent space leave at least one
         # for the isotropic residual, or the density would not be proper
         self.n_components = check_positive_int(

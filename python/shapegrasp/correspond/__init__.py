@@ -48,6 +48,7 @@ from .costs import (
 )
 from .costs import DEFAULT_SKIP_COST as DEFAULT_SKIP_COST
 from .costs import HEIGHT_NORMALIZATIONS as HEIGHT_NORMALIZATIONS
+from .costs import MAX_COPAP_POINTS as MAX_COPAP_POINTS
 from .costs import MAX_HEIGHT_WINDOW as MAX_HEIGHT_WINDOW
 from .costs import _default_skip as _default_skip
 from .costs import _height_options as _height_options
@@ -99,4 +100,5 @@ __all__ = [
     "DEFAULT_SCALES",
     "RETRIEVAL_HEIGHT_OPTIONS",
     "DEFAULT_PROCRUSTES_WEIGHT",
+    "MAX_COPAP_POINTS",
 ]

@@ -30,8 +30,10 @@ from ..contour import resample
 from ..errors import InvalidInputError
 from ..procrustes import preshape, to_points
 from .costs import (
+    MAX_COPAP_POINTS,
     HeightOptions,
     PLSDOptions,
+    _check_copap_size,
     _default_skip,
     _split,
     copap_options,
@@ -131,7 +133,7 @@ def correspond_many(
     """
     opt = local_options(cost, options, **kwargs)
     lam = _default_skip(opt, skip_cost)
-    n = check_positive_int(n_points, "n_points", minimum=3)
+    n = check_positive_int(n_points, "n_points", minimum=3, maximum=MAX_COPAP_POINTS)
     chunk = check_positive_int(chunk, "chunk")
     srcs = list(sources)
     tgts = srcs if targets is None else list(targets)
@@ -460,6 +462,7 @@ def _align_to(
             costs.append(np.arccos(sim))
         return np.stack(outs), np.stack(refls), np.stack(costs)
     if method == "copap":
+        _check_copap_size(points.shape[-2], refs.shape[-1], "contours and references")
         skip, opt = copap_options(options)
         skip = _default_skip(opt, skip)
         r, k = len(refs), len(points)

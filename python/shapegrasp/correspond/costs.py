@@ -28,6 +28,24 @@ from ..errors import InputTypeError, InvalidContourError, InvalidInputError
 DEFAULT_SCALES = (0.05, 0.1, 0.15, 0.2)
 
 
+#: Most points a contour may have in a COPAP problem or a cost matrix (either side): an
+#: n x m problem holds float64 matrices of n x m (the cost) and n x 2m (the DP) in the
+#: native core, 0.5 GiB and 1 GiB at 8192 x 8192. Beyond, the core's allocation can fail,
+#: which ends the process (a Rust allocation failure aborts); so larger problems are
+#: refused first. Shape models use about 100 points, and the boundary of a 640 x 480
+#: silhouette has a few thousand pixels.
+MAX_COPAP_POINTS = 8192
+
+
+def _check_copap_size(n: int, m: int, what: str = "contours") -> None:
+    """A clear error for a COPAP problem or cost matrix larger than MAX_COPAP_POINTS a side."""
+    if max(n, m) > MAX_COPAP_POINTS:
+        raise InvalidInputError(
+            f"{what} of {n} and {m} points: at most {MAX_COPAP_POINTS} each in a COPAP problem "
+            f"(its matrices need {8 * 3 * n * m / 2**30:.3g} GiB); resample them (n_points=)"
+        )
+
+
 def mirror(contour: NDArray[np.float64]) -> NDArray[np.float64]:
     """Mirror image of a canonical contour (x → -x), re-oriented to positive area.
 
@@ -165,6 +183,7 @@ def plsd_cost(
     opt = _options(options, kwargs)
     src = as_contour(source, name="source", orient=False)
     tgt = as_contour(target, name="target", orient=False)
+    _check_copap_size(len(src), len(tgt), "source and target")
     a_re, a_im = _split(plsd_descriptors(src, opt))
     b_re, b_im = _split(plsd_descriptors(tgt, opt))
     return _core.plsd_cost(a_re, a_im, b_re, b_im, opt.weights, opt.distance == "geodesic")
@@ -423,6 +442,7 @@ def height_cost(
             f"source and target must have the same number of points for the height cost, got "
             f"{len(src)} and {len(tgt)} (resample them)"
         )
+    _check_copap_size(len(src), len(tgt), "source and target")
     a = height_descriptors(src, opt)
     b = height_descriptors(tgt, opt)
     return _core.height_cost(a, b, opt.weights(len(src)))
@@ -432,6 +452,7 @@ def _local_cost(
     src: NDArray[np.float64], tgt: NDArray[np.float64], opt: PLSDOptions | HeightOptions
 ) -> NDArray[np.float64]:
     """The cost matrix of `opt`'s local cost between two canonical (resampled) contours."""
+    _check_copap_size(len(src), len(tgt), "source and target")
     if isinstance(opt, HeightOptions):
         if len(src) != len(tgt):
             raise InvalidInputError(

@@ -19,7 +19,16 @@ from .._validate import (
 from ..contour import cumulative_arc_length, resample
 from ..errors import InputTypeError, InvalidCostError, InvalidInputError
 from ..procrustes import preshape
-from .costs import HeightOptions, PLSDOptions, _default_skip, _local_cost, local_options, mirror
+from .costs import (
+    MAX_COPAP_POINTS,
+    HeightOptions,
+    PLSDOptions,
+    _check_copap_size,
+    _default_skip,
+    _local_cost,
+    local_options,
+    mirror,
+)
 
 
 @dataclass(frozen=True)
@@ -187,6 +196,7 @@ def copap(cost: Any, *, skip_cost: float, solver: str = "fast") -> CopapResult:
     [1, 2, 3, 0]
     """
     c = _as_cost(cost)
+    _check_copap_size(c.shape[0], c.shape[1], "a cost matrix")
     lam = check_real(skip_cost, "skip_cost", minimum=0)
     if not isinstance(solver, str) or solver not in _SOLVERS:
         raise InvalidInputError(f"solver must be one of {_SOLVERS}, got {solver!r}")
@@ -287,8 +297,9 @@ def correspond_copap(
     tgt = as_contour(target, name="target")
     allow_reflection = check_bool(allow_reflection, "allow_reflection")
     if n_points is not None:
-        n = check_positive_int(n_points, "n_points", minimum=3)
+        n = check_positive_int(n_points, "n_points", minimum=3, maximum=MAX_COPAP_POINTS)
         src, tgt = resample(src, n), resample(tgt, n)
+    _check_copap_size(len(src), len(tgt), "source and target")
     if isinstance(opt, PLSDOptions):
         # one native call: descriptors, cost matrix and COPAP, for the mirror image too
         pair = _core.correspond_pair(

@@ -64,21 +64,15 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=20)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--mpeg7", type=int, default=62, help="as bench_rgbd.py (0: the toys only)")
-    ap.add_argument(
-        "--objects",
-        type=int,
-        nargs=2,
-        default=(2, 8),
-        metavar=("LO", "HI"),
-        help="objects drawn per frame, as bench_rgbd.py (the speed target's frames: 2 15)",
-    )
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_rgbd import MPEG7, add_objects_argument, library
+
+    add_objects_argument(ap)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     for d in (args.old, args.new):
         if not (d / "python" / "shapegrasp").is_dir():
             ap.error(f"{d} is not a checkout (no python/shapegrasp)")
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from bench_rgbd import MPEG7, library
 
     if args.mpeg7 and not MPEG7.is_dir():
         print(f"{MPEG7} not found: --mpeg7 needs MPEG-7; nothing to do")

@@ -352,6 +352,19 @@ def run(
     }
 
 
+def add_objects_argument(ap: argparse.ArgumentParser) -> None:
+    """``--objects LO HI``: objects drawn per frame (this script's and bench_paired.py's)."""
+    ap.add_argument(
+        "--objects",
+        type=int,
+        nargs=2,
+        default=(2, 8),
+        metavar=("LO", "HI"),
+        help="objects drawn per frame, uniformly LO-HI (default 2 8; the speed target's "
+        "frames hold up to 15)",
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=50)
@@ -382,15 +395,7 @@ def main() -> None:
         metavar="N",
         help="train on N procedural toys of each class instead of the bundled 8-12",
     )
-    ap.add_argument(
-        "--objects",
-        type=int,
-        nargs=2,
-        default=(2, 8),
-        metavar=("LO", "HI"),
-        help="objects drawn per frame, uniformly LO-HI (default 2 8; the speed target's "
-        "frames hold up to 15)",
-    )
+    add_objects_argument(ap)
     ap.add_argument(
         "--prefilter",
         type=int,

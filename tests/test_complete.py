@@ -246,6 +246,27 @@ def test_batched_rigid_prefilter_equals_one_class_at_a_time(toy_library):
         assert got[k] == pytest.approx(best, rel=1e-9)
 
 
+def test_segment_crossings_do_not_depend_on_the_scale():
+    # orientations are squares of coordinates: their products overflowed at 1e90 (with a
+    # RuntimeWarning) and underflowed to 0 near 1e-150, where a crossing went unseen
+    from shapegrasp.observation import _segments_cross
+
+    rng = np.random.default_rng(4)
+    p, q = rng.random((12, 2)), rng.random((9, 2))
+    unit = _segments_cross(p, q)
+    assert unit.any() and not unit.all()
+
+    # the brute-force truth for one pair of edges: opposite sides both ways
+    def side(u, v, w):
+        return np.sign((v[0] - u[0]) * (w[1] - u[1]) - (v[1] - u[1]) * (w[0] - u[0]))
+
+    i, j = np.argwhere(unit)[0]
+    assert side(p[i], p[i + 1], q[j]) * side(p[i], p[i + 1], q[j + 1]) < 0
+    with np.errstate(over="raise", invalid="raise"):
+        for scale in (1e90, 1e-150):
+            np.testing.assert_array_equal(_segments_cross(p * scale, q * scale), unit)
+
+
 def test_layout_gap_rules():
     from shapegrasp.observation import _layout
 

@@ -62,7 +62,9 @@ def _segments_cross(p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[n
 
     o1, o2 = orient(a, b, c), orient(a, b, d)
     o3, o4 = orient(c, d, a), orient(c, d, b)
-    return (o1 * o2 < 0) & (o3 * o4 < 0)
+    # opposite signs, compared by sign: the products of two orientations overflow for
+    # coordinates near MAX_COORDINATE (each orientation is a square of them)
+    return (np.sign(o1) * np.sign(o2) < 0) & (np.sign(o3) * np.sign(o4) < 0)
 
 
 def _check_no_crossings(segs: list[NDArray[np.float64]], name: str) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import time
 
 import numpy as np
@@ -184,6 +185,33 @@ def on_side(points, coord, value, tol=1e-9):
 # ------------------------------------------------------------------------------------------
 # Known answers
 # ------------------------------------------------------------------------------------------
+
+
+def test_a_contour_denser_than_the_planner_takes_is_refused_and_the_cli_thins_it(tmp_path, capsys):
+    # every pair is scored: 10^5 points asked numpy for 75 GiB (a MemoryError)
+    from PIL import Image
+
+    from shapegrasp.cli import main
+    from shapegrasp.contour import contour_from_mask, resample
+    from shapegrasp.grasp.planner import MAX_GRASP_POINTS
+
+    t = np.linspace(0.0, 2 * np.pi, 10 * MAX_GRASP_POINTS, endpoint=False)
+    ellipse = np.column_stack([300 * np.cos(t), 100 * np.sin(t)])
+    with pytest.raises(InvalidInputError, match=f"at most {MAX_GRASP_POINTS}; resample it"):
+        plan_grasps(ellipse)
+    assert plan_grasps(resample(ellipse, 400))  # as the message says
+    # the CLI plans on one point in k of a mask's traced boundary, and says so
+    yy, xx = np.mgrid[:900, :1700]
+    mask = (xx - 850) ** 2 / 800**2 + (yy - 450) ** 2 / 400**2 < 1
+    traced = len(contour_from_mask(mask))
+    assert MAX_GRASP_POINTS < traced <= 2 * MAX_GRASP_POINTS
+    Image.fromarray((mask * 255).astype(np.uint8)).save(tmp_path / "m.png")
+    assert main(["grasp", str(tmp_path / "m.png"), "--top", "1"]) == 0
+    out = capsys.readouterr().out
+    assert f"of the {traced} boundary points, one in 2" in out
+    # the grasp closes across the ellipse's short axis, as on the full boundary
+    (x0, y0), (x1, y1) = json.loads(re.search(r"grasp 0: contacts (\[\[.*?\]\])", out)[1])
+    assert abs(y1 - y0) > 750 and abs(x1 - x0) < 100
 
 
 def test_rectangle_long_sides_with_gripper_limit():

@@ -147,6 +147,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     from ..datasets import read_mask
     from ..errors import InvalidInputError
     from ..grasp import plan_grasps
+    from ..grasp.planner import MAX_GRASP_POINTS
 
     observed = None
     completion = None
@@ -169,6 +170,13 @@ def cmd_grasp(args: argparse.Namespace) -> int:
             raise InvalidInputError("--library needs a label image and --object K")
         contour = contour_from_mask(read_mask(args.file))
     gripper = _gripper(args)
+    # a mask traced at full resolution can have more boundary points than the planner
+    # takes (it scores every pair): plan on one point in `step`, keeping the observed flags
+    traced = len(contour)
+    step = -(-traced // MAX_GRASP_POINTS)
+    if step > 1:
+        contour = np.asarray(contour)[::step]
+        observed = None if observed is None else np.asarray(observed)[::step]
     grasps = plan_grasps(
         contour,
         observed=observed,
@@ -199,6 +207,11 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         )
         or "no force-closure grasp on the visible boundary"
     )
+    if step > 1:
+        text += (
+            f"\n(planned on {len(contour)} of the {traced} boundary points, one in {step}: "
+            f"the planner takes at most {MAX_GRASP_POINTS})"
+        )
     if answer and not answer["known"]:
         text = (
             f"{answer['label']} (p = {answer['novelty_p']:.3g}; closest {answer['closest_class']}):"

@@ -21,6 +21,11 @@ from .result import Grasp
 
 __all__ = ["plan_grasps"]
 
+#: Most contour points the planner takes: it scores every pair of them, about 130 bytes of
+#: arrays a pair at its peak (2.1 GB and 4 s for 4096 points on the development machine).
+#: Outlines from masks and scenes have hundreds; a denser contour is to be resampled.
+MAX_GRASP_POINTS = 4096
+
 
 def _read_contour(
     contour: Any, observed: Any
@@ -222,6 +227,12 @@ def plan_grasps(
     fw = check_real(finger_width, "finger_width", minimum=0.0)
     top = check_positive_int(top, "top")
     n = len(pts)
+    if n > MAX_GRASP_POINTS:
+        raise InvalidInputError(
+            f"contour has {n} points: the planner scores every pair of them "
+            f"(about {130 * n * n / 2**30:.3g} GiB), at most {MAX_GRASP_POINTS}; resample it "
+            "(shapegrasp.contour.resample(contour, 400))"
+        )
     window = (
         _default_window(n)
         if normal_window is None

@@ -182,6 +182,43 @@ def test_unreachable_scheduler_is_a_clear_error():
             pass
 
 
+def test_a_peer_that_is_no_scheduler_or_a_bad_address_fails_at_once_and_cleanly():
+    # a half-made client lived on in the error's traceback; at the interpreter's exit its
+    # close waited 60 s and printed "Exception ignored ... TimeoutError"
+    import socket
+
+    _distributed()
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
+
+    def babble() -> None:  # answers every connection with bytes no scheduler sends
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            conn.sendall(b"HTTP/1.1 200 OK\r\n\r\n" + bytes(range(256)) * 8)
+            conn.close()
+
+    threading.Thread(target=babble, daemon=True).start()
+    try:
+        for address, said in ((f"tcp://127.0.0.1:{port}", f"127.0.0.1:{port}"), ("nohost", "port")):
+            run = subprocess.run(
+                [sys.executable, "-m", "shapegrasp", "evaluate", str(toys_path()), "--quiet"]
+                + ["--scheduler", address],
+                capture_output=True,
+                text=True,
+                timeout=45,  # the exit's close alone took 60 s
+            )
+            assert run.returncode == 2, run.stderr
+            assert "could not connect to a Dask scheduler" in run.stderr and said in run.stderr
+            assert "Exception ignored" not in run.stderr, run.stderr
+    finally:
+        server.close()
+
+
 def test_missing_dask_is_a_clear_error(monkeypatch):
     from shapegrasp.distributed import DaskUnavailableError, get_client
 

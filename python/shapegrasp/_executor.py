@@ -19,6 +19,7 @@ Each task is a pure function of its item, so every target gives the same results
 from __future__ import annotations
 
 import concurrent.futures
+import gc
 import math
 import time
 import uuid
@@ -111,12 +112,21 @@ def get_client(client: Client | str) -> Iterator[Client]:
             "client must be a dask.distributed.Client or a scheduler address string, "
             f"got {type(client).__name__}"
         )
+    failed = None
     try:
         opened = distributed.Client(client, set_as_default=False)
-    except (OSError, ValueError) as exc:  # TimeoutError is an OSError
+    except Exception as exc:  # TimeoutError is an OSError; a peer that is no scheduler can
+        # send anything (a frame length of exabytes: MemoryError)
+        failed = f"{type(exc).__name__}: {exc}" if not isinstance(exc, OSError) else str(exc)
+    if failed is not None:
+        # the half-made client (in a reference cycle) is collected and closed now, while
+        # its event loop runs, and the error is not chained to a traceback that holds it:
+        # collected at the interpreter's exit, its close waited 2 x 30 s and printed a
+        # traceback
+        gc.collect()
         raise SchedulerConnectionError(
-            f"could not connect to a Dask scheduler at {client!r}: {exc}"
-        ) from exc
+            f"could not connect to a Dask scheduler at {client!r}: {failed}"
+        )
     try:
         yield opened
     finally:

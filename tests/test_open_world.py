@@ -32,6 +32,21 @@ def _circle(n=120, r=50.0):
     return np.column_stack([r * np.cos(t), r * np.sin(t)])
 
 
+def test_a_class_named_as_the_unknown_answer_is_refused():
+    # predictions of "unknown" would not tell that class from a shape of no known class
+    from shapegrasp import load_toys
+
+    contours, labels = load_toys()
+    two = contours[:3] + contours[12:15]  # 3 bananas, 3 bottles
+    named = ["unknown"] * 3 + ["mug"] * 3
+    with pytest.raises(errors.InvalidInputError, match="class 'unknown' is the library's answer"):
+        ShapeLibrary().fit(two, named)
+    # a closed-world library, or another answer label, has no such clash
+    assert "unknown" in ShapeLibrary(unknown=None).fit(two, named).classes_
+    lib = ShapeLibrary(unknown="none of these").fit(two, named)
+    assert set(lib.predict(two)) <= {"unknown", "mug", "none of these"}
+
+
 def test_conformal_p_values_are_the_share_of_calibration_scores_at_least_as_large():
     cal = np.arange(1.0, 200.0)  # 199 scores: resolution 1/200, enough for level 0.01
     p = pvalues(cal, np.array([0.5, 50.0, 199.0, 250.0]), 0.01)

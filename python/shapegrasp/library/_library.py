@@ -395,6 +395,12 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         if not labels:
             raise InvalidInputError("cannot fit a library on no contours")
         classes = sorted(set(labels))
+        if self.unknown is not None and self.unknown in classes:
+            raise InvalidInputError(
+                f"class {self.unknown!r} is the library's answer for a shape of no known class "
+                f"(unknown={self.unknown!r}): rename the class, or give ShapeLibrary another "
+                "unknown label"
+            )
         lab = np.asarray(labels)
         groups = [np.flatnonzero(lab == c) for c in classes]
         for c, idx in zip(classes, groups, strict=True):

@@ -397,9 +397,8 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         classes = sorted(set(labels))
         if self.unknown is not None and self.unknown in classes:
             raise InvalidInputError(
-                f"class {self.unknown!r} is the library's answer for a shape of no known class "
-                f"(unknown={self.unknown!r}): rename the class, or give ShapeLibrary another "
-                "unknown label"
+                f"class {self.unknown!r} is the library's answer for a shape of no known "
+                "class: rename the class, or give ShapeLibrary another unknown label"
             )
         lab = np.asarray(labels)
         groups = [np.flatnonzero(lab == c) for c in classes]

@@ -192,3 +192,18 @@ def test_plot_scene_single_axes_has_legend(demo_analysis):
     ax = plot_scene(demo_analysis)
     assert ax.get_legend() is not None
     assert ax.get_title().startswith("grasp object")
+
+
+def test_plots_of_nothing_or_the_wrong_thing_name_the_argument():
+    # plot_completion(best) with best = None (no completion) raised an AttributeError
+    from shapegrasp.errors import InputTypeError
+    from shapegrasp.plot import plot_correspondence
+
+    for plot, name in (
+        (plot_completion, "completion must be a Completion"),
+        (plot_correspondence, "corr must be a Correspondence"),
+        (plot_scene_panels, "analysis must be a SceneAnalysis"),
+    ):
+        for bad in (None, "x", np.zeros((5, 2))):
+            with pytest.raises(InputTypeError, match=f"{name} .*got {type(bad).__name__}"):
+                plot(bad)

@@ -26,6 +26,16 @@ __all__ = [
 ]
 
 
+def _require(obj: Any, name: str, kind: str, fields: tuple[str, ...]) -> None:
+    """An InputTypeError unless `obj` has `fields` (a `kind`, or anything shaped like one)."""
+    if not all(hasattr(obj, f) for f in fields):
+        from ..errors import InputTypeError
+
+        raise InputTypeError(
+            f"{name} must be a {kind} (with {', '.join(fields)}), got {type(obj).__name__}"
+        )
+
+
 def new_axes(ax: Any = None, *, figsize: tuple[float, float] = (5, 5)) -> Any:
     """Return `ax`, or a fresh Axes on a new figure (Agg-safe; nothing is shown)."""
     if ax is not None:
@@ -97,6 +107,7 @@ def plot_correspondence(
     corr: Correspondence, ax: Any = None, *, every: int = 1, offset: float | None = None
 ) -> Any:
     """Both contours of a correspondence side by side, matched pairs joined (like Fig. 3)."""
+    _require(corr, "corr", "Correspondence", ("source", "target", "assignment"))
     ax = new_axes(ax, figsize=(8, 4))
     src = corr.source - corr.source.mean(axis=0)
     tgt = corr.target - corr.target.mean(axis=0)
@@ -208,6 +219,7 @@ def plot_completion(
     -------
     ax : matplotlib Axes
     """
+    _require(completion, "completion", "Completion", ("contour", "hidden"))
     ax = new_axes(ax)
     c = np.asarray(completion.contour, dtype=np.float64)
     hid = np.asarray(completion.hidden, dtype=bool)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._base import new_axes
+from ._base import _require, new_axes
 
 if TYPE_CHECKING:
     from ..scene import SceneAnalysis, SceneObject
@@ -78,6 +78,7 @@ def plot_scene_panels(analysis: SceneAnalysis) -> Any:
     from ..contour import contours_from_labels
     from ..scene.decide import plan_text
 
+    _require(analysis, "analysis", "SceneAnalysis", ("labels", "objects", "plan"))
     h, w = analysis.labels.shape
     fig = Figure(figsize=(9, 9 * h / w + 0.9))
     axes = [fig.add_subplot(2, 2, k + 1) for k in range(4)]

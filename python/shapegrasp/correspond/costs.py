@@ -451,8 +451,10 @@ def height_cost(
 def _local_cost(
     src: NDArray[np.float64], tgt: NDArray[np.float64], opt: PLSDOptions | HeightOptions
 ) -> NDArray[np.float64]:
-    """The cost matrix of `opt`'s local cost between two canonical (resampled) contours."""
-    _check_copap_size(len(src), len(tgt), "source and target")
+    """The cost matrix of `opt`'s local cost between two canonical (resampled) contours.
+
+    Sizes are checked by its caller (:func:`~shapegrasp.correspond.correspond_copap`).
+    """
     if isinstance(opt, HeightOptions):
         if len(src) != len(tgt):
             raise InvalidInputError(

@@ -59,6 +59,21 @@ def test_grasp_epsilon_uses_the_centroid_and_rms_radius():
     )
 
 
+@pytest.mark.parametrize("offset", [1e6, 1e8, 1e12])
+def test_epsilon_does_not_change_when_the_contour_is_moved_far_away(offset):
+    # epsilon is a property of the shape and the contacts: a translation leaves it as it is.
+    # The centroid's cross products, taken in absolute coordinates, cancelled 1e8 px away.
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    c = np.c_[60 * np.cos(t), 30 * np.sin(t) + 5 * np.cos(3 * t)]
+    near = plan_grasps(c, top=3)
+    far = plan_grasps(c + offset, top=3)
+    assert [g.epsilon for g in far] == pytest.approx([g.epsilon for g in near], rel=1e-4)
+    centre, lam = _centroid_and_radius(c + offset)
+    centre0, lam0 = _centroid_and_radius(c)
+    assert centre - offset == pytest.approx(centre0, abs=1e-3)
+    assert lam == pytest.approx(lam0, rel=1e-6)
+
+
 def test_epsilon_errors():
     with pytest.raises(InvalidInputError, match="radius"):
         ferrari_canny(np.eye(2), np.eye(2), 0.5, radius=0.0)

@@ -7,6 +7,11 @@ and turns each result into plain numbers. ``grasp_golden.json`` holds those numb
 planner of commit e7f0159 (before the speed-up) computed them; ``tests/test_grasp_golden.py``
 checks that today's planner still returns them.
 
+Changed since: toy12-dense's second grasp's robust region is the other of two tied
+rectangles (12 + 11 points instead of 11 + 12, same contacts and scores) since 2026-12-25,
+when the centroid behind epsilon and the seeds' order was taken relative to the first point
+(it had been wrong for contours far from the origin); the seed pair's two orders then tie.
+
 Regenerate (only for an intended change of the planner's results, saying why)::
 
     PYTHONPATH=python python3 tests/oracles/grasp_golden.py > tests/oracles/grasp_golden.json

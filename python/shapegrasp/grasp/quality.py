@@ -56,12 +56,15 @@ def _fc(p: NDArray[np.float64], n: NDArray[np.float64], alpha: ArrayLike) -> NDA
 
 def _centroid_and_radius(pts: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
     """Area centroid of the polygon and arc-length-weighted RMS radius of its boundary."""
-    x, y = pts[:, 0], pts[:, 1]
+    # relative to the first point: far from the origin the cross products cancel badly
+    # (a contour 1e8 px away had its centroid, and so epsilon, wrong), as in signed_area
+    origin = pts[0]
+    x, y = pts[:, 0] - origin[0], pts[:, 1] - origin[1]
     xn, yn = np.roll(x, -1), np.roll(y, -1)
     cr = x * yn - xn * y
     area = 0.5 * cr.sum()
     if abs(area) > 0:
-        c = np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6.0 * area)
+        c = origin + np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6.0 * area)
     else:  # pragma: no cover - as_contour rejects zero-area contours
         c = pts.mean(axis=0)
     edge = np.hypot(xn - x, yn - y)

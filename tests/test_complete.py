@@ -115,6 +115,11 @@ def test_conditional_samples_keep_observed_points(toy_library):
     # the samples scatter around the completion (the posterior mean)
     assert np.abs(s[:, comp.hidden].mean(axis=0) - comp.contour[comp.hidden]).mean() < spread
     np.testing.assert_array_equal(s, sample_completions(comp, model, 50, rng=1))
+    # k x n points are bounded (k = 10^9 asked for 1.6 TB); a bad rng is named
+    with pytest.raises(errors.InvalidInputError, match="k must be <="):
+        sample_completions(comp, model, 10**9)
+    with pytest.raises(errors.InputTypeError, match="rng must be"):
+        sample_completions(comp, model, 5, rng="abc")
 
 
 @pytest.mark.parametrize(

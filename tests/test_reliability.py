@@ -1193,3 +1193,40 @@ def test_cli_existing_outputs_are_kept_without_force(shapes_dir, tmp_path, capsy
     assert d.read_bytes() == b"edited"
     assert main([*argv, "--force"]) == 0
     np.testing.assert_array_equal(np.load(d), first)
+
+
+def _rng_takers():
+    from shapegrasp.evaluate import occlusion_benchmark
+    from shapegrasp.evaluate.simulation import retrieval_simulation
+    from shapegrasp.library.calibrate import stratified_folds
+    from shapegrasp.synthetic.piles import make_pile, pile_from_contours
+    from shapegrasp.synthetic.render import render_labels, table_image
+    from shapegrasp.synthetic.toys import toy_dataset, toy_mask
+
+    sq = np.array([[0, 0], [40, 0], [40, 30], [0, 30.0]])
+    lab = np.zeros((20, 20), int)
+    lab[5:10, 5:10] = 1
+    return {
+        "table_image": lambda r: table_image("wood", r, (20, 20)),
+        "render_labels": lambda r: render_labels(lab, [(255, 0, 0)], rng=r),
+        "make_pile": lambda r: make_pile(r),
+        "pile_from_contours": lambda r: pile_from_contours([sq, sq * 1.2], rng=r),
+        "toy_mask": lambda r: toy_mask("fish", r),
+        "toy_dataset": lambda r: toy_dataset(1, rng=r),
+        "stratified_folds": lambda r: stratified_folds(["a"] * 5 + ["b"] * 5, 2, rng=r),
+        "occlusion_benchmark": lambda r: occlusion_benchmark(
+            [sq] * 4, ["a", "a", "b", "b"], folds=2, rng=r
+        ),
+        "retrieval_simulation": lambda r: retrieval_simulation(None, piles=1, rng=r),
+    }
+
+
+@pytest.mark.parametrize("name", list(_rng_takers()))
+@pytest.mark.parametrize(
+    "rng, kind",
+    [("abc", errors.InputTypeError), (1.5, errors.InputTypeError), (-1, errors.InvalidInputError)],
+)
+def test_a_bad_rng_is_named(name, rng, kind):
+    # numpy's own messages ("SeedSequence expects int ...") name no argument
+    with pytest.raises(kind, match="rng must be"):
+        _rng_takers()[name](rng)

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._native import core as _core
-from ._validate import check_positive_int, check_real
+from ._validate import MAX_POINTS, check_positive_int, check_real, check_rng
 from .errors import InputTypeError, InvalidContourError, InvalidInputError, NotFittedError
 from .observation import _mirror, _orders, _rigid_mode_scores, as_segments, order_segments
 
@@ -513,7 +513,7 @@ def sample_completions(
     model : ShapeModel
         The model it was completed with.
     k : int
-        Number of samples.
+        Number of samples; the k x n points returned are at most 10^7 (160 MB).
     rng : int or numpy.random.Generator, optional
 
     Returns
@@ -521,8 +521,9 @@ def sample_completions(
     contours : (k, n, 2) ndarray of float64
         In the observation's frame and the completion's point order.
     """
-    k = check_positive_int(k, "k")
-    gen = np.random.default_rng(rng)
+    n = max(1, len(getattr(completion, "contour", ())))
+    k = check_positive_int(k, "k", maximum=max(1, MAX_POINTS // n), why=f"k x {n} points")
+    gen = np.random.default_rng(check_rng(rng))
     if not completion.hidden.any() or completion.coef.size == 0:
         return np.repeat(completion.contour[None], k, axis=0)
     if not 0 <= completion.mode < len(model.modes_):

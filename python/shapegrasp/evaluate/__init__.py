@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from .._executor import map_blocks, resolve
 from .._progress import progress_bar
-from .._validate import check_positive_int
+from .._validate import check_positive_int, check_rng
 from ..errors import InvalidInputError
 from ..library import stratified_folds
 from ..synthetic import Pile, make_pile
@@ -301,7 +301,7 @@ def occlusion_benchmark(
 
     lab = [str(x) for x in labels]
     names = sorted(set(lab))
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     fold_of = stratified_folds(lab, folds, rng=gen)
     chosen = np.ones(len(lab), dtype=bool)
     if per_class is not None:

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import check_positive_int, check_real
+from .._validate import check_positive_int, check_real, check_rng
 from ..errors import InputTypeError, InvalidInputError, ShapeGraspError
 from ..grasp import Grasp, _default_window, _normals, is_force_closure, plan_grasps
 from ..synthetic import Pile, make_pile
@@ -510,7 +510,7 @@ def retrieval_simulation(
 
         analyze = analyze_scene
 
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     if isinstance(piles, (int, np.integer)) and not isinstance(piles, bool):
         n_piles = check_positive_int(int(piles), "piles")
         given: list[Pile] | None = None

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from scipy.special import logsumexp
 
 from .._progress import progress_bar
-from .._validate import check_positive_int
+from .._validate import check_positive_int, check_rng
 from ..complete import _score
 from ..errors import InvalidInputError, ShapeGraspError
 from ..synthetic import make_scene
@@ -44,7 +44,7 @@ def stratified_folds(labels: Sequence[Any], k: int, *, rng: Any = 0) -> NDArray[
     """
     k = check_positive_int(k, "folds", minimum=2)
     lab = np.asarray([str(x) for x in labels])
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     folds = np.empty(len(lab), dtype=np.intp)
     for c in sorted(set(lab.tolist())):
         idx = np.flatnonzero(lab == c)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_contour, check_positive_int, check_real
+from .._validate import as_contour, check_positive_int, check_real, check_rng
 from ..contour import polygon_mask, resample
 from ..errors import InvalidInputError
 from .palette import CONTOUR_PILE_COLOURS, PALETTE, colour_cycle
@@ -103,7 +103,7 @@ def make_pile(
     >>> len(pile.above(pile.target_index)) >= 1
     True
     """
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     h, w = _as_size(size, minimum=64)
     if isinstance(n_objects, (int, np.integer)):
         lo = hi = int(n_objects)
@@ -302,7 +302,7 @@ def pile_from_contours(
     h = check_positive_int(size[0], "size[0]", minimum=16)
     w = check_positive_int(size[1], "size[1]", minimum=16)
     min_visible = check_real(min_visible, "min_visible", minimum=0.0, maximum=1.0)
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     shape = (h, w)
     placed: list[NDArray[np.float64]] = []
     masks: list[NDArray[np.bool_]] = []

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
-from .._validate import check_real
+from .._validate import check_real, check_rng
 from ..errors import InvalidInputError
 from .palette import BACKGROUND, PLAIN_BACKGROUND
 
@@ -154,7 +154,7 @@ def table_image(
     """
     if table not in TABLES:
         raise InvalidInputError(f"table must be one of {TABLES}, got {table!r}")
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     h, w = (int(s) for s in size)
     if table == "wood":
         return _wood(gen, h, w)
@@ -218,7 +218,7 @@ def render_labels(
     cols = np.asarray(colours, dtype=np.float64).reshape(-1, 3)
     if lab.size and int(lab.max()) > len(cols):
         raise InvalidInputError(f"labels go up to {int(lab.max())} but {len(cols)} colours given")
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     img = table_image(table, gen, lab.shape, colour=background, texture=texture)
     fg = lab > 0
     img[fg] = cols[lab[fg] - 1]

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull
 from skimage.measure import label as _label
 
-from .._validate import check_positive_int
+from .._validate import check_positive_int, check_rng
 from ..contour import polygon_mask
 from ..errors import InvalidInputError
 
@@ -604,7 +604,7 @@ def toy_mask(name: str, rng: Any, *, size: int = 128) -> NDArray[np.bool_]:
     """
     name = _check_name(name)
     size = check_positive_int(size, "size", minimum=_MIN_SIZE)
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     build = _BUILDERS[name]
     for _ in range(_MAX_TRIES):
         mask = _finish(_render(build(gen), gen, size))
@@ -660,7 +660,7 @@ def toy_dataset(
         if isinstance(classes, str):
             classes = [classes]
         wanted = {_check_name(c) for c in classes}
-    gen = np.random.default_rng(rng)
+    gen = np.random.default_rng(check_rng(rng))
     seeds = gen.integers(0, 2**63 - 1, size=len(TOY_CLASSES), dtype=np.int64)
     masks: list[NDArray[np.bool_]] = []
     labels: list[str] = []

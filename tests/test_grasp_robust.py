@@ -155,3 +155,22 @@ def test_robust_argument_errors():
         plan_grasps(PTS, robust=True, noise=-1.0)
     with pytest.raises(ValueError, match="boundary"):
         plan_grasps(PTS, robust=True, boundary=np.zeros((2, 2)))
+
+
+def test_placements_per_region_are_bounded():
+    from shapegrasp.grasp import force_closure_probability, grasp_robustness
+    from shapegrasp.grasp.robustness import MAX_PLACEMENTS
+
+    t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+    c = np.c_[60 * np.cos(t), 30 * np.sin(t)]
+    gs = plan_grasps(c, top=2)
+    # 10^5 placements a region asked for 149 GiB (grasp_robustness) and 596 GiB
+    for f in (grasp_robustness, force_closure_probability):
+        with pytest.raises(InvalidInputError, match=f"points must be <= {MAX_PLACEMENTS}"):
+            f(gs, [c], points=100_000)
+    # at the bound, in blocks of bounded memory: an ellipse and its scaled copy keep every grasp
+    np.testing.assert_array_equal(grasp_robustness(gs, [c, 1.05 * c], points=MAX_PLACEMENTS), 1.0)
+    np.testing.assert_array_equal(
+        grasp_robustness(gs, [c, 1.05 * c], points=9),
+        grasp_robustness(gs, [c, 1.05 * c], points=9, friction=gs[0].friction),
+    )

@@ -20,6 +20,7 @@ __all__ = [
     "rank_by_robustness",
     "force_closure_probability",
     "MIN_FORCE_CLOSURE_PROBABILITY",
+    "MAX_PLACEMENTS",
 ]
 
 #: Default decision threshold on :func:`force_closure_probability`: the scene grasps its
@@ -75,6 +76,13 @@ def _region_points(region: NDArray[np.float64], k: int) -> NDArray[np.float64]:
     return np.stack([np.interp(t, s, region[:, 0]), np.interp(t, s, region[:, 1])], axis=1)
 
 
+#: Most placements per region (`points`) the robustness tests take: k x k pairs are tested
+#: on every sample, 4096 at this bound; more would take hours and, unbounded, all memory.
+MAX_PLACEMENTS = 64
+_PLACEMENTS_WHY = "k x k placement pairs are tested on every sample"
+_NEAREST_BLOCK = 1 << 20  # contact-to-point distances held at once (8 MiB)
+
+
 def _placements(grasp: Grasp, k: int) -> NDArray[np.float64]:
     """All k x k placement pairs of a grasp's regions, (k * k, 2, 2)."""
     a = _region_points(grasp.regions[0], k)
@@ -115,7 +123,8 @@ def grasp_robustness(
     normal_window : int, optional
         Normal estimation window for the alternative contours, as in :func:`plan_grasps`.
     points : int, default 1
-        Placements per region (1: the recommended contacts only).
+        Placements per region (1: the recommended contacts only), at most
+        :data:`MAX_PLACEMENTS`.
 
     Returns
     -------
@@ -142,7 +151,7 @@ def grasp_robustness(
     sample_pts = [as_contour(c, name=f"contours[{k}]") for k, c in enumerate(clist)]
     if not glist:
         return np.zeros(0, dtype=np.float64)
-    k = check_positive_int(points, "points")
+    k = check_positive_int(points, "points", maximum=MAX_PLACEMENTS, why=_PLACEMENTS_WHY)
     if k == 1:
         contacts = np.array([g.contacts for g in glist])[:, None]  # (M, 1, 2, 2)
     else:
@@ -159,8 +168,11 @@ def grasp_robustness(
         )
         nrm, _ = _normals(pts, w)
         c = contacts.reshape(-1, 2)
-        d2 = np.sum((c[:, None, :] - pts[None, :, :]) ** 2, axis=2)
-        near = np.argmin(d2, axis=1)
+        near = np.empty(len(c), dtype=np.intp)
+        step = max(1, _NEAREST_BLOCK // m)  # contacts per block of distances (bounded memory)
+        for lo in range(0, len(c), step):
+            d2 = np.sum((c[lo : lo + step, None, :] - pts[None, :, :]) ** 2, axis=2)
+            near[lo : lo + step] = np.argmin(d2, axis=1)
         p = pts[near].reshape(shape)
         nn = nrm[near].reshape(shape)
         hits += np.all(_fc(p, nn, alpha), axis=1)
@@ -284,7 +296,7 @@ def force_closure_probability(
         Alternative closed contours in the same frame (either orientation).
     points : int, default 5
         Placements per region (evenly by arc length, first to last point); 1: the
-        recommended contacts only.
+        recommended contacts only. At most :data:`MAX_PLACEMENTS`.
     friction : float, optional
         Default: each grasp's own.
     approach : float, optional
@@ -332,7 +344,7 @@ def force_closure_probability(
     """
     glist = _grasp_list(grasps)
     clist = _contour_list(samples, "samples")
-    k = check_positive_int(points, "points")
+    k = check_positive_int(points, "points", maximum=MAX_PLACEMENTS, why=_PLACEMENTS_WHY)
     if friction is None:
         mus = np.array([g.friction for g in glist], dtype=np.float64)
     else:

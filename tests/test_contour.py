@@ -264,3 +264,23 @@ def test_fill_holes_is_scipys():
             m = rng.random(shape) < p
             np.testing.assert_array_equal(_fill_holes(m), ndi.binary_fill_holes(m))
     assert _fill_holes(np.zeros((0, 5), bool)).shape == (0, 5)
+
+
+@pytest.mark.parametrize("dtype", [bool, np.int64, np.uint8, np.float64])
+def test_cyclic_runs_of_any_flag_dtype(dtype):
+    from shapegrasp.contour import cyclic_runs
+
+    flags = np.array([1, 0, 1, 1, 0, 1], dtype=dtype)
+    # brute force: the runs of True read cyclically from the first False entry
+    want = [[2, 3], [5, 0]]
+    assert [r.tolist() for r in cyclic_runs(flags)] == want
+    assert [r.tolist() for r in cyclic_runs(flags.tolist())] == want
+    assert [r.tolist() for r in cyclic_runs(np.ones(3, dtype))] == [[0, 1, 2]]
+    assert cyclic_runs(np.zeros(3, dtype)) == []
+
+
+def test_cyclic_runs_refuses_two_dimensional_flags():
+    from shapegrasp.contour import cyclic_runs
+
+    with pytest.raises(errors.InvalidInputError, match="one-dimensional"):
+        cyclic_runs(np.ones((2, 3), bool))

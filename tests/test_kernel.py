@@ -237,3 +237,27 @@ def test_named_models_and_their_errors():
     lib = ShapeLibrary(model="paper")
     lib.set_params(model="kernel")
     assert lib.params["density"] == "kernel"  # the old name's parameters do not stick
+
+
+def test_kernel_arguments_are_checked(toys):
+    contours, _ = toys
+    pts = np.stack([resample(as_contour(c), 40) for c in contours[:4]])
+    ex = ExemplarSet.from_classes([preshape(pts[:2]), preshape(pts[2:])])
+    d = exemplar_distances(pts[:1], ex, distance="procrustes")
+    # a zero bandwidth was -inf / NaN with a RuntimeWarning, a negative one taken as its size
+    for h in (0.0, -1.0, float("nan")):
+        with pytest.raises(errors.InvalidInputError, match="bandwidth"):
+            kernel_log_density(d, ex.counts, h, 40)
+    assert np.all(np.isfinite(kernel_log_density(d, ex.counts, 0.1, 40)))
+    with pytest.raises(errors.InvalidInputError, match="margin"):
+        exemplar_distances(pts[:1], ex, margin=float("nan"))
+    with pytest.raises(errors.InvalidInputError, match="distance must be one of"):
+        exemplar_distances(pts[:1], ex, distance="euclid")
+    with pytest.raises(errors.InvalidInputError, match=r"\(k, 40, 2\)"):
+        exemplar_distances(pts[0], ex)  # one observation without its batch axis
+    with pytest.raises(errors.InvalidInputError, match=r"\(k, 40, 2\)"):
+        exemplar_distances(pts[:, :30], ex)  # not resampled to the exemplars' points
+    # a list is taken as an array, as everywhere else
+    np.testing.assert_array_equal(
+        exemplar_distances(pts[:1].tolist(), ex, distance="procrustes"), d
+    )

@@ -395,7 +395,10 @@ def resample(contour: Any, n: int = 100, *, start: int = 0) -> NDArray[np.float6
     n : int
         Number of output points (>= 3). The paper uses 100 (§VII).
     start : int
-        Index of the input point where the output starts.
+        Index, in ``orient(contour)`` (canonical orientation, repeated points dropped), of
+        the point where the output starts (taken modulo its length). That is the input's
+        own index only when the input is already canonical without repeats: for a
+        clockwise input, start at ``orient(contour)``'s point nearest the one wanted.
 
     Returns
     -------
@@ -469,7 +472,9 @@ def cyclic_runs(flags: NDArray[np.bool_]) -> list[NDArray[np.intp]]:
 
     Parameters
     ----------
-    flags : (n,) ndarray of bool
+    flags : (n,) array_like of bool
+        Integer flags count as True where nonzero (``~`` of an integer array would not be
+        their negation).
 
     Returns
     -------
@@ -484,6 +489,10 @@ def cyclic_runs(flags: NDArray[np.bool_]) -> list[NDArray[np.intp]]:
     >>> [r.tolist() for r in cyclic_runs(np.array([True, False, True, True, False, True]))]
     [[2, 3], [5, 0]]
     """
+    flags = as_array(flags, "flags")
+    if flags.ndim != 1:
+        raise InvalidInputError(f"flags must be one-dimensional, got shape {flags.shape}")
+    flags = flags.astype(bool, copy=False)
     n = len(flags)
     if flags.all():
         return [np.arange(n)]

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import logsumexp
 
-from ._validate import check_positive_int
+from ._validate import as_array, check_positive_int, check_real
 from .contour import resample
 from .correspond import (
     DEFAULT_PROCRUSTES_WEIGHT,
@@ -63,6 +63,7 @@ from .correspond import (
 )
 from .correspond.costs import _default_skip
 from .correspond.retrieval import _matched_distances
+from .errors import InvalidInputError
 from .procrustes import preshape, tangent_dimension, to_points
 
 __all__ = [
@@ -233,9 +234,15 @@ def exemplar_distances(
         ``m = min(neighbours, max N_c)``; +inf pads classes with fewer exemplars (and
         excluded ones).
     """
-    margin = float(margin)
-    if not margin >= 0.0:
-        raise ValueError(f"margin must be >= 0, got {margin!r}")
+    margin = check_real(margin, "margin", minimum=0.0)
+    if distance not in KERNEL_DISTANCES:
+        raise InvalidInputError(f"distance must be one of {KERNEL_DISTANCES}, got {distance!r}")
+    points = as_array(points, "points").astype(np.float64, copy=False)
+    if points.ndim != 3 or points.shape[1:] != (exemplars.preshapes.shape[1], 2):
+        raise InvalidInputError(
+            f"points must be (k, {exemplars.preshapes.shape[1]}, 2) like the exemplars, "
+            f"got shape {points.shape}"
+        )
     out, chosen, near = _screened_distances(
         points, exemplars, distance, allow_reflection, neighbours, exclude
     )
@@ -507,8 +514,8 @@ def kernel_log_density(
     n_points : int
         Points per contour (the dimension D = 2n - 4 of the normaliser).
     """
-    d = tangent_dimension(n_points)
-    h2 = float(bandwidth) ** 2
+    d = tangent_dimension(check_positive_int(n_points, "n_points", minimum=3))
+    h2 = check_real(bandwidth, "bandwidth", minimum=0.0, strict_min=True) ** 2
     with np.errstate(invalid="ignore"):
         terms = -(distances**2) / (2.0 * h2)
     ll = logsumexp(terms, axis=-1) - np.log(np.asarray(counts, dtype=np.float64))[None]

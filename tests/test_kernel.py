@@ -261,3 +261,33 @@ def test_kernel_arguments_are_checked(toys):
     np.testing.assert_array_equal(
         exemplar_distances(pts[:1].tolist(), ex, distance="procrustes"), d
     )
+
+
+def test_duplicate_exemplars_do_not_set_the_bandwidth():
+    # Identical training shapes lie 1.5e-8 apart by the kernel distance's arccos, not 0;
+    # taken as the plug-in bandwidth that made h = 1e-15 and every other shape -1e24.
+    c = ellipse(200, 60.0, 30.0)
+    model = ShapeModel(density="kernel").fit([c, c, c])
+    ll = model.score_samples([c, c * [1.0, 1.01]])  # (h is chosen at the first score)
+    assert model.bandwidth_ > 1e-3
+    assert np.all(np.isfinite(ll)) and abs(ll[0] - ll[1]) < 1.0
+    # with distinct shapes beside the copies, h is their median nearest distance
+    shapes = [c, c, c * [1.0, 1.05], c * [1.0, 1.1]]
+    model = ShapeModel(density="kernel").fit(shapes)
+    model.score_samples([c])
+    assert 1e-3 < model.bandwidth_ < 0.1
+
+
+def test_posteriors_at_a_tiny_temperature_are_the_argmax(toys):
+    # softmax(ll / T) with T = 1e-308 overflowed to inf - inf = NaN; taken off the maximum
+    # first it is the one-hot of the most likely class, its limit
+    contours, labels = toys
+    keep = [i for i, c in enumerate(labels) if c in ("banana", "mug", "fish")][::2]
+    train = [contours[i] for i in keep]
+    names = [labels[i] for i in keep]
+    test = [contours[i] for i in range(len(labels)) if labels[i] in ("banana", "mug", "fish")]
+    lib = ShapeLibrary(n_points=32, temperature=1.0, unknown=None).fit(train, names)
+    cold = ShapeLibrary(n_points=32, temperature=1e-308, unknown=None).fit(train, names)
+    p, q = lib.predict_proba(test[:6]), cold.predict_proba(test[:6])
+    assert np.all(np.isfinite(q))
+    np.testing.assert_array_equal(q, np.eye(3)[np.argmax(p, axis=1)])

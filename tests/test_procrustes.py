@@ -57,6 +57,24 @@ def test_distance_symmetric_zero_on_self_bounded(seed):
     assert full_procrustes_distance(a, b) == pytest.approx(np.sin(dab), abs=1e-9)
 
 
+@pytest.mark.parametrize("eps", [1e-6, 1e-8, 1e-10])
+def test_small_distances_are_resolved(eps):
+    # Two pre-shapes eps apart along a tangent direction are eps apart on the sphere (to
+    # second order): the known answer. arccos |<a, b>| loses it below 1.5e-8 (identical
+    # shapes were 2e-8 apart, shapes 1e-7 apart 0).
+    rng = np.random.default_rng(5)
+    a = preshape(blob(rng))
+    v = rng.standard_normal(a.shape) + 1j * rng.standard_normal(a.shape)
+    v -= v.mean()  # keep the centre
+    v -= np.vdot(a, v) * a  # orthogonal to a, so also to its rotations' direction i a
+    v *= eps / np.linalg.norm(v)
+    b = (a + v) / np.linalg.norm(a + v)
+    assert procrustes_distance(a, b) == pytest.approx(eps, rel=1e-4)
+    assert full_procrustes_distance(a, b) == pytest.approx(eps, rel=1e-4)
+    assert procrustes_distance(a, a) < 1e-14
+    assert procrustes_distance(a, 3 * np.exp(0.7j) * a + 2) < 1e-14
+
+
 def test_distance_of_orthogonal_preshapes_is_half_pi():
     n = 8
     k = np.arange(n)

@@ -299,9 +299,13 @@ def complete(
     ----------
     segments : list of (k_j, 2) array_like, or one (k, 2) array
         The visible parts of the object's boundary, each an open polyline in the contour's
-        positive orientation; several segments are tried in every cyclic order that keeps
-        the object's interior inside (see :func:`order_segments`). One closed contour with
-        nothing hidden may be passed as a single (N, 2) array with ``hidden_fraction=0``.
+        positive orientation (that of :func:`~shapegrasp.contour.orient`: positive signed
+        area, counter-clockwise with y up, so clockwise on screen in image coordinates with
+        y down). A segment traced the other way is completed as another shape, with no
+        error, since a visible arc alone cannot tell: reverse it (``seg[::-1]``). Several
+        segments are tried in every cyclic order that keeps the object's interior inside
+        (see :func:`order_segments`). One closed contour with nothing hidden may be passed
+        as a single (N, 2) array with ``hidden_fraction=0``.
     model : ShapeModel
         A fitted class model.
     hidden_fraction : float, optional
@@ -450,6 +454,18 @@ def _score(c: Completion) -> float:
     The full-contour log-likelihood for an observation with nothing hidden.
     """
     return c.log_likelihood if np.isnan(c.evidence) else c.evidence
+
+
+def _tempered(ll: Any, temperature: float) -> NDArray[np.float64]:
+    """Log-likelihoods (..., K) over a posterior temperature, the row maximum taken off first.
+
+    The same posteriors as ``ll / temperature`` for any temperature > 0, without its
+    overflow to inf (and NaN posteriors) at a temperature near 1e-308.
+    """
+    ll = np.asarray(ll, dtype=np.float64)
+    top = np.max(ll, axis=-1, keepdims=True)
+    with np.errstate(over="ignore"):  # below the maximum by more than 1.8e308 T: -inf, p = 0
+        return np.asarray((ll - np.where(np.isfinite(top), top, 0.0)) / temperature)
 
 
 #: hidden fractions at which the prefilter places the observation (none is a fraction the

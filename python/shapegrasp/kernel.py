@@ -46,6 +46,7 @@ more than that cannot hide an exemplar nearer than the best one.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +69,7 @@ from .procrustes import preshape, tangent_dimension, to_points
 
 __all__ = [
     "KERNEL_DISTANCES",
+    "BANDWIDTH_BOUNDS",
     "DEFAULT_NEIGHBOURS",
     "ExemplarSet",
     "exemplar_distances",
@@ -77,6 +79,14 @@ __all__ = [
 ]
 
 KERNEL_DISTANCES = ("procrustes", "height")
+#: Bandwidths a kernel density takes: the kernel distances lie in [0, 2] with a precision of
+#: 1.5e-8, so an h outside these bounds is no scale of theirs (h = 1e-200 squared to 0 and
+#: gave NaN posteriors, 1e308 an OverflowError; a fitted h lies near 1e-2).
+BANDWIDTH_BOUNDS = (1e-9, 1e3)
+#: Kernel distances at or below this are one shape twice: their precision near 0 is 1.5e-8
+#: (the arccos of an inner product rounded at 1e-16), real silhouettes of a class lie 1e-2 or
+#: more apart. Such pairs do not set a bandwidth's scale (a class of copies made h = 1e-17).
+SAME_SHAPE_DISTANCE = 1e-6
 #: Exemplars of each class scored with the kernel distance: the nearest by a cheap screen
 #: (the height distance at ``COARSE_POINTS`` points; the rigid distance for "procrustes").
 #: With the height distance only the ``NEAR_CLASSES`` classes nearest by the screen get
@@ -498,6 +508,15 @@ def _height_distance(
     return np.asarray(d, dtype=np.float64)
 
 
+def check_bandwidth(value: Any, name: str = "bandwidth") -> float:
+    """`value` as a kernel bandwidth within :data:`BANDWIDTH_BOUNDS`, or a clear error."""
+    lo, hi = BANDWIDTH_BOUNDS
+    h = check_real(value, name, minimum=0.0, strict_min=True)
+    if not lo <= h <= hi:
+        raise InvalidInputError(f"{name} must lie in [{lo:g}, {hi:g}], got {h:g}")
+    return h
+
+
 def kernel_log_density(
     distances: NDArray[np.float64], counts: NDArray[np.intp], bandwidth: float, n_points: int
 ) -> NDArray[np.float64]:
@@ -515,7 +534,7 @@ def kernel_log_density(
         Points per contour (the dimension D = 2n - 4 of the normaliser).
     """
     d = tangent_dimension(check_positive_int(n_points, "n_points", minimum=3))
-    h2 = check_real(bandwidth, "bandwidth", minimum=0.0, strict_min=True) ** 2
+    h2 = check_bandwidth(bandwidth) ** 2
     with np.errstate(invalid="ignore"):
         terms = -(distances**2) / (2.0 * h2)
     ll = logsumexp(terms, axis=-1) - np.log(np.asarray(counts, dtype=np.float64))[None]
@@ -561,8 +580,8 @@ def select_bandwidth(
 
     rows = np.arange(len(truth))
     own = distances[rows, truth].min(axis=-1)
-    scale = float(np.median(own[np.isfinite(own)])) if np.isfinite(own).any() else 1.0
-    scale = scale if scale > 0 else 1.0
+    own = own[np.isfinite(own) & (own > SAME_SHAPE_DISTANCE)]
+    scale = float(np.median(own)) if len(own) else 1.0
     table, lls = [], []
     for f in BANDWIDTH_GRID:
         h = f * scale

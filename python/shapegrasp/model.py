@@ -49,7 +49,9 @@ from .errors import InputTypeError, InvalidInputError, NotFittedError
 from .kernel import (
     DEFAULT_NEIGHBOURS,
     KERNEL_DISTANCES,
+    SAME_SHAPE_DISTANCE,
     ExemplarSet,
+    check_bandwidth,
     exemplar_distances,
     kernel_log_density,
 )
@@ -285,7 +287,7 @@ class ShapeModel:
                 f"n_modes must be 1, got {self.n_modes}"
             )
         if bandwidth != "auto":
-            bandwidth = check_real(bandwidth, "bandwidth", minimum=0, strict_min=True)
+            bandwidth = check_bandwidth(bandwidth)
         self.bandwidth = bandwidth
         if not isinstance(kernel_distance, str) or kernel_distance not in KERNEL_DISTANCES:
             raise InvalidInputError(
@@ -469,7 +471,8 @@ class ShapeModel:
         k = len(ex.preshapes)
         d = self._kernel_distances(to_points(ex.preshapes), ex, np.eye(k, dtype=bool))
         nearest = d.min(axis=(1, 2))
-        nearest = nearest[np.isfinite(nearest) & (nearest > 0)]
+        # duplicates do not set h (h = 1e-15 from copies made every other shape -1e24)
+        nearest = nearest[np.isfinite(nearest) & (nearest > SAME_SHAPE_DISTANCE)]
         return float(np.median(nearest)) if len(nearest) else 1.0
 
     def _score_resampled(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:

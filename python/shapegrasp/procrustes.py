@@ -131,19 +131,30 @@ def procrustes_distance(a: Any, b: Any) -> NDArray[np.float64] | float:
         In radians, in [0, π/2]; 0 iff the shapes are similar (equal up to translation,
         rotation and scale).
     """
+    half = _half_chord(a, b)
+    d = 2.0 * np.arcsin(half)
+    return float(d) if np.ndim(d) == 0 else d
+
+
+def _half_chord(a: Any, b: Any) -> NDArray[np.float64]:
+    """Half the distance between the pre-shapes of `a` and `b` once rotated onto each other.
+
+    ``|za - e^{iθ} zb| / 2 = sin(d_P / 2)``: the same number as ``arccos |<a, b>|`` gives,
+    without its loss of precision near 0 (``arccos(1 - ε)`` for the rounding ε of the inner
+    product is 1.5e-8 rad: identical shapes came out 2e-8 apart and shapes 1e-7 apart 0).
+    """
     za, zb = preshape(a), preshape(b)
     _check_same_n(za, zb)
-    c = np.clip(np.abs(_inner(za, zb)), 0.0, 1.0)
-    d = np.arccos(c)
-    return float(d) if np.ndim(d) == 0 else d
+    c = _inner(za, zb)[..., None]
+    mag = np.abs(c)
+    rot = np.where(mag > 0, c / np.where(mag > 0, mag, 1.0), 1.0)
+    return np.clip(0.5 * np.linalg.norm(za - rot * zb, axis=-1), 0.0, 1.0 / np.sqrt(2.0))
 
 
 def full_procrustes_distance(a: Any, b: Any) -> NDArray[np.float64] | float:
     """Full Procrustes distance ``sqrt(1 - |b^H a|^2) = sin d_P`` (same ordering as eq. 5)."""
-    za, zb = preshape(a), preshape(b)
-    _check_same_n(za, zb)
-    c = np.clip(np.abs(_inner(za, zb)), 0.0, 1.0)
-    d = np.sqrt(1.0 - c * c)
+    half = _half_chord(a, b)
+    d = 2.0 * half * np.sqrt(1.0 - half * half)  # sin d_P = 2 sin(d_P/2) cos(d_P/2)
     return float(d) if np.ndim(d) == 0 else d
 
 

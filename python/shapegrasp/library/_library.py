@@ -32,6 +32,7 @@ from ..complete import (
     _complete_segments,
     _prefilter,
     _score,
+    _tempered,
     as_segments,
 )
 from ..contour import resample
@@ -53,9 +54,8 @@ from .novelty import (
 
 __all__ = ["ShapeLibrary", "complete_with_library"]
 
-#: The named class models of ``ShapeLibrary(model=...)``: ShapeModel parameters that the
-#: name stands for (parameters given explicitly take precedence). docs/results.md measures
-#: each; "kernel", the default, is the most accurate whose MPEG-7 5-fold CV takes <= 3 min.
+#: ShapeModel parameters of each ``ShapeLibrary(model=...)`` (explicit ones take precedence);
+#: docs/results.md measures each. "kernel", the default: the most accurate of <= 3 min MPEG-7 CV.
 MODELS: dict[str, dict[str, Any]] = {
     "kernel": {"density": "kernel", "allow_reflection": True, "kernel_distance": "height"},
     "exemplars": {"density": "exemplars", "allow_reflection": True},
@@ -161,7 +161,7 @@ def complete_with_library(
         comps = [one(c) for c in names]
     partial = any(not np.isnan(c.evidence) for c in comps)
     temp = library.partial_temperature_ if partial else library.temperature_
-    ll = np.array([_score(c) for c in comps]) / temp
+    ll = _tempered([_score(c) for c in comps], temp)
     post = np.exp(ll - ll.max())
     post /= post.sum()
     out = [c.with_posterior(n, p) for c, n, p in zip(comps, names, post, strict=True)]
@@ -594,7 +594,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         full_idx = np.flatnonzero(~partial)
         if len(full_idx):
             ll, p[full_idx] = self._scores([observations[i] for i in full_idx], novelty)
-            ll = ll / self.temperature_
+            ll = _tempered(ll, self.temperature_)
             out[full_idx] = np.exp(ll - logsumexp(ll, axis=1, keepdims=True))
         col = {c: k for k, c in enumerate(self.classes_)}
         cal = self.extra_.get("partial_novelty")

@@ -37,6 +37,7 @@ from .._files import atomic_write
 from .._validate import as_path
 from ..correspond import copap_options
 from ..errors import MissingFileError, ModelFileError
+from ..kernel import BANDWIDTH_BOUNDS
 from ..model import Mode, ShapeModel
 
 __all__ = ["save_library", "load_library", "FORMAT", "VERSION", "MAX_ARRAY_BYTES"]
@@ -399,8 +400,9 @@ def load_library(path: Any, library_cls: Any) -> Any:
                 model.area_ = float(entry["area"])
                 model.n_train_ = int(entry["n_train"])
                 if model.density == "kernel":
+                    lo, hi = BANDWIDTH_BOUNDS
                     model.bandwidth_ = float(entry["bandwidth"])
-                    if not (np.isfinite(model.bandwidth_) and model.bandwidth_ > 0):
+                    if not lo <= model.bandwidth_ <= hi:  # (NaN fails too)
                         raise ModelFileError(f"{p}: class {label!r} has an invalid bandwidth")
                     # files written before the margin was learnt: the screen alone
                     model.screen_margin_ = float(entry.get("screen_margin", 0.0))
@@ -410,6 +412,8 @@ def load_library(path: Any, library_cls: Any) -> Any:
                     raise ModelFileError(f"{p}: class {label!r} has an invalid size or area")
                 if label in models:
                     raise ModelFileError(f"{p}: class {label!r} appears twice")
+                if label == lib.unknown:  # (fit refuses it: its answers would be ambiguous)
+                    raise ModelFileError(f"{p}: a class is named {label!r}, the unknown label")
                 models[label] = model
         except ModelFileError:
             raise

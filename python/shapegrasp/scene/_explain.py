@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
-from ..complete import Completion, _complete_closed, _score
+from ..complete import Completion, _complete_closed, _score, _tempered
 from ..contour import cumulative_arc_length, cyclic_runs, resample_polyline
 from ..errors import ShapeGraspError
 from ._types import _Piece
@@ -89,7 +89,7 @@ class _Explanation:
             ok = seen <= seen.min() + 1e-9
         if covers is not None and (ok & covers).any():
             ok = ok & covers
-        ll = np.array([_score(c) for c in comps]) / self.temperature
+        ll = _tempered([_score(c) for c in comps], self.temperature)
         post = np.zeros(len(comps))
         post[ok] = np.exp(ll[ok] - ll[ok].max())
         post /= post.sum()

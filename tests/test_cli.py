@@ -216,6 +216,28 @@ def test_complete_and_grasp_pictures(toys_library_file, tmp_path, capsys):
         assert im.size[0] > 600
 
 
+def test_complete_and_grasp_read_a_palette_label_image_by_index(
+    toys_library_file, tmp_path, capsys
+):
+    # the same labels as a grey PNG and as a palette PNG whose colours are not the indices:
+    # read through the colours, object 0 (value 1) "did not occur"
+    from shapegrasp.demo import demo_scene_path
+    from shapegrasp.io.frames import read_label_image
+
+    grey = demo_scene_path(labels=True)
+    lab = read_label_image(grey).astype(np.uint8)
+    palette = tmp_path / "palette.png"
+    im = Image.fromarray(lab, mode="P")
+    im.putpalette([v for k in range(256) for v in (37 * k % 256, 90, 200)])
+    im.save(palette)
+    for cmd in (["complete", str(toys_library_file)], ["grasp"]):
+        outs = []
+        for path in (grey, palette):
+            assert main([*cmd, str(path), "--object", "1", "--json", "--quiet"]) == 0
+            outs.append(json.loads(capsys.readouterr().out))
+        assert outs[0] == outs[1]
+
+
 def test_train_exemplar_library_on_the_height_cost(tmp_path, capsys):
     import shutil
 

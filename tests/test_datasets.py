@@ -81,6 +81,23 @@ def test_load_class_folders(tmp_path):
     assert sorted(set(labels)) == ["boxy", "round"] and len(labels) == 6
 
 
+def test_hidden_files_and_folders_are_not_shapes(tmp_path):
+    # macOS leaves "._name" resource forks (not images) beside every file copied; a ".x.png"
+    # was read as a class ".x" (flat) or as one more shape of its class (folders)
+    for k in (1, 2):
+        _write(tmp_path / f"disc-{k}.png", disc())
+        _write(tmp_path / f".disc-{k}.png", square())
+        (tmp_path / f"._disc-{k}.png").write_bytes(b"\x00\x05\x16\x07 AppleDouble")
+    assert load_shapes(tmp_path)[1] == ["disc", "disc"]
+    folders = tmp_path / "folders"
+    for name in ("round", ".cache"):
+        (folders / name).mkdir(parents=True)
+        _write(folders / name / "a.png", disc())
+    _write(folders / "round" / ".b.png", square())
+    (folders / "round" / "._a.png").write_bytes(b"\x00\x05\x16\x07")
+    assert load_shapes(folders)[1] == ["round"]
+
+
 def test_unreadable_and_truncated_images(tmp_path):
     p = tmp_path / "a-1.png"
     _write(p, disc())

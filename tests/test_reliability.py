@@ -926,6 +926,17 @@ def _edit(path: Path, mutate) -> None:
             lambda h, a: h["classes"][0].update(bandwidth=0.0), id="kernel-bandwidth-zero"
         ),
         pytest.param(lambda h, a: h["classes"][0].pop("bandwidth"), id="kernel-bandwidth-missing"),
+        # no fit gives these: 1e308 was an OverflowError, 1e-200 NaN posteriors
+        pytest.param(
+            lambda h, a: h["classes"][0].update(bandwidth=1e308), id="kernel-bandwidth-huge"
+        ),
+        pytest.param(
+            lambda h, a: h["classes"][0].update(bandwidth=1e-200), id="kernel-bandwidth-tiny"
+        ),
+        pytest.param(
+            lambda h, a: h.update(open_world={"unknown": h["classes"][0]["label"]}),
+            id="unknown-label-is-a-class",
+        ),
         pytest.param(lambda h, a: h.update(model="svm"), id="model-unknown"),
         pytest.param(
             lambda h, a: a.update(__header__=np.array([{"format": 1}], dtype=object)),
@@ -1100,6 +1111,18 @@ def _one_error_line(capsys, status, code=2):
         (["retrieve", "{data}", "--points", "2"], "n must be >= 3"),
         (["retrieve", "{data}", "--out", "{existing}"], "--force"),
         (["evaluate", "{tmp}/nothing-here"], "no folder"),
+        # every output is checked before the work (each wrote or failed after it before)
+        (["classify", "{lib}", "{img}", "--plot", "{picture}"], "--force"),
+        (["classify", "{lib}", "{img}", "--plot", "{img}", "--force"], "is an input"),
+        (["classify", "{lib}", "{img}", "--plot", "{tmp}/p.npz"], "cannot write .npz"),
+        (["classify", "{lib}", "{img}", "--plot", "{tmp}/no/p.png"], "does not exist"),
+        (["retrieve", "{data}", "--plot", "{picture}"], "--force"),
+        (["evaluate", "{data}", "--plot", "{picture}"], "--force"),
+        (["train", "{data}", "-o", "{tmp}/same.png", "--plot", "{tmp}/same.png"], "same file"),
+        (["calibrate", "{lib}", "{bad_scene}", "-o", "{tmp}/c.npz"], "must be a numeric"),
+        (["grasp", "{truncated_npy}"], "not a readable array"),
+        (["grasp", "{img}", "--plot", "{picture}"], "--force"),
+        (["retrieve", "{one}", "--quiet"], "at least 2 shapes"),
     ],
 )
 def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_path, capsys):
@@ -1117,7 +1140,21 @@ def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_pat
     Image.fromarray(np.zeros((8, 8), np.uint8)).save(uniform)
     existing = tmp_path / "d.npy"
     existing.write_bytes(b"keep")
+    picture = tmp_path / "old.png"
+    picture.write_bytes(b"keep")
+    bad_scene = tmp_path / "scene.json"
+    bad_scene.write_text(json.dumps({"objects": [{"contour": [["a", "b"], [1, 0], [0, 1]]}]}))
+    truncated_npy = tmp_path / "c.npy"
+    np.save(truncated_npy, np.zeros((40, 2)))
+    truncated_npy.write_bytes(truncated_npy.read_bytes()[:150])
+    one = tmp_path / "one"
+    one.mkdir()
+    (one / img.name).write_bytes(img.read_bytes())
     subs = {
+        "picture": picture,
+        "bad_scene": bad_scene,
+        "truncated_npy": truncated_npy,
+        "one": one,
         "data": shapes_dir,
         "tmp": tmp_path,
         "lib": lib,
@@ -1133,7 +1170,7 @@ def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_pat
     line = _one_error_line(capsys, status)
     assert line.startswith("shapegrasp"), line
     assert match in line, line
-    assert existing.read_bytes() == b"keep"
+    assert existing.read_bytes() == b"keep" and picture.read_bytes() == b"keep"
 
 
 def test_cli_internal_error_is_status_1_with_a_debug_pointer(shapes_dir, monkeypatch, capsys):

@@ -158,16 +158,25 @@ def read_mask(path: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.bool_]:
         raise InvalidImageError(f"{path}: {exc}") from None
 
 
+def _visible(f: Path) -> bool:
+    """Not a hidden file or folder (".x.png", macOS's "._x.png" resource forks, ".git")."""
+    return not f.name.startswith(".")
+
+
 def _files(folder: Path) -> Iterable[tuple[Path, str, int]]:
-    subdirs = sorted(d for d in folder.iterdir() if d.is_dir() and not d.name.startswith("."))
+    subdirs = sorted(d for d in folder.iterdir() if d.is_dir() and _visible(d))
     if subdirs:
         for d in subdirs:
-            imgs = sorted(f for f in d.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+            imgs = sorted(
+                f
+                for f in d.iterdir()
+                if f.is_file() and _visible(f) and f.suffix.lower() in IMAGE_SUFFIXES
+            )
             for k, f in enumerate(imgs):
                 parsed = parse_name(f.stem)
                 yield f, d.name, parsed[1] if parsed else k
     for f in sorted(folder.iterdir()):
-        if f.is_file() and f.suffix.lower() in IMAGE_SUFFIXES:
+        if f.is_file() and _visible(f) and f.suffix.lower() in IMAGE_SUFFIXES:
             parsed = parse_name(f.stem)
             if parsed is not None:
                 yield f, parsed[0], parsed[1]
@@ -189,7 +198,8 @@ def load_shapes(
     folder : str or os.PathLike
         Either images named ``<class>-<k>.<ext>`` (MPEG-7 style; ``-01`` and ``-1`` both
         parse as k = 1) or one sub-folder per class. Files that are not images (README,
-        PROVENANCE.md, ...) are skipped.
+        PROVENANCE.md, ...) and hidden files and folders (a name starting with ".", such
+        as macOS's "._banana-1.png") are skipped.
     classes : iterable of str, optional
         Keep only these classes.
     limit_per_class : int, optional

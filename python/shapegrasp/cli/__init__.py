@@ -13,7 +13,7 @@ import warnings
 from collections.abc import Sequence
 
 from ..errors import ShapeGraspError
-from ._common import UsageError
+from ._common import UsageError, check_outputs
 from .parser import build_parser
 from .scene import cmd_complete, cmd_grasp, cmd_scene
 from .shapes import (
@@ -51,6 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
+        check_outputs(args)  # before any work: an output that cannot be written is refused
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)
             status = COMMANDS[args.command](args)

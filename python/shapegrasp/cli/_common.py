@@ -143,3 +143,61 @@ def _gripper(args: argparse.Namespace) -> Any:
         max_opening=args.max_opening,
         clearance=args.clearance,
     )
+
+
+#: The options that name a file a command writes, with how a message names each.
+OUTPUT_OPTIONS = {"output": "-o", "out": "--out", "plot": "--plot", "labels_out": "--labels-out"}
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse every output file before the work, not after it (exit 2).
+
+    An output may not be a folder, lie in a folder that does not exist, exist already
+    without ``--force``, be one of the command's inputs, or be named twice; a picture
+    needs a suffix matplotlib writes. (``demo --out`` is a folder of its own files.)
+    """
+    if args.command == "demo":
+        return
+    outputs: dict[Path, tuple[str, str]] = {}  # resolved path -> (option, path as given)
+    for key, flag in OUTPUT_OPTIONS.items():
+        value = getattr(args, key, None)
+        if not value:
+            continue
+        path = Path(value)
+        if path.is_dir():
+            raise UsageError(f"{flag} {path} is a folder; give a file name")
+        if not path.parent.is_dir():
+            raise UsageError(f"{flag} {path}: the folder {path.parent} does not exist")
+        if key == "plot":
+            _check_picture_suffix(path)
+        if key == "labels_out" and path.suffix.lower() != ".png":
+            raise UsageError(f"{flag} {path}: the labels are written as a 16-bit PNG; name it .png")
+        where = path.resolve()
+        if where in outputs:
+            raise UsageError(f"{outputs[where][0]} and {flag} name the same file {path}")
+        outputs[where] = (flag, str(value))
+    for key, value in vars(args).items():  # the inputs: every other path given
+        for item in value if isinstance(value, list) else [value]:
+            if key in OUTPUT_OPTIONS or not isinstance(item, str) or not Path(item).is_file():
+                continue
+            if Path(item).resolve() in outputs:
+                flag = outputs[Path(item).resolve()][0]
+                raise UsageError(f"{flag} {item} is an input of this command; write elsewhere")
+    if not getattr(args, "force", False):
+        for where, (flag, given) in outputs.items():
+            if where.exists():
+                raise UsageError(f"{flag} {given} exists; pass --force to overwrite it")
+
+
+def _check_picture_suffix(path: Path) -> None:
+    """A picture's suffix must be one matplotlib writes (none: PNG)."""
+    if not path.suffix:
+        return
+    from matplotlib.figure import Figure
+
+    kinds = Figure().canvas.get_supported_filetypes()
+    if path.suffix[1:].lower() not in kinds:
+        raise UsageError(
+            f"--plot {path}: matplotlib cannot write {path.suffix} pictures; "
+            f"use one of {', '.join('.' + k for k in sorted(kinds))}"
+        )

@@ -27,6 +27,15 @@ def _object_id(text: str) -> int:
     return _whole(text, 0, "object ids start at 0")
 
 
+def _force_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace output files that exist (-o, --out, --plot, --labels-out); without it "
+        "the command stops before any work",
+    )
+
+
 def _common_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument(
@@ -136,9 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="learn a shape library from a folder of silhouettes")
     p.add_argument("data", help="folder of <class>-<k>.<ext> images or one sub-folder per class")
     p.add_argument("-o", "--output", required=True, help="library file to write (.npz)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing library file")
     _common_options(p)
     p.add_argument("--plot", help="write a picture of every class's modes (Fig. 2b)")
+    _force_option(p)
     p.add_argument("--scheduler", help="Dask scheduler address (fit the classes on a cluster)")
     _cut_width_option(p)
     _library_options(p)
@@ -154,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("library", help="library file (.npz)")
     p.add_argument("scenes", nargs="+", help="scene JSON files (`shapegrasp scene --json`)")
     p.add_argument("-o", "--output", required=True, help="library file to write (.npz)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing library file")
+    _force_option(p)
     _common_options(p)
 
     p = sub.add_parser("classify", help="class posteriors of silhouette images")
@@ -162,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", help="silhouette images (mask or binary image)")
     p.add_argument("--top", type=_count, default=3, help="classes to show per file (default 3)")
     p.add_argument("--plot", help="picture of the posteriors of each file (bars)")
+    _force_option(p)
     _common_options(p)
     _cut_width_option(p)
 
@@ -204,9 +214,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--points", type=_count, default=100, help="points per contour (default 100)")
     p.add_argument("--no-reflection", action="store_true", help="do not match mirror images")
     p.add_argument("--out", help="save the distance matrix (a .npy file)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--scheduler", help="Dask scheduler address (run the pairs on a cluster)")
     p.add_argument("--plot", help="picture of the precision and recall at rank")
+    _force_option(p)
     _common_options(p)
     _cut_width_option(p)
 
@@ -227,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
         "halves the time; Ctrl-C then waits for the running folds)",
     )
     p.add_argument("--plot", help="picture of the confusion matrix and per-class accuracy")
+    _force_option(p)
     p.add_argument(
         "--occlusion",
         type=float,
@@ -258,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--top", type=_count, default=3, help="completions to report (default 3)")
     p.add_argument("--plot", help="picture of the partial contour completed as the top classes")
+    _force_option(p)
     _common_options(p)
 
     p = sub.add_parser("grasp", help="plan two-finger grasps on a mask, contour or label image")
@@ -268,6 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--top", type=_count, default=5, help="grasps to report (default 5)")
     p.add_argument("--plot", help="picture of the contour and the best grasp")
+    _force_option(p)
     _gripper_options(p)
     _common_options(p)
 
@@ -311,7 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--labels",
         help="label image (PNG of integer labels, 0 = background) used instead of segmenting "
-        "IMAGE; the object of pixel value v is reported as id v - 1",
+        "IMAGE; with values 1..n the object of pixel value v is reported as id v - 1 (other "
+        "values are numbered in increasing order; --labels-out writes id + 1)",
     )
     p.add_argument("--p-threshold", type=float, default=0.7, help="posterior to grasp (0.7)")
     p.add_argument(
@@ -339,6 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
     p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
     p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
+    _force_option(p)
     _gripper_options(p)
     _common_options(p)
     return parser

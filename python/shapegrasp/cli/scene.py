@@ -15,13 +15,10 @@ __all__ = ["cmd_complete", "cmd_grasp", "cmd_scene"]
 
 
 def _read_labels(path: str) -> Any:
-    from ..datasets import read_image
-    from ..errors import InvalidImageError
+    """A label image by its values (a palette PNG by index, as `scene --labels` reads it)."""
+    from ..io.frames import read_label_image
 
-    lab = read_image(path)
-    if lab.ndim != 2:
-        raise InvalidImageError(f"{path}: a label image must be single-channel, got {lab.shape}")
-    return np.asarray(lab).astype(np.int64)
+    return read_label_image(path).astype(np.int64)
 
 
 def _observation(labels: Any, obj: int) -> tuple[Any, Any, list[Any]]:
@@ -132,7 +129,17 @@ def _read_contour_file(path: str) -> Any:
 
     p = Path(path)
     if p.suffix.lower() == ".npy":
-        return np.load(p, allow_pickle=False)
+        from .._validate import MAX_POINTS
+        from ..io.frames import _load_npy
+
+        def check(shape: tuple[int, ...], dtype: Any) -> None:  # before the data is read
+            if len(shape) != 2 or shape[1] != 2 or shape[0] > MAX_POINTS:
+                raise InvalidInputError(
+                    f"{p}: a contour file holds (N, 2) x y rows, N <= {MAX_POINTS}; "
+                    f"this one declares an array of shape {shape}"
+                )
+
+        return _load_npy(p, "contour", None, check)
     if p.suffix.lower() in (".csv", ".txt"):
         try:
             return np.loadtxt(p, delimiter="," if p.suffix.lower() == ".csv" else None, ndmin=2)
@@ -295,7 +302,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
         ids = np.zeros(result.labels.shape, dtype=np.int32)
         for o in result.objects:  # pixel value = object id + 1 (DESIGN.md, Conventions)
             ids[np.isin(result.labels, o.segments)] = o.id + 1
-        write_labels(args.labels_out, ids, overwrite=True)
+        write_labels(args.labels_out, ids, overwrite=args.force)
     if args.plot:
         save(plot_scene_panels(result), args.plot)
     payload = result.to_dict()

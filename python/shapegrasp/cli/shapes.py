@@ -31,25 +31,12 @@ __all__ = [
 ]
 
 
-def _check_output(path: Path, force: bool, flag: str) -> None:
-    """Refuse an output before the work, not after it: a folder, a missing folder, a file."""
-    if path.is_dir():
-        raise UsageError(f"{flag} {path} is a folder; give a file name")
-    if not path.parent.is_dir():
-        raise UsageError(f"{flag} {path}: the folder {path.parent} does not exist")
-    if path.exists() and not force:
-        raise UsageError(f"{path} exists; pass --force to overwrite it")
-
-
 def cmd_train(args: argparse.Namespace) -> int:
     """``shapegrasp train``: learn a library from a folder of silhouettes."""
     from ..datasets import load_shapes
     from ..library import ShapeLibrary
 
-    out = Path(args.output)
-    _check_output(out, args.force, "-o")
-    if args.plot:
-        _check_output(Path(args.plot), args.force, "--plot")
+    out = Path(args.output)  # (checked by check_outputs, as every output)
     t0 = time.perf_counter()
     contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
     lib = ShapeLibrary(**_library_params(args)).fit(
@@ -84,15 +71,19 @@ def _seen_outlines(path: str) -> tuple[list[Any], int]:
     objects = doc.get("objects") if isinstance(doc, dict) else None
     if not isinstance(objects, list):
         raise UsageError(f"{path}: no 'objects' list: not `shapegrasp scene --json` output")
+    from .._validate import as_contour
+
     outlines, others = [], 0
-    for obj in objects:
-        contour = obj.get("contour_table") or obj.get("contour") if isinstance(obj, dict) else None
-        seen = (
-            isinstance(obj, dict)
-            and not obj.get("occluded_by")
-            and not any(obj.get("hidden") or [])
-        )
-        if seen and contour:
+    for k, obj in enumerate(objects):
+        if not isinstance(obj, dict):
+            raise UsageError(f"{path}: objects[{k}] is not an object: not scene JSON")
+        contour = obj.get("contour_table") or obj.get("contour")
+        hidden = obj.get("hidden") or []
+        if not isinstance(hidden, list) or not isinstance(obj.get("occluded_by") or [], list):
+            raise UsageError(f"{path}: objects[{k}]: 'hidden' and 'occluded_by' must be lists")
+        if not obj.get("occluded_by") and not any(hidden) and contour:
+            # a hand-made or damaged file: its outline is checked as any contour is
+            as_contour(contour, name=f"{path}: objects[{k}] contour")
             outlines.append(np.asarray(contour, dtype=np.float64))
         else:
             others += 1
@@ -104,7 +95,6 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from ..library import calibrate_open_world
 
     out = Path(args.output)
-    _check_output(out, args.force, "-o")
     lib = _load_library(args.library, "shapegrasp calibrate LIBRARY SCENE.json ... -o OUT")
     outlines, skipped = [], 0
     for path in args.scenes:
@@ -322,8 +312,6 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
 
     if args.out and Path(args.out).suffix.lower() != ".npy":
         raise UsageError(f"--out {args.out}: the distance matrix is written as .npy; name it so")
-    if args.out and Path(args.out).exists() and not args.force:
-        raise UsageError(f"{args.out} exists; pass --force to overwrite it")
     if args.cost is None:  # height measured better on held-out classes (docs/algorithms.md)
         plsd_asked = args.global_weight is not None or args.method == "shift"
         args.cost = "plsd" if plsd_asked else "height"

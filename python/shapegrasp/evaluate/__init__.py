@@ -201,6 +201,10 @@ def retrieval_scores(
     k = len(lab)
     if d.shape != (k, k):
         raise InvalidInputError(f"distances must be ({k}, {k}) for {k} labels, got {d.shape}")
+    if k < 2:
+        raise InvalidInputError(
+            f"retrieval needs at least 2 shapes (each is ranked against the others), got {k}"
+        )
     if not np.all(np.isfinite(d)):
         raise InvalidInputError("distances contain NaN or infinite values")
     same = lab[:, None] == lab[None, :]

@@ -224,6 +224,25 @@ def test_ready_made_masks_are_used_as_objects(lib, frame):
     assert {o.label for o in a.objects} == {"box", "disc"}
 
 
+def test_a_mask_of_the_table_is_set_aside_not_an_object(lib, frame):
+    # SAM's automatic mode masks the table too; that mask, drawn over the objects or around
+    # them, swallowed them (one object, the table, was planned on) or merged them
+    objects = np.stack([o.visible for o in frame.objects])
+    rgbd = {"depth": frame.depth, "camera": frame.camera}
+    want = analyze_scene(frame.rgb, lib, masks=objects, **rgbd).to_dict()
+    assert "support_masks" not in want and len(want["objects"]) == 2
+    table = frame.table_mask
+    for masks, index in (
+        (np.concatenate([(table | objects.any(0))[None], objects]), 0),
+        (np.concatenate([objects, (table | objects.any(0))[None]]), 2),
+        (np.concatenate([objects, (table & ~objects.any(0))[None]]), 2),
+    ):
+        got = analyze_scene(frame.rgb, lib, masks=masks, **rgbd).to_dict()
+        assert got["support_masks"] == [index]
+        assert [o["label"] for o in got["objects"]] == [o["label"] for o in want["objects"]]
+        assert [o["contour"] for o in got["objects"]] == [o["contour"] for o in want["objects"]]
+
+
 def test_masks_of_another_size_or_all_empty_are_refused(lib, frame):
     # as the CLI refuses them: never an analysis of a 10 x 10 "image" or of nothing
     masks = np.stack([o.visible for o in frame.objects])
@@ -280,12 +299,15 @@ def test_cli_scene_on_the_bundled_rgbd_frame(lib, tmp_path, capsys):
     grasped = [g for o in payload["objects"] for g in o["grasps"] if g.get("contacts_3d")]
     assert grasped and all(0 < g["opening"] < 0.3 for g in grasped)
     # without --quiet the long steps are reported on stderr; stdout stays one JSON document
-    assert main(argv[:-1]) == 0
+    # (the labels file exists now: it is replaced only with --force)
+    assert main(argv[:-1]) == 2
+    assert "--labels-out" in capsys.readouterr().err and out.exists()
+    assert main([*argv[:-1], "--force"]) == 0
     told = capsys.readouterr()
     assert json.loads(told.out)["objects"] == payload["objects"]
     assert "shapegrasp: complete objects" in told.err and told.err.count("done in") == 2
     # --depth without --camera is one clear error
-    assert main(argv[:4] + argv[6:]) == 2
+    assert main([*argv[:4], *argv[6:], "--force"]) == 2
     assert "--camera" in capsys.readouterr().err
 
 

@@ -132,6 +132,9 @@ class SceneAnalysis:
                 out["depth_field"] = list(self.rgbd["depth_field"])
             if self.rgbd.get("message"):
                 out["message"] = self.rgbd["message"]
+            if self.rgbd.get("support_masks"):
+                # input masks (indices) set aside as the support surface, not objects
+                out["support_masks"] = list(self.rgbd["support_masks"])
         return out
 
 
@@ -216,7 +219,10 @@ def analyze_scene(
         Ready-made masks from a segmenter (SAM, Mask R-CNN, ...) used instead of segmenting;
         overlaps are resolved by :func:`~shapegrasp.scene.masks.labels_from_masks` (nearer
         depth wins when `depth` is given, else the higher of `mask_scores`). Of the image's
-        size, and not all empty.
+        size, and not all empty. With depth and a support plane, a mask fewer than half of
+        whose measured pixels stand on the plane is the table itself (segmenters mask it
+        too) and is set aside (:func:`~shapegrasp.scene.masks.support_masks`; the JSON's
+        ``support_masks`` lists them).
     mask_scores : (N,) array_like of float, optional
         Confidence of each mask.
     gripper : ParallelGripper, optional
@@ -383,11 +389,18 @@ def analyze_scene(
         rgbd = {"support_plane": _plane_dict(seg.plane), "message": seg.message}
         rgbd["depth_field"] = list(depth_field(depth_m))
     if masks is not None:
-        from .masks import check_masks, labels_from_masks
+        from .masks import check_masks, labels_from_masks, support_masks
 
         picture = None if arr is None or arr.ndim == 2 else arr
         # of the image's size (a file name is refused, as the colour path refuses it)
         masks = check_masks(masks, (_as_image(image_or_labels) if arr is None else arr).shape)
+        if rgbd is not None and seg is not None and seg.plane is not None:
+            # the table's own mask would swallow what stands on it: not an object
+            table = support_masks(masks, seg.labels > 0, np.isfinite(depth_m) & (depth_m > 0))
+            rgbd["support_masks"] = table.tolist()
+            if len(table):
+                masks = masks.copy()
+                masks[table] = False  # (emptied, not removed: the scores keep their masks)
         labels_in, _ = labels_from_masks(masks, scores=mask_scores, depth=depth_m)
         labels = _as_labels(labels_in, max_pixels=options.get("max_pixels", MAX_PIXELS))
     elif seg is not None:

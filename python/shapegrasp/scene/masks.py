@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from ..errors import InvalidImageError, InvalidInputError
 
-__all__ = ["labels_from_masks", "mask_order"]
+__all__ = ["labels_from_masks", "mask_order", "support_masks"]
 
 
 def _as_masks(masks: Any) -> NDArray[np.bool_]:
@@ -180,3 +180,32 @@ def labels_from_masks(
     lut = np.zeros(n + 1, dtype=np.int32)
     lut[kept + 1] = np.arange(1, len(kept) + 1, dtype=np.int32)
     return lut[owner], kept
+
+
+def support_masks(
+    masks: NDArray[np.bool_], standing: NDArray[np.bool_], measured: NDArray[np.bool_]
+) -> NDArray[np.intp]:
+    """Indices of the masks that are the support surface, not objects on it.
+
+    A segmenter that masks everything it sees (SAM's automatic mode) also masks the table,
+    and that mask wins every overlap it ranks first in: the objects on the table vanish
+    into it and the plan grasps the table. With depth, the support plane tells it apart: a
+    mask is the surface (or something too flat to stand out of it, a sheet of paper) when
+    fewer than half of its measured pixels stand on the plane.
+
+    Parameters
+    ----------
+    masks : (N, H, W) ndarray of bool
+    standing : (H, W) ndarray of bool
+        Pixels that the depth segmentation found standing on the support plane.
+    measured : (H, W) ndarray of bool
+        Pixels with a depth reading. A mask without any keeps its place (no evidence).
+
+    Returns
+    -------
+    (M,) ndarray of intp, ascending
+    """
+    m = masks & measured[None]
+    n_measured = m.sum(axis=(1, 2))
+    n_standing = (m & standing[None]).sum(axis=(1, 2))
+    return np.flatnonzero((n_measured > 0) & (2 * n_standing < n_measured)).astype(np.intp)

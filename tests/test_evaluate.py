@@ -86,6 +86,10 @@ def test_occlusion_benchmark_observations_add_up(rng):
     assert r["rows"][0]["accuracy"] == 1.0
     again = occlusion_benchmark(contours, labels, partial_temperature=1.0, **kw)
     assert again["observations"] == obs
+    # a fraction given twice is run once (it was run twice and pooled: one row of 2n)
+    kw["hidden_fractions"] = (0.2, 0.4, 0.2)
+    twice = occlusion_benchmark(contours, labels, partial_temperature=1.0, **kw)
+    assert twice["observations"] == obs and twice["rows"] == r["rows"]
 
 
 def test_bullseye_window_is_twice_each_class_size():

@@ -1123,6 +1123,8 @@ def _one_error_line(capsys, status, code=2):
         (["grasp", "{truncated_npy}"], "not a readable array"),
         (["grasp", "{img}", "--plot", "{picture}"], "--force"),
         (["retrieve", "{one}", "--quiet"], "at least 2 shapes"),
+        (["grasp", "{contour_npy}", "--object", "1"], "need a label image"),  # were ignored
+        (["grasp", "{img}", "--clearance", "nan"], "--clearance is the gripper's"),
     ],
 )
 def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_path, capsys):
@@ -1147,6 +1149,8 @@ def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_pat
     truncated_npy = tmp_path / "c.npy"
     np.save(truncated_npy, np.zeros((40, 2)))
     truncated_npy.write_bytes(truncated_npy.read_bytes()[:150])
+    contour_npy = tmp_path / "square.npy"
+    np.save(contour_npy, np.array([[0, 0], [10, 0], [10, 10], [0, 10.0]]))
     one = tmp_path / "one"
     one.mkdir()
     (one / img.name).write_bytes(img.read_bytes())
@@ -1154,6 +1158,7 @@ def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_pat
         "picture": picture,
         "bad_scene": bad_scene,
         "truncated_npy": truncated_npy,
+        "contour_npy": contour_npy,
         "one": one,
         "data": shapes_dir,
         "tmp": tmp_path,

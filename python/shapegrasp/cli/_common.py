@@ -134,6 +134,8 @@ def _gripper(args: argparse.Namespace) -> Any:
 
     given = [args.max_opening, args.finger_width, args.finger_depth]
     if all(v is None for v in given):
+        if args.clearance != 0.0:  # it was ignored, even NaN or -1
+            raise UsageError("--clearance is the gripper's: give it with the three gripper sizes")
         return None
     if any(v is None for v in given):
         raise UsageError("the gripper needs --max-opening, --finger-width and --finger-depth")

@@ -161,6 +161,8 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     labels = None
     answer: dict[str, Any] = {}
     contour = _read_contour_file(args.file)
+    if contour is not None and (args.library or args.object is not None):  # were ignored
+        raise InvalidInputError("--library and --object need a label image, not a contour file")
     if contour is None and args.object is not None:
         labels = _read_labels(args.file)
         contour, observed, runs = _observation(labels, args.object)

@@ -313,7 +313,8 @@ def occlusion_benchmark(
         for c in names:
             idx = np.flatnonzero(np.asarray(lab) == c)
             chosen[gen.permutation(idx)[:per_class]] = True
-    fracs = [float(f) for f in hidden_fractions]
+    # each fraction once (a repeated one was run twice and pooled into one row, of twice n)
+    fracs = list(dict.fromkeys(float(f) for f in hidden_fractions))
     rows: dict[float, dict[str, list[float]]] = {
         f: {k: [] for k in ("acc", "det", "bacc", "bdet", "err", "lerr")} for f in fracs
     }

@@ -121,6 +121,8 @@ def test_uoais_depth_visualisations_are_refused():
         (lambda p: _text(p / "i.png", "not an image"), "not a readable image"),
         (lambda p: _truncated(p / "j.png"), "not a readable image"),
         (lambda p: _npy(p / "k.npy", np.ones((H, W), bool)), r"\(H, W\) array"),
+        # millimetres / 10 in 8 bits: read as 90 mm, a silent "no object found" before
+        (lambda p: _npy(p / "l.npy", np.full((H, W), 90, np.uint8)), "8-bit.*visualisation"),
     ],
 )
 def test_bad_depth(tmp_path, make, match):
@@ -396,6 +398,16 @@ def test_masks_coco_image_id(tmp_path):
             lambda p: _npz(p, masks=np.ones((2, H, W), bool), scores=np.ones(3)),
             errors.InvalidInputError,
             "one finite number per mask",
+        ),
+        (  # the shape is right; it said "must be one finite number per mask, got shape (2,)"
+            lambda p: _npz(p, masks=np.ones((2, H, W), bool), scores=np.array([0.5, np.nan])),
+            errors.InvalidInputError,
+            r"scores must be finite; scores\[1\] is nan",
+        ),
+        (
+            lambda p: _npz(p, masks=np.ones((2, H, W), bool), scores=np.ones(2, bool)),
+            errors.InvalidInputError,
+            "numbers, got bool of shape",
         ),
         (
             lambda p: _npy(p / "o.npy", np.array([None] * 3, dtype=object)),

@@ -201,6 +201,11 @@ def read_depth(path: Any, *, scale: float = 0.001, shape: Any = None) -> NDArray
                 raise InvalidImageError(
                     f"depth {p}: expected an (H, W) array of float metres, got {dt} {sh}"
                 )
+            if dt.kind in "iu" and dt.itemsize == 1:  # as an 8-bit PNG is refused
+                raise InvalidImageError(
+                    f"depth {p}: 8-bit integers ({dt}) hold 256 levels, a visualisation of "
+                    "depth, not metric depth; give float metres or 16-bit sensor units"
+                )
             if sh[0] * sh[1] > MAX_PIXELS:
                 raise InvalidImageError(f"depth {p}: {sh} is more than {MAX_PIXELS} pixels")
             _same_size(f"depth {p}", sh, want)
@@ -364,7 +369,9 @@ def read_masks(
 
             def check_scores(sh: tuple[int, ...], dt: np.dtype[Any]) -> None:
                 if len(sh) != 1 or dt.kind not in "iuf":
-                    raise InvalidInputError(f"{what}: 'scores' must be (N,) numbers, got {sh}")
+                    raise InvalidInputError(
+                        f"{what}: 'scores' must be (N,) numbers, got {dt} of shape {sh}"
+                    )
 
             s = _load_npy(p, "masks", "scores", check_scores)
             scores = None if s is None else s.astype(np.float64)
@@ -376,10 +383,16 @@ def read_masks(
         raise InvalidInputError(
             f"{what}: expected an .npz or .npy mask stack or a COCO .json, got '{p.suffix}'"
         )
-    if scores is not None and (scores.shape != (len(masks),) or not np.isfinite(scores).all()):
+    if scores is not None and scores.shape != (len(masks),):
         raise InvalidInputError(
             f"{what}: scores must be one finite number per mask ({len(masks)}), "
             f"got shape {scores.shape}"
+        )
+    if scores is not None and not np.isfinite(scores).all():
+        bad = np.flatnonzero(~np.isfinite(scores))
+        raise InvalidInputError(
+            f"{what}: scores must be finite; scores[{int(bad[0])}] is {scores[bad[0]]}"
+            + (f" (and {len(bad) - 1} more)" if len(bad) > 1 else "")
         )
     if not masks.any():
         raise InvalidImageError(f"{what}: all {len(masks)} masks are empty")

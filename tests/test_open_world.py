@@ -365,6 +365,14 @@ def test_calibrate_command_reads_the_seen_objects_of_scene_files(split, tmp_path
     # bad input: exit 2 with one line naming the file
     assert main(["calibrate", str(lib_path), str(scene), "-o", str(out)]) == 2  # exists
     assert "--force" in capsys.readouterr().err
+    # in place: refused as an input without --force, done with it (the write is atomic)
+    assert main(["calibrate", str(out), str(scene), "-o", str(out)]) == 2
+    assert "is an input of this command" in capsys.readouterr().err
+    assert main(["calibrate", str(out), str(scene), "-o", str(out), "--force"]) == 0
+    capsys.readouterr()
+    np.testing.assert_allclose(
+        ShapeLibrary.load(out).extra_["novelty"]["scores"], want.extra_["novelty"]["scores"]
+    )
     bad = tmp_path / "bad.json"
     bad.write_text('{"plan": {}}')
     assert main(["calibrate", str(lib_path), str(bad), "-o", str(tmp_path / "x.npz")]) == 2

@@ -1113,7 +1113,7 @@ def _one_error_line(capsys, status, code=2):
         (["evaluate", "{tmp}/nothing-here"], "no folder"),
         # every output is checked before the work (each wrote or failed after it before)
         (["classify", "{lib}", "{img}", "--plot", "{picture}"], "--force"),
-        (["classify", "{lib}", "{img}", "--plot", "{img}", "--force"], "is an input"),
+        (["classify", "{lib}", "{img}", "--plot", "{img}"], "is an input"),
         (["classify", "{lib}", "{img}", "--plot", "{tmp}/p.npz"], "cannot write .npz"),
         (["classify", "{lib}", "{img}", "--plot", "{tmp}/no/p.png"], "does not exist"),
         (["retrieve", "{data}", "--plot", "{picture}"], "--force"),

@@ -154,9 +154,9 @@ OUTPUT_OPTIONS = {"output": "-o", "out": "--out", "plot": "--plot", "labels_out"
 def check_outputs(args: argparse.Namespace) -> None:
     """Refuse every output file before the work, not after it (exit 2).
 
-    An output may not be a folder, lie in a folder that does not exist, exist already
-    without ``--force``, be one of the command's inputs, or be named twice; a picture
-    needs a suffix matplotlib writes. (``demo --out`` is a folder of its own files.)
+    An output may not be a folder, lie in a folder that does not exist, be named twice, or
+    (without ``--force``) exist already, an input of the command included; a picture needs
+    a suffix matplotlib writes. (``demo --out`` is a folder of its own files.)
     """
     if args.command == "demo":
         return
@@ -178,17 +178,21 @@ def check_outputs(args: argparse.Namespace) -> None:
         if where in outputs:
             raise UsageError(f"{outputs[where][0]} and {flag} name the same file {path}")
         outputs[where] = (flag, str(value))
+    if getattr(args, "force", False):  # asked for (calibrate LIB ... -o LIB: in place)
+        return
     for key, value in vars(args).items():  # the inputs: every other path given
         for item in value if isinstance(value, list) else [value]:
             if key in OUTPUT_OPTIONS or not isinstance(item, str) or not Path(item).is_file():
                 continue
             if Path(item).resolve() in outputs:
                 flag = outputs[Path(item).resolve()][0]
-                raise UsageError(f"{flag} {item} is an input of this command; write elsewhere")
-    if not getattr(args, "force", False):
-        for where, (flag, given) in outputs.items():
-            if where.exists():
-                raise UsageError(f"{flag} {given} exists; pass --force to overwrite it")
+                raise UsageError(
+                    f"{flag} {item} is an input of this command; write elsewhere (or pass "
+                    "--force to replace it)"
+                )
+    for where, (flag, given) in outputs.items():
+        if where.exists():
+            raise UsageError(f"{flag} {given} exists; pass --force to overwrite it")
 
 
 def _check_picture_suffix(path: Path) -> None:

@@ -1088,6 +1088,12 @@ def _one_error_line(capsys, status, code=2):
     return lines[0]
 
 
+def _demo_labels():
+    from shapegrasp.demo import demo_scene_path
+
+    return demo_scene_path(labels=True)
+
+
 @pytest.mark.parametrize(
     "argv, match",
     [
@@ -1125,6 +1131,10 @@ def _one_error_line(capsys, status, code=2):
         (["retrieve", "{one}", "--quiet"], "at least 2 shapes"),
         (["grasp", "{contour_npy}", "--object", "1"], "need a label image"),  # were ignored
         (["grasp", "{img}", "--clearance", "nan"], "--clearance is the gripper's"),
+        # thresholded as a mask, only its highest label (the occluder) was planned on
+        (["grasp", "{scene_labels}"], "is a label image of 4 objects: pass --object K"),
+        # it said "class 'a' has 1 contour", of a class of 3
+        (["evaluate", "{data}", "--folds", "2"], "with 2 folds a training fold holds 1"),
     ],
 )
 def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_path, capsys):
@@ -1159,6 +1169,7 @@ def test_cli_bad_input_is_one_line_and_status_2(argv, match, shapes_dir, tmp_pat
         "bad_scene": bad_scene,
         "truncated_npy": truncated_npy,
         "contour_npy": contour_npy,
+        "scene_labels": _demo_labels(),
         "one": one,
         "data": shapes_dir,
         "tmp": tmp_path,

@@ -148,6 +148,23 @@ def _read_contour_file(path: str) -> Any:
     return None
 
 
+def _refuse_label_image(path: str) -> None:
+    """A label image of several objects is no mask (thresholded, its highest label won)."""
+    from ..errors import InvalidImageError, InvalidInputError
+    from ..io.frames import looks_like_labels, read_label_image
+
+    try:
+        labels = read_label_image(path)
+    except InvalidImageError:  # colour, float, ...: a picture of a mask, read as one
+        return
+    values = np.unique(labels)
+    if len(values) > 2 and values[0] == 0 and looks_like_labels(labels):
+        raise InvalidInputError(
+            f"{path} is a label image of {len(values) - 1} objects: pass --object K to plan "
+            "on the object of pixel value K + 1"
+        )
+
+
 def cmd_grasp(args: argparse.Namespace) -> int:
     """``shapegrasp grasp``: two-finger grasps on a mask, contour or label image."""
     from ..contour import contour_from_mask
@@ -177,6 +194,7 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     elif contour is None:
         if args.library:
             raise InvalidInputError("--library needs a label image and --object K")
+        _refuse_label_image(args.file)
         contour = contour_from_mask(read_mask(args.file))
     gripper = _gripper(args)
     # a mask traced at full resolution can have more boundary points than the planner

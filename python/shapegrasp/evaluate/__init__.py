@@ -130,6 +130,15 @@ def cross_validate(
         )
     names = sorted(set(lab))
     fold_of = stratified_folds(lab, folds, rng=rng)
+    for c in names:  # every training fold needs 2 shapes of each class
+        in_c = np.asarray(lab) == c
+        n_train = int(in_c.sum() - np.bincount(fold_of[in_c], minlength=folds).max())
+        if n_train < 2:
+            raise InvalidInputError(
+                f"class {c!r} has {int(in_c.sum())} contours: with {folds} folds a training "
+                f"fold holds {n_train} of them, and a class needs at least 2; use fewer "
+                "folds or more shapes"
+            )
     ShapeLibrary(**library_params)  # bad parameters fail here, before any work is sent
     proba = np.zeros((len(lab), len(names)))
     t0 = time.perf_counter()

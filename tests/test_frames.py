@@ -373,6 +373,15 @@ def test_masks_coco_image_id(tmp_path):
     with pytest.raises(errors.InvalidInputError, match="annotations of 3 images"):
         read_masks(p, (H, W))
     np.testing.assert_array_equal(read_masks(p, (H, W), image_id=1)[0], m[1:2])
+    with pytest.raises(errors.InvalidInputError, match=r"no annotation of image_id 9 .*0, 1, 2"):
+        read_masks(p, (H, W), image_id=9)
+    # with the file's "images" the frame's own file name picks its annotations
+    images = [{"id": k, "file_name": f"frames/rgb_{k}.png"} for k in range(3)]
+    p.write_text(json.dumps({"images": images, "annotations": anns}))
+    got = read_masks(p, (H, W), file_name="/data/run/rgb_2.png")[0]
+    np.testing.assert_array_equal(got, m[2:3])
+    with pytest.raises(errors.InvalidInputError, match=r"CLI: --image-id"):
+        read_masks(p, (H, W), file_name="other.png")
 
 
 @pytest.mark.parametrize(

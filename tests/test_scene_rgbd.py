@@ -819,3 +819,35 @@ def test_an_outline_cut_by_the_depth_fields_edge_is_hidden_there_not_grasped(lib
     a = analyze_scene(fr.rgb, lib, depth=depth, camera=fr.camera, masks=masks, table_frame=False)
     (o,) = [o for o in a.objects if o.completion.contour[:, 0].max() > cut + 5]
     assert not o.completion.hidden.any()
+
+
+def test_cli_scene_picks_one_frame_of_a_coco_file(lib, tmp_path, capsys):
+    # a COCO file of several images: the frame's own file name picks its annotations, or
+    # --image-id; before, the CLI could only say "pass image_id=" (an API argument)
+    import json
+    from pathlib import Path
+
+    import shapegrasp
+    from shapegrasp.cli import main
+    from shapegrasp.io.coco import encode_rle
+
+    d = Path(shapegrasp.__file__).parent / "data" / "demo_rgbd"
+    with np.load(d / "masks.npz") as z:
+        visible = z["visible"]
+    anns = [{"image_id": 5, "segmentation": encode_rle(m)} for m in visible if m.any()]
+    anns.append({"image_id": 6, "segmentation": encode_rle(visible[0])})
+    coco = tmp_path / "masks.json"
+    coco.write_text(json.dumps({"annotations": anns}))
+    lib_path = tmp_path / "lib.npz"
+    lib.save(lib_path)
+    argv = ["scene", str(d / "rgb.png"), "--library", str(lib_path), "--masks", str(coco)]
+    argv += ["--json", "--quiet"]
+    assert main(argv) == 2
+    assert "--image-id" in capsys.readouterr().err
+    assert main([*argv, "--image-id", "5"]) == 0
+    by_id = json.loads(capsys.readouterr().out)
+    images = [{"id": 6, "file_name": "x/other.png"}, {"id": 5, "file_name": "y/rgb.png"}]
+    coco.write_text(json.dumps({"images": images, "annotations": anns}))
+    assert main(argv) == 0
+    by_name = json.loads(capsys.readouterr().out)
+    assert len(by_name["objects"]) == len(by_id["objects"]) >= 2

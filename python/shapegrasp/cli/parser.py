@@ -316,6 +316,11 @@ def build_parser() -> argparse.ArgumentParser:
         "stack (optional scores) or COCO JSON (RLE or polygons)",
     )
     g.add_argument(
+        "--image-id",
+        help="a COCO --masks file of several images: the image_id to read (default: the "
+        "image whose file_name is IMAGE's)",
+    )
+    g.add_argument(
         "--labels-out",
         help="write the segmentation as a 16-bit PNG (pixel value = object id + 1, 0 = none)",
     )

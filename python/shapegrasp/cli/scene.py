@@ -291,7 +291,12 @@ def cmd_scene(args: argparse.Namespace) -> int:
         rgbd["depth"] = read_depth(args.depth, scale=args.depth_scale, shape=picture.shape[:2])
         rgbd["camera"] = read_camera(args.camera)
     if args.masks:
-        rgbd["masks"], rgbd["mask_scores"] = read_masks(args.masks, picture.shape[:2])
+        image_id = args.image_id
+        if image_id is not None and image_id.lstrip("-").isdigit():
+            image_id = int(image_id)  # COCO ids are integers (a string id stays one)
+        rgbd["masks"], rgbd["mask_scores"] = read_masks(
+            args.masks, picture.shape[:2], image_id=image_id, file_name=str(args.image)
+        )
     options = {} if args.scale is None else {"scale": args.scale}
     plan_options = {
         "target": args.target,

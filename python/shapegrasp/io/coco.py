@@ -131,11 +131,18 @@ def decode_rle(rle: Any, *, name: str = "rle") -> NDArray[np.bool_]:
 
 
 def read_coco_masks(
-    p: Path, shape: tuple[int, int], *, image_id: Any = None, max_masks: int = 4096
+    p: Path,
+    shape: tuple[int, int],
+    *,
+    image_id: Any = None,
+    max_masks: int = 4096,
+    file_name: str | None = None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None]:
     """Masks (N, H, W) and scores (N,) or None of a COCO-style annotation file.
 
-    See :func:`shapegrasp.io.frames.read_masks` for the format and the errors.
+    See :func:`shapegrasp.io.frames.read_masks` for the format and the errors. Without
+    `image_id`, a file of several images' annotations is read for the image whose
+    ``images[].file_name`` has the base name of `file_name` (the frame being analysed).
     """
     what = f"masks {p}"
     try:
@@ -150,13 +157,30 @@ def read_coco_masks(
         raise InvalidInputError(
             f"{what}: expected COCO annotations (a list, or a dict with 'annotations')"
         )
+    ids = {json.dumps(a.get("image_id")) for a in anns}
+    if image_id is None and len(ids) > 1 and file_name and isinstance(data, dict):
+        listed = data.get("images")
+        images: list[Any] = listed if isinstance(listed, list) else []
+        base = Path(file_name).name
+        named = [
+            i.get("id")
+            for i in images
+            if isinstance(i, dict) and Path(str(i.get("file_name", ""))).name == base
+        ]
+        if len(named) == 1:
+            image_id = named[0]
     if image_id is not None:
         anns = [a for a in anns if a.get("image_id") == image_id]
+        if not anns:
+            raise InvalidInputError(
+                f"{what}: no annotation of image_id {image_id!r} (the file has image_id "
+                f"{', '.join(sorted(ids)[:5])}{'...' if len(ids) > 5 else ''})"
+            )
     ids = {json.dumps(a.get("image_id")) for a in anns}
     if len(ids) > 1:
         raise InvalidInputError(
             f"{what}: annotations of {len(ids)} images (image_id {sorted(ids)[:5]}...); "
-            "pass image_id= to pick one frame's"
+            "pass image_id= (CLI: --image-id) to pick one frame's"
         )
     if not anns or not any("segmentation" in a for a in anns):
         raise InvalidInputError(f"{what}: no annotation has a 'segmentation' (bbox-only COCO?)")

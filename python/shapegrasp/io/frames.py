@@ -305,7 +305,7 @@ def _as_bool_masks(a: NDArray[Any], what: str) -> NDArray[np.bool_]:
 
 
 def read_masks(
-    path: Any, shape: Any, *, image_id: Any = None
+    path: Any, shape: Any, *, image_id: Any = None, file_name: str | None = None
 ) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None]:
     """Read a segmenter's object masks for one frame.
 
@@ -321,6 +321,9 @@ def read_masks(
         The colour image's shape (H, W) or (H, W, C): the masks must have its size.
     image_id : optional
         For a COCO file holding several images' annotations: the one to read.
+    file_name : str, optional
+        The frame's file name: without `image_id`, a COCO file of several images is read
+        for the one whose ``images[].file_name`` has this base name.
 
     Returns
     -------
@@ -378,7 +381,9 @@ def read_masks(
         assert arr is not None
         masks = _as_bool_masks(arr[None] if arr.ndim == 2 else arr, what)
     elif suffix == ".json":
-        masks, scores = read_coco_masks(p, want, image_id=image_id, max_masks=MAX_MASKS)
+        masks, scores = read_coco_masks(
+            p, want, image_id=image_id, max_masks=MAX_MASKS, file_name=file_name
+        )
     else:
         raise InvalidInputError(
             f"{what}: expected an .npz or .npy mask stack or a COCO .json, got '{p.suffix}'"

@@ -243,6 +243,24 @@ def test_a_mask_of_the_table_is_set_aside_not_an_object(lib, frame):
         assert [o["contour"] for o in got["objects"]] == [o["contour"] for o in want["objects"]]
 
 
+def test_objects_name_the_input_masks_they_come_from(lib, frame):
+    # an empty mask first, the table's mask last: object k still names mask k + 1, and
+    # the table's in none (before, the input masks could not be found again)
+    objects = np.stack([o.visible for o in frame.objects])
+    empty = np.zeros_like(objects[:1])
+    masks = np.concatenate([empty, objects, (frame.table_mask | objects.any(0))[None]])
+    d = analyze_scene(frame.rgb, lib, masks=masks, depth=frame.depth, camera=frame.camera)
+    got = d.to_dict()
+    assert got["support_masks"] == [3]
+    for o in got["objects"]:  # brute force: the input mask covering most of the object
+        inside = np.isin(d.labels, o["segments"])
+        best = int(np.argmax((masks & inside[None]).sum(axis=(1, 2))))
+        assert o["masks"] == [best] and best in (1, 2)
+    assert sorted(m for o in got["objects"] for m in o["masks"]) == [1, 2]
+    # no masks given: no such field
+    assert "masks" not in analyze_scene(frame.rgb, lib, masks=None).to_dict()["objects"][0]
+
+
 def test_masks_of_another_size_or_all_empty_are_refused(lib, frame):
     # as the CLI refuses them: never an analysis of a 10 x 10 "image" or of nothing
     masks = np.stack([o.visible for o in frame.objects])

@@ -68,6 +68,11 @@ class SceneAnalysis:
         segment in front and of the one behind, and what decided it ("junction", "model"
         or "tie"; with depth also "depth", a measured step or one resting on the other,
         and "touching", the sign of a depth difference within the noise).
+    masks_of : dict of int to list of int, or None
+        With ``masks=``: the indices of the input masks that make up each object (by id),
+        so that a segmenter's own ids and classes can be found again (the JSON's
+        per-object ``masks``). Masks that lost every pixel, or set aside as the table, are
+        in none.
     """
 
     labels: NDArray[np.int32]
@@ -78,6 +83,7 @@ class SceneAnalysis:
     timings: dict[str, float] = field(default_factory=dict)
     occlusions: list[tuple[int, int, str]] = field(default_factory=list)
     rgbd: dict[str, Any] | None = field(default=None, repr=False)
+    masks_of: dict[int, list[int]] | None = field(default=None, repr=False)
 
     def __repr__(self) -> str:
         """A summary a person reads: the objects, the plan, the size and the time."""
@@ -106,6 +112,8 @@ class SceneAnalysis:
         for o in self.objects:
             d = o.to_dict()
             d["occluded_by"] = [int(v) for v in o.occluded_by]
+            if self.masks_of is not None:
+                d["masks"] = list(self.masks_of.get(o.id, []))
             extra = metric.get(o.id)
             if extra is not None:
                 d["contour_table"] = extra["contour_table"]
@@ -401,7 +409,7 @@ def analyze_scene(
             if len(table):
                 masks = masks.copy()
                 masks[table] = False  # (emptied, not removed: the scores keep their masks)
-        labels_in, _ = labels_from_masks(masks, scores=mask_scores, depth=depth_m)
+        labels_in, kept = labels_from_masks(masks, scores=mask_scores, depth=depth_m)
         labels = _as_labels(labels_in, max_pixels=options.get("max_pixels", MAX_PIXELS))
     elif seg is not None:
         picture = arr
@@ -636,6 +644,14 @@ def analyze_scene(
     timings["grasp_probability"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     timings["library"] = explainer.seconds
+    masks_of = None
+    if masks is not None:  # each object's input masks (enclosed ones merged into it too)
+        masks_of = {
+            o.id: sorted(
+                int(kept[v - 1]) for v in np.unique(labels_in[np.isin(labels, o.segments)]) if v
+            )
+            for o in objects
+        }
     return SceneAnalysis(
         labels=labels,
         objects=objects,
@@ -645,6 +661,7 @@ def analyze_scene(
         timings=timings,
         occlusions=occlusions.pairs,
         rgbd=rgbd,
+        masks_of=masks_of,
     )
 
 

@@ -68,11 +68,22 @@ def test_a_focal_length_not_in_pixels_is_refused_by_its_field_of_view():
         {"K": [1, 2, 3]},
         {"K": [1, 0.5, 0, 0, 1, 0, 0, 0, 1]},
         {"fx": 1, "fy": 1, "cx": 0, "cy": 0, "width": 0},
+        {"fx": 1, "fy": 1, "cx": 0, "cy": 0, "width": 640.5},
     ],
 )
 def test_bad_intrinsics_are_refused(bad):
     with pytest.raises(InvalidInputError):
         as_camera(bad)
+
+
+def test_whole_float_sizes_are_taken_and_a_far_principal_point_is_refused():
+    # JSON writers give 640.0 (it was refused); cx = 1e300 overflowed in a RuntimeWarning
+    cam = as_camera({"fx": 525, "fy": 525, "cx": 319.5, "cy": 239.5, "width": 640.0})
+    assert cam.width == 640 and isinstance(cam.width, int)
+    for cx, cy in ((1e300, 239.5), (-700.0, 239.5), (319.5, 1000.0)):
+        with pytest.raises(InvalidInputError, match="principal point"):
+            Camera(525.0, 525.0, cx, cy).check_image((480, 640))
+    Camera(525.0, 525.0, -10.0, 500.0).check_image((480, 640))  # a crop's: still taken
 
 
 def test_camera_of_the_wrong_type():

@@ -89,7 +89,10 @@ class Camera:
         for name in ("width", "height"):
             v = getattr(self, name)
             if v is not None:
-                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
+                whole = isinstance(v, (float, np.floating)) and float(v).is_integer()
+                if isinstance(v, bool) or not (isinstance(v, (int, np.integer)) or whole):
+                    raise InvalidInputError(f"camera {name} must be a positive integer, got {v!r}")
+                if v <= 0:  # (640.0, as JSON writers give it, is 640)
                     raise InvalidInputError(f"camera {name} must be a positive integer, got {v!r}")
                 object.__setattr__(self, name, int(v))
 
@@ -111,6 +114,13 @@ class Camera:
             raise InvalidInputError(
                 f"{name} is {w}x{h} pixels but the camera is {self.width}x{self.height}"
             )
+        for c, n, axis in ((self.cx, w, "cx"), (self.cy, h, "cy")):
+            if not -n <= c <= 2 * n:  # a crop moves it, but not a whole image away
+                raise InvalidInputError(
+                    f"camera {axis} = {c:g} lies more than the {name}'s size outside its "
+                    f"{w}x{h} pixels: not this image's principal point (pixels, from the "
+                    "top-left corner?)"
+                )
         for f, c, n, axis in ((self.fx, self.cx, w, "fx"), (self.fy, self.cy, h, "fy")):
             fov = math.degrees(abs(math.atan((n - 1 - c) / f) - math.atan(-c / f)))
             if fov > MAX_FIELD_OF_VIEW:

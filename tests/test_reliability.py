@@ -1114,6 +1114,11 @@ def _demo_labels():
         (["classify", "{lib}", "{tmp}"], "no image file"),
         (["retrieve", "{data}", "--skip-cost", "nan"], "skip_cost"),
         (["retrieve", "{data}", "--skip-cost", "-1"], "skip_cost"),
+        # 1e17 lost the matched costs in rounding (bullseye 100 -> 84 %); with shift the
+        # COPAP options were ignored, even invalid ones
+        (["retrieve", "{data}", "--skip-cost", "1e17"], "skip_cost must be <= 1e+06"),
+        (["retrieve", "{data}", "--method", "shift", "--skip-cost", "nan"], "options of --method"),
+        (["retrieve", "{data}", "--method", "shift", "--cost", "plsd"], "options of --method"),
         (["retrieve", "{data}", "--points", "2"], "n must be >= 3"),
         (["retrieve", "{data}", "--out", "{existing}"], "--force"),
         (["evaluate", "{tmp}/nothing-here"], "no folder"),

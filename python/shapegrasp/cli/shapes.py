@@ -312,6 +312,12 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
 
     if args.out and Path(args.out).suffix.lower() != ".npy":
         raise UsageError(f"--out {args.out}: the distance matrix is written as .npy; name it so")
+    if args.method == "shift":  # COPAP's options would be ignored without a word
+        copap_only = {"--cost": args.cost, "--skip-cost": args.skip_cost}
+        copap_only["--global-weight"] = args.global_weight
+        named = [flag for flag, v in copap_only.items() if v is not None]
+        if named:
+            raise UsageError(f"{', '.join(named)}: options of --method copap, not of shift")
     if args.cost is None:  # height measured better on held-out classes (docs/algorithms.md)
         plsd_asked = args.global_weight is not None or args.method == "shift"
         args.cost = "plsd" if plsd_asked else "height"
@@ -323,8 +329,6 @@ def cmd_retrieve(args: argparse.Namespace) -> int:
         raise UsageError(
             "--window, --decay, --normalize and --procrustes-weight need --cost height"
         )
-    if args.method == "shift" and height:
-        raise UsageError("--cost height is an option of --method copap")
     contours, labels = load_shapes(args.data, progress=_progress(args), cut_width=args.cut_width)
     if height:
         given = {"window": args.window, "decay": args.decay, "normalize": args.normalize}

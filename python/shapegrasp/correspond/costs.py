@@ -325,12 +325,24 @@ def copap_options(options: dict[str, Any]) -> tuple[Any, PLSDOptions | HeightOpt
     return skip, local_options(opts.pop("cost", "plsd"), opts.pop("options", None), **opts)
 
 
+#: Largest skip cost of the contour costs (PLSD, height): their local costs are a few units
+#: at most, so 1e6 already never skips, and a larger one only drowns the matched costs in
+#: rounding (1e17 moved retrieval distances by up to 0.375 and the bullseye by 16 points).
+MAX_SKIP_COST = 1e6
+
+
 def _default_skip(opt: PLSDOptions | HeightOptions, skip_cost: Any) -> float:
     if skip_cost is None:
         skip_cost = (
             DEFAULT_HEIGHT_SKIP_COST if isinstance(opt, HeightOptions) else DEFAULT_SKIP_COST
         )
-    return check_real(skip_cost, "skip_cost", minimum=0)
+    lam = check_real(skip_cost, "skip_cost", minimum=0)
+    if lam > MAX_SKIP_COST:
+        raise InvalidInputError(
+            f"skip_cost must be <= {MAX_SKIP_COST:g} (it then never skips; larger values "
+            f"only lose the matched costs' precision), got {lam:g}"
+        )
+    return lam
 
 
 def height_descriptors(points: Any, options: HeightOptions | None = None) -> NDArray[np.float64]:

@@ -89,10 +89,10 @@ class Camera:
         for name in ("width", "height"):
             v = getattr(self, name)
             if v is not None:
+                # (640.0, as JSON writers give it, is 640)
                 whole = isinstance(v, (float, np.floating)) and float(v).is_integer()
-                if isinstance(v, bool) or not (isinstance(v, (int, np.integer)) or whole):
-                    raise InvalidInputError(f"camera {name} must be a positive integer, got {v!r}")
-                if v <= 0:  # (640.0, as JSON writers give it, is 640)
+                integer = isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                if not (integer or whole) or v <= 0:
                     raise InvalidInputError(f"camera {name} must be a positive integer, got {v!r}")
                 object.__setattr__(self, name, int(v))
 

@@ -130,8 +130,9 @@ def cross_validate(
         )
     names = sorted(set(lab))
     fold_of = stratified_folds(lab, folds, rng=rng)
+    lab_arr = np.asarray(lab)
     for c in names:  # every training fold needs 2 shapes of each class
-        in_c = np.asarray(lab) == c
+        in_c = lab_arr == c
         n_train = int(in_c.sum() - np.bincount(fold_of[in_c], minlength=folds).max())
         if n_train < 2:
             raise InvalidInputError(

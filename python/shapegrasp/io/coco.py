@@ -176,8 +176,7 @@ def read_coco_masks(
                 f"{what}: no annotation of image_id {image_id!r} (the file has image_id "
                 f"{', '.join(sorted(ids)[:5])}{'...' if len(ids) > 5 else ''})"
             )
-    ids = {json.dumps(a.get("image_id")) for a in anns}
-    if len(ids) > 1:
+    if image_id is None and len(ids) > 1:
         raise InvalidInputError(
             f"{what}: annotations of {len(ids)} images (image_id {sorted(ids)[:5]}...); "
             "pass image_id= (CLI: --image-id) to pick one frame's"

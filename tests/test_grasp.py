@@ -426,6 +426,35 @@ def test_rigid_motion_and_scale_invariance():
                 np.testing.assert_array_equal(a.indices[k], b.indices[k])
 
 
+@pytest.mark.parametrize("robust", [False, True])
+def test_ties_do_not_depend_on_rounding(robust):
+    # On an evenly resampled contour an even region has two points equally near its middle,
+    # and rounding, which a translation moves, chose the contact: the bottle's moved by a
+    # point and its epsilon by 11 % when the contour was only translated. Whenever the
+    # regions are the same, the contacts and epsilon must be too.
+    from shapegrasp.contour import resample
+    from shapegrasp.datasets import load_toys
+
+    contours, _ = load_toys()
+    th = np.deg2rad(37.0)
+    rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    same = 0
+    for k in range(0, len(contours), 4):
+        c = resample(3.0 * np.asarray(contours[k], dtype=np.float64), 150)
+        ref = plan_grasps(c, top=3, robust=robust)
+        for moved, back in (
+            (c + [1e4, -3e3], lambda q: q - [1e4, -3e3]),
+            (c + [0.25, 0.5], lambda q: q - [0.25, 0.5]),
+            (c @ rot.T, lambda q: q @ rot),
+        ):
+            for a, b in zip(ref, plan_grasps(moved, top=3, robust=robust), strict=True):
+                if all(np.array_equal(x, y) for x, y in zip(a.indices, b.indices, strict=True)):
+                    same += 1
+                    np.testing.assert_allclose(back(b.contacts), a.contacts, atol=1e-6)
+                    assert b.epsilon == pytest.approx(a.epsilon, abs=1e-9)
+    assert same >= 150  # of 216 grasps: the regions themselves are checked above
+
+
 def test_orientation_invariance():
     c = blob(seed=5)
     n = len(c)

@@ -103,3 +103,18 @@ def test_probability_over_region_placements():
     bent[top_side, 1] += np.tan(np.radians(20)) * (bent[top_side, 0] - mid[0])  # tilt the top
     assert grasp_robustness([g], [c, bent], points=1)[0] == 1.0  # contacts: both hold
     assert grasp_robustness([g], [c, bent], points=5)[0] == 0.5  # whole regions: one of two
+
+
+def test_epsilon_is_zero_where_the_pair_is_not_force_closed():
+    # outward normals (an expanding pair) have the same wrench hull as the squeezing twin:
+    # epsilon was 0.298 for a pair is_force_closure refuses
+    from shapegrasp.grasp import is_force_closure
+
+    assert ferrari_canny([[-1, 0], [1, 0]], [[-1, 0], [1, 0]], 0.5) == 0.0
+    assert ferrari_canny([[-1, 0], [1, 0]], [[1, 0], [-1, 0]], 0.5) > 0.29
+    rng = np.random.default_rng(1)
+    p, n = rng.normal(size=(2000, 2, 2)), rng.normal(size=(2000, 2, 2))
+    eps = ferrari_canny(p, n, 0.5)
+    closed = is_force_closure(p, n, 0.5)
+    assert closed.any() and not closed.all()
+    assert np.all(eps[~closed] == 0.0) and np.all(eps[closed] > 0.0)

@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 
 from shapegrasp.errors import InputTypeError, InvalidInputError
-from shapegrasp.grasp import default_margin, is_force_closure, plan_grasps
+from shapegrasp.grasp import (
+    default_margin,
+    force_closure_probability,
+    is_force_closure,
+    plan_grasps,
+)
 from shapegrasp.grasp.boundary import cell_normals
 
 W, H = 210.0, 40.0
@@ -174,3 +179,54 @@ def test_placements_per_region_are_bounded():
         grasp_robustness(gs, [c, 1.05 * c], points=9),
         grasp_robustness(gs, [c, 1.05 * c], points=9, friction=gs[0].friction),
     )
+
+
+def star(scale: float) -> np.ndarray:
+    """A 10-pointed star (radii 1 and 0.3) times `scale`, 300 points."""
+    from shapegrasp.contour import resample
+
+    k = np.arange(20)
+    r = np.where(k % 2 == 0, 1.0, 0.3)
+    return resample(np.c_[r * np.cos(k * np.pi / 10), r * np.sin(k * np.pi / 10)] * scale, 300)
+
+
+def test_noise_in_other_units_than_the_contour_is_refused():
+    # the default noise (0.5, meant as pixels) on a star in metres (perimeter about 9):
+    # its normals would be averaged over a chord of 8 m, and every placement of the
+    # "robust" regions it gave was outside the friction cones (0 of 841)
+    s = star(1.0)
+    with pytest.raises(InvalidInputError, match="noise = 0.5 .*contour's units"):
+        plan_grasps(s, robust=True)
+    g = plan_grasps(s, top=1)[0]  # nominal grasps need no noise; no robust regions then
+    assert g.margin == 0.0 and all(len(r) == 0 for r in g.robust_indices)
+    with pytest.raises(InvalidInputError, match="noise"):
+        force_closure_probability([g], [s])
+    # the same star in pixels, or with the noise in its own units: robust regions whose
+    # every placement is force-closed at the exact polygon's normals
+    for contour, noise in ((star(100.0), 0.5), (s, 0.005)):
+        r = plan_grasps(contour, robust=True, noise=noise, top=1)[0]
+        a, b = r.robust_indices
+        assert len(a) and len(b)
+        edges = np.roll(contour, -1, axis=0) - np.roll(contour, 1, axis=0)
+        inward = np.c_[-edges[:, 1], edges[:, 0]]  # counter-clockwise star: left is inside
+        p = np.stack(np.broadcast_arrays(contour[a][:, None], contour[b][None, :]), axis=2)
+        n = np.stack(np.broadcast_arrays(inward[a][:, None], inward[b][None, :]), axis=2)
+        assert is_force_closure(p.reshape(-1, 2, 2), n.reshape(-1, 2, 2), r.friction).all()
+
+
+def test_cells_do_not_depend_on_rounding():
+    # upsample puts a dense point on every cell's bound; whether it counted was decided by
+    # rounding, so a 1e-12 perturbation moved a cell's turning by 0.06 rad
+    from shapegrasp.contour import resample
+    from shapegrasp.datasets import load_toys
+    from shapegrasp.grasp.boundary import upsample
+
+    contours, _ = load_toys()
+    rng = np.random.default_rng(0)
+    for k in range(0, len(contours), 8):
+        c = resample(np.asarray(contours[k], dtype=np.float64), 150)
+        t0 = cell_normals(c, upsample(c), 4.0)[1]
+        for _ in range(3):
+            cc = c + 1e-12 * rng.standard_normal(c.shape)
+            t1 = cell_normals(cc, upsample(cc), 4.0)[1]
+            assert np.abs(t1 - t0).max() < 1e-6

@@ -522,6 +522,13 @@ def sample_completions(
     transform); observed points stay as observed. Use with
     :func:`shapegrasp.grasp.grasp_robustness` to score grasps under shape uncertainty.
 
+    That posterior is far too narrow for how completions err: on the bundled toys the
+    samples spread by a few hundredths of a pixel where the inferred points lie 2-7 px from
+    the true boundary (a median 33 times their spread, ``bench_grasp.py --calibrate``).
+    :func:`shapegrasp.scene.probability.sample_boundaries` widens them by that measured
+    factor (:data:`~shapegrasp.scene.probability.SAMPLE_SPREAD`); use it, or widen them
+    yourself, before reading the samples' spread as the completion's error.
+
     Parameters
     ----------
     completion : Completion

@@ -11,6 +11,13 @@ Changed since: toy12-dense's second grasp's robust region is the other of two ti
 rectangles (12 + 11 points instead of 11 + 12, same contacts and scores) since 2026-12-25,
 when the centroid behind epsilon and the seeds' order was taken relative to the first point
 (it had been wrong for contours far from the origin); the seed pair's two orders then tie.
+Later that day three ties stopped depending on rounding (which a translation of the contour
+moves): the contact of an even region is the first of its two middle points, the most
+balanced rectangle is the first of those within the tolerance, and a dense point on a cell's
+bound counts in both cells. Contacts move by one point in 17 entries (regions, scores the
+same); 3 robust grasps are the other of tied rectangles or a neighbouring 1 x 1 one
+(toy12-robust, toy12-gripper-robust, toy60-gripper-robust); one nominal grasp's robust
+rectangle is now empty (toy60-gripper-nominal: the bound's point turns past the margin).
 
 Regenerate (only for an intended change of the planner's results, saying why)::
 

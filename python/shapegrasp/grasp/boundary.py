@@ -29,6 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from ..errors import InvalidInputError
+
 #: Dense points per planning edge when the boundary is the planning polygon itself.
 _UPSAMPLE = 8
 #: Half-length of the dense normal's chord, as a fraction of the planning spacing...
@@ -41,6 +43,29 @@ MIN_CHORD = 8.0
 def chord_half_length(spacing: float, noise: float) -> float:
     """Chord half-length ``h`` of the dense normals: ``max(CHORD * spacing, MIN_CHORD * noise)``."""
     return max(CHORD * spacing, MIN_CHORD * noise)
+
+
+def noise_fits(noise: float, perimeter: float) -> bool:
+    """Whether normals can be measured at this noise: ``MIN_CHORD * noise <= perimeter / 4``.
+
+    A chord of at least ``MIN_CHORD`` noise deviations a side that spans more than a quarter
+    of the boundary averages its normals over whole parts of the shape, so corners and
+    spikes no longer show in them and the robust regions it gives are not force-closed (a
+    contour in metres with the default 0.5, meant as pixels: 0 of 841 placements of a star's
+    "robust" regions closed). `noise` and `perimeter` in the contour's units.
+    """
+    return MIN_CHORD * noise <= 0.25 * perimeter
+
+
+def noise_error(noise: float, perimeter: float) -> InvalidInputError:
+    """The error for a `noise` that does not fit a boundary of this `perimeter`."""
+    return InvalidInputError(
+        f"noise = {noise:g} (contour units) does not fit a boundary of perimeter "
+        f"{perimeter:.3g}: the normals would be averaged over a chord of {MIN_CHORD:g} noise "
+        f"deviations, more than a quarter of it; noise must be <= "
+        f"{perimeter / (4 * MIN_CHORD):.3g} "
+        "(give it in the contour's units: for a contour in metres, metres)"
+    )
 
 
 def default_margin(spacing: float, noise: float, n: int) -> tuple[float, float]:
@@ -158,8 +183,12 @@ def cell_normals(
     steps = np.mod(np.diff(np.concatenate([si, si[:1]])), perimeter)
     su = si[0] + np.concatenate([[0.0], np.cumsum(steps[:-1])])
     prev_gap = np.roll(steps, 1)
-    lo = su - 0.5 * prev_gap
-    hi = su + 0.5 * steps
+    # a dense point on a cell's bound (upsample puts one at every edge's middle) belongs to
+    # both cells: the bounds are widened by far more than their rounding, so that it never
+    # depends on a translation or rotation of the contour
+    slack = 1e-9 * perimeter
+    lo = su - 0.5 * prev_gap - slack
+    hi = su + 0.5 * steps + slack
     normals = nd[near]
     # unwrapped normal angle along four copies of the boundary: the cell's turning relative
     # to n_i is the larger of (max - phi_i) and (phi_i - min) over the cell

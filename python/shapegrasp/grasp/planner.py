@@ -12,7 +12,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_array, as_contour, check_positive_int, check_real
 from ..errors import InputTypeError, InvalidContourError, InvalidInputError
-from .boundary import cell_normals, chord_half_length, default_margin, upsample
+from .boundary import (
+    cell_normals,
+    chord_half_length,
+    default_margin,
+    noise_error,
+    noise_fits,
+    upsample,
+)
 from .gripper import ParallelGripper, _as_gripper, _collides, obstacle_mask
 from .normals import _default_window, _normals
 from .quality import _ANGLE_TOL
@@ -158,6 +165,9 @@ def plan_grasps(
         of the mean spacing, `noise` and N.
     noise : float, default 0.5
         Standard deviation of the boundary's position noise, contour units (pixels), >= 0.
+        At most a 32nd of the perimeter (:func:`~shapegrasp.grasp.boundary.noise_fits`): a
+        larger one (0.5 on a contour in metres) is refused with ``robust=True``, and a nominal
+        grasp's `robust_indices` are then empty (margin 0).
     gripper : ParallelGripper, optional
         A parallel-jaw gripper: the grasp width is limited to ``gripper.max_grasp_width()``;
         its finger size enters the collision test (`obstacles`). The regions are shrunk only
@@ -174,7 +184,10 @@ def plan_grasps(
     Returns
     -------
     list of Grasp
-        At most `top` grasps, best first; an empty list if no force-closure grasp exists.
+        At most `top` grasps, best first; an empty list if no pair passes the conservative
+        test above (the cones shrunk by the normals' uncertainty: a smooth convex shape needs
+        ``friction`` above about ``2 pi / 100`` with the default `normal_window`, although at
+        ``friction == 0`` every diameter of a circle is force-closed).
 
     Raises
     ------
@@ -182,7 +195,7 @@ def plan_grasps(
         Malformed contour (shape, NaN/inf, too few points, zero area).
     InvalidInputError
         `observed` of the wrong length, negative `friction` or `finger_width`, non-positive
-        `max_width`, `top` < 1.
+        `max_width`, `top` < 1, a `noise` too large for the contour with ``robust=True``.
     InputTypeError
         Arguments of the wrong type.
 
@@ -276,15 +289,23 @@ def plan_grasps(
     geometry = _pair_geometry(pts)
     F_nom = _pair_matrix(geometry, nrm, beta, usable, width_limit)
 
-    # the robust pair matrix (boundary.py): dense normals, cells, margin, corners cut
-    h = chord_half_length(perimeter / n, sigma)
-    rob_nrm, turn = cell_normals(pts, upsample(pts) if dense is None else dense, h)
-    auto_margin, noise_angle = default_margin(perimeter / n, sigma, n)
-    theta = auto_margin if margin is None else margin
-    noise_angle = min(noise_angle, theta)
-    beta_r = alpha - noise_angle - turn
-    usable_r = obs & (turn <= theta + _ANGLE_TOL) & (beta_r >= -_ANGLE_TOL)
-    F_rob = _pair_matrix(geometry, rob_nrm, beta_r, usable_r, width_limit)
+    # the robust pair matrix (boundary.py): dense normals, cells, margin, corners cut; not
+    # for a noise too large for the contour (in other units), whose normals say nothing
+    if noise_fits(sigma, perimeter):
+        h = chord_half_length(perimeter / n, sigma)
+        rob_nrm, turn = cell_normals(pts, upsample(pts) if dense is None else dense, h)
+        auto_margin, noise_angle = default_margin(perimeter / n, sigma, n)
+        theta = auto_margin if margin is None else margin
+        noise_angle = min(noise_angle, theta)
+        beta_r = alpha - noise_angle - turn
+        usable_r = obs & (turn <= theta + _ANGLE_TOL) & (beta_r >= -_ANGLE_TOL)
+        F_rob = _pair_matrix(geometry, rob_nrm, beta_r, usable_r, width_limit)
+    elif robust:
+        raise noise_error(sigma, perimeter)
+    else:  # no robust regions (empty on every grasp), margin 0: not computed
+        rob_nrm, theta = nrm, 0.0
+        usable_r = np.zeros(n, dtype=bool)
+        F_rob = np.zeros_like(F_nom)
 
     F, use_nrm = (F_rob, rob_nrm) if robust else (F_nom, nrm)
     if np.count_nonzero(usable_r if robust else usable) < 2 or not F.any():

@@ -216,7 +216,8 @@ def ferrari_canny(
     Returns
     -------
     float or (M,) ndarray of float64
-        ε in [0, 1]; 0 when the contacts are not force-closed.
+        ε in [0, 1]; 0 when the contacts are not force-closed (:func:`is_force_closure`:
+        a squeezing grasp; outward normals, which would push the fingers apart, give 0).
 
     Examples
     --------
@@ -242,5 +243,9 @@ def ferrari_canny(
         raise InvalidInputError("n contains a zero normal vector")
     na = na / norm[..., None]
     single = pa.ndim == 2
-    eps = _epsilon(pa.reshape(-1, 2, 2), na.reshape(-1, 2, 2), mu, c, lam)
+    pb, nb = pa.reshape(-1, 2, 2), na.reshape(-1, 2, 2)
+    eps = _epsilon(pb, nb, mu, c, lam)
+    # the wrench hull is the same for n and -n: an expanding pair (outward normals, which
+    # is_force_closure refuses) would get its squeezing twin's epsilon
+    eps = np.where(_fc(pb, nb, np.arctan(mu)), eps, 0.0)
     return float(eps[0]) if single else eps

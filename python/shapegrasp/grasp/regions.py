@@ -68,10 +68,13 @@ def _make_candidate(
         count.append(b - a + 1)
         lengths.append(sb - sa)
         mid = 0.5 * (sa + sb)
+        # the point nearest the middle; of two as near within `tol` (an even run on an evenly
+        # sampled contour), the first: rounding, which moves with a translation, never decides
         if b - a < 2:  # (no slice needed for one or two points)
-            k = a if b == a or abs(sa - mid) <= abs(sb - mid) else b
+            k = a if b == a or abs(sa - mid) <= abs(sb - mid) + tol else b
         else:
-            k = a + int(np.argmin(np.abs(S[first + a : first + b + 1] - mid)))
+            d = np.abs(S[first + a : first + b + 1] - mid)
+            k = a + int(np.argmax(d <= d.min() + tol))
         centre.append(int((lo + k) % n))
     return _Candidate(
         lo=(lo_out[0], lo_out[1]),
@@ -185,7 +188,8 @@ def _best_rectangle(
     ter = np.where(
         sec >= sec.max() - tol, -np.abs(if_[None, :] - ib[:, None]) - np.abs(jfk - jbk), -np.inf
     )
-    a, b = divmod(int(np.argmax(ter)), ter.shape[1])
+    # the first of those as balanced within `tol`: rounding (a translation) never decides
+    a, b = divmod(int(np.argmax(ter >= ter.max() - tol)), ter.shape[1])
     return (i - a, i + b, j - int(jl[a, b]), j + int(jr[a, b]))
 
 

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_contour, check_positive_int, check_real
 from ..errors import InputTypeError, InvalidInputError
-from .boundary import chord_half_length, dense_normals
+from .boundary import chord_half_length, dense_normals, noise_error, noise_fits
 from .normals import _default_window, _normals
 from .quality import _fc
 from .result import Grasp
@@ -307,7 +307,7 @@ def force_closure_probability(
         exactly on the boundary is neither inside nor outside.
     noise : float, default 0.5
         Standard deviation of the boundary's position noise (contour units, >= 0), as in
-        :func:`plan_grasps`.
+        :func:`plan_grasps`: at most a 32nd of each sample's perimeter.
 
     Returns
     -------
@@ -319,7 +319,8 @@ def force_closure_probability(
     InvalidContourError
         A malformed sample.
     InvalidInputError
-        No samples, or a bad `points`, `friction` or `approach`.
+        No samples, or a bad `points`, `friction`, `approach` or `noise` (too large for a
+        sample: in other units than the contours).
     InputTypeError
         `grasps` is not a sequence of :class:`Grasp`.
 
@@ -356,6 +357,10 @@ def force_closure_probability(
     else:
         reach = np.full(len(glist), check_real(approach, "approach", minimum=0.0, strict_min=True))
     polys = [as_contour(c, name=f"samples[{j}]") for j, c in enumerate(clist)]
+    for poly in polys:
+        perimeter = _spacing(poly) * len(poly)
+        if not noise_fits(sigma, perimeter):
+            raise noise_error(sigma, perimeter)
     if not glist:
         return np.zeros(0, dtype=np.float64)
     # each (k * k, 2, 2); one placement: the recommended contacts

@@ -62,6 +62,8 @@ def test_objects_come_from_depth_and_grasps_are_metric(lib, frame):
     d = a.to_dict()
     assert d["support_plane"] is not None
     assert d["support_plane"]["tilt_degrees"] == pytest.approx(0.0, abs=1.0)
+    # the table-frame completions are the library's time too (it said 0.0 with depth)
+    assert 0.0 < a.timings["library"] <= a.timings["total"]
     assert len(d["objects"]) == 2
     heights = sorted(o["height"] for o in d["objects"])
     np.testing.assert_allclose(heights, [0.05, 0.08], atol=0.005)
@@ -106,6 +108,29 @@ def test_a_box_resting_on_another_lies_on_it(lib):
     top = max(a.objects, key=lambda o: d["objects"][o.id]["height"])
     bottom = next(o for o in a.objects if o.id != top.id)
     assert top.id in bottom.occluded_by and not top.occluded_by
+
+
+@pytest.mark.parametrize("tilt", [20.0, 40.0])
+def test_fingers_close_on_a_resting_objects_own_side(lib, tilt):
+    # an 8 x 5 cm box 4 cm tall standing on a 16 x 10 cm box 4 cm tall: its fingers must
+    # close between 4 and 8 cm above the table (they closed at half its top's height, 4 cm:
+    # on the lower box's top face, through it on a real mug standing on a teddy). Seen
+    # from straight above the two boxes are one segment (same colour, no depth step).
+    prisms = [
+        Prism(_rect(0.0, 0.0, 0.16, 0.10), 0.04, name="box"),
+        Prism(_rect(0.0, 0.0, 0.08, 0.05), 0.04, on=0, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=tilt, rng=2, depth_noise=0.0)
+    d = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera).to_dict()
+    assert len(d["objects"]) == 2
+    upper, lower = sorted(d["objects"], key=lambda o: -o["height"])
+    assert upper["height"] == pytest.approx(0.08, abs=0.005)
+    for obj, (lo, hi) in ((upper, (0.05, 0.07)), (lower, (0.01, 0.03))):
+        assert obj["grasps"]
+        for g in obj["grasps"]:
+            z = [p[2] for p in g["contacts_table"]]
+            assert lo < min(z) and max(z) < hi, (obj["height"], z)
+            assert g["approach_height"] == pytest.approx(obj["height"])
 
 
 def test_no_support_plane_is_said_not_papered_over(lib, frame):
@@ -316,6 +341,23 @@ def test_cli_scene_on_the_bundled_rgbd_frame(lib, tmp_path, capsys):
     assert set(np.unique(ids)) == {0} | {o["id"] + 1 for o in payload["objects"]}
     grasped = [g for o in payload["objects"] for g in o["grasps"] if g.get("contacts_3d")]
     assert grasped and all(0 < g["opening"] < 0.3 for g in grasped)
+    # the plan's grasp is its object's, metric fields and all (it had pixels only)
+    plan = payload["plan"]
+    assert plan["action"] == "grasp" and plan["grasp"]["contacts_3d"] is not None
+    assert plan["grasp"] == payload["objects"][plan["object"]]["grasps"][plan["grasp_index"]]
+    # every object and grasp has the same keys, None where nothing was measured
+    assert len({tuple(sorted(o)) for o in payload["objects"]}) == 1
+    assert len({tuple(sorted(g)) for o in payload["objects"] for g in o["grasps"]}) == 1
+    # the segmentation given back as --labels, with the depth: the same objects, in metres
+    # (the depth was dropped without a word: no plane, no metric field, other classes)
+    again = [*argv[:2], "--labels", str(out), *argv[2:8], "--json", "--quiet"]
+    assert main(again) == 0
+    relabelled = json.loads(capsys.readouterr().out)
+    assert relabelled["support_plane"] == payload["support_plane"]
+    assert [o["label"] for o in relabelled["objects"]] == [o["label"] for o in payload["objects"]]
+    assert relabelled["plan"]["grasp"]["contacts_3d"] is not None
+    assert main([*again, "--masks", str(out)]) == 2
+    assert "--labels and --masks" in capsys.readouterr().err
     # without --quiet the long steps are reported on stderr; stdout stays one JSON document
     # (the labels file exists now: it is replaced only with --force)
     assert main(argv[:-1]) == 2

@@ -273,6 +273,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
         raise InvalidInputError("--depth needs --camera (the intrinsics JSON)")
     if args.camera and not args.depth:
         raise InvalidInputError("--camera goes with --depth")
+    if args.labels and args.masks:
+        raise InvalidInputError("--labels and --masks each give the segmentation: pass one")
     gripper = _gripper(args)
     lib = _load_library(args.library, "scene IMAGE --library L")
     if args.target is not None and args.target not in lib.classes_:
@@ -316,7 +318,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
                 f"--labels {args.labels} is {labels.shape[1]} x {labels.shape[0]} but the image "
                 f"is {picture.shape[1]} x {picture.shape[0]}"
             )
-        result = replace(analyze_scene(labels, lib, **plan_options), image=picture)
+        # the depth goes with the labels (it was dropped without a word: no plane, no metres)
+        result = replace(analyze_scene(labels, lib, **plan_options, **rgbd), image=picture)
     elif kind == "labels" and not rgbd:
         result = analyze_scene(picture.astype(np.int32), lib, **plan_options)
     else:

@@ -101,14 +101,21 @@ class SceneAnalysis:
         """JSON-friendly dict: ``{"objects": [...], "plan": {...}, "target": ...}``.
 
         Every object has ``id``, ``label``, ``posterior``, ``contour`` ((n, 2) lists),
-        ``hidden`` (n bools), ``grasps`` (each with ``contacts`` and ``quality``, and more);
-        the plan has ``action``, ``object``, ``grasp`` (a grasp dict or None) and ``reason``.
+        ``hidden`` (n bools), ``grasps`` (each with ``contacts`` and ``quality``, and more;
+        its ``indices`` count points of the boundary it was planned on, not of ``contour``);
+        the plan has ``action``, ``object``, ``grasp`` (a grasp dict or None, with its
+        ``grasp_index`` among the object's), ``reason``, ``grasp_probability`` and
+        ``target_grasp_probability`` (None when not computed). With depth, every object also
+        has ``contour_table``, ``contour_table_completed`` (metres) and ``height``, and every
+        grasp ``contacts_3d``, ``contacts_table``, ``opening`` and ``approach_height``: each
+        None where the object has no measured point.
         """
         plan = dict(self.plan)
-        g = plan.get("grasp")
-        plan["grasp"] = g.to_dict() if g is not None else None
+        for key in ("grasp_probability", "target_grasp_probability"):
+            plan.setdefault(key, None)
         objects = []
         metric = (self.rgbd or {}).get("objects", {})
+        none = dict.fromkeys(("contacts_3d", "contacts_table", "opening", "approach_height"))
         for o in self.objects:
             d = o.to_dict()
             d["occluded_by"] = [int(v) for v in o.occluded_by]
@@ -116,13 +123,19 @@ class SceneAnalysis:
                 d["masks"] = list(self.masks_of.get(o.id, []))
             extra = metric.get(o.id)
             if extra is not None:
-                d["contour_table"] = extra["contour_table"]
-                if "contour_table_completed" in extra:
-                    d["contour_table_completed"] = extra["contour_table_completed"]
-                d["height"] = extra["height"]
+                for key in ("contour_table", "contour_table_completed", "height"):
+                    d[key] = extra.get(key)
                 for gd, m in zip(d["grasps"], extra["grasps"], strict=False):
-                    gd.update(m if m is not None else {"contacts_3d": None})
+                    gd.update(none if m is None else m)
             objects.append(d)
+        g = plan.get("grasp")
+        plan["grasp"] = plan["grasp_index"] = None
+        if g is not None:  # the object's own grasp dict, metric fields and all
+            own = next((o for o in self.objects if o.id == plan.get("object")), None)
+            i = next((i for i, h in enumerate(own.grasps) if h is g), None) if own else None
+            plan["grasp_index"] = i
+            mine = [d for d in objects if own is not None and d["id"] == own.id]
+            plan["grasp"] = g.to_dict() if i is None else dict(mine[0]["grasps"][i])
         out = {
             "target": self.target,
             "size": list(self.labels.shape),
@@ -472,6 +485,9 @@ def analyze_scene(
             neighbours=segments.neighbours,
         )
     occlusions = _occlusion_order(segments, decide, getattr(decide, "across", ()))
+    # the height each object stands at: the top of one it rests on (the fingers close
+    # half-way up its own side, not through the one below)
+    base_of = getattr(decide, "base", lambda g: 0.0)
     observed, front_of = occlusions.observed, occlusions.front_of
     timings["depth"] = time.perf_counter() - t0
 
@@ -560,7 +576,7 @@ def analyze_scene(
         fit = tabler.fit(g) if tabler is not None else None
         if fit is not None and tabler is not None:
             grasps, metric[k], planned[k] = table_grasps(
-                fit, g, tabler, gripper, friction, max_width, robust_grasps
+                fit, g, tabler, gripper, friction, max_width, robust_grasps, base_of(g)
             )
             obj = SceneObject(
                 id=k,
@@ -618,7 +634,7 @@ def analyze_scene(
         from .table import metric_objects
 
         image_frame = [o for o in objects if o.id not in metric]
-        metric.update(metric_objects(image_frame, labels, depth_m, cam, seg.plane.frame))
+        metric.update(metric_objects(image_frame, labels, depth_m, cam, seg.plane.frame, base_of))
         rgbd["objects"] = metric
 
     # 6. the decision
@@ -643,7 +659,7 @@ def analyze_scene(
     plan = _plan(objects, target, p_threshold, min_quality, min_grasp_probability, probability)
     timings["grasp_probability"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
-    timings["library"] = explainer.seconds
+    timings["library"] = explainer.seconds + (0.0 if tabler is None else tabler.explainer.seconds)
     masks_of = None
     if masks is not None:  # each object's input masks (enclosed ones merged into it too)
         masks_of = {

@@ -97,12 +97,22 @@ def object_points(
     return pts, pix, idx
 
 
+def closing_height(top: float, base: float = 0.0) -> float:
+    """Where the fingers close, metres above the table: half-way up the object's side.
+
+    From the top it stands at (`base`: 0 on the table, the lower object's top when it rests
+    on another) to its own `top`; half its `top` if `base` is not below it.
+    """
+    return 0.5 * (base + top) if 0.0 <= base < top else 0.5 * top
+
+
 def metric_grasp(
     contacts: NDArray[np.float64],
     mask: NDArray[np.bool_],
     depth: NDArray[np.float64],
     camera: Camera,
     table: TableFrame,
+    base: float = 0.0,
 ) -> MetricGrasp | None:
     """Lift a grasp's two image contacts onto the object's side, in metres.
 
@@ -116,6 +126,9 @@ def metric_grasp(
         Metres, NaN where nothing was measured.
     camera : Camera
     table : TableFrame
+    base : float
+        Height (metres above the table) of the top the object rests on; 0 on the table.
+        The fingers close half-way between it and the object's top.
 
     Returns
     -------
@@ -139,7 +152,7 @@ def metric_grasp(
         if not near.any():
             near = d2 <= np.min(d2) + 2.0
         xy = np.median(pts[near, :2], axis=0)
-        out.append([xy[0], xy[1], 0.5 * top])
+        out.append([xy[0], xy[1], closing_height(top, base)])
     table_xyz = np.asarray(out, dtype=np.float64)
     cam = table.to_camera(table_xyz)
     opening = float(np.linalg.norm(table_xyz[0, :2] - table_xyz[1, :2]))

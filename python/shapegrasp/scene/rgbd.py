@@ -159,9 +159,10 @@ def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
 
 def _resting(
     labels: Any, depth: Any, cam: Any, plane: Any, touching: list[dict[str, Any]]
-) -> set[tuple[int, int]]:
-    """``(upper, lower)`` for the touching pairs where one segment rests on the other.
+) -> tuple[set[tuple[int, int]], dict[int, float]]:
+    """``(upper, lower)`` for the pairs where one segment rests on the other, and the tops.
 
+    The tops are the heights (metres above the plane) of every segment of those pairs.
     A segment's base is the 5th percentile of its points' heights above the plane, its top
     the 95th (robust to a few stray pixels at its edges). `upper` rests on `lower` when its
     base is at least `lower`'s top less 3 σ of a difference of two readings at that depth
@@ -188,7 +189,7 @@ def _resting(
             base, _, tol = ends[up]
             if base > tol and base >= ends[low][1] - tol:
                 out.add((up, low))
-    return out
+    return out, {u: e[1] for u, e in ends.items()}
 
 
 def _plane_dict(plane: Any) -> dict[str, Any] | None:
@@ -232,6 +233,8 @@ def _measured_order(
 
     occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth)
     front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
+    resting: set[tuple[int, int]] = set()
+    tops: dict[int, float] = {}
     if cam is not None and plane is not None:
         measured = {(int(t["a"]), int(t["b"])) for t in occl["touching"]} | front
         unmeasured = [
@@ -240,7 +243,13 @@ def _measured_order(
             for v in vs
             if u < v and (u, v) not in measured and (v, u) not in measured
         ]
-        front |= _resting(labels, depth, cam, plane, occl["touching"] + unmeasured)
+        pairs = occl["touching"] + unmeasured
+        front |= _resting(labels, depth, cam, plane, pairs)[0]
+        # what stands on what, for the height the fingers close at: measured steps too (a
+        # mug on a box, seen obliquely, hides the box's far side behind its rim), without
+        # changing the order those give
+        stepped = [{"a": p["occluder"], "b": p["occluded"]} for p in occl["pairs"]]
+        resting, tops = _resting(labels, depth, cam, plane, pairs + stepped)
     # z_b - z_a at the boundary of each touching pair (a, b): > 0 when a is the nearer
     touching = {(int(t["a"]), int(t["b"])): float(t["depth_difference"]) for t in occl["touching"]}
 
@@ -258,14 +267,35 @@ def _measured_order(
         return fallback(u, v)
 
     shadowed = [p for p in occl["pairs"] if p.get("across_dropouts")]
-    return _Order(in_front, [(int(p["occluder"]), int(p["occluded"])) for p in shadowed])
+    across = [(int(p["occluder"]), int(p["occluded"])) for p in shadowed]
+    return _Order(in_front, across, resting, tops)
 
 
 class _Order:
-    """`in_front(u, v)` with the measured pairs no adjacency gives (`across`)."""
+    """`in_front(u, v)` with the measured pairs no adjacency gives (`across`).
 
-    def __init__(self, rule: Any, across: list[tuple[int, int]]) -> None:
+    Also the segments resting on others (`resting`: (upper, lower) labels; `tops`: their
+    top heights above the table, metres).
+    """
+
+    def __init__(
+        self,
+        rule: Any,
+        across: list[tuple[int, int]],
+        resting: set[tuple[int, int]] | None = None,
+        tops: dict[int, float] | None = None,
+    ) -> None:
         self.rule, self.across = rule, across
+        self.resting, self.tops = resting or set(), tops or {}
+
+    def base(self, group: tuple[int, ...]) -> float:
+        """Height (metres above the table) an object of segments `group` stands at.
+
+        The highest top of a segment outside it that one of its segments rests on, else 0.
+        """
+        g = set(group)
+        under = [self.tops[low] for up, low in self.resting if up in g and low not in g]
+        return max([0.0, *under])
 
     def __call__(self, u: int, v: int) -> tuple[bool, str]:
         out: tuple[bool, str] = self.rule(u, v)

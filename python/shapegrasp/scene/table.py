@@ -15,6 +15,7 @@ outline.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -44,12 +45,18 @@ _OUTLINE_REACH = 0.003
 
 
 def metric_objects(
-    objects: list[SceneObject], labels: Any, depth: Any, cam: Any, frame: Any
+    objects: list[SceneObject],
+    labels: Any,
+    depth: Any,
+    cam: Any,
+    frame: Any,
+    base: Any = None,
 ) -> dict[int, dict[str, Any]]:
     """Per object planned in the image: its table-frame outline, height and grasps in metres.
 
     The grasps' image contacts are lifted onto the object's side
-    (:func:`~shapegrasp.scene.metric.metric_grasp`).
+    (:func:`~shapegrasp.scene.metric.metric_grasp`), half-way up from `base(segments)`, the
+    height it rests at (default 0: on the table).
     """
     from .metric import metric_grasp, object_mask, object_points, table_outline
 
@@ -60,7 +67,8 @@ def metric_objects(
         pts, _, _ = object_points(mask, depth, cam, frame)
         grasps = []
         for g in o.grasps:
-            m = metric_grasp(np.asarray(g.contacts), mask, depth, cam, frame)
+            b = 0.0 if base is None else float(base(o.segments))
+            m = metric_grasp(np.asarray(g.contacts), mask, depth, cam, frame, b)
             grasps.append(None if m is None else m.to_dict())
         out[o.id] = {
             "contour_table": None if outline is None else outline.tolist(),
@@ -317,7 +325,11 @@ def _draft_on_table(
     outline, observed = outlines[0], flags[0]
     partial = len(outlines) > 1 or not observed.all()
     try:
-        e, runs = _explain(explainer, [o * _TABLE_UNIT for o in outlines], flags)
+        t0 = time.perf_counter()
+        try:
+            e, runs = _explain(explainer, [o * _TABLE_UNIT for o in outlines], flags)
+        finally:  # the library's time (SceneAnalysis.timings["library"])
+            explainer.seconds += time.perf_counter() - t0
         if e is None:
             return None
         mapped = [_to_image(c, height, cam, frame)[0] for c in e.completions]
@@ -461,7 +473,9 @@ class TableFitter:
         if group not in self._fits:
             self.draft(group)
             d = self._drafts[group]
+            t0 = time.perf_counter()
             self._fits[group] = None if d is None else _finish(d, self.explainer.library)
+            self.explainer.seconds += time.perf_counter() - t0
         return self._fits[group]
 
 

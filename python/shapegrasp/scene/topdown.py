@@ -28,7 +28,7 @@ from scipy import ndimage as ndi
 
 from ..complete import grasp_boundary
 from ..grasp import Grasp, plan_grasps
-from .metric import MetricGrasp
+from .metric import MetricGrasp, closing_height
 from .table import _TABLE_UNIT, TableFit
 
 __all__: list[str] = []
@@ -155,10 +155,14 @@ def grasp_in_image(g: Grasp, height: float, cam: Any, frame: Any) -> Grasp:
     )
 
 
-def metric_on_table(g: Grasp, height: float, frame: Any) -> MetricGrasp:
-    """The metric form of a table-frame grasp (mm): contacts at half the height, metres."""
+def metric_on_table(g: Grasp, height: float, frame: Any, base: float = 0.0) -> MetricGrasp:
+    """The metric form of a table-frame grasp (mm), metres.
+
+    The contacts are half-way up the object's side (:func:`~.metric.closing_height` of its
+    top `height` and the `base` it stands at).
+    """
     xy = np.asarray(g.contacts, dtype=np.float64) / _TABLE_UNIT
-    table_xyz = np.column_stack([xy, np.full(2, 0.5 * height)])
+    table_xyz = np.column_stack([xy, np.full(2, closing_height(height, base))])
     opening = float(np.linalg.norm(xy[0] - xy[1]))
     return MetricGrasp(frame.to_camera(table_xyz), table_xyz, opening, float(height))
 
@@ -171,6 +175,7 @@ def table_grasps(
     friction: float,
     max_width: float | None,
     robust: bool,
+    base: float = 0.0,
 ) -> tuple[list[Grasp], dict[str, Any], tuple[Any, ...]]:
     """An object's grasps planned in the table frame, for :func:`~.analyze.analyze_scene`.
 
@@ -188,6 +193,8 @@ def table_grasps(
     max_width : float or None
         Largest opening in pixels, converted at the object's median depth.
     robust : bool
+    base : float
+        Height (metres) of the top the object rests on; 0 on the table.
 
     Returns
     -------
@@ -232,6 +239,6 @@ def table_grasps(
         "contour_table_completed": (np.asarray(fit.best.contour) / _TABLE_UNIT).tolist(),
         "closest_class_table": fit.best.label,
         "height": fit.height,
-        "grasps": [metric_on_table(g, fit.height, frame).to_dict() for g in grasps_mm],
+        "grasps": [metric_on_table(g, fit.height, frame, base).to_dict() for g in grasps_mm],
     }
     return grasps, metric, (boundary, seen, grip_mm, fit.best, grasps_mm)

@@ -171,6 +171,19 @@ def test_scene_labels_do_not_cover_each_other_and_stay_inside(demo_analysis):
     assert 0 <= title.x0 and title.x1 <= fig.bbox.width
 
 
+def test_the_segmentation_panel_counts_segments_not_the_largest_label(demo_analysis):
+    # label values 7, 12, 40, 300 are 4 segments (the title said 300)
+    from dataclasses import replace
+
+    values = np.unique(demo_analysis.labels)
+    values = values[values > 0]
+    sparse = np.zeros_like(demo_analysis.labels)
+    for v, new in zip(values, (7, 12, 40, 300, 301, 302, 303, 304), strict=False):
+        sparse[demo_analysis.labels == v] = new
+    fig = plot_scene_panels(replace(demo_analysis, labels=sparse))
+    assert f"({len(values)} segments" in fig.axes[1].get_title()
+
+
 def test_label_placement_separates_labels_on_one_spot():
     from shapegrasp.plot.scene import _place_labels
 

@@ -104,10 +104,8 @@ def _cut_width_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _gripper_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group(
-        "parallel gripper (metres with --camera, pixels otherwise; all of them, or none)"
-    )
+def _gripper_options(p: argparse.ArgumentParser, units: str) -> None:
+    g = p.add_argument_group(f"parallel gripper ({units}; all of them, or none)")
     g.add_argument("--max-opening", type=float, help="largest opening of the jaws")
     g.add_argument("--finger-width", type=float, help="width of each finger across the closing")
     g.add_argument("--finger-depth", type=float, help="thickness of each finger along the closing")
@@ -136,7 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"shapegrasp {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("demo", help="train on the bundled toys and classify held-out ones")
+    p = sub.add_parser(
+        "demo",
+        help="the bundled examples: toys trained and classified, a scene and an RGB-D frame "
+        "analysed",
+    )
     p.add_argument(
         "--out", default="shapegrasp-demo", help="output folder (default ./shapegrasp-demo)"
     )
@@ -281,7 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top", type=_count, default=5, help="grasps to report (default 5)")
     p.add_argument("--plot", help="picture of the contour and the best grasp")
     _force_option(p)
-    _gripper_options(p)
+    _gripper_options(p, "the contour's units: pixels for a mask or label image")
     _common_options(p)
 
     p = sub.add_parser(
@@ -293,7 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("auto", "image", "labels"),
         default="auto",
         help="read IMAGE as a picture or as a label image (default: decided by its content, "
-        "and said on stderr)",
+        "and said in the report: its first line, or 'input' with --json)",
     )
     g = p.add_argument_group("RGB-D frames and ready-made masks")
     g.add_argument(
@@ -359,6 +361,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
     p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
     _force_option(p)
-    _gripper_options(p)
+    _gripper_options(p, "metres with --camera, pixels otherwise")
     _common_options(p)
     return parser

@@ -210,12 +210,11 @@ def run_pair_chunks(
     progress: bool = False,
 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]]:
     """Run the native batch over `pairs` in chunks (locally); see :func:`correspond_many`."""
-    from tqdm.auto import tqdm
+    from .._progress import progress_bar
 
     parts = []
-    with tqdm(
-        total=len(pairs), desc="copap", unit="pair", disable=not progress, leave=False
-    ) as bar:
+    # a bar on a terminal, two lines in a log file (tqdm's carriage returns filled it)
+    with progress_bar(progress, total=len(pairs), desc="copap", unit="pair") as bar:
         for a, b in _chunks(len(pairs), chunk):
             parts.append(solve_pairs(desc, pairs[a:b], opt, skip_cost))
             bar.update(b - a)

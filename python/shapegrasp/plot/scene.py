@@ -90,10 +90,11 @@ def plot_scene_panels(analysis: SceneAnalysis) -> Any:
     axes[0].set_title("(a) image", fontsize=9)
     axes[1].imshow(_scene_label_colours(analysis), interpolation="nearest")
     source = "from depth, " if analysis.rgbd is not None else ""
+    if getattr(analysis, "masks_of", None) is not None:
+        source = "from masks, "
     edge = _depth_field_edge(analysis, axes[1])
-    axes[1].set_title(
-        f"(b) segmentation ({source}{int(analysis.labels.max())} segments{edge})", fontsize=9
-    )
+    count = int(np.count_nonzero(np.unique(analysis.labels)))  # label values need not be 1..n
+    axes[1].set_title(f"(b) segmentation ({source}{count} segments{edge})", fontsize=9)
     axes[2].imshow(np.full((h, w, 3), 1.0))
     table = _scene_colour_table(int(analysis.labels.max()) + 1)
     for value, c in contours_from_labels(analysis.labels).items():

@@ -8,7 +8,7 @@
                     most probable classes (observed part solid, inferred part dashed).
 """
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,9 @@ from shapegrasp.datasets import load_toys
 from shapegrasp.library import ShapeLibrary
 from shapegrasp.plot import plot_completion, plot_model_modes, save
 
-out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/images")
+ap = argparse.ArgumentParser(description="Make the pictures of docs/results.md.")
+ap.add_argument("out_dir", nargs="?", default="docs/images", help="(default: docs/images)")
+out = Path(ap.parse_args().out_dir)  # `--help` was taken for a folder and written into
 out.mkdir(parents=True, exist_ok=True)
 contours, labels = load_toys()
 train = [i for i in range(len(labels)) if i % 3 != 2]

@@ -23,3 +23,16 @@ def test_readme_figures_writes_both_pictures(tmp_path, monkeypatch, reuse_toys_f
         with Image.open(tmp_path / name) as im:
             assert im.format == "PNG"
             assert min(im.size) > 200  # a figure, not an empty canvas
+
+
+def test_readme_figures_help_writes_nothing(tmp_path, monkeypatch, capsys):
+    # `--help` was taken for the output folder: a folder named "--help" got both pictures
+    import pytest
+
+    script = ROOT / "examples" / "readme_figures.py"
+    monkeypatch.setattr(sys, "argv", [str(script), "--help"])
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as stop:
+        runpy.run_path(str(script), run_name="__main__")
+    assert stop.value.code == 0 and "out_dir" in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []

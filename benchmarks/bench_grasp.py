@@ -43,7 +43,11 @@ def main() -> None:
     if any(a in sys.argv[1:] for a in ("--regions", "--piles", "--calibrate")):
         issue23()
         return
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog="Other measurements, each with its own options (--help after it): --regions, "
+        "--piles, --calibrate (issue 23; see this file's docstring).",
+    )
     ap.add_argument("--data", help="labelled silhouettes (default: the bundled toys)")
     ap.add_argument("--fractions", type=float, nargs="+", default=[0.1, 0.3, 0.45])
     ap.add_argument("--per-class", type=int, default=6)

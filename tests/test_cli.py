@@ -288,3 +288,55 @@ def test_corrupt_library_and_bad_image(tmp_path, capsys):
     assert main(["classify", str(bad), str(img)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.npz" in err[0]
+
+
+def test_a_library_given_for_an_image_is_named_as_one(tmp_path, capsys):
+    # the reverse mistake was already named ("it is an image: did you swap the arguments?")
+    from shapegrasp import ShapeLibrary, load_toys
+
+    contours, labels = load_toys()
+    lib = tmp_path / "lib.npz"
+    ShapeLibrary(unknown=None).fit(contours[:24], labels[:24]).save(lib)
+    for argv in (["classify", str(lib), str(lib)], ["scene", str(lib), "--library", str(lib)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "a .npz archive" in err[0] and "swap the arguments" in err[0]
+
+
+def test_a_depth_image_given_as_the_picture_is_pointed_out(tmp_path, capsys, monkeypatch):
+    # a 16-bit depth PNG given as IMAGE was segmented as a photo (14 pieces) without a word
+    import shapegrasp.scene as scene
+    from shapegrasp import ShapeLibrary, load_toys
+    from shapegrasp.demo import demo_rgbd_path
+
+    contours, labels = load_toys()
+    lib = tmp_path / "lib.npz"
+    ShapeLibrary(unknown=None).fit(contours[:24], labels[:24]).save(lib)
+    real = scene.analyze_scene
+    seen = []
+
+    def quick(image, library, **kw):  # the segmentation of a photo is not what is tested
+        seen.append(np.shape(image))
+        return real(np.pad(np.ones((40, 40), np.int32), 20), library)
+
+    monkeypatch.setattr(scene, "analyze_scene", quick)
+    folder = demo_rgbd_path()
+    for name, warned in (("depth.png", True), ("rgb.png", False)):
+        assert main(["scene", str(folder / name), "--library", str(lib), "--quiet"]) == 0
+        err = capsys.readouterr().err
+        assert ("16-bit grey image" in err and "--depth" in err) == warned, err
+    assert len(seen) == 2
+
+
+def test_grasp_on_a_polygon_file_plans_on_evenly_spaced_points(tmp_path, capsys):
+    # a square given as its 4 vertices had fingers only on its corners: no grasp, no word
+    square = tmp_path / "square.npy"
+    np.save(square, np.array([[0, 0], [100, 0], [100, 100], [0, 100]], dtype=float))
+    assert main(["grasp", str(square), "--json", "--quiet"]) == 0
+    grasps = json.loads(capsys.readouterr().out)["grasps"]
+    assert grasps
+    for g in grasps:  # across the square, between opposite sides
+        (x0, y0), (x1, y1) = g["contacts"]
+        assert abs(x0 - x1) == pytest.approx(100) or abs(y0 - y1) == pytest.approx(100)
+    assert main(["grasp", str(square), "--quiet"]) == 0
+    assert "planned on 200 evenly spaced points of the 4 given" in capsys.readouterr().out

@@ -154,6 +154,9 @@ def test_bad_rgbd_input_names_the_argument(lib, frame):
         analyze_scene(frame.rgb, lib, camera=frame.camera)
     with pytest.raises(InvalidInputError, match="depth is"):
         analyze_scene(frame.rgb, lib, depth=frame.depth[:100], camera=frame.camera)
+    # an opening in metres where pixels are meant: no grasp at all, said as a plan to remove
+    with pytest.raises(InvalidInputError, match=r"max_width = 0.08 px .* in pixels"):
+        analyze_scene(frame.rgb, lib, depth=frame.depth, camera=frame.camera, max_width=0.08)
 
 
 def test_a_bad_picture_beside_depth_is_refused_as_without_it(lib, frame):

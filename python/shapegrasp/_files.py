@@ -67,3 +67,18 @@ def atomic_write(
             os.unlink(tmp)
         raise
     return dest
+
+
+def not_an_image_hint(path: Any) -> str:
+    """What a file that is no image is instead: a hint for the reader's error, or "".
+
+    A zip archive is a ``.npz`` (a library or arrays), given in an image's place.
+    """
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError:
+        return ""
+    if magic.startswith(b"PK"):
+        return "; it is a .npz archive (a shapegrasp library?): did you swap the arguments?"
+    return ""

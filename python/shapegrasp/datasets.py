@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._files import not_an_image_hint
 from ._progress import progress_bar
 from ._validate import as_array, as_path
 from .contour import MAX_PIXELS, contour_from_mask
@@ -107,7 +108,8 @@ def read_image(path: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[Any]:
     except Image.DecompressionBombError as exc:
         raise InvalidImageError(f"{p}: refused as too large ({exc})") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, UserWarning) as exc:
-        raise InvalidImageError(f"{p}: not a readable image ({exc})") from None
+        hint = not_an_image_hint(p)
+        raise InvalidImageError(f"{p}: not a readable image ({exc}){hint}") from None
     return arr
 
 

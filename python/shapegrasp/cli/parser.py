@@ -263,7 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
     _cut_width_option(p)
     _library_options(p)
 
-    p = sub.add_parser("complete", help="complete an occluded object of a label image (Fig. 5)")
+    p = sub.add_parser(
+        "complete",
+        help="complete an occluded object of a label image (Fig. 5): its boundary against "
+        "the background is seen, against another object hidden",
+    )
     p.add_argument("library", help="library file (.npz)")
     p.add_argument("labels", help="label image (PNG of integer labels, 0 = background)")
     p.add_argument(
@@ -275,7 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
     _common_options(p)
 
     p = sub.add_parser("grasp", help="plan two-finger grasps on a mask, contour or label image")
-    p.add_argument("file", help="mask image, contour file (.npy/.csv/.txt of x y rows), or labels")
+    p.add_argument(
+        "file",
+        help="mask image, contour file (.npy/.csv/.txt of x y rows, no header; a coarse "
+        "polygon is planned on 200 evenly spaced points), or labels",
+    )
     p.add_argument("--library", help="with a label image and --object: plan on the completion")
     p.add_argument("--object", type=_object_id, help=_OBJECT_HELP + " in a label image")
     p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
@@ -332,7 +340,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--labels",
         help="label image (PNG of integer labels, 0 = background) used instead of segmenting "
         "IMAGE; with values 1..n the object of pixel value v is reported as id v - 1 (other "
-        "values are numbered in increasing order; --labels-out writes id + 1)",
+        "values are numbered in increasing order, a speck too small for an object is dropped "
+        "and the ids after it move down; --labels-out writes id + 1)",
     )
     p.add_argument("--p-threshold", type=float, default=0.7, help="posterior to grasp (0.7)")
     p.add_argument(

@@ -167,7 +167,7 @@ def _refuse_label_image(path: str) -> None:
 
 def cmd_grasp(args: argparse.Namespace) -> int:
     """``shapegrasp grasp``: two-finger grasps on a mask, contour or label image."""
-    from ..contour import contour_from_mask
+    from ..contour import contour_from_mask, resample
     from ..datasets import read_mask
     from ..errors import InvalidInputError
     from ..grasp import plan_grasps
@@ -180,6 +180,11 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     contour = _read_contour_file(args.file)
     if contour is not None and (args.library or args.object is not None):  # were ignored
         raise InvalidInputError("--library and --object need a label image, not a contour file")
+    given = None if contour is None else len(contour)
+    if contour is not None and _coarse(contour):
+        # fingers go on contour points: on a polygon's vertices alone (its corners) none
+        # holds, so a coarse file is planned on evenly spaced points (and says so)
+        contour = resample(contour, max(_EVEN_POINTS, len(contour)))
     if contour is None and args.object is not None:
         labels = _read_labels(args.file)
         contour, observed, runs = _observation(labels, args.object)
@@ -234,6 +239,8 @@ def cmd_grasp(args: argparse.Namespace) -> int:
         )
         or "no force-closure grasp on the visible boundary"
     )
+    if given is not None and len(contour) != given:
+        text += f"\n(planned on {len(contour)} evenly spaced points of the {given} given)"
     if step > 1:
         text += (
             f"\n(planned on {len(contour)} of the {traced} boundary points, one in {step}: "
@@ -285,6 +292,15 @@ def cmd_scene(args: argparse.Namespace) -> int:
     from ..io.frames import read_camera, read_depth, read_masks, read_scene_image
 
     picture, kind = read_scene_image(args.image, kind=args.input)
+    if kind == "image" and picture.ndim == 2 and not args.depth and _sixteen_bit(args.image):
+        import warnings
+
+        warnings.warn(
+            f"{args.image} is a 16-bit grey image, as depth images are: a depth image goes "
+            "in --depth (with --camera), the colour picture in IMAGE",
+            UserWarning,
+            stacklevel=2,
+        )
     if kind == "image" and picture.ndim == 2 and np.issubdtype(picture.dtype, np.integer):
         # a grey photograph: segmented as one, not taken for integer labels
         picture = picture.astype(np.float64) / float(np.iinfo(picture.dtype).max)
@@ -356,3 +372,25 @@ def cmd_scene(args: argparse.Namespace) -> int:
         )
     _emit(args, payload, "\n".join(lines))
     return 0
+
+
+def _sixteen_bit(path: str) -> bool:
+    """Whether the image file holds one channel of 16 bits (as depth images do)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return im.mode in ("I;16", "I;16B", "I;16L", "I")
+    except (OSError, ValueError):
+        return False
+
+
+#: points a coarse contour file is planned on (evenly spaced), as plan_grasps advises
+_EVEN_POINTS = 200
+
+
+def _coarse(contour: Any) -> bool:
+    """Whether some edge of the closed contour spans more than 1/50 of its perimeter."""
+    c = np.asarray(contour, dtype=np.float64).reshape(-1, 2)
+    edge = np.hypot(*(np.roll(c, -1, axis=0) - c).T)
+    return bool(edge.max() > edge.sum() / 50.0)

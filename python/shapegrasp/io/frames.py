@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._files import atomic_write
+from .._files import atomic_write, not_an_image_hint
 from .._validate import as_path, check_real
 from ..camera import Camera, as_camera
 from ..contour import MAX_PIXELS
@@ -116,7 +116,8 @@ def _open_image(p: Path, name: str) -> Any:
     except Image.DecompressionBombError as exc:
         raise InvalidImageError(f"{name} {p}: refused as too large ({exc})") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, UserWarning) as exc:
-        raise InvalidImageError(f"{name} {p}: not a readable image ({exc})") from None
+        hint = not_an_image_hint(p)
+        raise InvalidImageError(f"{name} {p}: not a readable image ({exc}){hint}") from None
 
 
 def _npy_header(fh: Any, what: str) -> tuple[tuple[int, ...], np.dtype[Any]]:

@@ -78,6 +78,8 @@ class SceneObject:
         output (JSON, pictures, the CLI's ``--object``). Objects are numbered in the order
         of their smallest segment label, so from a label image whose values 1..n are one
         object each, the object of pixel value v has id v - 1: a label image stores id + 1.
+        A segment too small to be an object (a speck) is dropped, and the ones after it
+        move down one id; ``segments`` keeps each object's own pixel values.
     segments : tuple of int
         Label values (of :attr:`SceneAnalysis.labels`) that make up the object.
     label : str

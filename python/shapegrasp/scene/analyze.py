@@ -207,9 +207,9 @@ def analyze_scene(
     friction : float
         Coulomb friction coefficient of the fingers.
     max_width : float, optional
-        Largest gripper opening in pixels (for an object planned in the table frame,
-        the metres it spans at the object's median depth; a `gripper` in metres is the
-        metric way to say it).
+        Largest gripper opening in pixels, at least 1 (for an object planned in the table
+        frame, the metres it spans at the object's median depth; a `gripper` in metres is
+        the metric way to say it).
     segment_options : dict, optional
         Keyword arguments of :func:`segment_image`.
     top_classes : int
@@ -383,6 +383,9 @@ def analyze_scene(
     friction = check_real(friction, "friction", minimum=0.0)
     if max_width is not None:
         max_width = check_real(max_width, "max_width", minimum=0.0, strict_min=True)
+        if max_width < 1.0:  # no outline has a grasp that narrow: metres, mistaken
+            why = "it is in pixels; metres go in gripper= (scene --max-opening)"
+            raise InvalidInputError(f"max_width = {max_width:g} px admits no grasp: {why}")
     top_classes = check_positive_int(top_classes, "top_classes")
     if prefilter is not None:
         prefilter = check_positive_int(prefilter, "prefilter")
@@ -485,9 +488,7 @@ def analyze_scene(
             neighbours=segments.neighbours,
         )
     occlusions = _occlusion_order(segments, decide, getattr(decide, "across", ()))
-    # the height each object stands at: the top of one it rests on (the fingers close
-    # half-way up its own side, not through the one below)
-    base_of = getattr(decide, "base", lambda g: 0.0)
+    base_of = getattr(decide, "base", lambda g: 0.0)  # the top an object rests on, metres
     observed, front_of = occlusions.observed, occlusions.front_of
     timings["depth"] = time.perf_counter() - t0
 

@@ -266,6 +266,22 @@ def test_correspond_many_on_an_executor_equals_local():
         correspond_many(shapes, client="tcp://127.0.0.1:9", executor=pool)
 
 
+def test_a_process_pool_that_forks_is_refused_and_one_that_spawns_works():
+    # a forked worker inherits the Rust core's thread pool without its threads: after a fit
+    # in the parent, cross_validate on a default ProcessPoolExecutor() hung for ever
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    rng = np.random.default_rng(3)
+    shapes = [blob(rng, n=40) for _ in range(3)]
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as pool:
+        with pytest.raises(errors.InvalidInputError, match="forks hangs.*spawn"):
+            correspond_many(shapes, chunk=2, executor=pool)
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        spread = correspond_many(shapes, chunk=2, executor=pool)
+    np.testing.assert_array_equal(spread.cost, correspond_many(shapes).cost)
+
+
 # -- the single pair in the core -----------------------------------------------------------
 def _numpy_descriptor_pair(src, tgt, opt, skip, reflection):
     """The single-pair path before the core built descriptors: numpy descriptors, then the

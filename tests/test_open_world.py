@@ -45,6 +45,10 @@ def test_a_class_named_as_the_unknown_answer_is_refused():
     assert "unknown" in ShapeLibrary(unknown=None).fit(two, named).classes_
     lib = ShapeLibrary(unknown="none of these").fit(two, named)
     assert set(lib.predict(two)) <= {"unknown", "mug", "none of these"}
+    # a NUL in a name: numpy dropped it from classes_, and fit failed with a KeyError
+    for nul in (["a\x00"] * 3 + ["mug"] * 3, ["a\x00"] * 3 + ["b\x00"] * 3):
+        with pytest.raises(errors.InvalidInputError, match="NUL"):
+            ShapeLibrary(model="paper").fit(two, nul)
 
 
 def test_conformal_p_values_are_the_share_of_calibration_scores_at_least_as_large():

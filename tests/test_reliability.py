@@ -22,6 +22,7 @@ import functools
 import io as _io
 import json
 import math
+import os
 import struct
 import zipfile
 import zlib
@@ -938,6 +939,35 @@ def _edit(path: Path, mutate) -> None:
             id="unknown-label-is-a-class",
         ),
         pytest.param(lambda h, a: h.update(model="svm"), id="model-unknown"),
+        # coerced before (true -> 1.0, "0.5" -> 0.5, null -> the class "None", [] -> {})
+        pytest.param(
+            lambda h, a: h["classes"][0]["modes"][0].update(residual=True), id="residual-bool"
+        ),
+        pytest.param(
+            lambda h, a: h["classes"][0]["modes"][0].update(weight="0.5"), id="weight-text"
+        ),
+        pytest.param(lambda h, a: h["classes"][0].update(label=None), id="label-null"),
+        pytest.param(lambda h, a: h["classes"][0].update(label=5), id="label-number"),
+        pytest.param(lambda h, a: h.update(params=list(h["params"].items())), id="params-pairs"),
+        pytest.param(lambda h, a: h.update(extra=[]), id="extra-empty-list"),
+        pytest.param(lambda h, a: h.update(open_world=[]), id="open-world-empty-list"),
+        pytest.param(
+            lambda h, a: h["classes"][0].update(n_train=float("inf")), id="n-train-infinity"
+        ),
+        # every class naming one class's arrays: each decompressed them again (600 MiB
+        # from a few kB)
+        pytest.param(
+            lambda h, a: h["classes"][1]["modes"][0].update(
+                arrays=h["classes"][0]["modes"][0]["arrays"]
+            ),
+            id="arrays-of-another-class",
+        ),
+        pytest.param(
+            lambda h, a: h["classes"][1]["modes"][0].update(
+                shared=h["classes"][0].get("class_mode", h["classes"][0]["modes"][0])["arrays"]
+            ),
+            id="shares-another-class",
+        ),
         pytest.param(
             lambda h, a: a.update(__header__=np.array([{"format": 1}], dtype=object)),
             id="header-pickled",
@@ -948,6 +978,34 @@ def test_hand_edited_model_files_are_refused(library_bytes, tmp_path, mutate):
     path = tmp_path / "lib.npz"
     path.write_bytes(library_bytes)
     _edit(path, mutate)
+    with pytest.raises(errors.ModelFileError, match="lib.npz"):
+        load_library(path)
+
+
+def _raw_npy(header: str) -> bytes:
+    h = header.encode()
+    h += b" " * (64 - (10 + len(h) + 1) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + len(h).to_bytes(2, "little") + h
+
+
+@pytest.mark.parametrize(
+    "member",
+    [
+        # a negative dimension made the declared total shrink, so that a large array after
+        # it was decompressed past the bound
+        "{'descr': '|u1', 'fortran_order': False, 'shape': (-1099511627776,), }",
+        # an unbalanced header: numpy's tokenizer raised tokenize.TokenError (exit 1)
+        "{'descr': '<f8', 'fortran_order': False, 'shape': (3, }",
+    ],
+    ids=["negative-shape", "unbalanced-header"],
+)
+def test_hostile_member_headers_are_refused(library_bytes, tmp_path, member):
+    path = tmp_path / "lib.npz"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("pad.npy", _raw_npy(member))  # first: members are checked in order
+        with zipfile.ZipFile(_io.BytesIO(library_bytes)) as good:
+            for info in good.infolist():
+                zf.writestr(info.filename, good.read(info))
     with pytest.raises(errors.ModelFileError, match="lib.npz"):
         load_library(path)
 
@@ -979,6 +1037,33 @@ def test_unnamed_pickled_member_is_never_unpickled(library_bytes, tmp_path):
 # --------------------------------------------------------------------------------------------
 # Atomic writes
 # --------------------------------------------------------------------------------------------
+
+
+def test_atomic_write_never_replaces_what_it_was_not_asked_to(tmp_path):
+    # another process creating the file between the check and the rename: its file is
+    # kept and this write refused (both "won" before, the first one's file lost)
+    dest = tmp_path / "lib.npz"
+
+    def racing(tmp):
+        dest.write_bytes(b"theirs")  # the other writer, meanwhile
+        Path(tmp).write_bytes(b"mine")
+
+    with pytest.raises(FileExistsError, match="--force"):
+        atomic_write(dest, racing)
+    assert dest.read_bytes() == b"theirs"
+    assert [p.name for p in tmp_path.iterdir()] == ["lib.npz"]
+    # a pipe (or a device: as root, -o /dev/null --force replaced the system's) is refused
+    # even with overwrite; a link is written through, not replaced by a file
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(errors.InvalidInputError, match="not a regular file"):
+        atomic_write(fifo, lambda tmp: Path(tmp).write_bytes(b"x"), overwrite=True)
+    link = tmp_path / "link.npz"
+    link.symlink_to(dest)
+    atomic_write(link, lambda tmp: Path(tmp).write_bytes(b"new"), overwrite=True)
+    assert link.is_symlink() and dest.read_bytes() == b"new"
+    with pytest.raises(errors.InputTypeError, match="path must be a file path"):
+        atomic_write(None, lambda tmp: None)
 
 
 def _half_write_then_interrupt(real):

@@ -167,7 +167,8 @@ def resolve(client: Any = None, executor: Any = None) -> Iterator[Any]:
         and closed after it).
     executor : concurrent.futures.Executor, optional
         Any object with ``submit(fn, *args)`` returning a future (for example
-        ``ProcessPoolExecutor()`` or ``client.get_executor()``).
+        ``ProcessPoolExecutor(mp_context=multiprocessing.get_context("spawn"))`` or
+        ``client.get_executor()``; a process pool that forks is refused: its workers hang).
 
     Yields
     ------
@@ -209,6 +210,30 @@ def thread_count(target: Any) -> int:
     return max(1, int(getattr(target, "_max_workers", 1) or 1))
 
 
+def _refuse_fork(executor: Any) -> None:
+    """A ``ProcessPoolExecutor`` that forks is refused: its workers hang.
+
+    A forked child has only the thread that forked, while the Rust core's thread pool
+    (rayon), once started here (any library fit starts it), believes its threads are
+    still there: the first parallel call in the child waits for ever (``cross_validate``
+    with a default ``ProcessPoolExecutor()`` on Linux hung after a fit).
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .errors import InvalidInputError
+
+    if not isinstance(executor, ProcessPoolExecutor):
+        return
+    context = getattr(executor, "_mp_context", None)
+    method = context.get_start_method() if context is not None else None
+    if method == "fork":
+        raise InvalidInputError(
+            "a ProcessPoolExecutor that forks hangs once the Rust core's threads have "
+            "started in this process; make it with "
+            "mp_context=multiprocessing.get_context('spawn') (or 'forkserver')"
+        )
+
+
 def _map_executor(
     executor: Any,
     func: Callable[[Any, Any], Any],
@@ -221,6 +246,7 @@ def _map_executor(
     unit: str,
     stats: dict[str, Any] | None,
 ) -> list[Any]:
+    _refuse_fork(executor)
     t0 = time.perf_counter()
     futures = [executor.submit(func, shared, item) for item in items]
     index = {id(f): i for i, f in enumerate(futures)}

@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from .errors import InvalidInputError, MissingFileError
+from .errors import InputTypeError, InvalidInputError, MissingFileError
 
 __all__ = ["atomic_write"]
 
@@ -46,11 +46,20 @@ def atomic_write(
     -------
     path : pathlib.Path
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputTypeError(
+            f"path must be a file path (str or os.PathLike), got {type(path).__name__}"
+        )
     dest = Path(path)
+    if dest.is_symlink():  # the file it names is written, not the link replaced by a file
+        dest = Path(os.path.realpath(dest))
     if dest.is_dir():
         raise InvalidInputError(f"{dest} is a folder; give a file name")
+    if dest.exists() and not dest.is_file():  # a device (/dev/null, as root), pipe or socket
+        raise InvalidInputError(f"{dest} is not a regular file (a device, pipe or socket)")
+    exists = f"{dest} exists; pass overwrite=True (CLI: --force) to replace it"
     if dest.exists() and not overwrite:
-        raise FileExistsError(f"{dest} exists; pass overwrite=True (CLI: --force) to replace it")
+        raise FileExistsError(exists)
     if parents:
         dest.parent.mkdir(parents=True, exist_ok=True)
     elif not dest.parent.is_dir():
@@ -61,12 +70,34 @@ def atomic_write(
         write(tmp)
         # mkstemp makes the file 0600; a file we write is the user's, readable as the umask says
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, dest)
+        if overwrite:
+            os.replace(tmp, dest)
+        else:
+            _link_new(tmp, dest, exists)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return dest
+
+
+def _link_new(tmp: str, dest: Path, exists: str) -> None:
+    """Move `tmp` to `dest` only if nothing is there yet, atomically.
+
+    A hard link fails if `dest` exists, so two processes saving to one new path cannot both
+    win (checking first and renaming after let the later one replace the first's file).
+    Where hard links are not supported, the check and a rename.
+    """
+    try:
+        os.link(tmp, dest)
+    except FileExistsError:
+        raise FileExistsError(exists) from None
+    except OSError:  # no hard links on this file system
+        if dest.exists():
+            raise FileExistsError(exists) from None
+        os.replace(tmp, dest)
+        return
+    os.unlink(tmp)
 
 
 def not_an_image_hint(path: Any) -> str:

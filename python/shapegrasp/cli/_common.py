@@ -168,6 +168,8 @@ def check_outputs(args: argparse.Namespace) -> None:
         path = Path(value)
         if path.is_dir():
             raise UsageError(f"{flag} {path} is a folder; give a file name")
+        if path.exists() and not path.is_file():  # even with --force (-o /dev/null as root)
+            raise UsageError(f"{flag} {path} is not a regular file (a device, pipe or socket)")
         if not path.parent.is_dir():
             raise UsageError(f"{flag} {path}: the folder {path.parent} does not exist")
         if key == "plot":

@@ -109,8 +109,9 @@ def cross_validate(
         library's `rng` is copied into every fold instead of being drawn from in turn (pass
         an int seed for runs that agree).
     executor : concurrent.futures.Executor, optional
-        Run the folds on any executor instead (``ProcessPoolExecutor()``,
-        ``client.get_executor()``); not together with `client`.
+        Run the folds on any executor instead (a ``ProcessPoolExecutor`` made with
+        ``mp_context=multiprocessing.get_context("spawn")``: one that forks is refused,
+        its workers hang; ``client.get_executor()``); not together with `client`.
     **library_params
         Passed to :class:`~shapegrasp.library.ShapeLibrary`.
 

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import as_sequence
 from ..errors import InvalidInputError
 
 __all__: list[str] = []
@@ -43,3 +44,16 @@ def _is_contour(obs: Any) -> bool:
     if isinstance(obs, (list, tuple)) and obs and isinstance(obs[0], np.ndarray):
         return False
     return np.asarray(obs, dtype=object).ndim == 2
+
+
+def class_labels(labels: Any) -> list[str]:
+    """The training labels as class names (str); a NUL character is refused.
+
+    numpy drops trailing NULs from its strings, so a name ending in one became another class
+    in ``classes_`` and fit failed with a KeyError.
+    """
+    out = [str(x) for x in as_sequence(labels, "labels")]
+    bad = next((x for x in out if "\x00" in x), None)
+    if bad is not None:
+        raise InvalidInputError(f"label {bad!r} holds a NUL character; class names may not")
+    return out

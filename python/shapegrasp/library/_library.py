@@ -40,7 +40,7 @@ from ..errors import InputTypeError, InvalidInputError, NotFittedError
 from ..kernel import ExemplarSet, kernel_log_density
 from ..model import ShapeModel
 from ._bandwidth import select_library_bandwidth
-from ._inputs import _is_contour, _refuse_one_contour
+from ._inputs import _is_contour, _refuse_one_contour, class_labels
 from .calibrate import calibrate_temperature, stratified_folds
 from .modelfile import load_library, save_library
 from .novelty import (
@@ -387,7 +387,7 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         self : ShapeLibrary
         """
         contours = as_sequence(contours, "contours")
-        labels = [str(x) for x in as_sequence(labels, "labels")]
+        labels = class_labels(labels)
         if len(labels) != len(contours):
             raise InvalidInputError(
                 f"got {len(contours)} contours but {len(labels)} labels; they must match"

@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import tokenize
 import zipfile
 import zlib
 from pathlib import Path
@@ -65,6 +66,8 @@ _MAX_MEMBERS = 100_000
 #: makes zipfile ask for a password with a RuntimeError).
 _UNREADABLE = (
     ValueError,
+    SyntaxError,  # a .npy header numpy cannot parse, and its tokenizer's error:
+    tokenize.TokenError,
     OSError,
     EOFError,
     KeyError,
@@ -163,19 +166,32 @@ def _read_mode(
     n: int,
     p: Path,
     label: str,
-    cache: dict[str, tuple[Any, Any]],
+    cache: dict[str, tuple[Any, Any, str]],
     declared: dict[str, tuple[np.dtype[Any], tuple[int, ...]]],
 ) -> Any:
-    """One mode of a header's class entry (shared directions and variances read once)."""
+    """One mode of a header's class entry (shared directions and variances read once).
+
+    `cache` holds the whole file's modes read so far, by key, with their class: a mode's
+    own arrays are named once in a file, and only its class's later modes share them (as
+    :func:`save_library` writes), so every array is decompressed at most once and the
+    declared total bounds what loading takes (a few kB naming one array for every class
+    took 600 MiB).
+    """
     key = str(m["arrays"])
-    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p, declared)
     src = str(m.get("shared", key))
+    if key in cache or (src != key and cache.get(src, (0, 0, label))[2] != label):
+        raise ModelFileError(f"{p}: class {label!r} names arrays {src!r} of another mode")
+    mean_xy = _get(arrays, f"{key}_mean", (n, 2), p, declared)
     if src not in cache:
+        if src != key:
+            raise ModelFileError(f"{p}: class {label!r} shares arrays {src!r} not read before")
         var = _get(arrays, f"{src}_variances", None, p, declared)
         q = var.shape[0]
-        cache[src] = (_get(arrays, f"{src}_components", (q, 2 * n), p, declared), var)
-    comps, var = cache[src]
-    residual, weight = float(m["residual"]), float(m["weight"])
+        comps = _get(arrays, f"{src}_components", (q, 2 * n), p, declared)
+        cache[src] = (comps, var, label)
+    comps, var, _ = cache[src]
+    cache.setdefault(key, (comps, var, label))
+    residual, weight = _real(m["residual"]), _real(m["weight"])
     if not (residual > 0 and 0 < weight <= 1 and np.all(var > 0)):
         raise ModelFileError(f"{p}: class {label!r} has invalid variances/weight")
     return Mode(mean_xy[:, 0] + 1j * mean_xy[:, 1], comps, var, residual, weight)
@@ -261,6 +277,8 @@ def _declared(data: bytes, path: Path) -> dict[str, tuple[np.dtype[Any], tuple[i
                             "which shapegrasp never writes"
                         )
                 # an object member is never read (its pickle never run): refused if named
+                if any(int(d) < 0 for d in shape):  # (it made the declared total shrink)
+                    raise ModelFileError(f"{path}: array {name!r} declares shape {shape}")
                 size = dtype.itemsize
                 for d in shape:
                     size *= int(d)
@@ -371,10 +389,12 @@ def load_library(path: Any, library_cls: Any) -> Any:
                 f"(reads versions {', '.join(map(str, _READABLE_VERSIONS))}); re-train or upgrade"
             )
         try:
+            if not isinstance(header["params"], dict):
+                raise ModelFileError(f"{p}: header field 'params' is not a JSON object")
             params = _upgrade_params(dict(header["params"]))
             # a version 1 file predates named models: its parameters are the paper's defaults
             # files written before 2026-12-23 kept no open-world settings: the defaults
-            world = header.get("open_world") or {}
+            world = header.get("open_world", {})
             if not isinstance(world, dict):
                 raise ModelFileError(f"{p}: open_world must be an object")
             open_world = {k: world[k] for k in ("unknown", "novelty_level") if k in world}
@@ -382,10 +402,12 @@ def load_library(path: Any, library_cls: Any) -> Any:
             params = lib.params
             n = lib.n_points
             models = {}
+            cache: dict[str, tuple[Any, Any, str]] = {}
             for entry in header["classes"]:
-                label = str(entry["label"])
+                label = entry["label"]
+                if not isinstance(label, str):
+                    raise ModelFileError(f"{p}: a class label is {label!r}, not a string")
                 model = ShapeModel(**params)
-                cache: dict[str, tuple[Any, Any]] = {}
                 main = None
                 if "class_mode" in entry:
                     main = _read_mode(arrays, entry["class_mode"], n, p, label, cache, declared)
@@ -396,16 +418,18 @@ def load_library(path: Any, library_cls: Any) -> Any:
                     raise ModelFileError(f"{p}: class {label!r} has no mode")
                 model.modes_ = modes
                 model.class_mode_ = main if main is not None else model._main_mode()
-                model.size_ = float(entry["size"])
-                model.area_ = float(entry["area"])
-                model.n_train_ = int(entry["n_train"])
+                model.size_ = _real(entry["size"])
+                model.area_ = _real(entry["area"])
+                if isinstance(entry["n_train"], bool) or not isinstance(entry["n_train"], int):
+                    raise ModelFileError(f"{p}: class {label!r} has n_train {entry['n_train']!r}")
+                model.n_train_ = entry["n_train"]
                 if model.density == "kernel":
                     lo, hi = BANDWIDTH_BOUNDS
-                    model.bandwidth_ = float(entry["bandwidth"])
+                    model.bandwidth_ = _real(entry["bandwidth"])
                     if not lo <= model.bandwidth_ <= hi:  # (NaN fails too)
                         raise ModelFileError(f"{p}: class {label!r} has an invalid bandwidth")
                     # files written before the margin was learnt: the screen alone
-                    model.screen_margin_ = float(entry.get("screen_margin", 0.0))
+                    model.screen_margin_ = _real(entry.get("screen_margin", 0.0))
                     if not (np.isfinite(model.screen_margin_) and model.screen_margin_ >= 0):
                         raise ModelFileError(f"{p}: class {label!r} has an invalid screen margin")
                 if not (np.isfinite(model.size_) and model.size_ > 0 and np.isfinite(model.area_)):
@@ -417,7 +441,7 @@ def load_library(path: Any, library_cls: Any) -> Any:
                 models[label] = model
         except ModelFileError:
             raise
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
             raise ModelFileError(
                 f"{p}: header is inconsistent ({type(exc).__name__}: {exc})"
             ) from None
@@ -425,7 +449,7 @@ def load_library(path: Any, library_cls: Any) -> Any:
         raise ModelFileError(f"{p}: library has no class")
     lib.classes_ = sorted(models)
     lib.models_ = models
-    extra = header.get("extra") or {}
+    extra = header.get("extra", {})
     if not isinstance(extra, dict):
         raise ModelFileError(f"{p}: header field 'extra' is not a JSON object")
     lib.extra_ = dict(extra)
@@ -442,6 +466,13 @@ def load_library(path: Any, library_cls: Any) -> Any:
         setattr(lib, key + "_", float(value))
     _check_novelty(lib.extra_, len(models), p)
     return lib
+
+
+def _real(value: Any) -> float:
+    """A header number as float; a string, bool or null is refused (not coerced)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"{value!r} is not a number")
+    return float(value)
 
 
 def _finite_list(value: Any, positive: bool = False) -> bool:

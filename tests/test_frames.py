@@ -595,6 +595,10 @@ def test_noise_and_gradients_do_not_look_like_labels():
     assert not looks_like_labels(r.uniform(0, 1, (h, w)))  # non-integer values
     rgb = np.stack([xx % 256, yy % 256, (xx + yy) % 256], axis=2).astype(np.uint8)
     assert not looks_like_labels(rgb)  # unequal channels
+    # one grey everywhere is a blank picture (it was read as one object over the frame);
+    # all zero is an empty label image
+    assert not looks_like_labels(np.full((h, w, 3), 200, np.uint8))
+    assert looks_like_labels(np.zeros((h, w), np.uint8))
 
 
 def test_photos_do_not_look_like_labels(tmp_path):

@@ -192,14 +192,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="local cost of COPAP: height functions (default; PLSD when --global-weight "
         "is given) or PLSD",
     )
-    p.add_argument("--skip-cost", type=float, default=None, help="COPAP skip cost λ")
     p.add_argument(
-        "--global-weight", type=float, default=None, help="weight of the global PLSD term"
+        "--skip-cost",
+        type=float,
+        default=None,
+        help="COPAP skip cost λ (default 0.25 for the height cost, 0.3 for PLSD)",
     )
     p.add_argument(
-        "--window", type=int, default=None, help="height cost: points per smoothing window"
+        "--global-weight", type=float, default=None, help="weight of the global PLSD term (0)"
     )
-    p.add_argument("--decay", type=float, default=None, help="height cost: weight decay")
+    p.add_argument(
+        "--window",
+        type=int,
+        default=None,
+        help="height cost: points per smoothing window (default 3)",
+    )
+    p.add_argument(
+        "--decay", type=float, default=None, help="height cost: weight decay (default 0.25)"
+    )
     p.add_argument(
         "--normalize",
         choices=("local", "local+point", "radius"),
@@ -287,7 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--library", help="with a label image and --object: plan on the completion")
     p.add_argument("--object", type=_object_id, help=_OBJECT_HELP + " in a label image")
     p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
-    p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
+    p.add_argument(
+        "--max-width", type=float, default=None, help="gripper opening (pixels; default: unlimited)"
+    )
     p.add_argument("--top", type=_count, default=5, help="grasps to report (default 5)")
     p.add_argument("--plot", help="picture of the contour and the best grasp")
     _force_option(p)
@@ -366,7 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(Nguyen's quality; default 0: off)",
     )
     p.add_argument("--friction", type=float, default=0.5, help="Coulomb friction (default 0.5)")
-    p.add_argument("--max-width", type=float, default=None, help="gripper opening (pixels)")
+    p.add_argument(
+        "--max-width", type=float, default=None, help="gripper opening (pixels; default: unlimited)"
+    )
     p.add_argument("--scale", type=float, default=None, help="segmentation scale (default 300)")
     p.add_argument("--plot", help="picture of the analysis (Figs. 7-8 style, 2 x 2 panels)")
     _force_option(p)

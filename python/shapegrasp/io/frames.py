@@ -523,7 +523,9 @@ def looks_like_labels(image: Any) -> bool:
        by one level: a smooth gradient quantised into bands wider than 3 px passes 2 and 3
        but steps by single levels, while labels 0..K meet in arbitrary pairs.
 
-    Images smaller than 3 × 3 have no neighbourhoods and are judged by rule 1 alone. On the
+    An image of one value is a label image only if that value is 0 (no object): one grey
+    everywhere is a blank picture. Images smaller than 3 × 3 have no neighbourhoods and are
+    judged by rule 1 alone. On the
     shared tabletop frames (grey versions of the photos) at most 1 % of the pixels are flat;
     the project's demo label image has 96 % flat pixels and 0.1 % ramps.
 
@@ -544,6 +546,8 @@ def looks_like_labels(image: Any) -> bool:
     True
     >>> looks_like_labels(np.random.default_rng(0).integers(0, 256, (60, 80)))
     False
+    >>> looks_like_labels(np.full((60, 80), 200)), looks_like_labels(np.zeros((60, 80), int))
+    (False, True)
     """
     a = np.asarray(image)
     if a.ndim == 3:
@@ -560,7 +564,9 @@ def looks_like_labels(image: Any) -> bool:
     if values.size > _MAX_LABELS:
         return False
     h, w = a.shape
-    if h < 3 or w < 3 or values.size == 1:
+    if values.size == 1:  # all background is an empty label image; one grey, a blank picture
+        return bool(values[0] == 0)
+    if h < 3 or w < 3:
         return True
     c = a[1:-1, 1:-1]
     flat = np.ones(c.shape, dtype=bool)

@@ -76,7 +76,7 @@ def test_grasp_picture_shows_opening_legend_class():
     ax = plot_grasp(g, _ax(), max_width=60)
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
     assert f"opening {g.width:.1f} px" in legend and "largest opening" in legend
-    assert "fingers" in legend
+    assert "finger 1" in legend and "finger 2" in legend  # one colour each
     assert g.width == pytest.approx(30.0, abs=1.5)  # across the ellipse's waist, 2 b
     comp = _Completion(c, np.arange(120) > 100, label="bottle", posterior=0.61)
     ax = plot_grasp(g, _ax(), completion=comp)

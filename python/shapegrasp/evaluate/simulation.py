@@ -523,64 +523,67 @@ def retrieval_simulation(
         n_piles = len(given)
     seeds = [int(s) for s in gen.integers(0, 2**63 - 1, size=n_piles, dtype=np.int64)]
 
-    from tqdm.auto import tqdm
+    from .._progress import progress_bar
 
     records: list[dict[str, Any]] = []
     t_all = time.perf_counter()
-    for k in tqdm(range(n_piles), desc=f"piles ({strategy})", disable=not progress):
-        t0 = time.perf_counter()
-        if given is None:
-            pile = make_pile(np.random.default_rng([seeds[k], 0]), target=target, **popts)
-        else:
-            pile = given[k]
-        ti = pile.target_index
-        assert ti is not None
-        n_above = len(pile.blocking(ti))
-        hidden = pile.hidden_fraction(ti)
-        if strategy == "model":
-            assert analyze is not None
-            tally, ok, failure = _run_model(
-                pile,
-                library,
-                analyze,
-                opts,
-                np.random.default_rng([seeds[k], 1]),
-                ropts,
-                use_true_labels,
-                max_steps,
-                friction,
-                max_width,
-                snap_tolerance,
-                require_visible_contacts,
-                avoid_failed_grasps,
-                catch_errors,
+    # a bar on a terminal, a line at the start and end in a log (tqdm wrote its \r there)
+    with progress_bar(progress, total=n_piles, desc=f"piles ({strategy})", unit="pile") as bar:
+        for k in range(n_piles):
+            t0 = time.perf_counter()
+            if given is None:
+                pile = make_pile(np.random.default_rng([seeds[k], 0]), target=target, **popts)
+            else:
+                pile = given[k]
+            ti = pile.target_index
+            assert ti is not None
+            n_above = len(pile.blocking(ti))
+            hidden = pile.hidden_fraction(ti)
+            if strategy == "model":
+                assert analyze is not None
+                tally, ok, failure = _run_model(
+                    pile,
+                    library,
+                    analyze,
+                    opts,
+                    np.random.default_rng([seeds[k], 1]),
+                    ropts,
+                    use_true_labels,
+                    max_steps,
+                    friction,
+                    max_width,
+                    snap_tolerance,
+                    require_visible_contacts,
+                    avoid_failed_grasps,
+                    catch_errors,
+                )
+            else:
+                tally, ok, failure = _run_naive(pile, max_steps, friction, max_width)
+            records.append(
+                {
+                    "pile": k,
+                    "seed": seeds[k] if given is None else None,
+                    "target": pile.target,
+                    "objects": [o["label"] for o in pile.objects],
+                    "objects_above": n_above,
+                    "target_hidden_fraction": hidden,
+                    "target_visible_fraction": pile.visible_fraction(ti),
+                    "grasps": tally.grasps,
+                    "force_closed_grasps": tally.force_closed,
+                    "wrong_object_grasps": tally.wrong,
+                    "removals": tally.removals,
+                    "failed_grasps": tally.failed,
+                    "retrieved": ok,
+                    "failure": failure,
+                    "seconds": time.perf_counter() - t0,
+                    "analysis_seconds": tally.analysis_seconds,
+                    "steps": tally.steps,
+                    "_snap": tally.snap,
+                }
             )
-        else:
-            tally, ok, failure = _run_naive(pile, max_steps, friction, max_width)
-        records.append(
-            {
-                "pile": k,
-                "seed": seeds[k] if given is None else None,
-                "target": pile.target,
-                "objects": [o["label"] for o in pile.objects],
-                "objects_above": n_above,
-                "target_hidden_fraction": hidden,
-                "target_visible_fraction": pile.visible_fraction(ti),
-                "grasps": tally.grasps,
-                "force_closed_grasps": tally.force_closed,
-                "wrong_object_grasps": tally.wrong,
-                "removals": tally.removals,
-                "failed_grasps": tally.failed,
-                "retrieved": ok,
-                "failure": failure,
-                "seconds": time.perf_counter() - t0,
-                "analysis_seconds": tally.analysis_seconds,
-                "steps": tally.steps,
-                "_snap": tally.snap,
-            }
-        )
-        if on_pile is not None:
-            on_pile({k: v for k, v in records[-1].items() if k != "_snap"})
+            if on_pile is not None:
+                on_pile({k: v for k, v in records[-1].items() if k != "_snap"})
+            bar.update()
     seconds = time.perf_counter() - t_all
     return _summarise(records, strategy, use_true_labels, seconds, keep_records)
 

@@ -27,7 +27,9 @@ class Grasp:
     ----------
     contacts : (2, 2) ndarray of float64
         Recommended finger points (x, y), one per row: for each region, the contour point
-        closest (by arc length) to the middle of the region. Contour units.
+        closest (by arc length) to the middle of the region (of two as close, the first).
+        Contour units. Their distance is the property `width` (contour units too: pixels
+        in a scene, beside the metric ``opening`` of an RGB-D frame's JSON).
     normals : (2, 2) ndarray of float64
         Inward unit normals of the contour at `contacts` (the planner's smoothed estimate).
     regions : tuple of two (k_i, 2) ndarrays of float64

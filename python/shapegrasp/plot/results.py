@@ -102,7 +102,7 @@ def plot_grasp(
                 color=_FINGER_COLOURS[k],
                 alpha=0.9,
                 lw=0,
-                label="fingers" if k == 0 else None,
+                label=f"finger {k + 1}",  # (two colours: the legend named one "fingers")
             )
         ax.annotate(
             "",

@@ -271,6 +271,30 @@ def test_a_mask_of_the_table_is_set_aside_not_an_object(lib, frame):
         assert [o["contour"] for o in got["objects"]] == [o["contour"] for o in want["objects"]]
 
 
+def test_an_object_of_no_measured_depth_is_never_the_one_grasped(lib, frame):
+    # with depth, a mask over pixels the camera did not measure has no contact in metres:
+    # the plan grasped it all the same (the robot could not say where)
+    objects = np.stack([o.visible for o in frame.objects])
+    rgbd = {"camera": frame.camera}
+    d = analyze_scene(frame.rgb, lib, masks=objects, depth=frame.depth, **rgbd).to_dict()
+    assert d["plan"]["action"] == "grasp"
+    chosen = d["plan"]["object"]
+    blind = frame.depth.copy()
+    blind[objects[d["objects"][chosen]["masks"][0]]] = np.nan
+    # asked for by name, as the target: it was grasped, with no contact in metres
+    target = d["objects"][chosen]["label"]
+    got = analyze_scene(frame.rgb, lib, masks=objects, depth=blind, target=target, **rgbd)
+    got = got.to_dict()
+    unmeasured = [o for o in got["objects"] if o["height"] is None]
+    assert [o["masks"] for o in unmeasured] == [d["objects"][chosen]["masks"]]
+    assert unmeasured[0]["grasps"]  # planned in the image, reported, never chosen
+    assert all(g["contacts_3d"] is None for g in unmeasured[0]["grasps"])
+    assert got["plan"]["object"] != unmeasured[0]["id"]
+    assert "no depth measured on it" in got["plan"]["reason"]
+    if got["plan"]["action"] in ("grasp", "remove"):
+        assert got["plan"]["grasp"]["contacts_3d"] is not None
+
+
 def test_objects_name_the_input_masks_they_come_from(lib, frame):
     # an empty mask first, the table's mask last: object k still names mask k + 1, and
     # the table's in none (before, the input masks could not be found again)

@@ -21,7 +21,7 @@ from ..errors import InputTypeError, InvalidInputError, ShapeGraspError
 from ..grasp import MIN_FORCE_CLOSURE_PROBABILITY, plan_grasps
 from ._explain import _JUNCTION_SLACK, _Explainer, _Visibility
 from ._types import _MIN_OBJECT_LENGTH, SceneObject
-from .decide import _plan
+from .decide import _plan, _reachable
 from .group import _absorb_fragments, _group_objects
 from .order import _DepthOrder, _object_occluders, _occlusion_order, _segments
 from .probability import SAMPLES, choose_grasp, sample_boundaries
@@ -657,7 +657,8 @@ def analyze_scene(
             approach=clearance,
         )
 
-    plan = _plan(objects, target, p_threshold, min_quality, min_grasp_probability, probability)
+    reach = _reachable(objects, metric)  # with depth: not an object of no measured point
+    plan = _plan(reach, target, p_threshold, min_quality, min_grasp_probability, probability)
     timings["grasp_probability"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     timings["library"] = explainer.seconds + (0.0 if tabler is None else tabler.explainer.seconds)

@@ -27,6 +27,25 @@ def plan_text(plan: dict[str, Any], objects: list[SceneObject]) -> str:
     return f"{plan['action']} object {obj}, {o.class_text}: {plan.get('reason', '')}"
 
 
+def _reachable(objects: list[SceneObject], metric: dict[int, dict[str, Any]]) -> list[SceneObject]:
+    """The objects as the decision sees them.
+
+    With depth, an object of which no point was measured has no grasp a robot can reach (no
+    contact in metres), so none is planned on it.
+    """
+    from dataclasses import replace
+
+    def unmeasured(k: int) -> bool:
+        grasps = metric.get(k, {}).get("grasps") or []
+        return bool(grasps) and all(g is None for g in grasps)
+
+    return [replace(o, grasps=_Unmeasured()) if unmeasured(o.id) else o for o in objects]
+
+
+class _Unmeasured(list[Any]):
+    """No grasp: those planned in the image have no contact in metres (said in the plan)."""
+
+
 def _grasp_quality(obj: SceneObject) -> float:
     return obj.grasps[0].quality if obj.grasps else 0.0
 
@@ -134,6 +153,8 @@ def _plan(
         )
     if p <= p_threshold:
         why = f"p({target})={p:.2f} <= {p_threshold}"
+    elif not candidate and isinstance(objects[t].grasps, _Unmeasured):
+        why = "no depth measured on it, so no grasp in metres"
     elif not candidate:
         why = "no grasp on its visible boundary"
     elif quality < min_quality:

@@ -244,12 +244,13 @@ def _measured_order(
             if u < v and (u, v) not in measured and (v, u) not in measured
         ]
         pairs = occl["touching"] + unmeasured
-        front |= _resting(labels, depth, cam, plane, pairs)[0]
         # what stands on what, for the height the fingers close at: measured steps too (a
-        # mug on a box, seen obliquely, hides the box's far side behind its rim), without
-        # changing the order those give
+        # mug on a box, seen obliquely, hides the box's far side behind its rim); only the
+        # touching and unmeasured pairs' enter the order, as before
         stepped = [{"a": p["occluder"], "b": p["occluded"]} for p in occl["pairs"]]
         resting, tops = _resting(labels, depth, cam, plane, pairs + stepped)
+        ordered = {(int(t["a"]), int(t["b"])) for t in pairs}
+        front |= {(u, w) for u, w in resting if (u, w) in ordered or (w, u) in ordered}
     # z_b - z_a at the boundary of each touching pair (a, b): > 0 when a is the nearer
     touching = {(int(t["a"]), int(t["b"])): float(t["depth_difference"]) for t in occl["touching"]}
 

@@ -30,11 +30,15 @@ lib = ShapeLibrary(allow_reflection=True, rng=0).fit(
 )
 
 names = ["compass", "teddy", "mug", "wrench"]
-fig = Figure(figsize=(6.4, 2.9 * len(names)))
+fig = Figure(figsize=(6.4, 2.9 * len(names)), layout="constrained")
 for r, name in enumerate(names):
     axes = [fig.add_subplot(len(names), 2, 2 * r + k + 1) for k in range(2)]
     plot_model_modes(lib.models_[name], title=name, axes=axes)
-fig.suptitle("Mean shape (red) and ±1, ±2 s.d. along the first two principal directions")
+fig.suptitle(
+    "Mean shape (red); -2, -1 s.d. (green), +1, +2 s.d. (blue) along the first two "
+    "principal directions",
+    fontsize=9,
+)
 save(fig, out / "models.png")
 
 # a held-out compass with 35% of its boundary hidden, completed as the top three classes

@@ -211,11 +211,16 @@ def run_demo(out: Path, *, seed: int = 0) -> dict[str, Any]:
     summary = summarize_predictions(proba, test_l, lib.classes_.tolist())
 
     names = lib.classes_.tolist()
-    fig = Figure(figsize=(6.4, 1.9 * len(names)))
+    # constrained: the title sits on the panels (the default left an empty band under it)
+    fig = Figure(figsize=(6.4, 1.9 * len(names)), layout="constrained")
     for r, name in enumerate(names):
         axes = [fig.add_subplot(len(names), 2, 2 * r + k + 1) for k in range(2)]
         plot_model_modes(lib.models_[name], title=name, axes=axes)
-    fig.suptitle("Learned class models: mean (red), ±1, ±2 s.d. along PC 1 and PC 2", fontsize=10)
+    fig.suptitle(
+        "Learned class models: mean (red); -2, -1 s.d. (green), +1, +2 s.d. (blue) along "
+        "PC 1 and PC 2",
+        fontsize=9,
+    )
     models_png = out / "models.png"
     save(fig, models_png)
 

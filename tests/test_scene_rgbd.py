@@ -133,6 +133,22 @@ def test_fingers_close_on_a_resting_objects_own_side(lib, tilt):
             assert g["approach_height"] == pytest.approx(obj["height"])
 
 
+def test_an_object_behind_a_lower_one_stands_on_the_table(lib):
+    # a 14 cm box just behind a 6 cm one (nearer the camera, hiding its foot): all that is
+    # seen of it lies above the low box's top, as if it rested there (its fingers closed at
+    # 10 cm), but its top face lies beyond the low box; they close at half its height, 7 cm
+    prisms = [
+        Prism(_rect(0.0, 0.035, 0.08, 0.05), 0.14, name="box"),
+        Prism(_rect(0.0, -0.03, 0.16, 0.08), 0.06, name="box"),
+    ]
+    f = render_rgbd_scene(prisms, tilt_degrees=40.0, rng=2, depth_noise=0.0)
+    d = analyze_scene(f.rgb, lib, depth=f.depth, camera=f.camera).to_dict()
+    tall = max(d["objects"], key=lambda o: o["height"])
+    assert tall["height"] == pytest.approx(0.14, abs=0.01) and tall["grasps"]
+    for g in tall["grasps"]:
+        assert [p[2] for p in g["contacts_table"]] == pytest.approx([0.07, 0.07], abs=0.006)
+
+
 def test_no_support_plane_is_said_not_papered_over(lib, frame):
     # depth with no plane in it: every pixel at a random range
     clutter = np.random.default_rng(3).uniform(0.5, 1.5, frame.depth.shape)

@@ -12,6 +12,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import InvalidInputError
 
@@ -166,7 +167,11 @@ def _resting(
     A segment's base is the 5th percentile of its points' heights above the plane, its top
     the 95th (robust to a few stray pixels at its edges). `upper` rests on `lower` when its
     base is at least `lower`'s top less 3 σ of a difference of two readings at that depth
-    (:class:`~shapegrasp.scene.plane.DepthNoise`), and above the table by as much.
+    (:class:`~shapegrasp.scene.plane.DepthNoise`), and above the table by as much, and its
+    top face lies over `lower` on the table (the median of its points within that noise of
+    its top, inside the hull of `lower`'s points projected onto the table: what rests on an
+    object stands over it). One behind a lower object, its foot hidden by that one, shows
+    only its part above that one's top, as a resting one does, but its top lies beyond.
     """
     from .metric import object_points
     from .plane import _K_INLIER, KINECT_V1
@@ -174,12 +179,16 @@ def _resting(
     # the noise model segment_depth and depth_occlusion are run with
     noise = KINECT_V1
     ends: dict[int, tuple[float, float, float]] = {}
+    xy: dict[int, NDArray[np.float64]] = {}  # points on the table, and the top face's median
+    top_xy: dict[int, NDArray[np.float64]] = {}
     for u in {int(t["a"]) for t in touching} | {int(t["b"]) for t in touching}:
         pts, _, idx = object_points(labels == u, depth, cam, plane.frame)
         if len(pts) >= 3:
             z = float(np.median(depth.reshape(-1)[idx]))
             lo, hi = np.quantile(pts[:, 2], [0.05, 0.95])
             ends[u] = (float(lo), float(hi), _K_INLIER * math.sqrt(2.0) * float(noise.sigma(z)))
+            xy[u] = pts[:, :2]
+            top_xy[u] = np.median(pts[pts[:, 2] >= hi - ends[u][2], :2], axis=0)
     out = set()
     for t in touching:
         a, b = int(t["a"]), int(t["b"])
@@ -187,9 +196,20 @@ def _resting(
             continue
         for up, low in ((a, b), (b, a)):
             base, _, tol = ends[up]
-            if base > tol and base >= ends[low][1] - tol:
+            if base > tol and base >= ends[low][1] - tol and _over(top_xy[up], xy[low]):
                 out.add((up, low))
     return out, {u: e[1] for u, e in ends.items()}
+
+
+def _over(point: NDArray[np.float64], lower: NDArray[np.float64]) -> bool:
+    """Whether the table point (2,) lies in the hull of `lower`'s (K, 2) table points."""
+    from scipy.spatial import ConvexHull, Delaunay, QhullError
+
+    try:
+        hull = lower[ConvexHull(lower).vertices]
+        return bool(Delaunay(hull).find_simplex(point) >= 0)
+    except (QhullError, ValueError):  # collinear or too few points: no area to stand on
+        return False
 
 
 def _plane_dict(plane: Any) -> dict[str, Any] | None:
@@ -245,11 +265,16 @@ def _measured_order(
         ]
         pairs = occl["touching"] + unmeasured
         # what stands on what, for the height the fingers close at: measured steps too (a
-        # mug on a box, seen obliquely, hides the box's far side behind its rim); only the
-        # touching and unmeasured pairs' enter the order, as before
+        # mug on a box, seen obliquely, hides the box's far side behind its rim), but only
+        # with the nearer one on top (one behind a lower object shows only its part above
+        # that one's top: it would seem to rest on it); only the touching and unmeasured
+        # pairs enter the order, as before
         stepped = [{"a": p["occluder"], "b": p["occluded"]} for p in occl["pairs"]]
         resting, tops = _resting(labels, depth, cam, plane, pairs + stepped)
         ordered = {(int(t["a"]), int(t["b"])) for t in pairs}
+        resting = {
+            (u, w) for u, w in resting if (u, w) in front or (u, w) in ordered or (w, u) in ordered
+        }
         front |= {(u, w) for u, w in resting if (u, w) in ordered or (w, u) in ordered}
     # z_b - z_a at the boundary of each touching pair (a, b): > 0 when a is the nearer
     touching = {(int(t["a"]), int(t["b"])): float(t["depth_difference"]) for t in occl["touching"]}

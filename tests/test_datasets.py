@@ -153,3 +153,40 @@ def test_mpeg7_slits_are_bridged_with_cut_width(mpeg7_dir):
     # a disc's perimeter, up to the zig-zag of a digitised circle
     assert 2 * np.pi * r < arc_length(b) < 1.08 * 2 * np.pi * r
     assert arc_length(p) > 1.3 * arc_length(b)  # traced into and out of the slit
+
+
+def test_image_readers_leave_the_warning_filters_alone_under_threads(monkeypatch):
+    # warnings.catch_warnings saves and restores the process's one filter list: two reads
+    # overlapping in threads restored each other's temporary filters for good, and every
+    # UserWarning of the process became an error
+    import threading
+    import time
+    import warnings
+    from concurrent.futures import ThreadPoolExecutor
+
+    from PIL import Image
+
+    from shapegrasp.datasets import read_image
+    from shapegrasp.demo import demo_scene_path
+    from shapegrasp.io.frames import read_scene_image
+
+    real_open = Image.open
+    inside = threading.Barrier(2, timeout=0.5)
+
+    def slow_open(*args, **kwargs):  # two reads inside their filters at once, if they can
+        try:
+            inside.wait()
+        except threading.BrokenBarrierError:
+            pass
+        time.sleep(0.02)
+        return real_open(*args, **kwargs)
+
+    monkeypatch.setattr(Image, "open", slow_open)
+    before = list(warnings.filters)
+    path = demo_scene_path()
+    with ThreadPoolExecutor(4) as pool:
+        jobs = [pool.submit(read_image, path) for _ in range(4)]
+        jobs += [pool.submit(read_scene_image, path) for _ in range(4)]
+        for j in jobs:
+            j.result(timeout=60)
+    assert warnings.filters == before

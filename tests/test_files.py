@@ -43,3 +43,19 @@ def test_existing_file_needs_overwrite(tmp_path):
         atomic_write(dest, _write("two"))
     atomic_write(dest, _write("two"), overwrite=True)
     assert dest.read_text() == "two"
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="Linux's /proc only")
+def test_reading_the_umask_does_not_change_it(monkeypatch):
+    # it was read by setting it to 022 and back: a file another thread made meanwhile got
+    # 0644 where the process's umask said 0600
+    from shapegrasp._files import _umask
+
+    old = os.umask(0o077)
+    try:
+        calls = []
+        monkeypatch.setattr(os, "umask", lambda m: calls.append(m) or 0o077)
+        assert _umask() == 0o077 and calls == []
+    finally:
+        monkeypatch.undo()
+        os.umask(old)

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from shapegrasp._progress import progress_bar
 from shapegrasp.library import ShapeLibrary
@@ -42,3 +43,17 @@ def test_library_fit_reports_its_slow_steps(capsys):
     assert "shapegrasp: choose the kernel bandwidth 4 held-out shapes ..." in err
     assert "shapegrasp: calibrate the open-world test 1 step ..." in err
     assert err.count("done in") == 3
+
+
+def test_a_step_that_fails_is_not_said_done(capsys):
+    # the closing line was printed in a finally: "done in 0.0 s", then the error
+    with pytest.raises(ValueError):
+        with progress_bar(True, total=3, desc="segment the image"):
+            raise ValueError("bad option")
+    with pytest.raises(KeyboardInterrupt):
+        with progress_bar(True, total=None, desc="calibrate posteriors"):
+            raise KeyboardInterrupt
+    err = capsys.readouterr().err
+    assert "done" not in err
+    assert "segment the image stopped by an error after" in err
+    assert "calibrate posteriors interrupted after" in err

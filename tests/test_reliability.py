@@ -1107,6 +1107,35 @@ def test_interrupted_overwrite_keeps_the_old_library(fitted, tmp_path, monkeypat
     assert load_library(path).classes_.tolist() == lib.classes_.tolist()
 
 
+def test_an_interrupted_fit_leaves_the_library_as_it_was(monkeypatch):
+    # fit set the classes and models first and calibrated after: Ctrl-C during the
+    # calibration left a library that had worked failing every prediction ("bandwidth must
+    # be finite, got nan"), and a fresh one not "not fitted"
+    import shapegrasp.library._library as L
+    from shapegrasp import ShapeLibrary, load_toys
+
+    contours, labels = load_toys()
+    some = [i for i, lab in enumerate(labels) if lab in ("mug", "banana") and i % 2]
+    shapes, names = [contours[i] for i in some], [labels[i] for i in some]
+    lib = ShapeLibrary(unknown=None).fit(shapes, names)
+    before = lib.predict_proba(shapes)
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(L, "select_library_bandwidth", stop)
+    other = [i for i, lab in enumerate(labels) if lab in ("fish", "teddy", "wrench") and i % 2]
+    with pytest.raises(KeyboardInterrupt):
+        lib.fit([contours[i] for i in other], [labels[i] for i in other])
+    assert lib.classes_.tolist() == ["banana", "mug"]
+    np.testing.assert_array_equal(lib.predict_proba(shapes), before)
+    fresh = ShapeLibrary(unknown=None)
+    with pytest.raises(KeyboardInterrupt):
+        fresh.fit(shapes, names)
+    with pytest.raises(errors.NotFittedError):
+        fresh.predict(shapes)
+
+
 def test_interrupted_plot_save_leaves_nothing(tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 

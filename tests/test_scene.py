@@ -559,3 +559,17 @@ def test_a_completion_that_leaves_out_the_measured_object_ranks_after_one_that_c
     assert e.ranked(can_hide, covers)[0].posterior == pytest.approx(1.0)
     assert [c.label for c in e.ranked(can_hide)] == ["half", "big"]
     assert [c.label for c in e.ranked(can_hide, np.zeros(2, bool))] == ["half", "big"]
+
+
+def test_unknown_segment_options_are_named():
+    # an unknown key was a bare TypeError from inside segment_image (no ShapeGraspError)
+    from shapegrasp import ShapeLibrary, load_toys
+    from shapegrasp.errors import InputTypeError
+
+    contours, labels = load_toys()
+    lib = ShapeLibrary(unknown=None).fit(contours[:24], labels[:24])
+    image = np.random.default_rng(0).random((40, 40, 3))
+    with pytest.raises(InputTypeError, match=r"unknown keys \['n_segments'\].*scale"):
+        analyze_scene(image, lib, segment_options={"n_segments": -3})
+    with pytest.raises(InputTypeError, match="must be a dict"):
+        analyze_scene(image, lib, segment_options=[("scale", 100)])

@@ -17,7 +17,18 @@ __all__ = ["atomic_write"]
 
 
 def _umask() -> int:
-    """The process's umask (read by setting it and putting it back)."""
+    """The process's umask: read from ``/proc/self/status`` where Linux says it.
+
+    Elsewhere by setting it and putting it back, which another thread creating a file in
+    between would see (a service's 0600 files were made 0644).
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask

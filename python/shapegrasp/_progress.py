@@ -41,6 +41,12 @@ class _Lines:
         dt = time.perf_counter() - self.t0
         print(f"shapegrasp: {self.desc} done in {dt:.1f} s", file=sys.stderr, flush=True)
 
+    def stop(self, exc: BaseException) -> None:
+        """Print the closing line of a step that did not finish (it said "done")."""
+        dt = time.perf_counter() - self.t0
+        why = "interrupted" if isinstance(exc, KeyboardInterrupt) else "stopped by an error"
+        print(f"shapegrasp: {self.desc} {why} after {dt:.1f} s", file=sys.stderr, flush=True)
+
 
 @contextmanager
 def progress_bar(
@@ -76,8 +82,10 @@ def progress_bar(
     lines = _Lines(total, desc, unit)
     try:
         yield lines
-    finally:
-        lines.close()
+    except BaseException as exc:
+        lines.stop(exc)
+        raise
+    lines.close()
 
 
 @contextmanager

@@ -15,7 +15,6 @@ The bundled ``toys`` set (:func:`load_toys`) is made by shapegrasp's own generat
 from __future__ import annotations
 
 import re
-import warnings
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from numpy.typing import NDArray
 from ._files import not_an_image_hint
 from ._progress import progress_bar
 from ._validate import as_array, as_path
+from ._warn import filtered
 from .contour import MAX_PIXELS, contour_from_mask
 from .errors import InvalidImageError, InvalidInputError, MissingFileError
 from .synthetic import Scene, load_scene, make_scene, make_scenes, segment_observation
@@ -83,11 +83,9 @@ def read_image(path: Any, *, max_pixels: int = MAX_PIXELS) -> NDArray[Any]:
     if not p.is_file():
         raise MissingFileError(f"no image file at {p}")
     try:
-        with warnings.catch_warnings():
-            # we enforce our own limit from the header below, before decoding
-            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            # PIL warns about corrupt metadata (e.g. TIFF tags) and goes on: refuse the file
-            warnings.simplefilter("error", UserWarning)
+        # we enforce our own limit from the header below, before decoding; PIL warns about
+        # corrupt metadata (e.g. TIFF tags) and goes on: refuse the file
+        with filtered(("ignore", Image.DecompressionBombWarning), ("error", UserWarning)):
             im = Image.open(p)
             with im:
                 w, h = im.size

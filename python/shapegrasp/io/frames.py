@@ -21,7 +21,6 @@ data are read, and every bad file raises one :mod:`shapegrasp.errors` error nami
 from __future__ import annotations
 
 import json
-import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ from numpy.typing import NDArray
 
 from .._files import atomic_write, not_an_image_hint
 from .._validate import as_path, check_real
+from .._warn import filtered
 from ..camera import Camera, as_camera
 from ..contour import MAX_PIXELS
 from ..errors import (
@@ -98,9 +98,7 @@ def _open_image(p: Path, name: str) -> Any:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            warnings.simplefilter("error", UserWarning)
+        with filtered(("ignore", Image.DecompressionBombWarning), ("error", UserWarning)):
             im = Image.open(p)
             try:
                 w, h = im.size

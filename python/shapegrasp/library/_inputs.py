@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -57,3 +60,44 @@ def class_labels(labels: Any) -> list[str]:
     if bad is not None:
         raise InvalidInputError(f"label {bad!r} holds a NUL character; class names may not")
     return out
+
+
+def warn_one_class(classes: list[str]) -> None:
+    """The warning of a library fitted on one class."""
+    if len(classes) == 1:
+        warnings.warn(
+            f"a one-class library ({classes[0]!r}) gives every shape that class with "
+            "posterior 1: there is nothing to compare it with",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
+#: What :meth:`ShapeLibrary.fit` sets; put back as it was if a fit stops half-way.
+_FITTED = (
+    "_classes",
+    "models_",
+    "params",
+    "temperature_",
+    "partial_temperature_",
+    "extra_",
+    "_exemplar_cache",
+)
+
+
+@contextmanager
+def fitting(library: Any) -> Iterator[None]:
+    """The library as it was (fitted, or not) if the fit inside stops half-way.
+
+    A fit sets its classes and models first and calibrates them after (95 % of its time);
+    an interrupted one (Ctrl-C, an error) left a library that had worked failing every
+    prediction ("bandwidth must be finite, got nan").
+    """
+    saved = {k: library.__dict__[k] for k in _FITTED if k in library.__dict__}
+    try:
+        yield
+    except BaseException:
+        for k in _FITTED:
+            library.__dict__.pop(k, None)
+        library.__dict__.update(saved)
+        raise

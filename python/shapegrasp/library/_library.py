@@ -13,7 +13,6 @@ boundary. The posteriors' temperatures are calibrated on the training data
 from __future__ import annotations
 
 import inspect
-import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -40,7 +39,7 @@ from ..errors import InputTypeError, InvalidInputError, NotFittedError
 from ..kernel import ExemplarSet, kernel_log_density
 from ..model import ShapeModel
 from ._bandwidth import select_library_bandwidth
-from ._inputs import _is_contour, _refuse_one_contour, class_labels
+from ._inputs import _is_contour, _refuse_one_contour, class_labels, fitting, warn_one_class
 from .calibrate import calibrate_temperature, stratified_folds
 from .modelfile import load_library, save_library
 from .novelty import (
@@ -405,69 +404,66 @@ correspondence_options, min_variance, max_iter, tol, rng, exemplars
         for c, idx in zip(classes, groups, strict=True):
             if len(idx) < 2:
                 raise InvalidInputError(f"class {c!r} has {len(idx)} contour; at least 2 needed")
-        extra: dict[str, Any] = {}
-        if self.tune:
-            best, table = self._select(contours, labels)
-            self.params = _with_options(self.params, best)
-            extra["tuned"] = best
-            extra["tuning"] = table
-        self._classes = classes
-        self.models_ = _fit_models(contours, classes, groups, self.params, progress, client)
-        if len(classes) == 1:
-            warnings.warn(
-                f"a one-class library ({classes[0]!r}) gives every shape that class with "
-                "posterior 1: there is nothing to compare it with",
-                UserWarning,
-                stacklevel=2,
-            )
-        # a kernel library's full temperature is its bandwidth (below): no inner fits for it
-        full_auto = self.temperature == "auto" and not self._kernel()
-        residuals: list[float] = []
-        if full_auto or self.partial_temperature == "auto":
-            full_t, partial_t = calibrate_temperature(
-                ShapeLibrary,
-                contours,
-                labels,
-                self.params,
-                partial=self.partial_temperature == "auto",
-                progress=progress,
-                residuals=residuals,
-                reference=self,
-            )
-            if self.temperature == "auto":
-                self.temperature_ = full_t
-            if self.partial_temperature == "auto":
-                self.partial_temperature_ = 1.0 if partial_t is None else partial_t
-        if self._kernel():
-            auto_h = self.params.get("bandwidth", "auto") == "auto"
-            # the held-out shapes also learn the screen's margin, whatever the bandwidth
-            h, t, table, margin = select_library_bandwidth(self, contours, groups, progress)
-            for model in self.models_.values():
-                model.screen_margin_ = margin
-            if auto_h:
+        with fitting(self):  # as it was, if the fit stops half-way
+            extra: dict[str, Any] = {}
+            if self.tune:
+                best, table = self._select(contours, labels)
+                self.params = _with_options(self.params, best)
+                extra["tuned"] = best
+                extra["tuning"] = table
+            self._classes = classes
+            self.models_ = _fit_models(contours, classes, groups, self.params, progress, client)
+            warn_one_class(classes)
+            # a kernel library's full temperature is its bandwidth (below): no inner fits for it
+            full_auto = self.temperature == "auto" and not self._kernel()
+            residuals: list[float] = []
+            if full_auto or self.partial_temperature == "auto":
+                full_t, partial_t = calibrate_temperature(
+                    ShapeLibrary,
+                    contours,
+                    labels,
+                    self.params,
+                    partial=self.partial_temperature == "auto",
+                    progress=progress,
+                    residuals=residuals,
+                    reference=self,
+                )
+                if self.temperature == "auto":
+                    self.temperature_ = full_t
+                if self.partial_temperature == "auto":
+                    self.partial_temperature_ = 1.0 if partial_t is None else partial_t
+            if self._kernel():
+                auto_h = self.params.get("bandwidth", "auto") == "auto"
+                # the held-out shapes also learn the screen's margin, whatever the bandwidth
+                h, t, table, margin = select_library_bandwidth(self, contours, groups, progress)
                 for model in self.models_.values():
-                    model.bandwidth_ = h
-                extra["bandwidth_selection"] = table
-            if self.temperature == "auto":
-                # fitted on the same held-out shapes, at the bandwidth in use
-                self.temperature_ = t if auto_h else 1.0
-            extra["bandwidth"] = float(next(iter(self.models_.values())).bandwidth_)
-            extra["screen_margin"] = margin
-        extra["temperature"] = self.temperature_
-        extra["partial_temperature"] = self.partial_temperature_
-        novelty = None
-        if self.unknown is not None and any(m.density != "gaussian" for m in self.models_.values()):
-            with progress_bar(
-                progress, total=1, desc="calibrate the open-world test", unit="step"
-            ) as bar:
-                novelty = calibrate_complete(self)
-                bar.update(1)
-        if novelty is not None:
-            extra["novelty"] = novelty
-        if residuals:
-            extra["partial_novelty"] = sorted(residuals)
-            extra["partial_novelty_rule"] = partial_rule(self)
-        self.extra_ = extra
+                    model.screen_margin_ = margin
+                if auto_h:
+                    for model in self.models_.values():
+                        model.bandwidth_ = h
+                    extra["bandwidth_selection"] = table
+                if self.temperature == "auto":
+                    # fitted on the same held-out shapes, at the bandwidth in use
+                    self.temperature_ = t if auto_h else 1.0
+                extra["bandwidth"] = float(next(iter(self.models_.values())).bandwidth_)
+                extra["screen_margin"] = margin
+            extra["temperature"] = self.temperature_
+            extra["partial_temperature"] = self.partial_temperature_
+            novelty = None
+            if self.unknown is not None and any(
+                m.density != "gaussian" for m in self.models_.values()
+            ):
+                with progress_bar(
+                    progress, total=1, desc="calibrate the open-world test", unit="step"
+                ) as bar:
+                    novelty = calibrate_complete(self)
+                    bar.update(1)
+            if novelty is not None:
+                extra["novelty"] = novelty
+            if residuals:
+                extra["partial_novelty"] = sorted(residuals)
+                extra["partial_novelty_rule"] = partial_rule(self)
+            self.extra_ = extra
         return self
 
     def _kernel(self) -> bool:

@@ -35,6 +35,7 @@ from .rgbd import (
     depth_field,
 )
 from .segment import _as_image, _as_labels, segment_image
+from .segment import segment_options as _segment_options_checked
 
 __all__ = ["analyze_scene", "SceneAnalysis", "SceneObject"]
 
@@ -389,7 +390,7 @@ def analyze_scene(
     top_classes = check_positive_int(top_classes, "top_classes")
     if prefilter is not None:
         prefilter = check_positive_int(prefilter, "prefilter")
-    options = dict(segment_options or {})
+    options = _segment_options_checked(segment_options)
     timings: dict[str, float] = {}
     depth_m, cam = _rgbd_inputs(image_or_labels, depth, camera)
     if cam is not None:

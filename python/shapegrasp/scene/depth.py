@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
 from .._validate import as_array, check_rng
+from .._warn import filtered
 from ..camera import Camera, as_camera
 from ..errors import InputTypeError, InvalidImageError
 from .colour import lab_colour, merge_by_colour, split_by_colour
@@ -260,14 +261,8 @@ def _table_drift(
     gh, gw = -(-h // c), -(-w // c)
     pad = np.full((gh * c, gw * c), np.nan)
     pad[:h, :w] = np.where(inliers, height, np.nan)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            grid = _nanmedian_last(
-                pad.reshape(gh, c, gw, c).transpose(0, 2, 1, 3).reshape(gh, gw, -1)
-            )
+    with np.errstate(all="ignore"), filtered(("ignore", RuntimeWarning)):  # all-NaN cells
+        grid = _nanmedian_last(pad.reshape(gh, c, gw, c).transpose(0, 2, 1, 3).reshape(gh, gw, -1))
     known = np.isfinite(grid)
     if not known.any():
         return np.zeros_like(height)

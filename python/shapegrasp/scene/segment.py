@@ -275,6 +275,26 @@ def _background_regions(
     return is_bg
 
 
+def segment_options(options: Any) -> dict[str, Any]:
+    """`analyze_scene`'s ``segment_options`` checked against :func:`segment_image`'s keywords.
+
+    An unknown key was a bare ``TypeError`` from deep in the call (no ``ShapeGraspError``).
+    """
+    import inspect
+
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise InputTypeError(f"segment_options must be a dict, got {type(options).__name__}")
+    known = [k for k in inspect.signature(segment_image).parameters if k != "image"]
+    unknown = sorted(str(k) for k in options if k not in known)
+    if unknown:
+        raise InputTypeError(
+            f"segment_options: unknown keys {unknown}; segment_image takes {', '.join(known)}"
+        )
+    return dict(options)
+
+
 def segment_image(
     image: Any,
     *,

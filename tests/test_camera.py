@@ -118,3 +118,14 @@ def test_top_down_camera_keeps_image_right_as_table_x():
     frame = TableFrame.from_plane([0.0, 0.0, 0.9], [0.0, 0.0, -1.0])
     assert frame.tilt_degrees == pytest.approx(0.0)
     np.testing.assert_allclose(frame.to_table([[0.1, 0.0, 0.9]]), [[0.1, 0.0, 0.0]], atol=1e-12)
+
+
+def test_a_table_frame_refuses_a_bad_x_axis():
+    # NaN gave a NaN rotation; an x axis along the normal fell back to one along it too
+    with pytest.raises(InvalidInputError, match="finite"):
+        TableFrame.from_plane((0, 0, 1), (0, 0, -1), x_axis=(np.nan, 0, 0))
+    with pytest.raises(InvalidInputError, match="3 numbers"):
+        TableFrame.from_plane((0, 0, 1), (0, 0, -1), x_axis=(1, 0))
+    f = TableFrame.from_plane((0, 1, 1), (0, 1, 0), x_axis=(0, 1, 0))
+    assert np.all(np.isfinite(f.rotation))
+    np.testing.assert_allclose(f.rotation @ f.rotation.T, np.eye(3), atol=1e-12)

@@ -355,3 +355,37 @@ def test_load_rejects_other_folders(tmp_path):
     (tmp_path / "f" / "truth.json").write_text('{"format": "other"}')
     with pytest.raises(InvalidInputError, match="truth.json"):
         load_rgbd_scene(tmp_path / "f")
+
+
+def test_a_view_above_the_horizon_or_a_prism_behind_the_camera_is_refused():
+    # a tall image at 45°: its top rows looked above the horizon (5915 negative depths,
+    # sky called table); a prism reaching the camera's plane was a bare ValueError
+    from shapegrasp.synthetic import Prism, make_rgbd_scene, render_rgbd_scene
+
+    for room in (True, False):
+        with pytest.raises(InvalidInputError, match="above the horizon"):
+            render_rgbd_scene([], tilt_degrees=45.0, size=(512, 64), rng=0, room=room)
+    with pytest.raises(InvalidInputError, match="above the horizon"):
+        make_rgbd_scene(size=(480, 240), rng=4)  # its drawn tilt: 42°
+    square = np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]])
+    with pytest.raises(InvalidInputError, match="prism 0 reaches the camera's plane"):
+        render_rgbd_scene([Prism(square, 1.0)], camera_height=0.8, rng=0)
+    slab = np.array([[-0.05, -3.0], [0.05, -3.0], [0.05, 0.0], [-0.05, 0.0]])
+    with pytest.raises(InvalidInputError, match="prism 0 reaches the camera's plane"):
+        render_rgbd_scene([Prism(slab, 0.02)], tilt_degrees=45.0, rng=0)
+
+
+def test_the_truth_footprint_is_the_one_drawn():
+    # a footprint of more than 120 vertices was drawn resampled to 96, the truth kept the
+    # original: 974 of its pixels missing from the amodal mask, 2526 extra
+    from shapegrasp.synthetic import Prism, render_rgbd_scene
+
+    k = np.arange(130)
+    r = np.where(k % 2 == 0, 0.10, 0.04)
+    star = np.column_stack([r * np.cos(2 * np.pi * k / 130), r * np.sin(2 * np.pi * k / 130)])
+    sc = render_rgbd_scene([Prism(star, 0.05)], rng=0, depth_noise=0.0, room=False)
+    (o,) = sc.objects
+    top = np.column_stack([o.footprint, np.full(len(o.footprint), o.base + o.height)])
+    uv = sc.camera.project(sc.table.to_camera(top))
+    drawn = polygon_mask(uv, sc.depth.shape)
+    assert np.count_nonzero(drawn & ~o.amodal) <= 0.02 * drawn.sum()

@@ -287,17 +287,23 @@ class TableFrame:
         cls, origin: ArrayLike, normal: ArrayLike, x_axis: ArrayLike | None = None
     ) -> TableFrame:
         """The frame of the plane through `origin` with `normal` (see the class docstring)."""
-        o = np.asarray(origin, dtype=np.float64).reshape(3)
-        n = np.asarray(normal, dtype=np.float64).reshape(3)
-        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(n))) or np.linalg.norm(n) == 0:
-            raise InvalidInputError("the plane needs a finite origin and a non-zero normal")
+        o, n, ax = (
+            np.asarray(v, dtype=np.float64).reshape(-1)
+            for v in (origin, normal, (1.0, 0.0, 0.0) if x_axis is None else x_axis)
+        )
+        if o.shape != (3,) or n.shape != (3,) or ax.shape != (3,):
+            raise InvalidInputError(
+                f"origin, normal and x_axis must each be 3 numbers, got shapes {o.shape}, "
+                f"{n.shape}, {ax.shape}"
+            )
+        if not np.all(np.isfinite(np.concatenate([o, n, ax]))) or np.linalg.norm(n) == 0:
+            raise InvalidInputError("the plane needs a finite origin, normal and x_axis")
         n = n / np.linalg.norm(n)
         if np.dot(n, -o) < 0:  # the normal points from the plane towards the camera
             n = -n
-        ax = np.array([1.0, 0.0, 0.0]) if x_axis is None else np.asarray(x_axis, float)
         ex = ax - np.dot(ax, n) * n
-        if np.linalg.norm(ex) < 1e-9:  # looking along x: use the camera's y instead
-            ex = np.array([0.0, 1.0, 0.0]) - n[1] * n
+        if np.linalg.norm(ex) < 1e-9:  # looking along x: the camera's x or y instead
+            ex = max(np.eye(3)[:2] - np.outer(np.eye(3)[:2] @ n, n), key=np.linalg.norm)
         ex /= np.linalg.norm(ex)
         ey = np.cross(n, ex)
         rot = np.stack([ex, ey, n])

@@ -21,6 +21,7 @@ from scipy import ndimage as ndi
 from .._validate import as_contour
 from ..camera import Camera, TableFrame
 from ..contour import contour_from_mask, resample
+from ..errors import InvalidInputError
 
 #: Focal length (pixels) of the Kinect v1 colour camera at 640 x 480 (scaled with the width).
 KINECT_FOCAL = 525.0
@@ -392,6 +393,32 @@ def _rays(camera: Camera, table: TableFrame, shape: tuple[int, int]) -> tuple[An
     return table.to_table(np.zeros((1, 3)))[0], (xs + ys + rot[:, 2]).reshape(-1, 3)
 
 
+def check_view(camera: Camera, table: TableFrame) -> None:
+    """Refuse a camera whose view reaches the horizon: those rows see no table.
+
+    (The frame got negative depths and called the sky "table"; a scene's placement failed
+    with a bare ValueError.)
+    """
+    h, w = int(camera.height or 0), int(camera.width or 0)
+    _, e = _rays(camera, table, (h, w))
+    up = (e[:, 2] >= -1e-9).reshape(h, w).any(axis=1)
+    if up.any():
+        rows = np.flatnonzero(up)
+        raise InvalidInputError(
+            f"image rows {rows[0]}..{rows[-1]} look at or above the horizon (the tilt and the "
+            "vertical field of view, from fy and the height, together): they see no table; "
+            "tilt the camera less or give it a narrower vertical field"
+        )
+
+
+def drawn_footprint(footprint: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The footprint as it is drawn, and so as the frame's truth records it.
+
+    At most :data:`_MAX_VERTICES` vertices; a longer one is resampled to 96.
+    """
+    return footprint if len(footprint) <= _MAX_VERTICES else resample(footprint, 96)
+
+
 def _principal_angle(fp: NDArray[np.float64]) -> float:
     q = fp - fp.mean(axis=0)
     w, v = np.linalg.eigh(q.T @ q)
@@ -416,12 +443,22 @@ def render(
     """Render one frame: rgb, depth and the ground truth (masks, base heights, depth order)."""
     h, w = int(camera.height or 0), int(camera.width or 0)
     n_px = h * w
+    check_view(camera, table)
     c, e = _rays(camera, table, (h, w))
-    polys = [f if len(f) <= _MAX_VERTICES else resample(f, 96) for f in footprints]
+    polys = [drawn_footprint(f) for f in footprints]
     base: list[float] = []
     for s in supports:
         base.append(0.0 if s is None else base[s] + heights[s])
     tops = [b + t for b, t in zip(base, heights, strict=True)]
+    for k, (poly, foot, t) in enumerate(zip(polys, base, tops, strict=True)):
+        z = np.repeat([foot, t], len(poly))
+        depth = table.to_camera(np.column_stack([np.vstack([poly, poly]), z]))[:, 2]
+        if np.any(depth <= 0.01):  # (and its image would be NaN: the fill failed)
+            raise InvalidInputError(
+                f"prism {k} reaches the camera's plane or behind it (its nearest corner "
+                f"{float(depth.min()):.3g} m ahead; top {t:.3g} m, camera "
+                f"{float(c[2]):.3g} m above the table): keep it in front of the camera"
+            )
 
     # background: the table top, then (with a room) the floor and the far wall
     zbuf = (0.0 - c[2]) / e[:, 2]

@@ -72,6 +72,8 @@ from ._rgbd_render import (
     _on_plane,
     _overlaps,
     _unit_shape,
+    check_view,
+    drawn_footprint,
     render,
 )
 
@@ -431,7 +433,7 @@ def _scene(
         RGBDObject(
             id=k,
             name=p.name,
-            footprint=p.footprint,
+            footprint=drawn_footprint(p.footprint),  # as drawn (a long one resampled)
             height=float(p.height),
             base=float(out["base"][k]),
             support=p.on,
@@ -619,6 +621,7 @@ def make_rgbd_scene(
     )
     room = check_bool(room, "room")
     cam, table = _camera_and_table(camera, size, tilt_degrees, camera_height, gen)
+    check_view(cam, table)  # (the placement region was empty: a bare ValueError)
     env = _environment(cam, table, gen, noise, room)
     w, h = cam.width or 0, cam.height or 0
     m = 0.04 * min(w, h)

@@ -129,3 +129,15 @@ def test_a_table_frame_refuses_a_bad_x_axis():
     f = TableFrame.from_plane((0, 1, 1), (0, 1, 0), x_axis=(0, 1, 0))
     assert np.all(np.isfinite(f.rotation))
     np.testing.assert_allclose(f.rotation @ f.rotation.T, np.eye(3), atol=1e-12)
+
+
+def test_points_of_the_wrong_shape_are_refused_naming_them():
+    # a bare numpy reshape error before (and six numbers were taken as two points)
+    cam = Camera(fx=500.0, fy=500.0, cx=320.0, cy=240.0)
+    np.testing.assert_allclose(cam.project([0.1, 0.0, 1.0]), [[370.0, 240.0]])
+    with pytest.raises(InvalidInputError, match=r"points must be \(N, 3\)"):
+        cam.project([1.0, 2.0])
+    with pytest.raises(InvalidInputError, match=r"points must be \(N, 3\)"):
+        cam.project([0.1, 0.0, 1.0, 0.2, 0.0, 1.0])
+    with pytest.raises(InvalidInputError, match=r"pixels must be \(N, 2\)"):
+        cam.backproject_points([1.0, 2.0, 3.0], [1.0])

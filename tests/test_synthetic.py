@@ -198,3 +198,14 @@ def test_pile_from_contours_bad_input():
         pile_from_contours([star(), ellipse()], rng=0, colours=[(1, 2, 3)])
     with pytest.raises(InvalidInputError, match="outline"):
         _ = make_pile(0).contours  # toy piles carry masks, not polygons
+
+
+def test_pile_sizes_must_be_whole_numbers():
+    # 2.5 was a bare TypeError and (2, 3.7) was read as (2, 3) without a word
+    from shapegrasp.errors import InvalidInputError
+    from shapegrasp.synthetic import make_pile
+
+    for bad in (2.5, (2, 3.7), True, "3", (2, 3, 4)):
+        with pytest.raises(InvalidInputError, match="whole number"):
+            make_pile(3, n_objects=bad)
+    assert 3 <= len(make_pile(3, n_objects=[3, 4]).objects) <= 4

@@ -145,7 +145,7 @@ class Camera:
         points : (N, 3) ndarray of float64
             (x, y, z) in metres, camera frame.
         """
-        uv = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+        uv = _rows(pixels, 2, "pixels")
         z = np.asarray(depth, dtype=np.float64).reshape(-1)
         if len(z) != len(uv):
             raise InvalidInputError(f"got {len(uv)} pixels but {len(z)} depths")
@@ -191,7 +191,7 @@ class Camera:
         pixels : (N, 2) ndarray of float64
             (x, y); NaN for points with z <= 0.
         """
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        p = _rows(points, 3, "points")
         with np.errstate(divide="ignore", invalid="ignore"):
             z = np.where(p[:, 2] > 0, p[:, 2], np.nan)
             return np.column_stack(
@@ -332,3 +332,14 @@ class TableFrame:
     def tilt_degrees(self) -> float:
         """Degrees between the optical axis and the plane's downward normal (0: top-down)."""
         return float(np.degrees(np.arccos(np.clip(-self.normal[2], -1.0, 1.0))))
+
+
+def _rows(values: ArrayLike, k: int, name: str) -> NDArray[np.float64]:
+    """`values` (..., k) as (N, k) float64; another last axis is refused, naming it.
+
+    (It was a bare reshape error, or, for a flat list of 3 k numbers, silently k points.)
+    """
+    a = np.asarray(values, dtype=np.float64)
+    if a.ndim == 0 or a.shape[-1] != k:
+        raise InvalidInputError(f"{name} must be (N, {k}) rows, got shape {a.shape}")
+    return a.reshape(-1, k)

@@ -105,14 +105,21 @@ def make_pile(
     """
     gen = np.random.default_rng(check_rng(rng))
     h, w = _as_size(size, minimum=64)
-    if isinstance(n_objects, (int, np.integer)):
+    whole = (int, np.integer)  # 2.5 was a bare TypeError, (2, 3.7) read as (2, 3)
+    if isinstance(n_objects, whole) and not isinstance(n_objects, bool):
         lo = hi = int(n_objects)
-    else:
+    elif (
+        isinstance(n_objects, (tuple, list))
+        and len(n_objects) == 2
+        and all(isinstance(v, whole) and not isinstance(v, bool) for v in n_objects)
+    ):
         lo, hi = (int(v) for v in n_objects)
+    else:
+        lo = hi = -1  # refused below
     if lo < (2 if occlude_target else 1) or hi < lo or hi > len(PALETTE):
         raise InvalidInputError(
             f"n_objects must be in [{2 if occlude_target else 1}, {len(PALETTE)}] "
-            f"(a range lo <= hi), got {n_objects!r}"
+            f"(a whole number, or a range (lo, hi) of them, lo <= hi), got {n_objects!r}"
         )
     if isinstance(classes, str):
         classes = [classes]

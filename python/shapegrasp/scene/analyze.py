@@ -132,11 +132,11 @@ class SceneAnalysis:
         g = plan.get("grasp")
         plan["grasp"] = plan["grasp_index"] = None
         if g is not None:  # the object's own grasp dict, metric fields and all
-            own = next((o for o in self.objects if o.id == plan.get("object")), None)
-            i = next((i for i, h in enumerate(own.grasps) if h is g), None) if own else None
+            k = next((j for j, o in enumerate(self.objects) if o.id == plan.get("object")), None)
+            grasps = [] if k is None else self.objects[k].grasps
+            i = next((i for i, h in enumerate(grasps) if h is g), None)
             plan["grasp_index"] = i
-            mine = [d for d in objects if own is not None and d["id"] == own.id]
-            plan["grasp"] = g.to_dict() if i is None else dict(mine[0]["grasps"][i])
+            plan["grasp"] = g.to_dict() if k is None or i is None else dict(objects[k]["grasps"][i])
         out = {
             "target": self.target,
             "size": list(self.labels.shape),

@@ -400,8 +400,12 @@ def check_view(camera: Camera, table: TableFrame) -> None:
     with a bare ValueError.)
     """
     h, w = int(camera.height or 0), int(camera.width or 0)
-    _, e = _rays(camera, table, (h, w))
-    up = (e[:, 2] >= -1e-9).reshape(h, w).any(axis=1)
+    # a ray's upward part is linear in the pixel (as in _rays): a row's highest is at one
+    # of its two ends, so the two end columns tell every row, without the whole image's rays
+    rot = table.rotation
+    xs = (np.array([0.0, w - 1.0]) - camera.cx) / camera.fx
+    ys = (np.arange(h) - camera.cy) / camera.fy
+    up = (xs[None, :] * rot[2, 0] + ys[:, None] * rot[2, 1] + rot[2, 2] >= -1e-9).any(axis=1)
     if up.any():
         rows = np.flatnonzero(up)
         raise InvalidInputError(

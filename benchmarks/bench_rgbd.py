@@ -43,6 +43,11 @@ Usage::
     RAYON_NUM_THREADS=1 python benchmarks/bench_rgbd.py --scenes 20 --mpeg7 62 --objects 2 15 \
         --out rgbd_70_15.json
     python benchmarks/bench_rgbd.py --scenes 50 --toys-per-class 48 --out rgbd_toys48.json
+    python benchmarks/bench_rgbd.py --scenes 15 --size 960 1280 --out rgbd_1280.json
+
+``--size H W`` renders the same frames (the same seeds and poses, the objects placed alike
+to a millimetre) at another resolution, the intrinsics scaled with the width: what the
+pipeline's pixel counts cost at another camera's resolution.
 """
 
 from __future__ import annotations
@@ -168,6 +173,7 @@ def run(
     toys_per_class: int = 0,
     objects: tuple[int, int] = (2, 8),
     prefilter: int = 5,
+    size: tuple[int, int] = (480, 640),
 ) -> dict:
     lib = library(closed_world, mpeg7, toys_per_class)
     gen = np.random.default_rng(seed)
@@ -183,7 +189,7 @@ def run(
     frames = []
     for k in range(scenes):
         n_objects = int(gen.integers(objects[0], objects[1] + 1))
-        sc = make_rgbd_scene(n_objects=n_objects, rng=int(gen.integers(2**31)))
+        sc = make_rgbd_scene(n_objects=n_objects, rng=int(gen.integers(2**31)), size=size)
         refs.append(reference_cpu())
         t0, c0 = time.perf_counter(), time.process_time()
         a = analyze_scene(
@@ -323,6 +329,7 @@ def run(
         "seed": seed,
         "objects_per_frame": list(objects),
         "prefilter": prefilter,
+        "size": list(size),
         # the load goes along, though the host's speed (reference_cpu) varies without it
         "load_average_before_after": [list(load_before), list(os.getloadavg())],
         "classified_in": "table frame" if table_frame else "image frame",
@@ -397,6 +404,14 @@ def main() -> None:
     )
     add_objects_argument(ap)
     ap.add_argument(
+        "--size",
+        type=int,
+        nargs=2,
+        default=(480, 640),
+        metavar=("H", "W"),
+        help="frame size in pixels (default 480 640; the intrinsics scale with the width)",
+    )
+    ap.add_argument(
         "--prefilter",
         type=int,
         default=5,
@@ -408,6 +423,8 @@ def main() -> None:
         ap.error(f"--prefilter needs K >= 1, got {args.prefilter}")
     if not 1 <= args.objects[0] <= args.objects[1] <= 64:
         ap.error(f"--objects needs 1 <= LO <= HI <= 64, got {args.objects}")
+    if not 32 <= args.size[0] <= 4096 or not 32 <= args.size[1] <= 4096:
+        ap.error(f"--size needs H and W from 32 to 4096 pixels, got {args.size}")
     if args.mpeg7 and not MPEG7.is_dir():
         print(f"{MPEG7} not found: --mpeg7 needs MPEG-7; nothing to do")
         return
@@ -420,6 +437,7 @@ def main() -> None:
         toys_per_class=args.toys_per_class,
         objects=tuple(args.objects),
         prefilter=args.prefilter,
+        size=tuple(args.size),
     )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))

@@ -468,6 +468,19 @@ def test_an_occluder_across_its_shadow_is_found():
     assert occ["objects"][1]["occluded_by"] == [2]
 
 
+def test_the_shadow_is_measured_in_the_images_pixels():
+    # the shadow is 12.2 of the depth camera's pixels wide at most here; a 20 px band is
+    # too wide for it in an image with the sensor's pixels (fx 525 or none), not in one
+    # of twice the sensor's focal length (1160 px: the shadow spans 24.4 px of it)
+    labels, depth = _shadowed_pair(20)
+    for fx, found in ((None, False), (525.0, False), (2 * KINECT_V1.focal_ir, True)):
+        cam = None if fx is None else Camera(fx, fx, 39.5, 29.5, width=80, height=60)
+        occ = depth_occlusion(labels, depth, camera=cam)
+        assert [(p["occluder"], p["occluded"]) for p in occ["pairs"]] == [(2, 1)] * found, fx
+    with pytest.raises(InputTypeError, match="camera"):
+        depth_occlusion(labels, depth, camera=3)
+
+
 @pytest.mark.parametrize(("band", "table"), [(20, False), (6, True)])
 def test_no_occluder_across_a_wider_gap_or_the_table(band, table):
     # wider than the shadow can be, or with the table measured between: no order
@@ -507,6 +520,14 @@ def test_firm_readings_are_those_whose_window_lost_less_than_a_row():
         assert np.array_equal(got, want), window
     assert np.array_equal(DepthNoise(window=1).firm(valid), valid)
     assert DepthNoise().firm(np.ones((6, 7), bool)).all()
+    # registered to an image of focal length fx, the sensor's 9 px window spans
+    # 9 fx / 580 of its pixels, rounded to the nearest odd side
+    for fx, side in ((262.5, 5), (525.0, 9), (1050.0, 17), (580.0 * 3, 27)):
+        want = DepthNoise(window=side).firm(valid)
+        assert np.array_equal(KINECT_V1.firm(valid, fx), want), fx
+    assert np.array_equal(DepthNoise(window=1).firm(valid, 1160.0), valid)
+    assert KINECT_V1.image_pixels(9, 1160.0) == pytest.approx(18.0)
+    assert KINECT_V1.image_pixels(9, None) == 9.0
 
 
 def test_shadow_width_is_where_the_projector_ray_past_an_edge_lands():
@@ -831,6 +852,29 @@ def test_normals_on_the_objects_box_equal_those_on_the_whole_image():
             np.testing.assert_array_equal(got, want)
     empty = np.zeros_like(mask)
     assert np.isnan(_normals(p, empty, 2)[1]).all()
+
+
+def test_the_same_scene_at_twice_the_resolution_is_segmented_alike():
+    # a synthetic frame at 640 x 480 and at 1280 x 960 (the same objects and pose): every
+    # object isolated at both. With the fine crease scale's support 2 image pixels at any
+    # resolution, its sharpest resolvable crease passed 90° at 1280 x 960, that scale was
+    # skipped and two of these four objects merged.
+    from shapegrasp.synthetic import make_rgbd_scene
+
+    for size in ((480, 640), (960, 1280)):
+        sc = make_rgbd_scene(
+            n_objects=4, rng=1841261663, size=size, tilt_degrees=30.0, camera_height=0.8
+        )
+        labels = segment_depth(sc.depth, sc.camera, rgb=sc.rgb).labels
+        assert len(sc.objects) == 4
+        for t in sc.objects:
+            v = labels[t.visible]
+            best = np.bincount(v[v > 0]).argmax()
+            assert (v == best).mean() > 0.5, (size, t.id)
+            m = labels == best
+            for u in sc.objects:
+                if u.id != t.id:
+                    assert (m & u.visible).sum() < 0.5 * u.visible.sum(), (size, t.id, u.id)
 
 
 def test_creases_of_a_strip_narrower_than_the_pair_spacing_do_not_crash():

@@ -53,9 +53,11 @@ _K_HEIGHT = 4.0
 _CREASE_ANGLE = math.radians(10.0)
 #: A graspable tabletop object is below this height (a reach bound, not a frame property).
 _MAX_HEIGHT = 0.6
-#: Support (pixels) of the fine crease scale: the random error's own bound of
-#: :func:`_normal_radius`, at which only sharp creases stand out of the quantisation.
-_FINE_RADIUS = 2
+#: Support (depth-camera pixels) of the fine crease scale: the random error's own bound of
+#: :func:`_normal_radius`, at which only sharp creases stand out of the quantisation. In
+#: the image's pixels :func:`_fine_radius` (1 at 320 x 240, 2 at 640 x 480, 4 at 1280 x 960:
+#: the readings' errors are independent per sensor pixel, not per image pixel).
+_FINE_SUPPORT = 2
 
 
 @dataclass(frozen=True)
@@ -121,11 +123,16 @@ def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
     averaging does not remove them): a tangent over 2r pixels tilts by up to
     step / (2r · z / f). For a β = 10° crease to stand out at 3 σ that tilt must stay
     under β / 3, hence 2r >= step · f / (z · tan(β / 3)) (10 px, 1.5 cm at 0.8 m on a
-    Kinect v1); at least the random error's own bound, 2 px.
+    Kinect v1); at least the random error's own bound, :func:`_fine_radius`.
     """
     step = noise.step(z)
     r = step * cam.fx / (2.0 * z * math.tan(_CREASE_ANGLE / 3.0))
-    return max(2, int(math.ceil(r)))
+    return max(_fine_radius(cam, noise), int(math.ceil(r)))
+
+
+def _fine_radius(cam: Camera, noise: DepthNoise) -> int:
+    """Image pixels of the fine scale's support: :data:`_FINE_SUPPORT` sensor pixels, >= 1."""
+    return max(1, int(round(noise.image_pixels(_FINE_SUPPORT, cam.fx))))
 
 
 def _crease_angle(cam: Camera, noise: DepthNoise, z: float, r: int) -> float:
@@ -325,17 +332,19 @@ def _firm_or_tall(
     height: NDArray[np.float64],
     noise: DepthNoise,
     need: NDArray[np.float64],
+    fx: float,
 ) -> NDArray[np.bool_]:
     """Which `big` pieces hold `need` pixels of whole windows or stand 2 cm tall.
 
     `pieces` (H, W) labels 1..K; `big` and `need` (K,): entry j is piece j + 1, whether it
-    has the minimum area and that area in pixels. Readings within a cut window
+    has the minimum area and that area in pixels; `fx` the image's focal length (pixels,
+    for the sensor's window in its pixels). Readings within a cut window
     (:meth:`DepthNoise.firm`) lean toward what it still saw; along a void they can lift a
     slanted table above the height threshold. A piece lower than the smallest object side
     (95th percentile height) counts only its firm readings. Returns (K,) bool.
     """
     ok = big.copy()
-    firm = np.bincount(pieces[noise.firm(valid)], minlength=len(big) + 1)[1:]
+    firm = np.bincount(pieces[noise.firm(valid, fx)], minlength=len(big) + 1)[1:]
     slices = ndi.find_objects(pieces)
     for j in np.flatnonzero(big & (firm < need)).tolist():
         sl = slices[j]
@@ -408,11 +417,11 @@ def segment_depth(
        surface plus 3 σ allows at that depth) and, with `creases`, concave surface creases
        (LCCP's convexity criterion on normals from the back-projected points) at two
        scales: sharper than 10° over about 1.5 cm (cut at the pair's deepest point behind
-       its chord, where the crease is, not across the 1.5 cm between), and, over 2 px
-       between points joined by measured surface without a jump, sharper than the
-       quantisation lets that small a support resolve (about 50° at 0.8 m: the foot of a
-       side wall standing on another object, too narrow in an oblique view for the coarse
-       scale).
+       its chord, where the crease is, not across the 1.5 cm between), and, over 2 of
+       the sensor's pixels (2 image pixels at 640 x 480) between points joined by
+       measured surface without a jump, sharper than the quantisation lets that small a
+       support resolve (about 50° at 0.8 m: the foot of a side wall standing on another
+       object, too narrow in an oblique view for the coarse scale).
     4. Regions: 4-connected pieces of the cut foreground with at least the pixel area of a
        2 cm x 2 cm patch at their depth (a piece lower than 2 cm counts only the readings
        matched on whole windows, :meth:`DepthNoise.firm`: a slanted table leans along a
@@ -544,15 +553,16 @@ def segment_depth(
     n_crease = n_stacked = n_joined = n_parts = 0
     # the fine normals on the foreground without jumps, for the fine creases and the join
     fine: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+    r_fine = _fine_radius(cam, noise)
     if creases:
         r = _normal_radius(cam, noise, z_ref)
         ps, nrm = _normals(p, fg & ~cut, r)
         crease = _creases(ps, nrm, r, depth=d) & fg
-        # the fine scale: the smallest support (2 px) and the sharpest crease it resolves
-        beta = _crease_angle(cam, noise, z_ref, _FINE_RADIUS)
+        # the fine scale: the smallest support and the sharpest crease it resolves
+        beta = _crease_angle(cam, noise, z_ref, r_fine)
         if beta < math.pi / 2:
-            fine = _normals(p, fg & ~jump, _FINE_RADIUS)
-            crease |= _creases(*fine, _FINE_RADIUS, fg & ~jump, beta) & fg
+            fine = _normals(p, fg & ~jump, r_fine)
+            crease |= _creases(*fine, r_fine, fg & ~jump, beta) & fg
         n_crease = int(crease.sum())
         cut = cut | crease
     free = fg & ~cut
@@ -565,7 +575,7 @@ def segment_depth(
         zsum = np.bincount(pieces.ravel(), weights=np.where(valid, d, 0.0).ravel(), minlength=k + 1)
         zmean = zsum[1:] / np.maximum(sizes, 1)
         need = _min_area(cam, 1.0) / np.maximum(zmean, 1e-6) ** 2
-        big = _firm_or_tall(pieces, sizes >= need, valid, height, noise, need)
+        big = _firm_or_tall(pieces, sizes >= need, valid, height, noise, need, cam.fx)
         lut = np.zeros(k + 1, np.int32)
         lut[idx[big]] = np.arange(1, int(big.sum()) + 1, dtype=np.int32)
         markers = lut[pieces]
@@ -589,7 +599,7 @@ def segment_depth(
             )
         if join:
             if fine is None:
-                fine = _normals(p, fg & ~jump, _FINE_RADIUS)
+                fine = _normals(p, fg & ~jump, r_fine)
             facing = fine[1] @ fr.normal
             labels, n_joined = join_coplanar(labels, valid, d, sig_h, cam, p, fr.normal, facing)
         if parts:

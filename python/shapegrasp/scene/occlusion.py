@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
 from .._validate import as_array
+from ..camera import as_camera
 from ..contour import contours_from_labels, cyclic_runs
 from ..errors import InvalidImageError, InvalidInputError
 from .plane import _K_INLIER, KINECT_V1, DepthNoise, _as_depth, _check_noise
@@ -73,6 +74,7 @@ def _across_dropouts(
     adjacent: set[tuple[int, int]],
     noise: DepthNoise,
     inset: int,
+    fx: float | None,
 ) -> list[tuple[int, int, float, int, float]]:
     """Pairs of objects facing each other across a band of missing depth, nearer first.
 
@@ -81,7 +83,8 @@ def _across_dropouts(
     shared boundary at all: the two labels are not 4-neighbours, with only unmeasured,
     unlabelled pixels between them. For two labels touching one such band (and not
     4-neighbours), the pixels of each next to the band that lie within the shadow's width
-    (plus a pixel each side, the regrown edge) of the other are compared: a median depth
+    (in the image's pixels, `fx` its focal length or None for the sensor's own pixels;
+    plus a pixel each side, the regrown edge) of the other are compared: a median depth
     step beyond 3 σ of two readings makes the nearer the occluder.
 
     Returns (occluder, occluded, depth difference in metres, pixel count, reach in pixels)
@@ -126,7 +129,7 @@ def _across_dropouts(
         if not (np.isfinite(zu).any() and np.isfinite(zv).any()):
             continue
         z1, z2 = sorted([float(np.nanmedian(zu)), float(np.nanmedian(zv))])
-        reach = noise.shadow(z1, z2) + 2.0
+        reach = noise.image_pixels(noise.shadow(z1, z2), fx) + 2.0
         dist_u = cKDTree(pv).query(pu, distance_upper_bound=reach)[0]
         dist_v = cKDTree(pu).query(pv, distance_upper_bound=reach)[0]
         au, av = zu[np.isfinite(dist_u)], zv[np.isfinite(dist_v)]
@@ -163,7 +166,12 @@ def _depth_in(
 
 
 def depth_occlusion(
-    labels: Any, depth: Any, *, noise: DepthNoise = KINECT_V1, inset: int = 2
+    labels: Any,
+    depth: Any,
+    *,
+    noise: DepthNoise = KINECT_V1,
+    inset: int = 2,
+    camera: Any = None,
 ) -> dict[str, Any]:
     """Who occludes whom, from the depth measured on each side of the shared boundaries.
 
@@ -189,6 +197,10 @@ def depth_occlusion(
         The sensor's noise model.
     inset : int
         Pixels in from the boundary at which each side's depth is read (>= 0).
+    camera : Camera or mapping, optional
+        The image's intrinsics: the projector's shadow (:meth:`DepthNoise.shadow`, in the
+        depth camera's pixels) is then measured in this image's pixels
+        (:meth:`DepthNoise.image_pixels`). None: the depth image has the sensor's pixels.
 
     Returns
     -------
@@ -207,7 +219,9 @@ def depth_occlusion(
     InvalidImageError
         `labels` or `depth` not (H, W), of different sizes, or `depth` without measurement.
     InputTypeError
-        `labels` not integer.
+        `labels` not integer, or `camera` not a Camera or mapping.
+    InvalidInputError
+        `inset` or `camera`'s values not valid.
     """
     d = _as_depth(depth)
     lab = as_array(labels, "labels")
@@ -220,6 +234,7 @@ def depth_occlusion(
     if isinstance(inset, bool) or not isinstance(inset, (int, np.integer)) or inset < 0:
         raise InvalidInputError(f"inset must be an integer >= 0, got {inset!r}")
     noise = _check_noise(noise)
+    fx = None if camera is None else as_camera(camera).fx
     lab = np.asarray(lab, dtype=np.int32)
     evidence = _boundary_evidence(lab, d, int(inset))
     zlab = {}
@@ -247,7 +262,7 @@ def depth_occlusion(
         nearer.setdefault(hid, []).append(occ)
     adjacent = {(a, b) for a, b in evidence if a > 0}
     reach: dict[int, float] = {}  # how far past a band of dropouts its occluder may lie
-    for occ, hid, diff, count, width in _across_dropouts(lab, d, adjacent, noise, int(inset)):
+    for occ, hid, diff, count, width in _across_dropouts(lab, d, adjacent, noise, int(inset), fx):
         pairs.append(
             {
                 "occluder": occ,

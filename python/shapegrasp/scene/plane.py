@@ -71,11 +71,16 @@ class DepthNoise:
     storage : float
         Step of the stored depth values, metres. Default 0.001 (millimetre PNGs).
     window : int
-        Side of the sensor's matching window, pixels. Default 9: Kinect v1 matches a 9 × 9
-        (or 9 × 7) window of the speckle pattern (Konolige & Mihelich, ROS wiki
-        "kinect_calibration/technical"). 0 or 1 for a sensor measuring each pixel alone
-        (time of flight). A reading whose window lost a row's worth of pixels to a void was
-        matched on a cut window and leans toward the side it still saw (:meth:`firm`).
+        Side of the sensor's matching window, pixels of the depth camera. Default 9:
+        Kinect v1 matches a 9 × 9 (or 9 × 7) window of the speckle pattern (Konolige &
+        Mihelich, ROS wiki "kinect_calibration/technical"). 0 or 1 for a sensor measuring
+        each pixel alone (time of flight). A reading whose window lost a row's worth of
+        pixels to a void was matched on a cut window and leans toward the side it still saw
+        (:meth:`firm`).
+
+    `window` and :meth:`shadow` count the depth (IR) camera's pixels; in a depth image
+    registered to an image of focal length fx one spans fx / `focal_ir` of its pixels
+    (:meth:`image_pixels`; 0.91 for a Kinect v1 at 640 × 480, 1.81 at 1280 × 960).
     """
 
     random: float = 1.6e-3
@@ -100,17 +105,26 @@ class DepthNoise:
             var = var + (z2 / (self.subpixel * self.focal_ir * self.baseline)) ** 2 / 12.0
         return np.sqrt(var)
 
+    def image_pixels(self, n: float, fx: float | None) -> float:
+        """Pixels of an image of focal length `fx` (pixels) that `n` depth-camera pixels span.
+
+        ``n · fx / focal_ir``; `n` itself when `fx` is None (the depth image has the
+        sensor's own pixels).
+        """
+        return float(n) if fx is None else float(n) * float(fx) / self.focal_ir
+
     def shadow(self, z_near: float, z_far: float) -> float:
-        """Width (pixels) of the band the sensor cannot measure beside a nearer edge.
+        """Width (depth-camera pixels) of the band the sensor cannot measure beside an edge.
 
         The projector, `baseline` metres to the camera's side, does not light the farther
         surface (at `z_far` metres) for a disparity of ``focal_ir · baseline · (1 / z_near -
         1 / z_far)`` pixels next to the nearer one's edge (at `z_near`; Khoshelham &
-        Elberink 2012's triangulation, eq. 8). 0 when `z_far` is not farther.
+        Elberink 2012's triangulation, eq. 8). 0 when `z_far` is not farther. In an
+        image's pixels: :meth:`image_pixels`.
         """
         return self.focal_ir * self.baseline * max(1.0 / z_near - 1.0 / z_far, 0.0)
 
-    def firm(self, valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    def firm(self, valid: NDArray[np.bool_], fx: float | None = None) -> NDArray[np.bool_]:
         """The readings matched on a whole window: (H, W) bool, a subset of `valid`.
 
         `valid` (H, W) bool marks the pixels with a measurement. A reading whose window
@@ -119,8 +133,14 @@ class DepthNoise:
         still saw: on a table seen at a slant, toward its nearer rows, so readings along a
         void can stand above an object's height threshold though nothing stands there.
         Scattered single dropouts (fewer than a row's worth) do not cut the window.
+        `fx` (pixels): the focal length of the image `valid` is registered to; the window
+        is then :meth:`image_pixels` of `window`, rounded to the nearest odd side (9 stays
+        9 at 640 × 480, 17 at 1280 × 960). None: `valid` has the sensor's own pixels and
+        the window is `window`.
         """
         w = max(int(self.window), 1)
+        if fx is not None and w > 1:  # a sensor measuring each pixel alone has no window
+            w = 2 * int(math.floor((self.image_pixels(w, fx) - 1.0) / 2.0 + 0.5)) + 1
         valid = np.asarray(valid, dtype=bool)
         if w == 1 or valid.all():
             return valid.copy()

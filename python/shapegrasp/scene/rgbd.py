@@ -251,7 +251,7 @@ def _measured_order(
     """
     from .occlusion import depth_occlusion
 
-    occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth)
+    occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth, camera=cam)
     front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
     resting: set[tuple[int, int]] = set()
     tops: dict[int, float] = {}

@@ -152,14 +152,21 @@ def test_no_plane_for_a_side_wall_and_an_underside():
     seg = segment_depth(depth, CAM)
     assert seg.plane is None and not seg.found_plane
     assert "no support plane" in seg.message and not seg.labels.any()
+    assert "the largest plane, 100 % of them, was refused (side wall" in seg.message
     # a plane seen from below (a ceiling): faces the image's top
     ceiling = [((0.0, 0.0, 1.0), 1.6)]
     depth, _ = render([], tilt=120.0, walls=ceiling)  # looking 30° above the horizon
     assert np.isfinite(depth).any()
     assert fit_support_plane(depth, CAM) is None
     # the same camera over a table finds it: the refusal is about orientation
-    depth, _ = render([], tilt=40.0)
+    depth, table = render([], tilt=40.0)
     assert fit_support_plane(depth, CAM) is not None
+    # upside down, the table faces the image's top: refused, and the message says why
+    cam = Camera(F, F, W - 1 - CAM.cx, H - 1 - CAM.cy, width=W, height=H)
+    seg = segment_depth(depth[::-1, ::-1], cam)
+    assert seg.plane is None and "faces the image's top" in seg.message
+    assert np.isfinite(depth).all() and "the largest plane, 100 % of them" in seg.message
+    assert "upside down" in seg.message
 
 
 def test_table_preferred_over_a_back_wall(rng):

@@ -130,6 +130,25 @@ def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
     return max(_fine_radius(cam, noise), int(math.ceil(r)))
 
 
+def _no_plane_message(refused: list[dict[str, Any]]) -> str:
+    """Why no support plane was found, naming the largest plane refused (if any)."""
+    msg = (
+        "no support plane found: no near-horizontal plane facing the camera covers 10 % "
+        "of the measured pixels"
+    )
+    if refused:
+        big = max(refused, key=lambda c: c["support"])
+        msg += f"; the largest plane, {100 * big['share']:.0f} % of them, "
+        if "image's top" in big["why"]:
+            msg += (
+                "faces the image's top: a ceiling, an underside, or the table seen by a "
+                "camera mounted upside down (turn its images by 180°)"
+            )
+        else:
+            msg += f"was refused ({big['why']})"
+    return msg + "; nothing segmented"
+
+
 def _fine_radius(cam: Camera, noise: DepthNoise) -> int:
     """Image pixels of the fine scale's support: :data:`_FINE_SUPPORT` sensor pixels, >= 1."""
     return max(1, int(round(noise.image_pixels(_FINE_SUPPORT, cam.fx))))
@@ -518,14 +537,11 @@ def segment_depth(
     h, w = d.shape
     empty = np.zeros((h, w), np.int32)
     if plane is None:
-        plane = _fit_plane(d, cam, np.random.default_rng(check_rng(rng)), noise, 0.1, 3, 1000)
+        refused: list[dict[str, Any]] = []
+        gen = np.random.default_rng(check_rng(rng))
+        plane = _fit_plane(d, cam, gen, noise, 0.1, 3, 1000, refused)
         if plane is None:
-            return DepthSegmentation(
-                empty,
-                None,
-                message="no support plane found: no near-horizontal plane "
-                "facing the camera covers 10 % of the measured pixels; nothing segmented",
-            )
+            return DepthSegmentation(empty, None, message=_no_plane_message(refused))
     elif not isinstance(plane, SupportPlane):
         raise InputTypeError(f"plane must be a SupportPlane, got {type(plane).__name__}")
     elif plane.inliers.shape != d.shape:

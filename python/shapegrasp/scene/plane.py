@@ -588,7 +588,12 @@ def _fit_plane(
     min_support: float,
     max_planes: int,
     max_iterations: int,
+    rejected: list[dict[str, Any]] | None = None,
 ) -> SupportPlane | None:
+    """:func:`fit_support_plane`; none accepted: the refused ones go to `rejected`.
+
+    Each a dict: ``normal``, ``offset``, ``support``, ``share`` of the points, ``why``.
+    """
     h, w = d.shape
     valid = np.isfinite(d)
     stride = max(1, int(round(math.sqrt(valid.sum() / 20000.0))))
@@ -626,6 +631,8 @@ def _fit_plane(
         c["accepted"] = i == pick
     best = None if pick is None else planes[pick]
     if best is None:
+        if rejected is not None:
+            rejected.extend(dict(c, share=c["support"] / len(pts)) for c in candidates)
         return None
     n, off = best
     p = cam.backproject(d)

@@ -531,6 +531,28 @@ def test_when_no_completion_fits_the_image_the_least_boundary_seen_wins():
     assert ranked[0].posterior == pytest.approx(1.0)
 
 
+def test_inferred_points_behind_the_camera_count_as_unseen_without_a_cast_warning():
+    # a table-frame completion mapped into the image can reach behind the camera, where
+    # Camera.project gives NaN: such points cannot have been seen (as points off the
+    # image); numpy's cast of NaN to an integer index warned and is the platform's choice
+    import warnings
+
+    from shapegrasp.scene._explain import _unexplained_hidden
+
+    t = np.linspace(0, 2 * np.pi, 100, endpoint=False)
+    ring = np.column_stack([50 + 30 * np.cos(t), 50 + 30 * np.sin(t)])
+    hidden = np.zeros(100, dtype=bool)
+    hidden[:40] = True
+    ring[:10] = np.nan  # behind the camera
+    ring[10:15] = [-5.0, 200.0]  # off the image
+    can_hide = np.zeros((100, 100), dtype=bool)  # nothing in front: every placed point seen
+    can_hide[0, 0] = True  # where a NaN cast to 0 would land
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        share = _unexplained_hidden(_completion(ring, hidden, "x", 0.0), can_hide)
+    assert share == pytest.approx(25 / 40)  # 40 inferred, 15 not placed in the image
+
+
 def test_a_completion_that_leaves_out_the_measured_object_ranks_after_one_that_covers_it():
     # two completions of an outline partly hidden, both with their inferred points where
     # they may be hidden: the likelier one cuts through what was measured of the object,

@@ -204,13 +204,17 @@ def _unexplained_hidden(completion: Completion, can_hide: NDArray[np.bool_]) -> 
     `can_hide` marks the pixels of the segments in front of the object (widened by a few
     pixels for the junctions); inferred boundary anywhere else in the image (open
     background, the object's own visible pixels, or a segment that is not in front of
-    it) would have been seen. Points outside the image are hidden by the frame.
+    it) would have been seen. Points outside the image are hidden by the frame, and so are
+    points without an image position (NaN: a table-frame completion mapped into the image
+    reaching behind the camera, :meth:`~shapegrasp.camera.Camera.project`).
     """
     hid = completion.contour[completion.hidden]
     if len(hid) == 0:
         return 0.0
     h, w = can_hide.shape
-    p = np.rint(hid).astype(np.intp)
+    p = np.full(hid.shape, -1, dtype=np.intp)
+    placed = np.isfinite(hid).all(axis=1)
+    p[placed] = np.rint(hid[placed]).astype(np.intp)
     inside = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
     seen = np.zeros(len(hid), dtype=bool)
     seen[inside] = ~can_hide[p[inside, 1], p[inside, 0]]

@@ -130,7 +130,7 @@ def score(labels: np.ndarray, points: list[tuple[int, int, int]]) -> dict[str, i
 def depth_stage(depth: np.ndarray, rgb: np.ndarray, opts: dict[str, bool]) -> tuple[Any, Any]:
     """Segmentation and the occlusion order from depth (both are timed)."""
     seg = segment_depth(depth, KINECT_V1, rgb=rgb, **opts)
-    return seg, depth_occlusion(seg.labels, depth)
+    return seg, depth_occlusion(seg.labels, depth, camera=KINECT_V1)
 
 
 def objects_image(rgb: np.ndarray, depth: np.ndarray, library: Any) -> np.ndarray:

@@ -130,6 +130,23 @@ def _normal_radius(cam: Camera, noise: DepthNoise, z: float) -> int:
     return max(_fine_radius(cam, noise), int(math.ceil(r)))
 
 
+def _fine_radius(cam: Camera, noise: DepthNoise) -> int:
+    """Image pixels of the fine scale's support: :data:`_FINE_SUPPORT` sensor pixels, >= 1."""
+    return max(1, int(round(noise.image_pixels(_FINE_SUPPORT, cam.fx))))
+
+
+def _crease_angle(cam: Camera, noise: DepthNoise, z: float, r: int) -> float:
+    """Sharpest crease angle (radians) normals over 2r pixels resolve at depth `z`.
+
+    The inverse of :func:`_normal_radius`: the quantisation tilts a tangent over 2r pixels
+    by up to atan(step / (2r · z / f)), and a crease must exceed three times that. At 2 px
+    and 0.8 m on a Kinect v1 about 50°: the 90° foot of a side wall standing on another
+    object's top, too narrow in the image for the 1.5 cm scale (whose two points then
+    both lie on horizontal tops), stands out.
+    """
+    return 3.0 * math.atan(noise.step(z) * cam.fx / (2.0 * r * z))
+
+
 def _no_plane_message(refused: list[dict[str, Any]]) -> str:
     """Why no support plane was found, naming the largest plane refused (if any)."""
     msg = (
@@ -147,23 +164,6 @@ def _no_plane_message(refused: list[dict[str, Any]]) -> str:
         else:
             msg += f"was refused ({big['why']})"
     return msg + "; nothing segmented"
-
-
-def _fine_radius(cam: Camera, noise: DepthNoise) -> int:
-    """Image pixels of the fine scale's support: :data:`_FINE_SUPPORT` sensor pixels, >= 1."""
-    return max(1, int(round(noise.image_pixels(_FINE_SUPPORT, cam.fx))))
-
-
-def _crease_angle(cam: Camera, noise: DepthNoise, z: float, r: int) -> float:
-    """Sharpest crease angle (radians) normals over 2r pixels resolve at depth `z`.
-
-    The inverse of :func:`_normal_radius`: the quantisation tilts a tangent over 2r pixels
-    by up to atan(step / (2r · z / f)), and a crease must exceed three times that. At 2 px
-    and 0.8 m on a Kinect v1 about 50°: the 90° foot of a side wall standing on another
-    object's top, too narrow in the image for the 1.5 cm scale (whose two points then
-    both lie on horizontal tops), stands out.
-    """
-    return 3.0 * math.atan(noise.step(z) * cam.fx / (2.0 * r * z))
 
 
 def _creases(

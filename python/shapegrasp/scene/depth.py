@@ -32,6 +32,7 @@ from .fragments import join_coplanar
 from .normals import _normals
 from .parts import join_hanging, join_rims
 from .plane import (
+    _FACES_UP,
     _MIN_SIDE,
     KINECT_V1,
     DepthNoise,
@@ -156,7 +157,7 @@ def _no_plane_message(refused: list[dict[str, Any]]) -> str:
     if refused:
         big = max(refused, key=lambda c: c["support"])
         msg += f"; the largest plane, {100 * big['share']:.0f} % of them, "
-        if "image's top" in big["why"]:
+        if big["why"] == _FACES_UP:
             msg += (
                 "faces the image's top: a ceiling, an underside, or the table seen by a "
                 "camera mounted upside down (turn its images by 180°)"

@@ -185,6 +185,7 @@ _K_INLIER = 3.0
 #: or an underside.
 _MAX_SIDE = math.cos(math.radians(45.0))
 _MAX_DOWN = math.sin(math.radians(15.0))
+_FACES_UP = "faces the image's top (ceiling or underside)"  # a refused candidate's "why"
 
 
 @dataclass(frozen=True)
@@ -621,7 +622,7 @@ def _fit_plane(
         if abs(n[0]) > _MAX_SIDE:
             cand["why"] = "side wall: normal along the image x axis"
         elif n[1] > _MAX_DOWN:
-            cand["why"] = "faces the image's top (ceiling or underside)"
+            cand["why"] = _FACES_UP
         candidates.append(cand)
         planes.append((n, off))
         remaining[idx[inl]] = False

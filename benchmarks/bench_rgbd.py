@@ -48,6 +48,15 @@ Usage::
 ``--size H W`` renders the same frames (the same seeds and poses, the objects placed alike
 to a millimetre) at another resolution, the intrinsics scaled with the width: what the
 pipeline's pixel counts cost at another camera's resolution.
+
+``--sensor-noise K`` draws every frame's depth noise as σ = K z² (the generator's own draw
+is K from 1.5 to 3 mm/m², beside a Kinect v1's 1.6), a noisier sensor than the one the
+analysis assumes; ``--noise-model matched`` analyses each frame with that sensor's model
+(``depth_noise=DepthNoise(random=K)``, the Kinect v1's steps and window kept), the default
+``kinect`` with :data:`~shapegrasp.scene.noise.KINECT_V1`::
+
+    python benchmarks/bench_rgbd.py --scenes 15 --sensor-noise 0.005
+    python benchmarks/bench_rgbd.py --scenes 15 --sensor-noise 0.005 --noise-model matched
 """
 
 from __future__ import annotations
@@ -56,6 +65,7 @@ import argparse
 import json
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 
 if os.environ.get("RAYON_NUM_THREADS") == "1":
@@ -70,6 +80,7 @@ from shapegrasp import ShapeLibrary, load_toys  # noqa: E402
 from shapegrasp.camera import TableFrame  # noqa: E402
 from shapegrasp.contour import polygon_mask  # noqa: E402
 from shapegrasp.scene import analyze_scene  # noqa: E402
+from shapegrasp.scene.noise import KINECT_V1  # noqa: E402
 from shapegrasp.synthetic import make_rgbd_scene  # noqa: E402
 
 
@@ -174,6 +185,8 @@ def run(
     objects: tuple[int, int] = (2, 8),
     prefilter: int = 5,
     size: tuple[int, int] = (480, 640),
+    sensor_noise: float | None = None,
+    noise_model: str = "kinect",
 ) -> dict:
     lib = library(closed_world, mpeg7, toys_per_class)
     gen = np.random.default_rng(seed)
@@ -189,7 +202,10 @@ def run(
     frames = []
     for k in range(scenes):
         n_objects = int(gen.integers(objects[0], objects[1] + 1))
-        sc = make_rgbd_scene(n_objects=n_objects, rng=int(gen.integers(2**31)), size=size)
+        sc = make_rgbd_scene(
+            n_objects=n_objects, rng=int(gen.integers(2**31)), size=size, depth_noise=sensor_noise
+        )
+        noise = KINECT_V1 if noise_model == "kinect" else replace(KINECT_V1, random=sc.depth_noise)
         refs.append(reference_cpu())
         t0, c0 = time.perf_counter(), time.process_time()
         a = analyze_scene(
@@ -199,6 +215,7 @@ def run(
             camera=sc.camera,
             table_frame=table_frame,
             prefilter=prefilter,
+            depth_noise=noise,
         )
         seconds.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
@@ -330,6 +347,8 @@ def run(
         "objects_per_frame": list(objects),
         "prefilter": prefilter,
         "size": list(size),
+        "sensor_noise": sensor_noise if sensor_noise is not None else "drawn (1.5-3 mm/m2)",
+        "noise_model": noise_model,
         # the load goes along, though the host's speed (reference_cpu) varies without it
         "load_average_before_after": [list(load_before), list(os.getloadavg())],
         "classified_in": "table frame" if table_frame else "image frame",
@@ -418,7 +437,22 @@ def main() -> None:
         metavar="K",
         help="classes completed per observation (analyze_scene's prefilter; default 5)",
     )
+    ap.add_argument(
+        "--sensor-noise",
+        type=float,
+        default=None,
+        metavar="K",
+        help="depth noise of every frame, sigma = K z^2 (m^-1); default drawn from 1.5e-3 to 3e-3",
+    )
+    ap.add_argument(
+        "--noise-model",
+        choices=("kinect", "matched"),
+        default="kinect",
+        help="the analysis's noise model: Kinect v1 (default) or each frame's own K",
+    )
     args = ap.parse_args()
+    if args.sensor_noise is not None and not 0 <= args.sensor_noise <= 0.05:
+        ap.error(f"--sensor-noise needs 0 <= K <= 0.05 (metres^-1), got {args.sensor_noise}")
     if args.prefilter < 1:
         ap.error(f"--prefilter needs K >= 1, got {args.prefilter}")
     if not 1 <= args.objects[0] <= args.objects[1] <= 64:
@@ -438,6 +472,8 @@ def main() -> None:
         objects=tuple(args.objects),
         prefilter=args.prefilter,
         size=tuple(args.size),
+        sensor_noise=args.sensor_noise,
+        noise_model=args.noise_model,
     )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))

@@ -333,6 +333,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--camera", help='intrinsics JSON: {"fx", "fy", "cx", "cy"} or a CameraInfo-style "K"'
     )
     g.add_argument(
+        "--depth-noise",
+        metavar="NOISE.json",
+        help="the depth sensor's noise model: JSON of DepthNoise's fields (random, focal_ir, "
+        "baseline, subpixel, storage, window; see docs/reliability.md); default a Kinect v1",
+    )
+    g.add_argument(
         "--masks",
         help="masks of a segmenter used instead of segmenting: .npz/.npy (N, H, W) boolean "
         "stack (optional scores) or COCO JSON (RLE or polygons)",

@@ -280,6 +280,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
         raise InvalidInputError("--depth needs --camera (the intrinsics JSON)")
     if args.camera and not args.depth:
         raise InvalidInputError("--camera goes with --depth")
+    if args.depth_noise and not args.depth:
+        raise InvalidInputError("--depth-noise describes the depth sensor: it goes with --depth")
     if args.labels and args.masks:
         raise InvalidInputError("--labels and --masks each give the segmentation: pass one")
     gripper = _gripper(args)
@@ -289,7 +291,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
             f"--target {args.target!r} is not a class of {args.library}; classes: "
             + ", ".join(lib.classes_)
         )
-    from ..io.frames import read_camera, read_depth, read_masks, read_scene_image
+    from ..io.frames import read_camera, read_depth, read_depth_noise, read_masks, read_scene_image
 
     picture, kind = read_scene_image(args.image, kind=args.input)
     if kind == "image" and picture.ndim == 2 and not args.depth and _sixteen_bit(args.image):
@@ -308,6 +310,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
     if args.depth:
         rgbd["depth"] = read_depth(args.depth, scale=args.depth_scale, shape=picture.shape[:2])
         rgbd["camera"] = read_camera(args.camera)
+        if args.depth_noise:
+            rgbd["depth_noise"] = read_depth_noise(args.depth_noise)
     if args.masks:
         image_id = args.image_id
         if image_id is not None and image_id.lstrip("-").isdigit():

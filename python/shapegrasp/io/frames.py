@@ -39,12 +39,14 @@ from ..errors import (
     InvalidInputError,
     MissingFileError,
 )
+from ..scene.noise import DepthNoise
 from ..scene.plane import _DEPTH_RANGE
 from .coco import decode_rle, encode_rle, read_coco_masks
 
 __all__ = [
     "read_depth",
     "read_camera",
+    "read_depth_noise",
     "read_masks",
     "read_label_image",
     "read_scene_image",
@@ -287,6 +289,41 @@ def read_camera(path: Any) -> Camera:
         return as_camera(data, name="camera")
     except (InvalidInputError, InputTypeError) as exc:
         raise type(exc)(f"camera {p}: {exc}") from None
+
+
+def read_depth_noise(path: Any) -> DepthNoise:
+    """Read a depth sensor's noise model from a JSON file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        JSON object of :class:`~shapegrasp.scene.noise.DepthNoise`'s fields (``random``
+        metres per m², ``focal_ir`` pixels, ``baseline`` metres, ``subpixel`` steps per
+        pixel, ``storage`` metres, ``window`` pixels); a field left out keeps the Kinect v1
+        value. ``DepthNoise.to_dict()`` writes one.
+
+    Returns
+    -------
+    noise : DepthNoise
+
+    Raises
+    ------
+    InvalidInputError
+        Not JSON, a key that is not a field, or a value out of range.
+    InputTypeError
+        The JSON is not an object, or a value is not a number.
+    MissingFileError
+        No file at `path`.
+    """
+    p = _existing(path, "depth noise")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidInputError(f"depth noise {p}: not valid JSON ({exc})") from None
+    try:
+        return DepthNoise.from_dict(data)
+    except (InvalidInputError, InputTypeError) as exc:
+        raise type(exc)(f"depth noise {p}: {exc}") from None
 
 
 # --- masks --------------------------------------------------------------------------------

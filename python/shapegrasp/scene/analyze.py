@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -30,9 +31,8 @@ from .rgbd import (
     _gripper_for,
     _measured_order,
     _metric_gripper,
-    _plane_dict,
     _rgbd_inputs,
-    depth_field,
+    _segment_frame,
 )
 from .segment import _as_image, _as_labels, segment_image
 from .segment import segment_options as _segment_options_checked
@@ -109,7 +109,7 @@ class SceneAnalysis:
         ``target_grasp_probability`` (None when not computed). With depth, every object also
         has ``contour_table``, ``contour_table_completed`` (metres) and ``height``, and every
         grasp ``contacts_3d``, ``contacts_table``, ``opening`` and ``approach_height``: each
-        None where the object has no measured point.
+        None where the object has no measured point; ``depth_noise`` is the sensor's model.
         """
         plan = dict(self.plan)
         for key in ("grasp_probability", "target_grasp_probability"):
@@ -149,14 +149,11 @@ class SceneAnalysis:
         }
         if self.rgbd is not None:
             out["support_plane"] = self.rgbd.get("support_plane")
-            if self.rgbd.get("depth_field") is not None:
-                # rows r0..r1, columns c0..c1 (inclusive) the depth camera measures
-                out["depth_field"] = list(self.rgbd["depth_field"])
-            if self.rgbd.get("message"):
-                out["message"] = self.rgbd["message"]
-            if self.rgbd.get("support_masks"):
-                # input masks (indices) set aside as the support surface, not objects
-                out["support_masks"] = list(self.rgbd["support_masks"])
+            # depth_field: rows r0..r1, columns c0..c1 (inclusive) the depth camera measures;
+            # support_masks: input masks (indices) set aside as the table, not objects
+            for key in ("depth_field", "message", "support_masks", "depth_noise"):
+                if self.rgbd.get(key):
+                    out[key] = copy.copy(self.rgbd[key])
         return out
 
 
@@ -175,6 +172,7 @@ def analyze_scene(
     group: bool = True,
     depth: Any = None,
     camera: Any = None,
+    depth_noise: Any = None,
     masks: Any = None,
     mask_scores: Any = None,
     table_frame: bool = True,
@@ -237,6 +235,11 @@ def analyze_scene(
         plane found: the analysis has no object and says so (never a fall-back to colour).
     camera : Camera or dict, optional
         Pinhole intrinsics (:func:`~shapegrasp.camera.as_camera`); needed with `depth`.
+    depth_noise : DepthNoise or dict, optional
+        The depth sensor's noise model (:class:`~shapegrasp.scene.noise.DepthNoise`, or a
+        dict of its fields), from which every tolerance of the depth stages follows. None:
+        a Kinect v1 (:data:`~shapegrasp.scene.noise.KINECT_V1`). The JSON's ``rgbd`` says
+        which was used.
     masks : (N, H, W) array_like of bool, optional
         Ready-made masks from a segmenter (SAM, Mask R-CNN, ...) used instead of segmenting;
         overlaps are resolved by :func:`~shapegrasp.scene.masks.labels_from_masks` (nearer
@@ -392,7 +395,7 @@ def analyze_scene(
         prefilter = check_positive_int(prefilter, "prefilter")
     options = _segment_options_checked(segment_options)
     timings: dict[str, float] = {}
-    depth_m, cam = _rgbd_inputs(image_or_labels, depth, camera)
+    depth_m, cam, noise = _rgbd_inputs(image_or_labels, depth, camera, depth_noise)
     if cam is not None:
         gripper = _metric_gripper(gripper)
     rgbd: dict[str, Any] | None = None
@@ -403,16 +406,7 @@ def analyze_scene(
     picture: NDArray[Any] | None = None
     seg = None
     if depth_m is not None and cam is not None:
-        from .depth import segment_depth
-
-        if arr is not None:  # the picture beside the depth: checked as the colour path does
-            _as_image(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
-
-        colour = arr if arr is not None and arr.ndim == 3 else None
-        with step(progress, "segment the depth frame"):
-            seg = segment_depth(depth_m, cam, rgb=colour)
-        rgbd = {"support_plane": _plane_dict(seg.plane), "message": seg.message}
-        rgbd["depth_field"] = list(depth_field(depth_m))
+        seg, rgbd = _segment_frame(arr, depth_m, cam, noise, options, progress)
     if masks is not None:
         from .masks import check_masks, labels_from_masks, support_masks
 
@@ -487,6 +481,7 @@ def analyze_scene(
             seg.plane,
             junction=order.junction,
             neighbours=segments.neighbours,
+            noise=noise,
         )
     occlusions = _occlusion_order(segments, decide, getattr(decide, "across", ()))
     base_of = getattr(decide, "base", lambda g: 0.0)  # the top an object rests on, metres
@@ -521,6 +516,7 @@ def analyze_scene(
             top=top_classes,
             prefilter=prefilter,
             field=rgbd["depth_field"] if rgbd is not None else None,
+            noise=noise,
         )
 
     def seen_of(g: tuple[int, ...]) -> dict[Any, Any]:
@@ -636,7 +632,8 @@ def analyze_scene(
         from .table import metric_objects
 
         image_frame = [o for o in objects if o.id not in metric]
-        metric.update(metric_objects(image_frame, labels, depth_m, cam, seg.plane.frame, base_of))
+        frame = seg.plane.frame
+        metric.update(metric_objects(image_frame, labels, depth_m, cam, frame, base_of, noise))
         rgbd["objects"] = metric
 
     # 6. the decision

@@ -29,16 +29,14 @@ from ..camera import Camera, as_camera
 from ..errors import InputTypeError, InvalidImageError
 from .colour import lab_colour, merge_by_colour, split_by_colour
 from .fragments import join_coplanar
+from .noise import KINECT_V1, DepthNoise, _check_noise
 from .normals import _normals
 from .parts import join_hanging, join_rims
 from .plane import (
     _FACES_UP,
     _MIN_SIDE,
-    KINECT_V1,
-    DepthNoise,
     SupportPlane,
     _as_depth,
-    _check_noise,
     _fit_plane,
     _min_area,
     _neighbour_steps,

@@ -30,7 +30,8 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
 from ..camera import Camera
-from .plane import _K_INLIER, _min_area
+from .noise import _K_INLIER
+from .plane import _min_area
 from .stacks import _MAX_TOP_TILT, _plane
 
 __all__ = ["join_coplanar"]

@@ -23,8 +23,8 @@ from scipy import ndimage as ndi
 
 from ..camera import Camera, TableFrame
 from ..contour import _fill_holes
+from .noise import _MAX_SLANT, KINECT_V1, DepthNoise
 from .normals import _normals_in
-from .plane import _MAX_SLANT, KINECT_V1, DepthNoise
 
 __all__ = ["MetricGrasp", "metric_grasp", "object_points"]
 

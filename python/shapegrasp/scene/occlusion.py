@@ -21,7 +21,8 @@ from .._validate import as_array
 from ..camera import as_camera
 from ..contour import contours_from_labels, cyclic_runs
 from ..errors import InvalidImageError, InvalidInputError
-from .plane import _K_INLIER, KINECT_V1, DepthNoise, _as_depth, _check_noise
+from .noise import _K_INLIER, KINECT_V1, DepthNoise, _check_noise
+from .plane import _as_depth
 
 __all__ = ["depth_occlusion"]
 

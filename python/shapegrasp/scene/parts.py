@@ -53,7 +53,8 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
 from ..camera import Camera, TableFrame
-from .plane import _MIN_SIDE, DepthNoise, _min_area, _neighbour_steps
+from .noise import DepthNoise
+from .plane import _MIN_SIDE, _min_area, _neighbour_steps
 from .stacks import _K_ABOVE, _faces_up, level_tops
 
 __all__ = ["join_hanging", "join_rims"]

@@ -1,4 +1,4 @@
-"""The support plane of a depth image, and the depth sensor's noise model.
+"""The support plane of a depth image.
 
 Scene layer (the integrator files this as ``scene/plane.py``, beside ``scene/depth.py``).
 :func:`fit_support_plane` finds the table by RANSAC on back-projected points, refined by
@@ -7,15 +7,9 @@ least squares, with the inlier distance taken from the sensor's noise model
 (:class:`shapegrasp.camera.TableFrame`), its inliers and its image region, or None.
 
 Depth is float metres along the optical axis, NaN (or 0) where nothing was measured; points
-are in the camera frame of :mod:`shapegrasp.camera` (x right, y down, z forward). The noise
-defaults are a Kinect-class structured-light camera:
-
-* random error σ ≈ 1.6 mm · z² (z in metres): Khoshelham & Elberink, "Accuracy and Resolution
-  of Kinect Depth Data for Indoor Mapping Applications", Sensors 12 (2012) 1437, who measure
-  the random error growing quadratically to about 4 cm at 5 m (4 cm / 25 = 1.6 mm);
-* disparity quantisation: 1/8 pixel of disparity with an IR focal length of about 580 px and
-  a 7.5 cm baseline (the same paper, eq. 8), i.e. a depth step of z² / (8 · 580 · 0.075);
-* storage quantisation: depth stored as whole millimetres (16-bit PNG), a 1 mm step.
+are in the camera frame of :mod:`shapegrasp.camera` (x right, y down, z forward). The
+sensor's noise model (:class:`DepthNoise`, default :data:`KINECT_V1`) is :mod:`.noise`'s;
+it is importable from here too.
 """
 
 from __future__ import annotations
@@ -32,134 +26,18 @@ from scipy import ndimage as ndi
 from .._validate import as_array, check_real, check_rng
 from ..camera import Camera, TableFrame, as_camera
 from ..errors import InputTypeError, InvalidImageError, InvalidInputError
+from .noise import _K_INLIER, KINECT_V1, DepthNoise, _check_noise
 
 __all__ = ["KINECT_V1", "DepthNoise", "SupportPlane", "fit_support_plane"]
 
 #: Smallest object side, metres: a 2 cm x 2 cm patch (the smallest graspable item). Specks
 #: of other surfaces smaller than this that happen to lie on the plane are not the table.
 _MIN_SIDE = 0.02
-#: Steepest surface (to the viewing ray) whose neighbouring pixels are still one surface:
-#: structured-light sensors lose the pattern beyond ~75° (Khoshelham & Elberink 2012, sec. 5),
-#: so a larger step between neighbours is a discontinuity.
-_MAX_SLANT = math.radians(75.0)
 
 
 def _min_area(cam: Camera, z: Any) -> Any:
     """Pixel area of a fronto-parallel 2 cm x 2 cm patch at depth `z` metres (or an array)."""
     return (_MIN_SIDE * cam.fx / z) * (_MIN_SIDE * cam.fy / z)
-
-
-@dataclass(frozen=True)
-class DepthNoise:
-    """A depth sensor's noise model: standard deviation of a depth reading at depth z.
-
-    ``sigma(z) = sqrt((random · z²)² + (step(z)² + storage²) / 12)`` with the disparity step
-    ``step(z) = z² / (subpixel · focal_ir · baseline)`` (uniform quantisation has variance
-    step² / 12).
-
-    Parameters
-    ----------
-    random : float
-        Random error coefficient, metres per m² (σ = random · z²). Default 1.6e-3:
-        Khoshelham & Elberink 2012 (about 4 cm at 5 m).
-    focal_ir : float
-        Focal length of the depth (IR) camera, pixels. Default 580 (Kinect v1).
-    baseline : float
-        Projector-camera baseline, metres. Default 0.075 (Kinect v1).
-    subpixel : float
-        Disparity resolution, steps per pixel. Default 8 (Kinect v1, 1/8 px). 0 or inf: none.
-    storage : float
-        Step of the stored depth values, metres. Default 0.001 (millimetre PNGs).
-    window : int
-        Side of the sensor's matching window, pixels of the depth camera. Default 9:
-        Kinect v1 matches a 9 × 9 (or 9 × 7) window of the speckle pattern (Konolige &
-        Mihelich, ROS wiki "kinect_calibration/technical"). 0 or 1 for a sensor measuring
-        each pixel alone (time of flight). A reading whose window lost a row's worth of
-        pixels to a void was matched on a cut window and leans toward the side it still saw
-        (:meth:`firm`).
-
-    `window` and :meth:`shadow` count the depth (IR) camera's pixels; in a depth image
-    registered to an image of focal length fx one spans fx / `focal_ir` of its pixels
-    (:meth:`image_pixels`; 0.91 for a Kinect v1 at 640 × 480, 1.81 at 1280 × 960).
-    """
-
-    random: float = 1.6e-3
-    focal_ir: float = 580.0
-    baseline: float = 0.075
-    subpixel: float = 8.0
-    storage: float = 1e-3
-    window: int = 9
-
-    def step(self, z: float) -> float:
-        """Largest quantisation step (metres) of a reading at depth `z` metres."""
-        disp = 0.0
-        if self.subpixel > 0 and math.isfinite(self.subpixel):
-            disp = z * z / (self.subpixel * self.focal_ir * self.baseline)
-        return max(disp, self.storage)
-
-    def sigma(self, z: Any) -> NDArray[np.float64]:
-        """Depth standard deviation (metres) at depth `z` (metres, any shape)."""
-        z2 = np.square(np.asarray(z, dtype=np.float64))
-        var = (self.random * z2) ** 2 + self.storage**2 / 12.0
-        if self.subpixel > 0 and math.isfinite(self.subpixel):
-            var = var + (z2 / (self.subpixel * self.focal_ir * self.baseline)) ** 2 / 12.0
-        return np.sqrt(var)
-
-    def image_pixels(self, n: float, fx: float | None) -> float:
-        """Pixels of an image of focal length `fx` (pixels) that `n` depth-camera pixels span.
-
-        ``n · fx / focal_ir``; `n` itself when `fx` is None (the depth image has the
-        sensor's own pixels).
-        """
-        return float(n) if fx is None else float(n) * float(fx) / self.focal_ir
-
-    def shadow(self, z_near: float, z_far: float) -> float:
-        """Width (depth-camera pixels) of the band the sensor cannot measure beside an edge.
-
-        The projector, `baseline` metres to the camera's side, does not light the farther
-        surface (at `z_far` metres) for a disparity of ``focal_ir · baseline · (1 / z_near -
-        1 / z_far)`` pixels next to the nearer one's edge (at `z_near`; Khoshelham &
-        Elberink 2012's triangulation, eq. 8). 0 when `z_far` is not farther. In an
-        image's pixels: :meth:`image_pixels`.
-        """
-        return self.focal_ir * self.baseline * max(1.0 / z_near - 1.0 / z_far, 0.0)
-
-    def firm(self, valid: NDArray[np.bool_], fx: float | None = None) -> NDArray[np.bool_]:
-        """The readings matched on a whole window: (H, W) bool, a subset of `valid`.
-
-        `valid` (H, W) bool marks the pixels with a measurement. A reading whose window
-        (`window` × `window` pixels around it) holds as many pixels without measurement as
-        one of its rows was matched on a cut window, and the match leans toward the side it
-        still saw: on a table seen at a slant, toward its nearer rows, so readings along a
-        void can stand above an object's height threshold though nothing stands there.
-        Scattered single dropouts (fewer than a row's worth) do not cut the window.
-        `fx` (pixels): the focal length of the image `valid` is registered to; the window
-        is then :meth:`image_pixels` of `window`, rounded to the nearest odd side (9 stays
-        9 at 640 × 480, 17 at 1280 × 960). None: `valid` has the sensor's own pixels and
-        the window is `window`.
-        """
-        w = max(int(self.window), 1)
-        if fx is not None and w > 1:  # a sensor measuring each pixel alone has no window
-            w = 2 * int(math.floor((self.image_pixels(w, fx) - 1.0) / 2.0 + 0.5)) + 1
-        valid = np.asarray(valid, dtype=bool)
-        if w == 1 or valid.all():
-            return valid.copy()
-        lost = ndi.uniform_filter((~valid).astype(np.float64), w, mode="constant") * (w * w)
-        return np.asarray(valid & (np.rint(lost) < w))
-
-    def surface_step(self, z: Any, f: float) -> NDArray[np.float64]:
-        """Largest depth difference (metres) of neighbouring pixels on one surface.
-
-        What a surface at the steepest measurable slant (75° to the ray, :data:`_MAX_SLANT`)
-        gives over one pixel at depth `z` (metres, any shape) and focal length `f` (pixels),
-        z · tan 75° / f, plus 3 σ of the difference of two readings (√2 σ(z)). A larger
-        step between neighbours is a depth discontinuity.
-        """
-        z = np.asarray(z, dtype=np.float64)
-        return z * math.tan(_MAX_SLANT) / f + _K_INLIER * math.sqrt(2) * self.sigma(z)
-
-
-KINECT_V1 = DepthNoise()
 
 
 def _neighbour_steps(
@@ -178,8 +56,6 @@ def _neighbour_steps(
         yield a, b, excess
 
 
-#: Gaussian quantile for "consistent with noise": 3 σ keeps 99.7 % of a plane's points.
-_K_INLIER = 3.0
 #: Camera roll / pitch tolerance when telling the table from walls: a side wall's normal is
 #: mostly along the image x axis; a plane facing the image's top (n_y > sin 15°) is a ceiling
 #: or an underside.
@@ -406,12 +282,6 @@ def _as_depth(depth: Any, name: str = "depth") -> NDArray[np.float64]:
             f"({lo}–{hi} m); depth is metres: convert millimetres with depth * 0.001"
         )
     return d
-
-
-def _check_noise(noise: Any) -> DepthNoise:
-    if not isinstance(noise, DepthNoise):
-        raise InputTypeError(f"noise must be a DepthNoise, got {type(noise).__name__}")
-    return noise
 
 
 # ------------------------------------------------------------------------------------------

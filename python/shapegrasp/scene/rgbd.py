@@ -9,12 +9,16 @@ depth (a nearer object at a shared boundary, or one resting on another).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._progress import step
+from ..contour import MAX_PIXELS
 from ..errors import InvalidInputError
+from .noise import KINECT_V1, DepthNoise, _check_noise
 
 __all__ = ["depth_field"]
 
@@ -130,10 +134,17 @@ def _gripper_for(gripper: Any, segs: Any, labels: Any, depth: Any, cam: Any) -> 
     return gripper.scaled(float(np.sqrt(cam.fx * cam.fy)) / float(np.median(z)))
 
 
-def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
-    """Depth (metres, NaN = none) and camera, checked against the image and each other."""
+def _rgbd_inputs(image: Any, depth: Any, camera: Any, noise: Any = None) -> tuple[Any, Any, Any]:
+    """Depth (metres, NaN = none), camera and noise model, checked against the image.
+
+    `noise`: a DepthNoise, a mapping of its fields, or None (Kinect v1).
+    """
+    if noise is not None and depth is None:
+        raise InvalidInputError("depth_noise describes a depth sensor; pass depth= as well")
+    noise = DepthNoise.from_dict(noise) if isinstance(noise, Mapping) else noise
+    noise = KINECT_V1 if noise is None else _check_noise(noise)
     if depth is None and camera is None:
-        return None, None
+        return None, None, noise
     from ..camera import as_camera
 
     if depth is None:
@@ -155,11 +166,38 @@ def _rgbd_inputs(image: Any, depth: Any, camera: Any) -> tuple[Any, Any]:
             f"{tuple(shape[1::-1][-2:]) if len(shape) >= 2 else shape} (width, height)"
         )
     cam.check_image(d.shape, "depth")
-    return d, cam
+    return d, cam, noise
+
+
+def _segment_frame(
+    arr: Any, depth: Any, cam: Any, noise: DepthNoise, options: dict[str, Any], progress: bool
+) -> tuple[Any, dict[str, Any]]:
+    """The analysis's depth stage: :func:`~shapegrasp.scene.depth.segment_depth` of the frame.
+
+    Also the scene JSON's ``rgbd`` block it starts: the plane, the message, the depth field
+    and the noise model the frame was read with.
+    """
+    from .depth import segment_depth
+    from .segment import _as_image
+
+    if arr is not None:  # the picture beside the depth: checked as the colour path does
+        _as_image(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
+    colour = arr if arr is not None and arr.ndim == 3 else None
+    with step(progress, "segment the depth frame"):
+        seg = segment_depth(depth, cam, rgb=colour, noise=noise)
+    rgbd: dict[str, Any] = {"support_plane": _plane_dict(seg.plane), "message": seg.message}
+    rgbd["depth_field"] = list(depth_field(depth))
+    rgbd["depth_noise"] = noise.to_dict()
+    return seg, rgbd
 
 
 def _resting(
-    labels: Any, depth: Any, cam: Any, plane: Any, touching: list[dict[str, Any]]
+    labels: Any,
+    depth: Any,
+    cam: Any,
+    plane: Any,
+    touching: list[dict[str, Any]],
+    noise: DepthNoise = KINECT_V1,
 ) -> tuple[set[tuple[int, int]], dict[int, float]]:
     """``(upper, lower)`` for the pairs where one segment rests on the other, and the tops.
 
@@ -167,17 +205,15 @@ def _resting(
     A segment's base is the 5th percentile of its points' heights above the plane, its top
     the 95th (robust to a few stray pixels at its edges). `upper` rests on `lower` when its
     base is at least `lower`'s top less 3 σ of a difference of two readings at that depth
-    (:class:`~shapegrasp.scene.plane.DepthNoise`), and above the table by as much, and its
+    (`noise`, :class:`~shapegrasp.scene.noise.DepthNoise`), and above the table by as much, and its
     top face lies over `lower` on the table (the median of its points within that noise of
     its top, inside the hull of `lower`'s points projected onto the table: what rests on an
     object stands over it). One behind a lower object, its foot hidden by that one, shows
     only its part above that one's top, as a resting one does, but its top lies beyond.
     """
     from .metric import object_points
-    from .plane import _K_INLIER, KINECT_V1
+    from .noise import _K_INLIER
 
-    # the noise model segment_depth and depth_occlusion are run with
-    noise = KINECT_V1
     ends: dict[int, tuple[float, float, float]] = {}
     xy: dict[int, NDArray[np.float64]] = {}  # points on the table, and the top face's median
     top_xy: dict[int, NDArray[np.float64]] = {}
@@ -232,6 +268,7 @@ def _measured_order(
     plane: Any = None,
     junction: Any = None,
     neighbours: dict[int, set[int]] | None = None,
+    noise: DepthNoise = KINECT_V1,
 ) -> Any:
     """`in_front(u, v)` from measured depth at the shared boundary, else `fallback`.
 
@@ -247,11 +284,12 @@ def _measured_order(
     way; the others go to `fallback`. Pairs that are not adjacent but face each other
     across the projector's shadow of the nearer one's edge (``across_dropouts`` in
     :func:`~shapegrasp.scene.occlusion.depth_occlusion`) are the returned callable's
-    `across` attribute: (occluder, occluded) labels, for the caller to add.
+    `across` attribute: (occluder, occluded) labels, for the caller to add. `noise`: the
+    depth sensor's model, for the steps and the resting test.
     """
     from .occlusion import depth_occlusion
 
-    occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth, camera=cam)
+    occl = depth_occlusion(np.asarray(labels, dtype=np.int32), depth, noise=noise, camera=cam)
     front = {(int(p["occluder"]), int(p["occluded"])) for p in occl["pairs"]}
     resting: set[tuple[int, int]] = set()
     tops: dict[int, float] = {}
@@ -270,7 +308,7 @@ def _measured_order(
         # that one's top: it would seem to rest on it); only the touching and unmeasured
         # pairs enter the order, as before
         stepped = [{"a": p["occluder"], "b": p["occluded"]} for p in occl["pairs"]]
-        resting, tops = _resting(labels, depth, cam, plane, pairs + stepped)
+        resting, tops = _resting(labels, depth, cam, plane, pairs + stepped, noise)
         ordered = {(int(t["a"]), int(t["b"])) for t in pairs}
         resting = {
             (u, w) for u, w in resting if (u, w) in front or (u, w) in ordered or (w, u) in ordered

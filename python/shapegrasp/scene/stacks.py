@@ -24,7 +24,8 @@ from numpy.typing import NDArray
 from scipy import ndimage as ndi
 
 from ..camera import Camera
-from .plane import _K_INLIER, _MIN_SIDE, DepthNoise, _min_area
+from .noise import _K_INLIER, DepthNoise
+from .plane import _MIN_SIDE, _min_area
 
 __all__ = ["level_tops", "split_stacks"]
 

@@ -30,6 +30,7 @@ from ..errors import ShapeGraspError
 from ._explain import _JUNCTION_SLACK, _MERGE_UNSEEN, _Explainer, _Explanation, _unexplained_hidden
 from ._types import _MIN_OBJECT_LENGTH, SceneObject
 from .group import greedy_merge
+from .noise import KINECT_V1, DepthNoise
 
 __all__: list[str] = []
 
@@ -51,19 +52,20 @@ def metric_objects(
     cam: Any,
     frame: Any,
     base: Any = None,
+    noise: DepthNoise = KINECT_V1,
 ) -> dict[int, dict[str, Any]]:
     """Per object planned in the image: its table-frame outline, height and grasps in metres.
 
     The grasps' image contacts are lifted onto the object's side
     (:func:`~shapegrasp.scene.metric.metric_grasp`), half-way up from `base(segments)`, the
-    height it rests at (default 0: on the table).
+    height it rests at (default 0: on the table). `noise`: the depth sensor's model.
     """
     from .metric import metric_grasp, object_mask, object_points, table_outline
 
     out: dict[int, dict[str, Any]] = {}
     for o in objects:
         mask = object_mask(labels, o.segments)
-        outline = table_outline(mask, depth, cam, frame)
+        outline = table_outline(mask, depth, cam, frame, noise=noise)
         pts, _, _ = object_points(mask, depth, cam, frame)
         grasps = []
         for g in o.grasps:
@@ -85,6 +87,7 @@ def hiding_region(
     cam: Any,
     frame: Any,
     field: tuple[int, int, int, int] | None = None,
+    noise: DepthNoise = KINECT_V1,
 ) -> NDArray[np.bool_]:
     """Where an object's boundary can be hidden from the camera, as an (H, W) mask.
 
@@ -96,10 +99,10 @@ def hiding_region(
     field and everything outside it (an object cut by the frame, or by the edge of what the
     depth camera sees: :func:`~shapegrasp.scene.rgbd.depth_field`, computed from `depth`
     unless given). The reach is bounded so that the dropouts along the object's own edges,
-    which hide nothing, are not taken in through a chain of unmeasured pixels.
+    which hide nothing, are not taken in through a chain of unmeasured pixels. The shadow's
+    width is the `noise` model's projector baseline (none for a time-of-flight camera).
     """
     from .metric import object_points
-    from .plane import KINECT_V1
 
     fronts = np.isin(labels, list(segments)) if segments else np.zeros(labels.shape, bool)
     reach = 0
@@ -108,7 +111,7 @@ def hiding_region(
         if len(pts):
             z = float(np.median(depth.reshape(-1)[idx]))
             h = float(np.quantile(pts[:, 2], 0.95))
-            reach = shadow_width(h, z, cam.fx, KINECT_V1.baseline)
+            reach = shadow_width(h, z, cam.fx, noise.baseline)
     grown = fronts
     if reach > 0 and fronts.any():
         grown = ndi.binary_dilation(fronts, iterations=reach, mask=fronts | ~np.isfinite(depth))
@@ -305,11 +308,12 @@ def _draft_on_table(
     hide: NDArray[np.bool_],
     *,
     top: int,
+    noise: DepthNoise = KINECT_V1,
 ) -> _Draft | None:
     """:func:`fit_on_table` without the open-world test: a :class:`_Draft`, or None."""
     from .metric import object_points, table_outlines
 
-    outlines = table_outlines(mask, depth, cam, frame, min_points=_MIN_OUTLINE_POINTS)
+    outlines = table_outlines(mask, depth, cam, frame, min_points=_MIN_OUTLINE_POINTS, noise=noise)
     if not outlines:
         return None
     pts, pixels, _ = object_points(mask, depth, cam, frame)
@@ -408,6 +412,8 @@ class TableFitter:
     field : (r0, r1, c0, c1), optional
         The depth field (:func:`~shapegrasp.scene.rgbd.depth_field`; computed from `depth`
         if not given).
+    noise : DepthNoise
+        The depth sensor's noise model (default :data:`~shapegrasp.scene.noise.KINECT_V1`).
     """
 
     def __init__(
@@ -423,8 +429,10 @@ class TableFitter:
         top: int,
         prefilter: int | None,
         field: tuple[int, int, int, int] | None = None,
+        noise: DepthNoise = KINECT_V1,
     ):
         self.labels, self.depth, self.cam, self.frame = labels, depth, cam, frame
+        self.noise = noise
         self.neighbours, self.behind, self.top = neighbours, behind, top
         if field is None:
             from .rgbd import depth_field
@@ -443,7 +451,9 @@ class TableFitter:
         # touching one may be another piece of it, cut at a crease
         near = {v for u in g for v in self.neighbours.get(u, ()) if v not in g}
         near -= {v for v in near if any((u, v) in self.behind for u in g)}
-        return hiding_region(self.labels, near, self.depth, self.cam, self.frame, self.field)
+        return hiding_region(
+            self.labels, near, self.depth, self.cam, self.frame, self.field, self.noise
+        )
 
     def draft(self, group: tuple[int, ...]) -> TableFit | None:
         """:meth:`fit` before the open-world test (its ``known`` undecided), or None.
@@ -464,6 +474,7 @@ class TableFitter:
                 self.explainer,
                 self.hiding(group),
                 top=self.top,
+                noise=self.noise,
             )
         d = self._drafts[group]
         return None if d is None else d.fit

@@ -11,7 +11,7 @@ import pytest
 from shapegrasp.errors import InputTypeError, InvalidInputError, MissingFileError
 from shapegrasp.library import ShapeLibrary
 from shapegrasp.scene import analyze_scene
-from shapegrasp.scene.noise import KINECT_V1, DepthNoise
+from shapegrasp.scene.noise import KINECT_V1, DepthNoise, noisier_than, pixel_scatter
 from shapegrasp.synthetic import make_rgbd_scene
 
 #: a sensor without a matching window, a disparity or a projector shadow (time of flight)
@@ -71,6 +71,15 @@ def test_fields_round_trip_through_a_dict_and_a_json_file(tmp_path):
         read_depth_noise(tmp_path / "absent.json")
 
 
+def test_the_scatter_reads_the_generators_white_noise():
+    # independent truth: the generator draws sigma = k z^2 per pixel (1 mm steps on top)
+    for k in (2e-3, 5e-3, 1e-2):
+        sc = make_rgbd_scene(n_objects=3, rng=4, depth_noise=k)
+        got, z = pixel_scatter(sc.depth)
+        assert got == pytest.approx(k, rel=0.05) and 0.6 < z < 1.3
+    assert math.isnan(pixel_scatter(np.full((4, 2), np.nan))[0])
+
+
 @dataclass(frozen=True)
 class _Spy(DepthNoise):
     """A DepthNoise that records the modules reading it (its fields and methods)."""
@@ -117,12 +126,16 @@ def test_every_depth_stage_reads_the_given_model_and_none_the_default(lib, table
     assert a.objects and a.to_dict()["depth_noise"]["random"] == 1.7e-3
 
 
-def test_a_noisier_sensor_is_read_with_its_own_model(lib):
+def test_a_noisier_sensor_is_read_with_its_own_model_and_told_otherwise(lib):
     # four times a Kinect's random error: with the Kinect's model every reading steps
     # from its neighbours beyond one surface's, and nothing is left standing on the table
     sc = make_rgbd_scene(n_objects=4, rng=0, depth_noise=0.01)
     kinect = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera)
     assert not kinect.objects
+    reason = kinect.plan["reason"]
+    assert reason.startswith("no object found: no object stands on the support plane; ")
+    assert "times the noise model's" in reason and "--depth-noise" in reason
+    assert kinect.to_dict()["message"] in reason
     own = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, depth_noise={"random": 0.01})
     seen = [t for t in sc.objects if t.visible.any()]
     assert len(own.objects) >= len(seen) / 2
@@ -134,6 +147,14 @@ def test_a_noisier_sensor_is_read_with_its_own_model(lib):
         owners.append(owner)
     assert len(set(owners)) == len(owners)
     assert own.to_dict()["depth_noise"] == DepthNoise(random=0.01).to_dict()
+    assert noisier_than(sc.depth, DepthNoise(random=0.01)) == ""
+
+
+def test_a_kinects_own_frames_are_not_called_noisier(lib):
+    sc = make_rgbd_scene(n_objects=3, rng=2)  # the generator's default: 1.5-3 mm/m^2
+    assert noisier_than(sc.depth, KINECT_V1) == ""
+    a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera)
+    assert a.objects and "message" not in a.to_dict()
 
 
 def test_a_time_of_flight_camera_casts_no_projector_shadow():

@@ -657,6 +657,8 @@ def analyze_scene(
 
     reach = _reachable(objects, metric)  # with depth: not an object of no measured point
     plan = _plan(reach, target, p_threshold, min_quality, min_grasp_probability, probability)
+    if not reach and rgbd is not None and rgbd["message"]:  # why the depth stage found none
+        plan["reason"] += f": {rgbd['message']}"
     timings["grasp_probability"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     timings["library"] = explainer.seconds + (0.0 if tabler is None else tabler.explainer.seconds)

@@ -29,7 +29,7 @@ from ..camera import Camera, as_camera
 from ..errors import InputTypeError, InvalidImageError
 from .colour import lab_colour, merge_by_colour, split_by_colour
 from .fragments import join_coplanar
-from .noise import KINECT_V1, DepthNoise, _check_noise
+from .noise import KINECT_V1, DepthNoise, _check_noise, noisier_than
 from .normals import _normals
 from .parts import join_hanging, join_rims
 from .plane import (
@@ -72,7 +72,9 @@ class DepthSegmentation:
     heights : dict of int to float
         Per object, its height above the plane (95th percentile of its points), metres.
     message : str
-        Empty on success; otherwise why nothing was segmented.
+        Empty when objects were found; otherwise why nothing was segmented (no support
+        plane, or nothing on it; either with a hint when the readings scatter more than the
+        noise model allows, :func:`~shapegrasp.scene.noise.noisier_than`).
     steps : dict
         Diagnostics: pixel counts of the foreground and the cuts, regions kept, and what the
         later steps split off or joined (``stacked``, ``joined``, ``parts``).
@@ -146,8 +148,11 @@ def _crease_angle(cam: Camera, noise: DepthNoise, z: float, r: int) -> float:
     return 3.0 * math.atan(noise.step(z) * cam.fx / (2.0 * r * z))
 
 
-def _no_plane_message(refused: list[dict[str, Any]]) -> str:
-    """Why no support plane was found, naming the largest plane refused (if any)."""
+def _no_plane_message(refused: list[dict[str, Any]], noisier: str = "") -> str:
+    """Why no support plane was found, naming the largest plane refused (if any).
+
+    `noisier`: :func:`~shapegrasp.scene.noise.noisier_than`'s hint, added when not empty.
+    """
     msg = (
         "no support plane found: no near-horizontal plane facing the camera covers 10 % "
         "of the measured pixels"
@@ -162,7 +167,7 @@ def _no_plane_message(refused: list[dict[str, Any]]) -> str:
             )
         else:
             msg += f"was refused ({big['why']})"
-    return msg + "; nothing segmented"
+    return msg + (f"; {noisier}" if noisier else "") + "; nothing segmented"
 
 
 def _creases(
@@ -540,7 +545,8 @@ def segment_depth(
         gen = np.random.default_rng(check_rng(rng))
         plane = _fit_plane(d, cam, gen, noise, 0.1, 3, 1000, refused)
         if plane is None:
-            return DepthSegmentation(empty, None, message=_no_plane_message(refused))
+            why = _no_plane_message(refused, noisier_than(d, noise))
+            return DepthSegmentation(empty, None, message=why)
     elif not isinstance(plane, SupportPlane):
         raise InputTypeError(f"plane must be a SupportPlane, got {type(plane).__name__}")
     elif plane.inliers.shape != d.shape:
@@ -647,4 +653,8 @@ def segment_depth(
         "parts": n_parts,
     }
     labels.setflags(write=False)
-    return DepthSegmentation(labels, plane, heights, "", steps)
+    why = ""
+    if not labels.any():  # an empty table, or a sensor noisier than its model
+        hint = noisier_than(d, noise)
+        why = "no object stands on the support plane" + (f"; {hint}" if hint else "")
+    return DepthSegmentation(labels, plane, heights, why, steps)

@@ -211,6 +211,52 @@ class DepthNoise:
 KINECT_V1 = DepthNoise()
 
 
+#: The scatter (:func:`pixel_scatter`) that says a frame is noisier than its model: twice the
+#: model's σ. A Kinect v1's own frames read under half of its σ (its noise is correlated
+#: over the matching window, which second differences do not see), so only a sensor whose
+#: white noise alone is twice as large reaches it.
+_NOISIER = 2.0
+
+
+def pixel_scatter(depth: NDArray[np.float64]) -> tuple[float, float]:
+    """The white depth noise a frame shows, as ``(k, z)``: σ ≈ k z², at median depth z.
+
+    `depth` (H, W) metres, NaN where nothing was measured. The median absolute second
+    difference of neighbouring readings along rows and columns, per z², scaled to a
+    Gaussian's σ (MAD · 1.4826 / √6: a second difference of white noise has variance 6 σ²).
+    Surfaces are locally linear in depth, so their shape does not enter; edges are too few
+    to move the median. It reads white noise (the synthetic frames' k) within 1 % at
+    k >= 5 mm/m², within 10 % at 1.6 (where the 1 mm storage steps add), and under-reads
+    noise correlated between neighbours: a Kinect v1's frames (OSD, 0.8 m) read 0.7-0.9
+    mm/m² against its model's 1.85. NaN (k) when fewer than 3 readings in a row.
+    """
+    meds = []
+    for a in (depth, depth.T):
+        s2 = a[:, :-2] - 2.0 * a[:, 1:-1] + a[:, 2:]
+        z = a[:, 1:-1]
+        ok = np.isfinite(s2)
+        if ok.any():
+            meds.append(float(np.median(np.abs(s2[ok]) / z[ok] ** 2)))
+    z_med = float(np.nanmedian(depth)) if np.isfinite(depth).any() else math.nan
+    k = float(np.median(meds)) * 1.4826 / math.sqrt(6.0) if meds else math.nan
+    return k, z_med
+
+
+def noisier_than(depth: NDArray[np.float64], noise: DepthNoise) -> str:
+    """A hint when `depth` scatters more than `noise` allows (:data:`_NOISIER`), else ""."""
+    k, z = pixel_scatter(depth)
+    if not (math.isfinite(k) and z > 0):
+        return ""
+    model = float(noise.sigma(z))
+    if k * z * z <= _NOISIER * model:
+        return ""
+    return (
+        f"the readings scatter by about {1000 * k * z * z:.1f} mm at {z:.2f} m, "
+        f"{k * z * z / model:.1f} times the noise model's {1000 * model:.1f} mm: a noisier "
+        "sensor than the model (pass its depth_noise=, shapegrasp scene --depth-noise)"
+    )
+
+
 def _check_noise(noise: Any) -> DepthNoise:
     if not isinstance(noise, DepthNoise):
         raise InputTypeError(f"noise must be a DepthNoise, got {type(noise).__name__}")

@@ -367,6 +367,22 @@ def test_analyze_scene_rejects_bad_input(library):
     assert empty.plan["object"] is None and empty.plan["reason"] == "no object found"
 
 
+def test_a_frame_of_fragments_only_says_they_are_too_short(library):
+    # three 5 x 5 squares: 16 px of boundary each, under the 30 px an object's has
+    labels = np.zeros((40, 60), dtype=np.int32)
+    for k, x in enumerate((5, 25, 45)):
+        labels[10:15, x : x + 5] = k + 1
+    a = analyze_scene(labels, library)
+    assert a.objects == [] and a.plan["action"] == "none"
+    assert a.plan["reason"] == (
+        "no object found: 3 segments, none with 30 px of visible boundary (fragments, not "
+        "objects: a larger image, or the camera nearer)"
+    )
+    # one 12 x 12 square (44 px) is an object, and the reason is the plan's own
+    labels[20:32, 20:32] = 4
+    assert analyze_scene(labels, library).objects
+
+
 def test_cli_scene_says_plainly_when_no_object_is_found(toys_library_file, tmp_path, capsys):
     path = tmp_path / "empty.png"
     Image.fromarray(np.zeros((30, 30), dtype=np.uint8)).save(path)

@@ -22,7 +22,7 @@ from ..errors import InputTypeError, InvalidInputError, ShapeGraspError
 from ..grasp import MIN_FORCE_CLOSURE_PROBABILITY, plan_grasps
 from ._explain import _JUNCTION_SLACK, _Explainer, _Visibility
 from ._types import _MIN_OBJECT_LENGTH, SceneObject
-from .decide import _plan, _reachable
+from .decide import _plan, _reachable, _why_none
 from .group import _absorb_fragments, _group_objects
 from .order import _DepthOrder, _object_occluders, _occlusion_order, _segments
 from .probability import SAMPLES, choose_grasp, sample_boundaries
@@ -657,19 +657,18 @@ def analyze_scene(
 
     reach = _reachable(objects, metric)  # with depth: not an object of no measured point
     plan = _plan(reach, target, p_threshold, min_quality, min_grasp_probability, probability)
-    if not reach and rgbd is not None and rgbd["message"]:  # why the depth stage found none
-        plan["reason"] += f": {rgbd['message']}"
+    if not reach:  # why: the depth stage's word, or outlines too short to be objects
+        none = not explained and not any(long_enough(g) for g in groups)  # all of them short
+        short = int(np.count_nonzero(np.unique(labels))) if none else 0
+        plan["reason"] += _why_none(rgbd["message"] if rgbd else "", short)
     timings["grasp_probability"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     timings["library"] = explainer.seconds + (0.0 if tabler is None else tabler.explainer.seconds)
     masks_of = None
     if masks is not None:  # each object's input masks (enclosed ones merged into it too)
-        masks_of = {
-            o.id: sorted(
-                int(kept[v - 1]) for v in np.unique(labels_in[np.isin(labels, o.segments)]) if v
-            )
-            for o in objects
-        }
+        from .masks import masks_of_objects
+
+        masks_of = masks_of_objects({o.id: o.segments for o in objects}, labels, labels_in, kept)
     return SceneAnalysis(
         labels=labels,
         objects=objects,

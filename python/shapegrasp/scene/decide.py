@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ._types import SceneObject
+from ._types import _MIN_OBJECT_LENGTH, SceneObject
 
 __all__ = ["plan_text"]
 
@@ -44,6 +44,22 @@ def _reachable(objects: list[SceneObject], metric: dict[int, dict[str, Any]]) ->
 
 class _Unmeasured(list[Any]):
     """No grasp: those planned in the image have no contact in metres (said in the plan)."""
+
+
+def _why_none(message: str, short: int) -> str:
+    """What "no object found" adds: the depth stage's `message`, or the `short` segments.
+
+    `short` counts the segments whose visible boundary is under the shortest an object's
+    has (:data:`~shapegrasp.scene._types._MIN_OBJECT_LENGTH`): all there were.
+    """
+    if message:
+        return f": {message}"
+    if short:
+        return (
+            f": {short} segment{'s' if short > 1 else ''}, none with {_MIN_OBJECT_LENGTH:g} px "
+            "of visible boundary (fragments, not objects: a larger image, or the camera nearer)"
+        )
+    return ""
 
 
 def _grasp_quality(obj: SceneObject) -> float:

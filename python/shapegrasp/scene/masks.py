@@ -209,3 +209,22 @@ def support_masks(
     n_measured = m.sum(axis=(1, 2))
     n_standing = (m & standing[None]).sum(axis=(1, 2))
     return np.flatnonzero((n_measured > 0) & (2 * n_standing < n_measured)).astype(np.intp)
+
+
+def masks_of_objects(
+    segments_of: dict[int, tuple[int, ...]],
+    labels: NDArray[np.int32],
+    labels_in: NDArray[np.int32],
+    kept: Any,
+) -> dict[int, list[int]]:
+    """Each object's input masks: indices into the masks given, ascending.
+
+    `segments_of` maps an object's id to its segment labels in `labels` (the analysis's
+    segmentation, enclosed segments merged); `labels_in` is :func:`labels_from_masks`'s
+    label image and `kept` its masks' indices (label v is mask ``kept[v - 1]``). A mask
+    enclosed in an object's segments counts for it too.
+    """
+    return {
+        k: sorted(int(kept[v - 1]) for v in np.unique(labels_in[np.isin(labels, segs)]) if v)
+        for k, segs in segments_of.items()
+    }

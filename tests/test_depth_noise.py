@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from shapegrasp.errors import InputTypeError, InvalidInputError, MissingFileError
-from shapegrasp.library import ShapeLibrary
 from shapegrasp.scene import analyze_scene
 from shapegrasp.scene.noise import KINECT_V1, DepthNoise, noisier_than, pixel_scatter
 from shapegrasp.synthetic import make_rgbd_scene
@@ -19,11 +18,8 @@ TOF = DepthNoise(random=2e-3, baseline=0.0, subpixel=0.0, window=1)
 
 
 @pytest.fixture(scope="module")
-def lib():
-    from shapegrasp import load_toys
-
-    shapes, labels = load_toys()
-    return ShapeLibrary().fit(shapes, labels)
+def lib(toys_library):
+    return toys_library  # the suite's toys library (conftest), fitted once
 
 
 @pytest.mark.parametrize(
@@ -192,7 +188,9 @@ def test_the_model_goes_with_depth_and_is_a_model(lib):
     assert [o.label for o in a.objects] == [o.label for o in b.objects]
 
 
-def test_cli_reads_the_noise_model_and_checks_it_goes_with_depth(tmp_path, capsys):
+def test_cli_reads_the_noise_model_and_checks_it_goes_with_depth(
+    toys_library_file, tmp_path, capsys
+):
     from shapegrasp.cli import main
     from shapegrasp.demo import demo_rgbd_path
 
@@ -203,11 +201,7 @@ def test_cli_reads_the_noise_model_and_checks_it_goes_with_depth(tmp_path, capsy
     missing = str(tmp_path / "missing.npz")  # never read: the flags are checked first
     assert main(["scene", rgb, "--library", missing, "--depth-noise", str(noise)]) == 2
     assert "--depth-noise describes the depth sensor" in capsys.readouterr().err
-    from shapegrasp import load_toys
-
-    lib_path = tmp_path / "toys.npz"
-    ShapeLibrary().fit(*load_toys()).save(lib_path)
-    argv = ["scene", rgb, "--library", str(lib_path), "--depth", depth, "--camera", cam]
+    argv = ["scene", rgb, "--library", str(toys_library_file), "--depth", depth, "--camera", cam]
     assert main([*argv, "--depth-noise", str(noise), "--json", "--quiet"]) == 0
     payload = json.loads(capsys.readouterr().out)
     assert payload["depth_noise"] == DepthNoise(random=2.5e-3).to_dict() and payload["objects"]

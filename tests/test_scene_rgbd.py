@@ -268,6 +268,18 @@ def test_ready_made_masks_are_used_as_objects(lib, frame):
     assert {o.label for o in a.objects} == {"box", "disc"}
 
 
+def test_a_label_image_beside_depth_is_the_segmentation(lib, frame):
+    # the box alone labelled: one object, the box, in metres (the depth segmentation's two
+    # objects had replaced the given labels without a word)
+    box = next(o for o in frame.objects if o.name == "box")
+    labels = box.visible.astype(np.int32)
+    a = analyze_scene(labels, lib, depth=frame.depth, camera=frame.camera)
+    assert len(a.objects) == 1 and a.objects[0].label == "box"
+    assert np.array_equal(a.labels > 0, box.visible)
+    d = a.to_dict()
+    assert d["support_plane"] is not None and d["objects"][0]["contour_table"] is not None
+
+
 def test_a_mask_of_the_table_is_set_aside_not_an_object(lib, frame):
     # SAM's automatic mode masks the table too; that mask, drawn over the objects or around
     # them, swallowed them (one object, the table, was planned on) or merged them

@@ -225,11 +225,11 @@ def analyze_scene(
     depth : (H, W) array_like of float, optional
         Depth in metres aligned with the image, NaN or 0 where nothing was measured (an
         RGB-D camera's frame; :func:`shapegrasp.io.frames.read_depth` reads PNG and ``.npy``
-        files). With `camera`, objects are segmented from depth
-        (:func:`~shapegrasp.scene.depth.segment_depth`: what stands on the support plane, cut
-        at depth jumps and creases), who occludes whom is read from the measured depth at
-        shared boundaries (:func:`~shapegrasp.scene.occlusion.depth_occlusion`; the junction
-        and model rule below only where depth says nothing), and every grasp gets its
+        files). With `camera`, objects are segmented from depth (unless a label image or
+        `masks` give them; :func:`~shapegrasp.scene.depth.segment_depth`: what stands on the
+        support plane, cut at depth jumps and creases), who occludes whom is read from the
+        measured depth at shared boundaries (:func:`~shapegrasp.scene.occlusion.depth_occlusion`;
+        the junction and model rule below only where depth says nothing), and every grasp gets its
         contacts in metres (``contacts_3d``, camera frame; ``opening``, ``approach_height``)
         and every object its top-down outline on the table (``contour_table``). No support
         plane found: the analysis has no object and says so (never a fall-back to colour).
@@ -405,6 +405,10 @@ def analyze_scene(
     arr = np.asarray(image_or_labels) if not isinstance(image_or_labels, (str, bytes)) else None
     picture: NDArray[Any] | None = None
     seg = None
+    # a label image is the segmentation, as masks are (with depth too: the plane and the
+    # metres come from the depth, the objects from the labels)
+    kind = None if arr is None or arr.ndim != 2 else arr.dtype
+    given = kind is not None and (np.issubdtype(kind, np.integer) or kind == np.bool_)
     if depth_m is not None and cam is not None:
         seg, rgbd = _segment_frame(arr, depth_m, cam, noise, options, progress)
     if masks is not None:
@@ -422,6 +426,8 @@ def analyze_scene(
                 masks[table] = False  # (emptied, not removed: the scores keep their masks)
         labels_in, kept = labels_from_masks(masks, scores=mask_scores, depth=depth_m)
         labels = _as_labels(labels_in, max_pixels=options.get("max_pixels", MAX_PIXELS))
+    elif given and arr is not None:
+        labels = _as_labels(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
     elif seg is not None:
         picture = arr
         if seg.plane is None:
@@ -442,12 +448,6 @@ def analyze_scene(
                 rgbd=rgbd,
             )
         labels = _as_labels(seg.labels, max_pixels=options.get("max_pixels", MAX_PIXELS))
-    elif (
-        arr is not None
-        and arr.ndim == 2
-        and (np.issubdtype(arr.dtype, np.integer) or arr.dtype == np.bool_)
-    ):
-        labels = _as_labels(arr, max_pixels=options.get("max_pixels", MAX_PIXELS))
     else:
         picture = np.asarray(image_or_labels)
         with step(progress, "segment the image"):
@@ -459,9 +459,9 @@ def analyze_scene(
     segments = _segments(labels)
     labels = segments.labels
     seen_field = None
-    if rgbd is not None and masks is None:
+    if rgbd is not None and masks is None and not given:
         # an outline cut by the edge of what the depth camera sees is cut as by the frame
-        # (a segmenter's masks are drawn on the colour image, which sees past that edge)
+        # (a segmenter's masks or labels are drawn on the colour image, which sees past it)
         seen_field = rgbd["depth_field"]
         _field_border(segments.pieces, seen_field, labels.shape, _JUNCTION_SLACK)
     timings["contours"] = time.perf_counter() - t0

@@ -10,7 +10,7 @@ import pytest
 
 from shapegrasp.errors import InputTypeError, InvalidInputError, MissingFileError
 from shapegrasp.scene import analyze_scene
-from shapegrasp.scene.noise import KINECT_V1, DepthNoise, noisier_than, pixel_scatter
+from shapegrasp.scene.noise import KINECT_V1, DepthNoise, pixel_scatter, scatter_hint
 from shapegrasp.synthetic import make_rgbd_scene
 
 #: a sensor without a matching window, a disparity or a projector shadow (time of flight)
@@ -28,12 +28,20 @@ def lib(toys_library):
         ({"random": -1e-3}, InvalidInputError, "DepthNoise.random must be >= 0"),
         ({"random": 0.2}, InvalidInputError, "DepthNoise.random must be <= 0.05"),
         ({"random": math.nan}, InvalidInputError, "DepthNoise.random must be finite"),
-        ({"focal_ir": 0.0}, InvalidInputError, "DepthNoise.focal_ir must be > 0"),
+        ({"focal_ir": 0.0}, InvalidInputError, "DepthNoise.focal_ir must be >= 10"),
         ({"storage": 0.0}, InvalidInputError, "DepthNoise.storage must be > 0"),
         ({"baseline": 0.0}, InvalidInputError, "needs a baseline > 0"),
         ({"subpixel": -8.0}, InvalidInputError, "DepthNoise.subpixel must be >= 0"),
-        ({"subpixel": "8"}, InputTypeError, "DepthNoise.subpixel must be a real number"),
-        ({"window": 9.0}, InputTypeError, "DepthNoise.window must be an integer"),
+        ({"subpixel": "8"}, InputTypeError, "DepthNoise.subpixel must be a real number, got str"),
+        ({"window": 9.5}, InputTypeError, "DepthNoise.window must be an integer"),
+        ({"focal_ir": 1e6}, InvalidInputError, "DepthNoise.focal_ir must be <= 100000"),
+        # every field in range, the whole sigma not: 0.4 m, or ~1e-200 m, at 1 m
+        ({"subpixel": 1e-300}, InvalidInputError, "sigma at 1 m is inf m, outside"),
+        (
+            {"random": 0.0, "storage": 1e-200, "subpixel": 0.0, "baseline": 0.0},
+            InvalidInputError,
+            "sigma at 1 m is 0 m, outside what a depth camera has",
+        ),
         ({"window": -1}, InvalidInputError, "DepthNoise.window must be >= 0"),
         ({"baseline": True}, InputTypeError, "DepthNoise.baseline must be a real number"),
     ],
@@ -51,6 +59,8 @@ def test_fields_round_trip_through_a_dict_and_a_json_file(tmp_path):
     # an infinite disparity resolution is none, as 0 is (and JSON can hold it)
     assert DepthNoise(subpixel=math.inf).subpixel == 0.0
     assert DepthNoise(subpixel=math.inf).step(0.8) == DepthNoise(subpixel=0).step(0.8) == 1e-3
+    assert DepthNoise(subpixel=10**400).subpixel == 0.0  # beyond the float range: as inf
+    assert DepthNoise(window=9.0) == KINECT_V1  # JSON writers give 9.0
     path = tmp_path / "tof.json"
     path.write_text(json.dumps(TOF.to_dict()))
     assert read_depth_noise(path) == TOF
@@ -73,7 +83,11 @@ def test_the_scatter_reads_the_generators_white_noise():
         sc = make_rgbd_scene(n_objects=3, rng=4, depth_noise=k)
         got, z = pixel_scatter(sc.depth)
         assert got == pytest.approx(k, rel=0.05) and 0.6 < z < 1.3
-    assert math.isnan(pixel_scatter(np.full((4, 2), np.nan))[0])
+    assert pixel_scatter(sc.depth.tolist()) == (got, z)  # array_like
+    for nothing in (np.full((4, 2), np.nan), np.zeros((10, 10))):  # 0 = no reading
+        assert all(math.isnan(v) for v in pixel_scatter(nothing))
+    with pytest.raises(InvalidInputError, match=r"\(H, W\) array of metres, got shape \(3,\)"):
+        pixel_scatter([0.8, 0.8, 0.8])
 
 
 @dataclass(frozen=True)
@@ -143,14 +157,25 @@ def test_a_noisier_sensor_is_read_with_its_own_model_and_told_otherwise(lib):
         owners.append(owner)
     assert len(set(owners)) == len(owners)
     assert own.to_dict()["depth_noise"] == DepthNoise(random=0.01).to_dict()
-    assert noisier_than(sc.depth, DepthNoise(random=0.01)) == ""
+    assert scatter_hint(sc.depth, {"random": 0.01}) == ""
 
 
 def test_a_kinects_own_frames_are_not_called_noisier(lib):
     sc = make_rgbd_scene(n_objects=3, rng=2)  # the generator's default: 1.5-3 mm/m^2
-    assert noisier_than(sc.depth, KINECT_V1) == ""
+    assert scatter_hint(sc.depth, KINECT_V1) == scatter_hint(sc.depth) == ""
     a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera)
     assert a.objects and "message" not in a.to_dict()
+
+
+def test_a_model_far_noisier_than_the_frame_is_told_too():
+    sc = make_rgbd_scene(n_objects=3, rng=2)
+    k, z = pixel_scatter(sc.depth)
+    loud = DepthNoise(random=0.05)  # sigma 32 mm at 0.8 m, 25 times a Kinect's
+    ratio = k * z * z / float(loud.sigma(z))
+    assert ratio < 0.1
+    hint = scatter_hint(sc.depth, loud)
+    assert f"{ratio:.2g} times the noise model's" in hint
+    assert "a model far noisier than the sensor" in hint
 
 
 def test_a_time_of_flight_camera_casts_no_projector_shadow():
@@ -177,7 +202,7 @@ def test_the_model_goes_with_depth_and_is_a_model(lib):
     sc = make_rgbd_scene(n_objects=2, rng=1)
     with pytest.raises(InvalidInputError, match="depth_noise describes a depth sensor"):
         analyze_scene(sc.rgb, lib, depth_noise=KINECT_V1)
-    with pytest.raises(InputTypeError, match="noise must be a DepthNoise, got str"):
+    with pytest.raises(InputTypeError, match="depth_noise must be a DepthNoise or a dict"):
         analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, depth_noise="kinect")
     with pytest.raises(InvalidInputError, match="unknown depth noise field"):
         analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera, depth_noise={"k": 1})
@@ -199,8 +224,9 @@ def test_cli_reads_the_noise_model_and_checks_it_goes_with_depth(
     noise = tmp_path / "noise.json"
     noise.write_text(json.dumps({"random": 2.5e-3}))
     missing = str(tmp_path / "missing.npz")  # never read: the flags are checked first
-    assert main(["scene", rgb, "--library", missing, "--depth-noise", str(noise)]) == 2
-    assert "--depth-noise describes the depth sensor" in capsys.readouterr().err
+    for given in (str(noise), ""):  # an empty name is a name, not the flag left out
+        assert main(["scene", rgb, "--library", missing, "--depth-noise", given]) == 2
+        assert "--depth-noise describes the depth sensor" in capsys.readouterr().err
     argv = ["scene", rgb, "--library", str(toys_library_file), "--depth", depth, "--camera", cam]
     assert main([*argv, "--depth-noise", str(noise), "--json", "--quiet"]) == 0
     payload = json.loads(capsys.readouterr().out)

@@ -280,7 +280,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
         raise InvalidInputError("--depth needs --camera (the intrinsics JSON)")
     if args.camera and not args.depth:
         raise InvalidInputError("--camera goes with --depth")
-    if args.depth_noise and not args.depth:
+    if args.depth_noise is not None and not args.depth:
         raise InvalidInputError("--depth-noise describes the depth sensor: it goes with --depth")
     if args.labels and args.masks:
         raise InvalidInputError("--labels and --masks each give the segmentation: pass one")
@@ -310,7 +310,7 @@ def cmd_scene(args: argparse.Namespace) -> int:
     if args.depth:
         rgbd["depth"] = read_depth(args.depth, scale=args.depth_scale, shape=picture.shape[:2])
         rgbd["camera"] = read_camera(args.camera)
-        if args.depth_noise:
+        if args.depth_noise is not None:
             rgbd["depth_noise"] = read_depth_noise(args.depth_noise)
     if args.masks:
         image_id = args.image_id

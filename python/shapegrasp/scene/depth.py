@@ -29,7 +29,7 @@ from ..camera import Camera, as_camera
 from ..errors import InputTypeError, InvalidImageError
 from .colour import lab_colour, merge_by_colour, split_by_colour
 from .fragments import join_coplanar
-from .noise import KINECT_V1, DepthNoise, _check_noise, noisier_than
+from .noise import KINECT_V1, DepthNoise, _check_noise, scatter_hint
 from .normals import _normals
 from .parts import join_hanging, join_rims
 from .plane import (
@@ -74,7 +74,7 @@ class DepthSegmentation:
     message : str
         Empty when objects were found; otherwise why nothing was segmented (no support
         plane, or nothing on it; either with a hint when the readings scatter more than the
-        noise model allows, :func:`~shapegrasp.scene.noise.noisier_than`).
+        noise model allows, or far less: :func:`~shapegrasp.scene.noise.scatter_hint`).
     steps : dict
         Diagnostics: pixel counts of the foreground and the cuts, regions kept, and what the
         later steps split off or joined (``stacked``, ``joined``, ``parts``).
@@ -151,7 +151,7 @@ def _crease_angle(cam: Camera, noise: DepthNoise, z: float, r: int) -> float:
 def _no_plane_message(refused: list[dict[str, Any]], noisier: str = "") -> str:
     """Why no support plane was found, naming the largest plane refused (if any).
 
-    `noisier`: :func:`~shapegrasp.scene.noise.noisier_than`'s hint, added when not empty.
+    `noisier`: :func:`~shapegrasp.scene.noise.scatter_hint`'s hint, added when not empty.
     """
     msg = (
         "no support plane found: no near-horizontal plane facing the camera covers 10 % "
@@ -545,7 +545,7 @@ def segment_depth(
         gen = np.random.default_rng(check_rng(rng))
         plane = _fit_plane(d, cam, gen, noise, 0.1, 3, 1000, refused)
         if plane is None:
-            why = _no_plane_message(refused, noisier_than(d, noise))
+            why = _no_plane_message(refused, scatter_hint(d, noise))
             return DepthSegmentation(empty, None, message=why)
     elif not isinstance(plane, SupportPlane):
         raise InputTypeError(f"plane must be a SupportPlane, got {type(plane).__name__}")
@@ -654,7 +654,7 @@ def segment_depth(
     }
     labels.setflags(write=False)
     why = ""
-    if not labels.any():  # an empty table, or a sensor noisier than its model
-        hint = noisier_than(d, noise)
+    if not labels.any():  # an empty table, or a noise model far off the sensor's
+        hint = scatter_hint(d, noise)
         why = "no object stands on the support plane" + (f"; {hint}" if hint else "")
     return DepthSegmentation(labels, plane, heights, why, steps)

@@ -35,6 +35,9 @@ __all__ = ["KINECT_V1", "DepthNoise"]
 _MAX_SLANT = math.radians(75.0)
 #: Gaussian quantile for "consistent with noise": 3 σ keeps 99.7 % of a plane's points.
 _K_INLIER = 3.0
+#: The σ of a reading at 1 m a depth camera can have, metres: from a metrology sensor's
+#: 10 µm to 10 cm (twice the largest random term allowed, 5 cm)
+_SIGMA_AT_1M = (1e-5, 0.1)
 
 
 @dataclass(frozen=True)
@@ -88,11 +91,11 @@ class DepthNoise:
     window: int = 9
 
     def __post_init__(self) -> None:
-        # the bounds: a reading's σ within 5 cm at 1 m, a step of at most 5 cm, any
-        # sensor's focal length and baseline; a disparity step needs a baseline
+        # each field within what a depth camera has (a focal length of 10 px to 1e5 px, a
+        # baseline up to 10 m, a stored step up to 5 cm), and the whole σ at 1 m too
         for name, lo, hi, strict in (
             ("random", 0.0, 0.05, False),
-            ("focal_ir", 0.0, 1e5, True),
+            ("focal_ir", 10.0, 1e5, False),
             ("baseline", 0.0, 10.0, False),
             ("storage", 0.0, 0.05, True),
         ):
@@ -102,8 +105,14 @@ class DepthNoise:
             object.__setattr__(self, name, v)
         sub = self.subpixel
         if isinstance(sub, bool) or not isinstance(sub, (int, float, np.integer, np.floating)):
-            raise InputTypeError(f"DepthNoise.subpixel must be a real number, got {sub!r}")
-        sub = 0.0 if math.isinf(sub) and sub > 0 else sub  # inf: no disparity step, as 0
+            raise InputTypeError(
+                f"DepthNoise.subpixel must be a real number, got {type(sub).__name__}"
+            )
+        try:
+            sub = float(sub)
+        except OverflowError:  # an int beyond the float range: as inf, no step
+            sub = math.inf
+        sub = 0.0 if sub == math.inf else sub  # inf: no disparity step, as 0
         sub = check_real(sub, "DepthNoise.subpixel", minimum=0.0)
         if sub > 0 and self.baseline == 0:
             raise InvalidInputError(
@@ -111,10 +120,19 @@ class DepthNoise:
                 "without one (time of flight) has subpixel = 0"
             )
         object.__setattr__(self, "subpixel", sub)
-        w = check_positive_int(
-            self.window, "DepthNoise.window", minimum=0, maximum=99, why="pixels"
-        )
+        w = self.window
+        if isinstance(w, (float, np.floating)) and float(w).is_integer():
+            w = int(w)  # JSON writers give 9.0
+        w = check_positive_int(w, "DepthNoise.window", minimum=0, maximum=99, why="pixels")
         object.__setattr__(self, "window", w)
+        with np.errstate(over="ignore"):
+            s1 = float(self.sigma(1.0))
+        lo, hi = _SIGMA_AT_1M
+        if not lo <= s1 <= hi:
+            raise InvalidInputError(
+                f"DepthNoise: sigma at 1 m is {s1:.3g} m, outside what a depth camera has "
+                f"({lo:g} to {hi:g} m); check random, storage, subpixel, focal_ir and baseline"
+            )
 
     def to_dict(self) -> dict[str, float | int]:
         """The fields as a JSON-ready dict (what :meth:`from_dict` reads)."""
@@ -211,53 +229,78 @@ class DepthNoise:
 KINECT_V1 = DepthNoise()
 
 
-#: The scatter (:func:`pixel_scatter`) that says a frame is noisier than its model: twice the
-#: model's σ. A Kinect v1's own frames read under half of its σ (its noise is correlated
-#: over the matching window, which second differences do not see), so only a sensor whose
-#: white noise alone is twice as large reaches it.
-_NOISIER = 2.0
+#: The scatter (:func:`pixel_scatter`) that says a frame is noisier than its model: three
+#: times the model's σ. Up to three times a Kinect's random error its model finds as many
+#: objects as the frame's own (docs/results.md, "Another sensor's noise"); beyond, fewer and
+#: then none. A Kinect v1's own frames read under half of its σ (its noise is correlated
+#: over the matching window, which second differences do not see).
+_NOISIER = 3.0
+#: The scatter that says the model is far noisier than the frame: a tenth of its σ, four
+#: times under what a Kinect's own frames read against its model (0.4).
+_QUIETER = 0.1
 
 
-def pixel_scatter(depth: NDArray[np.float64]) -> tuple[float, float]:
+def pixel_scatter(depth: Any) -> tuple[float, float]:
     """The white depth noise a frame shows, as ``(k, z)``: σ ≈ k z², at median depth z.
 
-    `depth` (H, W) metres, NaN where nothing was measured. The median absolute second
-    difference of neighbouring readings along rows and columns, per z², scaled to a
+    `depth` (H, W) metres, NaN (or 0) where nothing was measured. The median absolute
+    second difference of neighbouring readings along rows and columns, per z², scaled to a
     Gaussian's σ (MAD · 1.4826 / √6: a second difference of white noise has variance 6 σ²).
     Surfaces are locally linear in depth, so their shape does not enter; edges are too few
     to move the median. It reads white noise (the synthetic frames' k) within 1 % at
     k >= 5 mm/m², within 10 % at 1.6 (where the 1 mm storage steps add), and under-reads
     noise correlated between neighbours: a Kinect v1's frames (OSD, 0.8 m) read 0.7-0.9
-    mm/m² against its model's 1.85. NaN (k) when fewer than 3 readings in a row.
+    mm/m² against its model's 1.85. NaN (both) when no three readings in a row are measured.
     """
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim != 2:
+        raise InvalidInputError(f"depth must be an (H, W) array of metres, got shape {d.shape}")
+    d = np.where(d > 0, d, np.nan)  # 0 (and NaN) = no reading
     meds = []
-    for a in (depth, depth.T):
+    for a in (d, d.T):
         s2 = a[:, :-2] - 2.0 * a[:, 1:-1] + a[:, 2:]
-        z = a[:, 1:-1]
         ok = np.isfinite(s2)
         if ok.any():
-            meds.append(float(np.median(np.abs(s2[ok]) / z[ok] ** 2)))
-    z_med = float(np.nanmedian(depth)) if np.isfinite(depth).any() else math.nan
-    k = float(np.median(meds)) * 1.4826 / math.sqrt(6.0) if meds else math.nan
-    return k, z_med
+            meds.append(float(np.median(np.abs(s2[ok]) / a[:, 1:-1][ok] ** 2)))
+    if not meds:
+        return math.nan, math.nan
+    return float(np.median(meds)) * 1.4826 / math.sqrt(6.0), float(np.nanmedian(d))
 
 
-def noisier_than(depth: NDArray[np.float64], noise: DepthNoise) -> str:
-    """A hint when `depth` scatters more than `noise` allows (:data:`_NOISIER`), else ""."""
+def scatter_hint(depth: Any, noise: Any = None) -> str:
+    """A hint when `depth` scatters far more or far less than `noise` allows, else "".
+
+    More than :data:`_NOISIER` times the model's σ at the frame's median depth: a noisier
+    sensor than the model; under :data:`_QUIETER` times: a model far noisier than the
+    sensor. `noise`: a DepthNoise, a dict of its fields, or None (Kinect v1).
+    """
+    noise = _check_noise(noise)
     k, z = pixel_scatter(depth)
     if not (math.isfinite(k) and z > 0):
         return ""
-    model = float(noise.sigma(z))
-    if k * z * z <= _NOISIER * model:
+    seen, model = k * z * z, float(noise.sigma(z))
+    if _QUIETER * model <= seen <= _NOISIER * model:
         return ""
+    what = (
+        "a noisier sensor than the model (pass its depth_noise=, shapegrasp scene --depth-noise)"
+        if seen > model
+        else "a model far noisier than the sensor, whose tolerances hide what stands low "
+        "(check depth_noise=, --depth-noise)"
+    )
     return (
-        f"the readings scatter by about {1000 * k * z * z:.1f} mm at {z:.2f} m, "
-        f"{k * z * z / model:.1f} times the noise model's {1000 * model:.1f} mm: a noisier "
-        "sensor than the model (pass its depth_noise=, shapegrasp scene --depth-noise)"
+        f"the readings scatter by about {1000 * seen:.2g} mm at {z:.2f} m, "
+        f"{seen / model:.2g} times the noise model's {1000 * model:.2g} mm: {what}"
     )
 
 
-def _check_noise(noise: Any) -> DepthNoise:
+def _check_noise(noise: Any, name: str = "noise") -> DepthNoise:
+    """`noise` as a DepthNoise: one, a mapping of its fields, or None (:data:`KINECT_V1`)."""
+    if noise is None:
+        return KINECT_V1
+    if isinstance(noise, Mapping):
+        return DepthNoise.from_dict(noise)
     if not isinstance(noise, DepthNoise):
-        raise InputTypeError(f"noise must be a DepthNoise, got {type(noise).__name__}")
+        raise InputTypeError(
+            f"{name} must be a DepthNoise or a dict of its fields, got {type(noise).__name__}"
+        )
     return noise

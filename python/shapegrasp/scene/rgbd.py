@@ -9,7 +9,6 @@ depth (a nearer object at a shared boundary, or one resting on another).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -141,8 +140,7 @@ def _rgbd_inputs(image: Any, depth: Any, camera: Any, noise: Any = None) -> tupl
     """
     if noise is not None and depth is None:
         raise InvalidInputError("depth_noise describes a depth sensor; pass depth= as well")
-    noise = DepthNoise.from_dict(noise) if isinstance(noise, Mapping) else noise
-    noise = KINECT_V1 if noise is None else _check_noise(noise)
+    noise = _check_noise(noise, "depth_noise")
     if depth is None and camera is None:
         return None, None, noise
     from ..camera import as_camera

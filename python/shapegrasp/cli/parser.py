@@ -336,7 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--depth-noise",
         metavar="NOISE.json",
         help="the depth sensor's noise model: JSON of DepthNoise's fields (random, focal_ir, "
-        "baseline, subpixel, storage, window; see docs/reliability.md); default a Kinect v1",
+        "baseline, subpixel, storage, window: help(shapegrasp.scene.noise.DepthNoise)); "
+        "default a Kinect v1",
     )
     g.add_argument(
         "--masks",

@@ -238,8 +238,8 @@ def analyze_scene(
     depth_noise : DepthNoise or dict, optional
         The depth sensor's noise model (:class:`~shapegrasp.scene.noise.DepthNoise`, or a
         dict of its fields), from which every tolerance of the depth stages follows. None:
-        a Kinect v1 (:data:`~shapegrasp.scene.noise.KINECT_V1`). The JSON's ``rgbd`` says
-        which was used.
+        a Kinect v1 (:data:`~shapegrasp.scene.noise.KINECT_V1`). The JSON's ``depth_noise``
+        says which was used.
     masks : (N, H, W) array_like of bool, optional
         Ready-made masks from a segmenter (SAM, Mask R-CNN, ...) used instead of segmenting;
         overlaps are resolved by :func:`~shapegrasp.scene.masks.labels_from_masks` (nearer

@@ -172,8 +172,8 @@ def _segment_frame(
 ) -> tuple[Any, dict[str, Any]]:
     """The analysis's depth stage: :func:`~shapegrasp.scene.depth.segment_depth` of the frame.
 
-    Also the scene JSON's ``rgbd`` block it starts: the plane, the message, the depth field
-    and the noise model the frame was read with.
+    Also the analysis's ``rgbd`` dict it starts (``SceneAnalysis.rgbd``): the plane,
+    the message, the depth field and the noise model the frame was read with.
     """
     from .depth import segment_depth
     from .segment import _as_image

@@ -53,10 +53,12 @@ pipeline's pixel counts cost at another camera's resolution.
 is K from 1.5 to 3 mm/m², beside a Kinect v1's 1.6), a noisier sensor than the one the
 analysis assumes; ``--noise-model matched`` analyses each frame with that sensor's model
 (``depth_noise=DepthNoise(random=K)``, the Kinect v1's steps and window kept), the default
-``kinect`` with :data:`~shapegrasp.scene.noise.KINECT_V1`::
+``kinect`` with :data:`~shapegrasp.scene.noise.KINECT_V1`, and ``--noise-model K`` with
+``DepthNoise(random=K)`` whatever the frames' noise (a model noisier than the sensor)::
 
     python benchmarks/bench_rgbd.py --scenes 15 --sensor-noise 0.005
     python benchmarks/bench_rgbd.py --scenes 15 --sensor-noise 0.005 --noise-model matched
+    python benchmarks/bench_rgbd.py --scenes 15 --noise-model 0.016
 """
 
 from __future__ import annotations
@@ -186,7 +188,7 @@ def run(
     prefilter: int = 5,
     size: tuple[int, int] = (480, 640),
     sensor_noise: float | None = None,
-    noise_model: str = "kinect",
+    noise_model: str | float = "kinect",
 ) -> dict:
     lib = library(closed_world, mpeg7, toys_per_class)
     gen = np.random.default_rng(seed)
@@ -205,7 +207,12 @@ def run(
         sc = make_rgbd_scene(
             n_objects=n_objects, rng=int(gen.integers(2**31)), size=size, depth_noise=sensor_noise
         )
-        noise = KINECT_V1 if noise_model == "kinect" else replace(KINECT_V1, random=sc.depth_noise)
+        if isinstance(noise_model, float):
+            noise = replace(KINECT_V1, random=noise_model)
+        elif noise_model == "kinect":
+            noise = KINECT_V1
+        else:
+            noise = replace(KINECT_V1, random=sc.depth_noise)
         refs.append(reference_cpu())
         t0, c0 = time.perf_counter(), time.process_time()
         a = analyze_scene(
@@ -391,6 +398,19 @@ def add_objects_argument(ap: argparse.ArgumentParser) -> None:
     )
 
 
+def _noise_model(text: str) -> str | float:
+    """``--noise-model``: "kinect", "matched" or a model's K (m^-1), 1e-5 to 0.05."""
+    if text in ("kinect", "matched"):
+        return text
+    try:
+        k = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"kinect, matched or a number K, got {text!r}") from None
+    if not 1e-5 <= k <= 0.05:
+        raise argparse.ArgumentTypeError(f"K must be from 1e-5 to 0.05 (metres^-1), got {k}")
+    return k
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=50)
@@ -446,9 +466,11 @@ def main() -> None:
     )
     ap.add_argument(
         "--noise-model",
-        choices=("kinect", "matched"),
+        type=_noise_model,
         default="kinect",
-        help="the analysis's noise model: Kinect v1 (default) or each frame's own K",
+        metavar="kinect|matched|K",
+        help="the analysis's noise model: Kinect v1 (default), each frame's own K, or "
+        "DepthNoise(random=K) for every frame (m^-1)",
     )
     args = ap.parse_args()
     if args.sensor_noise is not None and not 0 <= args.sensor_noise <= 0.05:

@@ -3,6 +3,7 @@
 import json
 import math
 import sys
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,6 +159,45 @@ def test_a_noisier_sensor_is_read_with_its_own_model_and_told_otherwise(lib):
     assert len(set(owners)) == len(owners)
     assert own.to_dict()["depth_noise"] == DepthNoise(random=0.01).to_dict()
     assert scatter_hint(sc.depth, {"random": 0.01}) == ""
+
+
+def test_objects_found_on_a_noisier_sensor_come_with_a_warning(lib):
+    from shapegrasp.scene.depth import segment_depth
+
+    # 7.5 mm/m^2: the readings step 4 model sigmas (the generator's truth against the
+    # model's sigma); the Kinect's model still finds objects, fewer than the sensor's own
+    sc = make_rgbd_scene(n_objects=4, rng=0, depth_noise=7.5e-3)
+    with pytest.warns(UserWarning, match=r"times the noise model's .*may be missed or merged"):
+        seg = segment_depth(sc.depth, sc.camera)
+    assert seg.n_objects and not seg.message
+    with pytest.warns(UserWarning, match="a noisier sensor than the model"):
+        a = analyze_scene(sc.rgb, lib, depth=sc.depth, camera=sc.camera)
+    assert a.objects
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # with its own model: nothing to say
+        own = segment_depth(sc.depth, sc.camera, noise=DepthNoise(random=7.5e-3))
+    assert own.n_objects
+    # a simulator's exact depth scatters by nothing, far under any model: while objects
+    # are found it warns of nothing (with none found the message says it, as below)
+    exact = np.full((120, 160), 0.8)
+    exact[40:80, 60:100] = 0.7
+    assert pixel_scatter(exact)[0] == 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        seg = segment_depth(exact, {"fx": 525, "fy": 525, "cx": 79.5, "cy": 59.5})
+    assert seg.n_objects == 1
+
+
+def test_the_scatter_read_on_every_fourth_line_is_the_scatter():
+    for k in (None, 5e-3):
+        sc = make_rgbd_scene(n_objects=4, rng=1, depth_noise=k)
+        every, z = pixel_scatter(sc.depth)
+        fourth, z4 = pixel_scatter(sc.depth, lines=4)
+        assert fourth == pytest.approx(every, rel=0.02) and z4 == pytest.approx(z, abs=2e-3)
+    assert pixel_scatter(sc.depth, lines=1) == (every, z)
+    for bad in (0, 1.5, True, "4"):
+        with pytest.raises(InvalidInputError, match="lines must be a whole number >= 1"):
+            pixel_scatter(sc.depth, lines=bad)
 
 
 def test_a_kinects_own_frames_are_not_called_noisier(lib):

@@ -16,6 +16,7 @@ geometry, never from sample frames; each says where it comes from.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,6 +51,9 @@ __all__ = ["DepthSegmentation", "segment_depth"]
 _K_HEIGHT = 4.0
 #: LCCP's concavity tolerance (Stein et al., CVPR 2014, β_thresh = 10°).
 _CREASE_ANGLE = math.radians(10.0)
+#: Every 4th row and column for the scatter a frame with objects is checked by (3 ms instead
+#: of 10 at 640 x 480, within 0.5 % of all of them: :func:`~.noise.pixel_scatter`).
+_SCATTER_LINES = 4
 #: A graspable tabletop object is below this height (a reach bound, not a frame property).
 _MAX_HEIGHT = 0.6
 #: Support (depth-camera pixels) of the fine crease scale: the random error's own bound of
@@ -513,6 +517,13 @@ def segment_depth(
     InvalidInputError
         Bad intrinsics, or `depth` of another size than the camera's.
 
+    Warns
+    -----
+    UserWarning
+        Objects were found, but the readings scatter more than three times the noise
+        model's σ (:func:`~shapegrasp.scene.noise.scatter_hint`): pass the sensor's own
+        model as `noise`.
+
     Examples
     --------
     >>> import numpy as np
@@ -657,4 +668,10 @@ def segment_depth(
     if not labels.any():  # an empty table, or a noise model far off the sensor's
         hint = scatter_hint(d, noise)
         why = "no object stands on the support plane" + (f"; {hint}" if hint else "")
+    elif hint := scatter_hint(d, noise, lines=_SCATTER_LINES, quieter=False):
+        # objects found, but the sensor is noisier than the model's tolerances (synthetic
+        # frames reading 4 times its sigma: 42 % found against 61 % with the sensor's own
+        # model, docs/results.md, "Another sensor's noise"). A frame far quieter than the
+        # model is also a simulator's exact depth: told only when nothing is found.
+        warnings.warn(f"{hint}; objects may be missed or merged", UserWarning, stacklevel=2)
     return DepthSegmentation(labels, plane, heights, why, steps)

@@ -240,11 +240,13 @@ _NOISIER = 3.0
 _QUIETER = 0.1
 
 
-def pixel_scatter(depth: Any) -> tuple[float, float]:
+def pixel_scatter(depth: Any, *, lines: int = 1) -> tuple[float, float]:
     """The white depth noise a frame shows, as ``(k, z)``: σ ≈ k z², at median depth z.
 
-    `depth` (H, W) metres, NaN (or 0) where nothing was measured. The median absolute
-    second difference of neighbouring readings along rows and columns, per z², scaled to a
+    `depth` (H, W) metres, NaN (or 0) where nothing was measured; `lines`: read every
+    `lines`-th row and column only (neighbours along each stay neighbours: 4 reads 153,000
+    of a 640 x 480 frame's 612,000 second differences, in 3 ms instead of 10). The median
+    absolute second difference of neighbouring readings along rows and columns, per z², scaled to a
     Gaussian's σ (MAD · 1.4826 / √6: a second difference of white noise has variance 6 σ²).
     Surfaces are locally linear in depth, so their shape does not enter; edges are too few
     to move the median. It reads white noise (the synthetic frames' k) within 1 % at
@@ -255,31 +257,35 @@ def pixel_scatter(depth: Any) -> tuple[float, float]:
     d = np.asarray(depth, dtype=np.float64)
     if d.ndim != 2:
         raise InvalidInputError(f"depth must be an (H, W) array of metres, got shape {d.shape}")
+    if isinstance(lines, bool) or not isinstance(lines, int | np.integer) or lines < 1:
+        raise InvalidInputError(f"lines must be a whole number >= 1, got {lines!r}")
     d = np.where(d > 0, d, np.nan)  # 0 (and NaN) = no reading
+    step = int(lines)
     meds = []
-    for a in (d, d.T):
+    for a in (d[::step], d.T[::step]):
         s2 = a[:, :-2] - 2.0 * a[:, 1:-1] + a[:, 2:]
         ok = np.isfinite(s2)
         if ok.any():
             meds.append(float(np.median(np.abs(s2[ok]) / a[:, 1:-1][ok] ** 2)))
     if not meds:
         return math.nan, math.nan
-    return float(np.median(meds)) * 1.4826 / math.sqrt(6.0), float(np.nanmedian(d))
+    return float(np.median(meds)) * 1.4826 / math.sqrt(6.0), float(np.nanmedian(d[::step]))
 
 
-def scatter_hint(depth: Any, noise: Any = None) -> str:
+def scatter_hint(depth: Any, noise: Any = None, *, lines: int = 1, quieter: bool = True) -> str:
     """A hint when `depth` scatters far more or far less than `noise` allows, else "".
 
     More than :data:`_NOISIER` times the model's σ at the frame's median depth: a noisier
-    sensor than the model; under :data:`_QUIETER` times: a model far noisier than the
-    sensor. `noise`: a DepthNoise, a dict of its fields, or None (Kinect v1).
+    sensor than the model; under :data:`_QUIETER` times (unless `quieter` is False): a
+    model far noisier than the sensor. `noise`: a DepthNoise, a dict of its fields, or None
+    (Kinect v1); `lines` as :func:`pixel_scatter` takes it.
     """
     noise = _check_noise(noise)
-    k, z = pixel_scatter(depth)
+    k, z = pixel_scatter(depth, lines=lines)
     if not (math.isfinite(k) and z > 0):
         return ""
     seen, model = k * z * z, float(noise.sigma(z))
-    if _QUIETER * model <= seen <= _NOISIER * model:
+    if (_QUIETER * model <= seen or not quieter) and seen <= _NOISIER * model:
         return ""
     what = (
         "a noisier sensor than the model (pass its depth_noise=, shapegrasp scene --depth-noise)"

@@ -347,6 +347,7 @@ def test_ctrl_c_stops_a_long_native_batch_within_a_second(tmp_path):
     script = tmp_path / "long_batch.py"
     script.write_text(
         "import sys\n"
+        "import time\n"
         "import numpy as np\n"
         "from shapegrasp.correspond import correspond_many\n"
         "t = np.linspace(0, 2 * np.pi, 300, endpoint=False)\n"
@@ -357,6 +358,7 @@ def test_ctrl_c_stops_a_long_native_batch_within_a_second(tmp_path):
         "try:\n"
         "    correspond_many(shapes, pairs=pairs, n_points=300, chunk=10**6)\n"
         "except KeyboardInterrupt:\n"
+        "    print('interrupted', time.monotonic(), flush=True)\n"
         "    sys.exit(3)\n"
         "sys.exit(0)\n"
     )
@@ -368,10 +370,13 @@ def test_ctrl_c_stops_a_long_native_batch_within_a_second(tmp_path):
         assert proc.stdout is not None and proc.stdout.readline().strip() == "started"
         time.sleep(1.5)  # descriptors done, well inside the native batch
         assert proc.poll() is None, "the batch ended before the signal"
-        t0 = time.perf_counter()
+        # the interrupt's latency is from the signal to the KeyboardInterrupt in the child
+        # (the system-wide monotonic clock): the interpreter's teardown after it is not
+        # the batch's, and on a loaded machine it alone took over a second (0.1 s idle)
+        t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
-        code = proc.wait(timeout=10)
-        elapsed = time.perf_counter() - t0
+        out, _ = proc.communicate(timeout=60)
+        code = proc.returncode
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -379,4 +384,6 @@ def test_ctrl_c_stops_a_long_native_batch_within_a_second(tmp_path):
         if proc.stdout is not None:
             proc.stdout.close()
     assert code == 3, "the batch did not end with KeyboardInterrupt"
-    assert elapsed < 2.0, f"stopped {elapsed:.2f} s after Ctrl-C"
+    word, stamp = out.split()
+    elapsed = float(stamp) - t0
+    assert word == "interrupted" and elapsed < 2.0, f"stopped {elapsed:.2f} s after Ctrl-C"

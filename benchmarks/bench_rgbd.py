@@ -45,6 +45,15 @@ Usage::
     python benchmarks/bench_rgbd.py --scenes 50 --toys-per-class 48 --out rgbd_toys48.json
     python benchmarks/bench_rgbd.py --scenes 15 --size 960 1280 --out rgbd_1280.json
 
+``--tilt LO HI`` and ``--camera-height LO HI`` draw each frame's view from those ranges
+(degrees from looking straight down, up to 60; metres above the table) instead of the
+generator's 0-45° and 0.7-0.9 m, from a generator of their own (the scenes' seeds are the
+same, the scenes are not: the generator places objects for the view). The real OSD frames
+are seen at 48-56° from 0.59 m (their support planes)::
+
+    python benchmarks/bench_rgbd.py --scenes 20 --tilt 45 55 --camera-height 0.55 0.65 \
+        --out rgbd_oblique.json
+
 ``--size H W`` renders the same frames (the same seeds and poses, the objects placed alike
 to a millimetre) at another resolution, the intrinsics scaled with the width: what the
 pipeline's pixel counts cost at another camera's resolution.
@@ -189,9 +198,12 @@ def run(
     size: tuple[int, int] = (480, 640),
     sensor_noise: float | None = None,
     noise_model: str | float = "kinect",
+    tilt: tuple[float, float] | None = None,
+    camera_height: tuple[float, float] | None = None,
 ) -> dict:
     lib = library(closed_world, mpeg7, toys_per_class)
     gen = np.random.default_rng(seed)
+    views = np.random.default_rng([seed, 1])  # the views' own stream: the seeds stay the same
     load_before = os.getloadavg()
     tot = {"true": 0, "found": 0, "isolated": 0, "pairs": 0, "order_ok": 0, "class_ok": 0}
     tot["unknown"] = tot["plan_ok"] = 0
@@ -204,8 +216,16 @@ def run(
     frames = []
     for k in range(scenes):
         n_objects = int(gen.integers(objects[0], objects[1] + 1))
+        seed_k = int(gen.integers(2**31))
+        tilt_k = None if tilt is None else float(views.uniform(*tilt))
+        height_k = None if camera_height is None else float(views.uniform(*camera_height))
         sc = make_rgbd_scene(
-            n_objects=n_objects, rng=int(gen.integers(2**31)), size=size, depth_noise=sensor_noise
+            n_objects=n_objects,
+            rng=seed_k,
+            size=size,
+            depth_noise=sensor_noise,
+            tilt_degrees=tilt_k,
+            camera_height=height_k,
         )
         if isinstance(noise_model, float):
             noise = replace(KINECT_V1, random=noise_model)
@@ -356,6 +376,8 @@ def run(
         "size": list(size),
         "sensor_noise": sensor_noise if sensor_noise is not None else "drawn (1.5-3 mm/m2)",
         "noise_model": noise_model,
+        "tilt_degrees": list(tilt) if tilt is not None else "drawn (0-45)",
+        "camera_height": list(camera_height) if camera_height is not None else "drawn (0.7-0.9 m)",
         # the load goes along, though the host's speed (reference_cpu) varies without it
         "load_average_before_after": [list(load_before), list(os.getloadavg())],
         "classified_in": "table frame" if table_frame else "image frame",
@@ -472,7 +494,28 @@ def main() -> None:
         help="the analysis's noise model: Kinect v1 (default), each frame's own K, or "
         "DepthNoise(random=K) for every frame (m^-1)",
     )
+    ap.add_argument(
+        "--tilt",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LO", "HI"),
+        help="each frame's tilt drawn from LO-HI degrees (0-60; default the generator's 0-45)",
+    )
+    ap.add_argument(
+        "--camera-height",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LO", "HI"),
+        help="each frame's camera height drawn from LO-HI metres (0.3-3; default 0.7-0.9)",
+    )
     args = ap.parse_args()
+    if args.tilt is not None and not 0 <= args.tilt[0] <= args.tilt[1] <= 60:
+        ap.error(f"--tilt needs 0 <= LO <= HI <= 60 (degrees), got {args.tilt}")
+    ch = args.camera_height
+    if ch is not None and not 0.3 <= ch[0] <= ch[1] <= 3:
+        ap.error(f"--camera-height needs 0.3 <= LO <= HI <= 3 (metres), got {args.camera_height}")
     if args.sensor_noise is not None and not 0 <= args.sensor_noise <= 0.05:
         ap.error(f"--sensor-noise needs 0 <= K <= 0.05 (metres^-1), got {args.sensor_noise}")
     if args.prefilter < 1:
@@ -496,6 +539,8 @@ def main() -> None:
         size=tuple(args.size),
         sensor_noise=args.sensor_noise,
         noise_model=args.noise_model,
+        tilt=None if args.tilt is None else tuple(args.tilt),
+        camera_height=None if args.camera_height is None else tuple(args.camera_height),
     )
     summary = {k: v for k, v in res.items() if k != "frames"}
     print(json.dumps(summary, indent=1))

@@ -6,6 +6,7 @@ goes through :func:`atomic_write`.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -124,3 +125,15 @@ def not_an_image_hint(path: Any) -> str:
     if magic.startswith(b"PK"):
         return "; it is a .npz archive (a shapegrasp library?): did you swap the arguments?"
     return ""
+
+
+def read_json(path: Path, what: str) -> Any:
+    """The JSON value in the file at `path` (UTF-8).
+
+    Raises InvalidInputError ``"{what}: not valid JSON (...)"`` for text that is not JSON,
+    not UTF-8, or nested too deeply for the parser.
+    """
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise InvalidInputError(f"{what}: not valid JSON ({exc})") from None

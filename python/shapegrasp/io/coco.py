@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._files import read_json
 from ..contour import MAX_PIXELS, polygon_mask
 from ..errors import InvalidImageError, InvalidInputError
 
@@ -145,10 +146,7 @@ def read_coco_masks(
     ``images[].file_name`` has the base name of `file_name` (the frame being analysed).
     """
     what = f"masks {p}"
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise InvalidInputError(f"{what}: not valid JSON ({exc})") from None
+    data = read_json(p, what)
     if isinstance(data, dict):
         anns = data.get("annotations", [data] if "segmentation" in data else None)
     else:

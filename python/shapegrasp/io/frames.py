@@ -20,7 +20,6 @@ data are read, and every bad file raises one :mod:`shapegrasp.errors` error nami
 
 from __future__ import annotations
 
-import json
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._files import atomic_write, not_an_image_hint
+from .._files import atomic_write, not_an_image_hint, read_json
 from .._validate import as_path, check_real
 from .._warn import filtered
 from ..camera import Camera, as_camera
@@ -274,10 +273,7 @@ def read_camera(path: Any) -> Camera:
         No file at `path`.
     """
     p = _existing(path, "camera")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InvalidInputError(f"camera {p}: not valid JSON ({exc})") from None
+    data = read_json(p, f"camera {p}")
     if isinstance(data, dict):
         cm = data.get("camera_matrix")
         if "K" not in data and "k" not in data and isinstance(cm, dict) and "data" in cm:
@@ -316,10 +312,7 @@ def read_depth_noise(path: Any) -> DepthNoise:
         No file at `path`.
     """
     p = _existing(path, "depth noise")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InvalidInputError(f"depth noise {p}: not valid JSON ({exc})") from None
+    data = read_json(p, f"depth noise {p}")
     try:
         return DepthNoise.from_dict(data)
     except (InvalidInputError, InputTypeError) as exc:
